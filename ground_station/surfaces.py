@@ -1,0 +1,100 @@
+"""Visible wall segments of a scene (paper III-A) and their partition by l_max."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import Cuboid, Scene
+
+TOUCH_TOL_M = 1e-3      # walls closer than this touch
+MIN_SEGMENT_M = 0.05    # shorter visible pieces are dropped as slivers
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A straight visible piece of wall; its normal points away from the building."""
+    id: int
+    start: tuple[float, float]
+    end: tuple[float, float]
+    cuboid: int
+    face: int
+
+    @property
+    def length_m(self) -> float:
+        return math.dist(self.start, self.end)
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = np.subtract(self.end, self.start)
+        return d / np.linalg.norm(d)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Outward unit normal: footprints run counter-clockwise in (north, east)."""
+        dx, dy = self.direction
+        return np.array([dy, -dx])
+
+
+def _inside_interval(a: np.ndarray, b: np.ndarray, cub: Cuboid, tol: float) -> tuple[float, float] | None:
+    """Parameter interval [t0, t1] of segment a->b inside the footprint grown by ``tol``."""
+    c, s = math.cos(math.radians(cub.yaw_deg)), math.sin(math.radians(cub.yaw_deg))
+    rot = np.array([[c, s], [-s, c]])
+    pa, pb = rot @ (a - cub.center), rot @ (b - cub.center)
+    t0, t1 = 0.0, 1.0
+    for axis in range(2):
+        half = cub.size[axis] / 2 + tol
+        p, d = pa[axis], pb[axis] - pa[axis]
+        if abs(d) < 1e-12:
+            if abs(p) > half:
+                return None
+            continue
+        lo, hi = sorted(((-half - p) / d, (half - p) / d))
+        t0, t1 = max(t0, lo), min(t1, hi)
+        if t0 >= t1:
+            return None
+    return t0, t1
+
+
+def _subtract(intervals: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The parts of [0, 1] outside every interval."""
+    free, cursor = [], 0.0
+    for lo, hi in sorted(intervals):
+        if lo > cursor:
+            free.append((cursor, lo))
+        cursor = max(cursor, hi)
+    if cursor < 1.0:
+        free.append((cursor, 1.0))
+    return free
+
+
+def visible_segments(scene: Scene) -> list[Segment]:
+    """Every footprint edge less the parts touching or inside another footprint."""
+    out: list[Segment] = []
+    for ci, cub in enumerate(scene.cuboids):
+        ring = cub.corners()
+        for face in range(4):
+            a, b = ring[face], ring[(face + 1) % 4]
+            blocked = [iv for oj, other in enumerate(scene.cuboids) if oj != ci
+                       if (iv := _inside_interval(a, b, other, TOUCH_TOL_M)) is not None]
+            length = float(np.linalg.norm(b - a))
+            for lo, hi in _subtract(blocked):
+                if (hi - lo) * length < MIN_SEGMENT_M:
+                    continue
+                p, q = a + lo * (b - a), a + hi * (b - a)
+                out.append(Segment(len(out), (float(p[0]), float(p[1])), (float(q[0]), float(q[1])), ci, face))
+    return out
+
+
+def partition(segments: list[Segment], l_max_m: float) -> list[Segment]:
+    """Split each segment longer than ``l_max_m`` into the fewest equal parts that fit."""
+    out: list[Segment] = []
+    for seg in segments:
+        parts = max(1, math.ceil(seg.length_m / l_max_m - 1e-9))
+        a, b = np.asarray(seg.start), np.asarray(seg.end)
+        for k in range(parts):
+            p, q = a + (b - a) * k / parts, a + (b - a) * (k + 1) / parts
+            out.append(Segment(len(out), (float(p[0]), float(p[1])), (float(q[0]), float(q[1])),
+                               seg.cuboid, seg.face))
+    return out

@@ -1,0 +1,225 @@
+"""The capturing sequence (paper IV-B): a fixed-start open TSP over constellations.
+
+A leg's cost is the longer of the UAVs' straight-line distances. Node 0 of every
+cost matrix is the start; a tour is an order of the nodes 1..n that begins after it.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import minimum_spanning_tree
+
+EXACT_MAX = 13
+
+
+@dataclass(frozen=True)
+class TourResult:
+    order: tuple[int, ...]      # constellation indices 0..n-1 in visiting order
+    cost_m: float
+    method: str                 # exact | heuristic | genetic
+    optimal: bool
+    lower_bound_m: float
+    time_s: float
+
+    @property
+    def gap(self) -> float:
+        """Relative gap to the lower bound (0 when proven optimal)."""
+        return 0.0 if self.optimal else (self.cost_m - self.lower_bound_m) / max(self.lower_bound_m, 1e-9)
+
+
+def leg_costs(start: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(n+1)x(n+1) costs: node 0 is the start, node i+1 constellation i.
+
+    ``start`` is (k, 2): each UAV's start; ``poses`` (n, k, 2): each UAV's pose per
+    constellation. Cost = the longest of the k UAVs' straight legs.
+    """
+    pts = np.concatenate([start[None], poses], axis=0)            # (n+1, k, 2)
+    diff = pts[:, None, :, :] - pts[None, :, :, :]
+    return np.sqrt((diff ** 2).sum(-1)).max(-1)
+
+
+def path_cost(cost: np.ndarray, order: np.ndarray) -> float:
+    nodes = np.concatenate([[0], np.asarray(order) + 1])
+    return float(cost[nodes[:-1], nodes[1:]].sum())
+
+
+def lower_bound(cost: np.ndarray) -> float:
+    """Minimum spanning tree weight: every open path from the start is a spanning tree."""
+    w = cost + 1e-12
+    np.fill_diagonal(w, 0.0)
+    return float(minimum_spanning_tree(w).sum())
+
+
+def exact(cost: np.ndarray) -> tuple[np.ndarray, float]:
+    """Held-Karp dynamic programme over subsets, vectorised per subset size."""
+    n = cost.shape[0] - 1
+    if n == 0:
+        return np.zeros(0, int), 0.0
+    c = cost[1:, 1:]
+    full = 1 << n
+    dp = np.full((full, n), np.inf)
+    parent = np.full((full, n), -1, dtype=np.int16)
+    for j in range(n):
+        dp[1 << j, j] = cost[0, j + 1]
+    masks = np.arange(full)
+    popcount = np.array([bin(m).count("1") for m in range(full)])
+    for size in range(2, n + 1):
+        for mask in masks[popcount == size]:
+            members = [j for j in range(n) if mask >> j & 1]
+            for j in members:
+                prev = mask ^ (1 << j)
+                cand = dp[prev] + c[:, j]
+                k = int(np.argmin(cand))
+                dp[mask, j], parent[mask, j] = cand[k], k
+    last = int(np.argmin(dp[full - 1]))
+    best = float(dp[full - 1, last])
+    order, mask = [], full - 1
+    while last >= 0:
+        order.append(last)
+        prev = int(parent[mask, last])
+        mask ^= 1 << last
+        last = prev
+    return np.array(order[::-1]), best
+
+
+def nearest_neighbour(cost: np.ndarray) -> np.ndarray:
+    n = cost.shape[0] - 1
+    left = np.ones(n + 1, bool)
+    left[0] = False
+    here, order = 0, []
+    for _ in range(n):
+        row = np.where(left, cost[here], np.inf)
+        here = int(np.argmin(row))
+        left[here] = False
+        order.append(here - 1)
+    return np.array(order)
+
+
+def two_opt(cost: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """Segment reversals until none improves (the path's end is free)."""
+    path = np.concatenate([[0], order + 1])
+    m = len(path)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(1, m - 1):
+            a, b = path[i - 1], path[i]
+            j = np.arange(i + 1, m)
+            c_j = path[j]
+            nxt = np.where(j + 1 < m, path[np.minimum(j + 1, m - 1)], -1)
+            after = np.where(nxt >= 0, cost[b, np.maximum(nxt, 0)], 0.0)
+            before = np.where(nxt >= 0, cost[c_j, np.maximum(nxt, 0)], 0.0)
+            delta = cost[a, c_j] + after - cost[a, b] - before
+            k = int(np.argmin(delta))
+            if delta[k] < -1e-9:
+                jj = j[k]
+                path[i:jj + 1] = path[i:jj + 1][::-1].copy()
+                improved = True
+    return path[1:] - 1
+
+
+def or_opt(cost: np.ndarray, order: np.ndarray, max_len: int = 3) -> np.ndarray:
+    """Move runs of 1..max_len nodes (either direction) to their best place."""
+    path = list(np.concatenate([[0], order + 1]))
+    improved = True
+    while improved:
+        improved = False
+        for seg_len in range(1, max_len + 1):
+            i = 1
+            while i + seg_len <= len(path):
+                run = path[i:i + seg_len]
+                prev = path[i - 1]
+                nxt = path[i + seg_len] if i + seg_len < len(path) else None
+                removed = cost[prev, run[0]] + (cost[run[-1], nxt] if nxt is not None else 0.0)
+                bridge = cost[prev, nxt] if nxt is not None else 0.0
+                gain = removed - bridge
+                rest = path[:i] + path[i + seg_len:]
+                r = np.array(rest)
+                u, v = r, np.append(r[1:], -1)
+                has_v = v >= 0
+                best_delta, best = -1e-9, None
+                for run_dir in (run, run[::-1]):
+                    add = cost[u, run_dir[0]] + np.where(has_v, cost[run_dir[-1], np.maximum(v, 0)], 0.0) \
+                        - np.where(has_v, cost[u, np.maximum(v, 0)], 0.0)
+                    delta = add - gain
+                    k = int(np.argmin(delta))
+                    if delta[k] < best_delta:
+                        best_delta, best = delta[k], (k, run_dir)
+                if best is not None:
+                    k, run_dir = best
+                    path = rest[:k + 1] + list(run_dir) + rest[k + 1:]
+                    improved = True
+                else:
+                    i += 1
+    return np.array(path[1:]) - 1
+
+
+def heuristic(cost: np.ndarray, time_budget_s: float = 1.0, seed: int = 0) -> tuple[np.ndarray, float]:
+    """Nearest neighbour, then 2-opt and Or-opt to a local optimum; then random
+    double-bridge kicks with local search (iterated local search) while time remains."""
+    rng = np.random.default_rng(seed)
+    t_end = time.perf_counter() + time_budget_s
+    best = or_opt(cost, two_opt(cost, nearest_neighbour(cost)))
+    best_cost = path_cost(cost, best)
+    n = len(best)
+    while n >= 8 and time.perf_counter() < t_end:
+        a, b, c = sorted(rng.choice(np.arange(1, n), 3, replace=False))
+        kicked = np.concatenate([best[:a], best[b:c], best[a:b], best[c:]])
+        cand = or_opt(cost, two_opt(cost, kicked))
+        cand_cost = path_cost(cost, cand)
+        if cand_cost < best_cost - 1e-9:
+            best, best_cost = cand, cand_cost
+    return best, best_cost
+
+
+def genetic(cost: np.ndarray, time_budget_s: float = 1.0, population: int = 100,
+            seed: int = 0) -> tuple[np.ndarray, float]:
+    """The paper's baseline [22]: a fixed-start open-path GA. The population is
+    shuffled into groups of four; each group's best survives and spawns flip, swap
+    and slide mutants."""
+    rng = np.random.default_rng(seed)
+    n = cost.shape[0] - 1
+    population = max(4, population - population % 4)
+    pop = np.array([rng.permutation(n) for _ in range(population)])
+    best, best_cost = pop[0].copy(), np.inf
+    t_end = time.perf_counter() + time_budget_s
+    while time.perf_counter() < t_end:
+        nodes = np.concatenate([np.zeros((population, 1), int), pop + 1], axis=1)
+        costs = cost[nodes[:, :-1], nodes[:, 1:]].sum(1)
+        k = int(np.argmin(costs))
+        if costs[k] < best_cost:
+            best, best_cost = pop[k].copy(), float(costs[k])
+        if n < 2:
+            break
+        new = np.empty_like(pop)
+        for g, idx in enumerate(rng.permutation(population).reshape(-1, 4)):
+            parent = pop[idx[np.argmin(costs[idx])]]
+            i, j = sorted(rng.choice(n, 2, replace=False))
+            flip, swap, slide = parent.copy(), parent.copy(), parent.copy()
+            flip[i:j + 1] = parent[i:j + 1][::-1]
+            swap[[i, j]] = parent[[j, i]]
+            slide[i:j + 1] = np.roll(parent[i:j + 1], -1)
+            new[4 * g:4 * g + 4] = (parent, flip, swap, slide)
+        pop = new
+    return best, best_cost
+
+
+def solve(cost: np.ndarray, method: str = "auto", time_budget_s: float = 1.0, seed: int = 0) -> TourResult:
+    """Order the constellations; ``auto`` is exact up to EXACT_MAX nodes, else heuristic."""
+    n = cost.shape[0] - 1
+    if method == "auto":
+        method = "exact" if n <= EXACT_MAX else "heuristic"
+    t0 = time.perf_counter()
+    if method == "exact":
+        order, c = exact(cost)
+    elif method == "heuristic":
+        order, c = heuristic(cost, time_budget_s, seed)
+    elif method == "genetic":
+        order, c = genetic(cost, time_budget_s, seed=seed)
+    else:
+        raise ValueError(f"unknown tour method {method!r} (exact, heuristic, genetic, auto)")
+    elapsed = time.perf_counter() - t0
+    lb = c if method == "exact" else lower_bound(cost)
+    return TourResult(tuple(int(i) for i in order), c, method, method == "exact", lb, elapsed)

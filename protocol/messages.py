@@ -1,0 +1,170 @@
+"""The message catalogue: every payload that travels over zenoh.
+
+Units are in field names; the world frame is local NED (design.md). Each class is a
+frozen, slotted dataclass encoded by :mod:`protocol.codec`.
+"""
+from __future__ import annotations
+
+from dataclasses import field
+
+import numpy as np
+
+from .codec import message
+
+ROLES = ("leader", "follower")
+COMMANDS = ("start", "pause", "resume", "abort")
+PHASES = ("idle", "planned", "takeoff", "transit", "holding", "capturing", "paused",
+          "done", "aborted", "landing", "failsafe")
+EVENT_KINDS = ("plan_accepted", "started", "paused", "resumed", "aborted", "capture",
+               "leg_started", "mission_complete", "peer_lost", "peer_back", "warning")
+LOCALIZATION = ("gnss", "relative", "relative_degraded")
+
+_ID = {"min": 1, "max": 255}
+
+
+@message("uav_state")
+class UavState:
+    """A UAV's own estimate of its state, published every control step."""
+    uav_id: int = field(metadata=_ID)
+    t_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    yaw_deg: float
+    step: int = field(metadata={"min": -1})
+    pose_error_m: float = field(metadata={"min": 0.0})
+    localization: str = field(metadata={"choices": LOCALIZATION})
+
+
+@message("prediction")
+class PredictedTrajectory:
+    """The MPC's predicted trajectory: row k is the state at ``t0_s + k * dt_s``.
+
+    Columns of ``states``: north_m, east_m, vn_m_s, ve_m_s, an_m_s2, ae_m_s2.
+    """
+    uav_id: int = field(metadata=_ID)
+    t0_s: float
+    dt_s: float = field(metadata={"min": 1e-4, "max": 10.0})
+    step: int = field(metadata={"min": -1})
+    down_m: float
+    yaw_deg: float
+    states: np.ndarray = field(metadata={"shape": (None, 6)})
+
+
+@message("mission_plan")
+class MissionPlan:
+    """A mission plan for one fleet; ``plan_json`` is the design's plan file."""
+    mission_id: str = field(metadata={"max_len": 128})
+    fleet: str = field(metadata={"max_len": 128})
+    plan_json: str
+
+
+@message("plan_ack")
+class PlanAck:
+    uav_id: int = field(metadata=_ID)
+    mission_id: str = field(metadata={"max_len": 128})
+    accepted: bool
+    reason: str
+    role: str = field(metadata={"choices": ROLES})
+    software_version: str = field(metadata={"max_len": 64})
+
+
+@message("mission_command")
+class MissionCommand:
+    mission_id: str = field(metadata={"max_len": 128})
+    command: str = field(metadata={"choices": COMMANDS})
+
+
+@message("command_ack")
+class CommandAck:
+    uav_id: int = field(metadata=_ID)
+    command: str = field(metadata={"choices": COMMANDS})
+    accepted: bool
+    reason: str
+
+
+@message("capture_order")
+class CaptureOrder:
+    """The leader's order to capture constellation ``constellation`` at ``capture_t_s``."""
+    mission_id: str = field(metadata={"max_len": 128})
+    step: int = field(metadata={"min": 0})
+    constellation: int = field(metadata={"min": 0})
+    capture_t_s: float
+
+
+@message("mission_event")
+class MissionEvent:
+    mission_id: str = field(metadata={"max_len": 128})
+    kind: str = field(metadata={"choices": EVENT_KINDS})
+    t_s: float
+    uav_id: int = field(metadata=_ID)
+    step: int = field(metadata={"min": -1})
+    constellation: int = field(metadata={"min": -1})
+    detail: str
+
+
+@message("agent_status")
+class AgentStatus:
+    """A slower (about 2 Hz) summary of an agent for the ground station."""
+    uav_id: int = field(metadata=_ID)
+    role: str = field(metadata={"choices": ROLES})
+    mission_id: str = field(metadata={"max_len": 128})
+    t_s: float
+    phase: str = field(metadata={"choices": PHASES})
+    autopilot_mode: str = field(metadata={"max_len": 32})
+    step: int = field(metadata={"min": -1})
+    steps_total: int = field(metadata={"min": 0})
+    north_m: float
+    east_m: float
+    down_m: float
+    speed_m_s: float = field(metadata={"min": 0.0})
+    formation_error_m: float = field(metadata={"min": 0.0})
+    link_ok: bool
+    peer_ok: bool
+    localization: str = field(metadata={"choices": LOCALIZATION})
+    dropped_messages: int = field(metadata={"min": 0})
+
+
+@message("uwb_range")
+class UwbRange:
+    t_s: float
+    uav_a: int = field(metadata=_ID)
+    uav_b: int = field(metadata=_ID)
+    range_m: float = field(metadata={"min": 0.0})
+
+
+@message("downward_frame")
+class DownwardFrame:
+    """A grey-scale downward-camera image, row-major uint8 in ``image``."""
+    uav_id: int = field(metadata=_ID)
+    t_s: float
+    width_px: int = field(metadata={"min": 1, "max": 4096})
+    height_px: int = field(metadata={"min": 1, "max": 4096})
+    hfov_deg: float = field(metadata={"min": 1.0, "max": 170.0})
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    image: bytes = field(metadata={"max_len": 4096 * 4096})
+
+
+@message("feature_set")
+class FeatureSet:
+    """Keypoints (pixel x, y per row) and binary descriptors of one downward frame.
+
+    The attitude is the UAV's own estimate at the frame's time.
+    """
+    uav_id: int = field(metadata=_ID)
+    t_s: float
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    keypoints_px: np.ndarray = field(metadata={"shape": (None, 2)})
+    descriptor_bytes: int = field(metadata={"min": 1, "max": 256})
+    descriptors: bytes = field(metadata={"max_len": 8 * 1024 * 1024})
+
+
+CATALOGUE = (UavState, PredictedTrajectory, MissionPlan, PlanAck, MissionCommand, CommandAck,
+             CaptureOrder, MissionEvent, AgentStatus, UwbRange, DownwardFrame, FeatureSet)

@@ -1,0 +1,104 @@
+"""The process shell every executable runs in.
+
+It parses the common options, loads the one configuration, sets up logging, turns
+SIGINT and SIGTERM into a stop event, ends a bounded run after ``--duration`` seconds,
+opens the zenoh bus with the process's liveliness token and closes it on the way out.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from .bus import Bus, ZenohOptions, zenoh_config
+from .config import Settings, load_settings
+from .errors import MulticoverError
+from .keys import Keys
+
+VERSION = "0.1.0"
+log = logging.getLogger("multicover")
+
+
+def add_common_options(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("common options")
+    g.add_argument("--fleet", help="fleet name: the zenoh key space mc/<fleet>/ (default: default)")
+    g.add_argument("--config", help="YAML settings file (see docs/configuration.md)")
+    g.add_argument("--zenoh-config", help="zenoh JSON5 configuration file")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (repeatable)")
+    g.add_argument("--mode", choices=("peer", "client", "router"), help="zenoh session mode")
+    g.add_argument("--preset", choices=("local", "multi-host"), default="local",
+                   help="zenoh preset: local (127.0.0.1 only, no scouting) or multi-host")
+    g.add_argument("--duration", type=float, metavar="S",
+                   help="stop by itself after S seconds of wall time")
+    g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+
+@dataclass
+class ProcessContext:
+    kind: str
+    ident: str
+    args: argparse.Namespace
+    settings: Settings
+    stop: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def keys(self) -> Keys:
+        return Keys(self.settings.fleet)
+
+    def zenoh_options(self) -> ZenohOptions:
+        a = self.args
+        return ZenohOptions(preset=a.preset, mode=a.mode, connect=tuple(a.connect),
+                            listen=tuple(a.listen), config_file=a.zenoh_config,
+                            lease_ms=self.settings.bus.lease_ms)
+
+    def open_bus(self) -> Bus:
+        bus = Bus(zenoh_config(self.zenoh_options()), self.settings.bus.queue_size)
+        bus.declare_token(self.keys.alive(self.kind, self.ident))
+        return bus
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep up to ``seconds``; True when the process is asked to stop."""
+        return self.stop.wait(seconds)
+
+
+def run_process(kind: str, ident: str, args: argparse.Namespace,
+                body: Callable[[ProcessContext], int]) -> int:
+    """Run ``body`` inside the shell and return the process's exit code."""
+    logging.basicConfig(level=getattr(logging, args.log_level, logging.INFO),
+                        format=f"%(asctime)s {kind}[{ident}] %(levelname)s %(name)s: %(message)s",
+                        stream=sys.stderr)
+    try:
+        settings = load_settings(args.config, fleet=args.fleet)
+        Keys(settings.fleet)
+    except MulticoverError as exc:
+        log.error("%s", exc)
+        return 2
+    ctx = ProcessContext(kind, ident, args, settings)
+    _install_signals(ctx.stop)
+    if args.duration is not None:
+        timer = threading.Timer(args.duration, ctx.stop.set)
+        timer.daemon = True
+        timer.start()
+    started = time.monotonic()
+    try:
+        return body(ctx)
+    except MulticoverError as exc:
+        log.error("%s", exc)
+        return 2
+    finally:
+        log.debug("ran %.1f s", time.monotonic() - started)
+
+
+def _install_signals(stop: threading.Event) -> None:
+    def handler(signum, _frame):
+        stop.set()
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)

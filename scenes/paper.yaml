@@ -1,0 +1,16 @@
+# Like the paper's Fig. 8: two rectangular buildings, 8 wall segments, none longer
+# than l_max = 20.5 m, so no partitioning.
+name: paper
+flight_altitude_m: 50
+camera:
+  focal_length_mm: 4.7
+  aperture_deg: 60
+  resolution_px: 1024
+min_resolution_px_per_m: 25
+weights: {depth: 1.0, match: 1.0}
+start:
+  - [0.0, 0.0]
+  - [0.0, 10.0]
+cuboids:
+  - {center: [60.0, 40.0], size: [20.0, 12.0], yaw_deg: 0.0, height_m: 25.0}
+  - {center: [205.0, 220.0], size: [18.0, 14.0], yaw_deg: 30.0, height_m: 30.0}
