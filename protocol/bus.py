@@ -42,7 +42,9 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
 
     ``local``: everything on 127.0.0.1, explicit listen endpoints (none unless given),
     multicast and gossip scouting off; by default a client of the router at
-    127.0.0.1:7447. ``multi-host``: a client of the router(s) given with ``--connect``.
+    127.0.0.1:7447 that waits for it and reconnects by itself when it comes back
+    (peers connected only through a router do not hear each other with gossip off).
+    ``multi-host``: clients of the router(s) given with ``--connect``.
     A ``--zenoh-config`` file is the starting point; the options override it.
     """
     if opts.preset not in ("local", "multi-host"):
@@ -54,7 +56,7 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
             raise ConfigError(f"--zenoh-config {opts.config_file}: {exc}") from None
     else:
         conf = zenoh.Config()
-    mode = opts.mode or ("client" if not opts.listen else "peer")
+    mode = opts.mode or ("peer" if opts.listen else "client")
     connect = list(opts.connect)
     if opts.preset == "multi-host" and not connect and mode != "router":
         raise ConfigError("the multi-host preset needs --connect with the router's address")
@@ -71,8 +73,9 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
     _insert(conf, "listen/endpoints", list(opts.listen))
     _insert(conf, "scouting/multicast/enabled", False)
     _insert(conf, "scouting/gossip/enabled", False)
-    if mode == "client":
+    if mode != "router":   # start without the router; keep trying to reach it
         _insert(conf, "connect/timeout_ms", -1)
+        _insert(conf, "connect/retry", {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2})
         _insert(conf, "connect/exit_on_failure", False)
     if opts.lease_ms:
         _insert(conf, "transport/link/tx/lease", int(opts.lease_ms))
@@ -126,6 +129,11 @@ class Publisher(Generic[M]):
     def __init__(self, session: zenoh.Session, key: str, cls: type[M]) -> None:
         self.key, self.cls = key, cls
         self._pub = session.declare_publisher(key)
+
+    @property
+    def has_subscribers(self) -> bool:
+        status = self._pub.matching_status
+        return bool(getattr(status, "matching", status))
 
     def put(self, msg: M) -> None:
         if type(msg) is not self.cls:

@@ -35,6 +35,7 @@ class UavState:
     vd_m_s: float
     yaw_deg: float
     step: int = field(metadata={"min": -1})
+    phase: str = field(metadata={"choices": PHASES})
     pose_error_m: float = field(metadata={"min": 0.0})
     localization: str = field(metadata={"choices": LOCALIZATION})
 

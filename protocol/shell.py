@@ -17,7 +17,7 @@ from typing import Callable
 
 from .bus import Bus, ZenohOptions, zenoh_config
 from .config import Settings, load_settings
-from .errors import MulticoverError
+from .errors import LinkError, MulticoverError
 from .keys import Keys
 
 VERSION = "0.1.0"
@@ -59,14 +59,36 @@ class ProcessContext:
                             listen=tuple(a.listen), config_file=a.zenoh_config,
                             lease_ms=self.settings.bus.lease_ms)
 
-    def open_bus(self) -> Bus:
-        bus = Bus(zenoh_config(self.zenoh_options()), self.settings.bus.queue_size)
+    def open_bus(self) -> Bus | None:
+        """Open the bus, waiting for the router; None if asked to stop meanwhile."""
+        conf = zenoh_config(self.zenoh_options())
+        result: list = []
+        opener = threading.Thread(target=lambda: result.append(_open(conf, self.settings.bus.queue_size)),
+                                  name="zenoh-open", daemon=True)
+        opener.start()
+        waited = 0.0
+        while opener.is_alive():
+            if self.stop.wait(0.1):
+                return None
+            waited += 0.1
+            if abs(waited - 3.0) < 0.05:
+                log.info("waiting for the zenoh router (%s)", ", ".join(self.args.connect) or "default")
+        if isinstance(result[0], Exception):
+            raise result[0]
+        bus = result[0]
         bus.declare_token(self.keys.alive(self.kind, self.ident))
         return bus
 
     def wait(self, seconds: float) -> bool:
         """Sleep up to ``seconds``; True when the process is asked to stop."""
         return self.stop.wait(seconds)
+
+
+def _open(conf, queue_size: int):
+    try:
+        return Bus(conf, queue_size)
+    except Exception as exc:       # zenoh raises its own ZError
+        return LinkError(f"zenoh: {exc}")
 
 
 def run_process(kind: str, ident: str, args: argparse.Namespace,

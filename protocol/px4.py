@@ -1,0 +1,61 @@
+"""PX4 conventions on MAVLink shared by the simulated autopilot and the agents:
+custom modes, SET_POSITION_TARGET type masks, port numbering of SITL instances."""
+from __future__ import annotations
+
+MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
+AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    """PX4 custom_mode = main << 16 | sub << 24."""
+    return (main << 16) | (sub << 24)
+
+
+OFFBOARD = custom_mode(MAIN["OFFBOARD"])
+POSCTL = custom_mode(MAIN["POSCTL"])
+HOLD = custom_mode(MAIN["AUTO"], AUTO_SUB["LOITER"])
+LAND = custom_mode(MAIN["AUTO"], AUTO_SUB["LAND"])
+TAKEOFF = custom_mode(MAIN["AUTO"], AUTO_SUB["TAKEOFF"])
+RTL = custom_mode(MAIN["AUTO"], AUTO_SUB["RTL"])
+MODE_NAMES = {OFFBOARD: "OFFBOARD", POSCTL: "POSCTL", HOLD: "HOLD", LAND: "LAND", TAKEOFF: "TAKEOFF",
+              RTL: "RTL"}
+
+
+def mode_name(custom: int) -> str:
+    return MODE_NAMES.get(custom, f"0x{custom:08x}")
+
+
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits: a set bit means "ignore"
+IGNORE_POS = 0x7
+IGNORE_VEL = 0x38
+IGNORE_ACC = 0x1C0
+FORCE = 0x200
+IGNORE_YAW = 0x400
+IGNORE_YAW_RATE = 0x800
+VELOCITY_YAW = 0x09C7          # what MAVSDK sends for velocity + yaw
+VELOCITY_ONLY = 0x0DC7         # pymavlink/ArduPilot style velocity-only
+
+FRAME_LOCAL_NED = 1
+FRAME_BODY_NED = 8
+FRAME_BODY_FRD = 12
+
+COMPONENT_AUTOPILOT = 1
+COMPONENT_CAMERA = 100
+
+
+def offboard_port(instance: int, offset: int = 0) -> int:
+    """UDP port where SITL instance i sends its offboard/API link (the client listens)."""
+    return 14540 + instance + offset
+
+
+def autopilot_port(instance: int, offset: int = 0) -> int:
+    """Local port of instance i's offboard link (it listens there too)."""
+    return 14580 + instance + offset
+
+
+def gcs_port(offset: int = 0) -> int:
+    return 14550 + offset
+
+
+def autopilot_gcs_port(instance: int, offset: int = 0) -> int:
+    return 18570 + instance + offset

@@ -1,0 +1,395 @@
+"""A simulated PX4-like autopilot for one vehicle, speaking MAVLink 2 (design.md).
+
+It turns what arrives on its links (commands, setpoints) into a velocity and yaw
+command for the vehicle's inner loops, and streams telemetry on each link at the
+rates clients ask for. Everything is in simulation time.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from protocol import px4
+
+from .mavlink_link import UdpLink
+
+log = logging.getLogger(__name__)
+EARTH_RADIUS_M = 6378137.0
+SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK)
+DEFAULT_INTERVALS_S = {
+    "offboard": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0},
+    "gcs": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0},
+}
+
+
+@dataclass(frozen=True)
+class AutopilotSettings:
+    offboard_loss_timeout_s: float = 1.0     # PX4 COM_OF_LOSS_T
+    offboard_min_stream_s: float = 1.0       # setpoints must stream this long before OFFBOARD
+    offboard_max_gap_s: float = 0.5          # the stream must stay above 2 Hz
+    takeoff_default_m: float = 2.5           # PX4 MIS_TAKEOFF_ALT, when param7 is NaN
+    takeoff_speed_m_s: float = 3.0
+    land_speed_m_s: float = 1.0
+    hold_gain_1_s: float = 1.0
+    yaw_rate_max_deg_s: float = 45.0         # PX4 MPC_YAWRAUTO_MAX
+    speed_absurd_m_s: float = 30.0           # setpoints above this are rejected
+    position_absurd_m: float = 1e5
+    home_lat_deg: float = 47.397742          # PX4 SITL's default home
+    home_lon_deg: float = 8.545594
+    home_alt_m: float = 488.0
+
+
+@dataclass
+class VehicleView:
+    """What the autopilot sees of its vehicle at time ``t_s`` (its estimates)."""
+    t_s: float
+    pos: np.ndarray
+    vel: np.ndarray
+    att: np.ndarray           # roll, pitch, yaw (rad)
+    rates: np.ndarray
+    on_ground: bool
+
+
+@dataclass
+class Setpoint:
+    t_s: float
+    position: np.ndarray | None
+    velocity: np.ndarray | None
+    yaw: float | None
+    yaw_rate: float | None
+
+
+@dataclass
+class Capture:
+    t_s: float
+    sequence: int
+
+
+class Autopilot:
+    """One vehicle's autopilot: modes, arming, setpoints, failsafes and telemetry."""
+
+    def __init__(self, sysid: int, links: list[UdpLink], cfg: AutopilotSettings,
+                 on_capture: Callable[[Capture], None] | None = None) -> None:
+        self.sysid = sysid
+        self.links = links
+        self.cfg = cfg
+        self.on_capture = on_capture or (lambda c: None)
+        self.armed = False
+        self.mode = px4.HOLD
+        self.hold_pos: np.ndarray | None = None
+        self.takeoff_alt_m = cfg.takeoff_default_m
+        self.setpoint: Setpoint | None = None
+        self.stream_start_s: float | None = None
+        self.setpoints_received = 0
+        self.yaw_sp: float | None = None
+        self.rejected: Counter[str] = Counter()
+        self.landed_since_s: float | None = None
+        self.capture_index = 0
+        self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
+                           for link in links}
+        self._next_due: dict[tuple[str, int], float] = {}
+        self._pending: list[tuple[UdpLink, object]] = []
+
+    # ---------------------------------------------------------------- input
+    def handle(self, msg, link: UdpLink, view: VehicleView) -> None:
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._on_setpoint(msg, view)
+        elif kind == "COMMAND_LONG":
+            self._on_command(msg, link, view)
+        elif kind == "SET_MODE":
+            if msg.target_system == self.sysid:
+                self._set_mode(msg.custom_mode, view)
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            link.send(link.mav.timesync_encode(int(view.t_s * 1e9), msg.ts1))
+        elif kind == "HEARTBEAT":
+            pass
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] += 1
+        if self.rejected[reason] in (1, 10, 100, 1000):
+            log.warning("vehicle %d rejected %s (%d so far)", self.sysid, reason, self.rejected[reason])
+
+    def _on_setpoint(self, m, view: VehicleView) -> None:
+        if m.target_system not in (self.sysid, 0):
+            return self._reject("setpoint for another system")
+        if m.coordinate_frame not in (px4.FRAME_LOCAL_NED, px4.FRAME_BODY_NED, px4.FRAME_BODY_FRD):
+            return self._reject(f"setpoint in unsupported frame {m.coordinate_frame}")
+        mask = m.type_mask
+        use_pos, use_vel = not mask & px4.IGNORE_POS, not mask & px4.IGNORE_VEL
+        use_yaw, use_rate = not mask & px4.IGNORE_YAW, not mask & px4.IGNORE_YAW_RATE
+        values = [m.x, m.y, m.z, m.vx, m.vy, m.vz, m.yaw, m.yaw_rate]
+        used = [use_pos] * 3 + [use_vel] * 3 + [use_yaw, use_rate]
+        if any(u and not math.isfinite(v) for u, v in zip(used, values)):
+            return self._reject("setpoint with NaN or infinity")
+        pos = np.array([m.x, m.y, m.z]) if use_pos else None
+        vel = np.array([m.vx, m.vy, m.vz]) if use_vel else None
+        if pos is None and vel is None:
+            return self._reject("setpoint with neither position nor velocity")
+        if vel is not None and np.linalg.norm(vel) > self.cfg.speed_absurd_m_s:
+            return self._reject("setpoint with an absurd velocity")
+        if pos is not None and np.abs(pos).max() > self.cfg.position_absurd_m:
+            return self._reject("setpoint with an absurd position")
+        if use_rate and abs(m.yaw_rate) > 10.0:
+            return self._reject("setpoint with an absurd yaw rate")
+        if m.coordinate_frame != px4.FRAME_LOCAL_NED:
+            c, s = math.cos(view.att[2]), math.sin(view.att[2])
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            vel = rot @ vel if vel is not None else None
+            pos = view.pos + rot @ pos if pos is not None else None
+        prev = self.setpoint
+        if prev is None or view.t_s - prev.t_s > self.cfg.offboard_max_gap_s:
+            self.stream_start_s = view.t_s
+        self.setpoint = Setpoint(view.t_s, pos, vel, m.yaw if use_yaw else None,
+                                 m.yaw_rate if use_rate else None)
+        self.setpoints_received += 1
+
+    def _on_command(self, m, link: UdpLink, view: VehicleView) -> None:
+        if m.target_system not in (self.sysid, 0) or m.target_component not in (
+                0, px4.COMPONENT_AUTOPILOT, px4.COMPONENT_CAMERA):
+            return self._reject("command for another system or component")
+        handler = {
+            mav.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
+            mav.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
+            mav.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
+            mav.MAV_CMD_NAV_LAND: self._cmd_land,
+            mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_message_interval,
+            mav.MAV_CMD_IMAGE_START_CAPTURE: self._cmd_capture,
+        }.get(m.command)
+        params = [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
+        result = mav.MAV_RESULT_UNSUPPORTED if handler is None else handler(params, link, view)
+        link.send(link.mav.command_ack_encode(m.command, result, 0, 0, msg_src(m)[0], msg_src(m)[1]))
+        for target, reply in self._pending:
+            target.send(reply)
+        self._pending.clear()
+
+    def _cmd_arm(self, p, link, view) -> int:
+        if p[0] == 1.0:
+            if not self.armed and not view.on_ground:
+                return mav.MAV_RESULT_DENIED
+            if not self.armed:
+                self.armed, self.mode, self.hold_pos = True, px4.HOLD, view.pos.copy()
+                self.landed_since_s = view.t_s
+            return mav.MAV_RESULT_ACCEPTED
+        if p[0] == 0.0:
+            if self.armed and not view.on_ground and int(p[1]) != 21196:
+                return mav.MAV_RESULT_DENIED
+            self.armed = False
+            return mav.MAV_RESULT_ACCEPTED
+        return mav.MAV_RESULT_DENIED
+
+    def _cmd_set_mode(self, p, link, view) -> int:
+        if not int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mav.MAV_RESULT_DENIED
+        return self._set_mode(px4.custom_mode(int(p[1]), int(p[2])), view)
+
+    def _set_mode(self, custom: int, view: VehicleView) -> int:
+        if custom == px4.OFFBOARD:
+            sp = self.setpoint
+            if (sp is None or view.t_s - sp.t_s > self.cfg.offboard_max_gap_s or self.stream_start_s is None
+                    or view.t_s - self.stream_start_s < self.cfg.offboard_min_stream_s):
+                return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        elif custom == px4.TAKEOFF:
+            return self._cmd_takeoff([math.nan] * 7, None, view)
+        elif custom not in (px4.HOLD, px4.POSCTL, px4.LAND, px4.RTL):
+            return mav.MAV_RESULT_UNSUPPORTED
+        if custom in (px4.HOLD, px4.POSCTL):
+            self.hold_pos = view.pos.copy()
+        self.mode = custom
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_takeoff(self, p, link, view) -> int:
+        if not self.armed:
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        alt = p[6] - self.cfg.home_alt_m if math.isfinite(p[6]) else self.cfg.takeoff_default_m
+        if not 0.5 <= alt <= 500.0:
+            return mav.MAV_RESULT_DENIED
+        self.takeoff_alt_m = alt
+        self.hold_pos = np.array([view.pos[0], view.pos[1], -alt])
+        self.mode = px4.TAKEOFF
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_land(self, p, link, view) -> int:
+        if not self.armed:
+            return mav.MAV_RESULT_DENIED
+        self.mode, self.hold_pos = px4.LAND, view.pos.copy()
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_request_message(self, p, link, view) -> int:
+        msg = self._message(int(p[0]), link, view)
+        if msg is None:
+            return mav.MAV_RESULT_DENIED
+        self._pending.append((link, msg))
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_message_interval(self, p, link, view) -> int:
+        msg_id, interval_us = int(p[0]), p[1]
+        if self._message(msg_id, link, view) is None:
+            return mav.MAV_RESULT_DENIED
+        table = self._intervals[link.name]
+        if interval_us == -1:
+            table.pop(msg_id, None)
+        elif interval_us == 0:
+            table[msg_id] = DEFAULT_INTERVALS_S["offboard"].get(msg_id, 1.0)
+        elif interval_us > 0:
+            table[msg_id] = max(interval_us * 1e-6, 0.001)
+        else:
+            return mav.MAV_RESULT_DENIED
+        self._next_due.pop((link.name, msg_id), None)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_capture(self, p, link, view) -> int:
+        sequence = int(p[3]) if math.isfinite(p[3]) else 0
+        self.capture_index += 1
+        self.on_capture(Capture(view.t_s, sequence))
+        lat, lon, alt = self._geodetic(view.pos)
+        yaw = view.att[2]
+        q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        self._pending.append((link, link.mav.camera_image_captured_encode(
+            int(view.t_s * 1000), 0, 1, lat, lon, alt, int(-view.pos[2] * 1000), q,
+            self.capture_index, 1, b"")))
+        return mav.MAV_RESULT_ACCEPTED
+
+    # ---------------------------------------------------------------- control
+    @property
+    def streaming(self) -> bool:
+        """Setpoints arrived recently: lockstep waits for this vehicle."""
+        return self.setpoint is not None and self._last_view_t - self.setpoint.t_s <= self.cfg.offboard_max_gap_s
+
+    _last_view_t = 0.0
+
+    def control(self, view: VehicleView, dt: float) -> tuple[np.ndarray, float]:
+        """The velocity (world, m/s) and yaw (rad) for the inner loops."""
+        self._last_view_t = view.t_s
+        cfg = self.cfg
+        if self.yaw_sp is None:
+            self.yaw_sp = float(view.att[2])
+        if not self.armed:
+            self.yaw_sp = float(view.att[2])
+            return np.zeros(3), self.yaw_sp
+        if self.mode == px4.OFFBOARD and (self.setpoint is None
+                                          or view.t_s - self.setpoint.t_s > cfg.offboard_loss_timeout_s):
+            log.warning("vehicle %d: offboard setpoints lost, failsafe to Hold", self.sysid)
+            self._statustext("Failsafe: offboard signal lost, holding")
+            self.mode, self.hold_pos = px4.HOLD, view.pos.copy()
+        if self.mode == px4.OFFBOARD:
+            return self._offboard(view, dt)
+        if self.hold_pos is None:
+            self.hold_pos = view.pos.copy()
+        vel = cfg.hold_gain_1_s * (self.hold_pos - view.pos)
+        if self.mode == px4.TAKEOFF:
+            vel[2] = np.clip(vel[2], -cfg.takeoff_speed_m_s, cfg.takeoff_speed_m_s)
+            if abs(view.pos[2] - self.hold_pos[2]) < 0.3:
+                self.mode = px4.HOLD
+        elif self.mode == px4.LAND:
+            vel[2] = cfg.land_speed_m_s
+            if view.on_ground:
+                self.landed_since_s = self.landed_since_s or view.t_s
+                if view.t_s - self.landed_since_s > 1.0:
+                    self.armed, self.mode = False, px4.HOLD
+                    self._statustext("Landing detected, disarmed")
+            else:
+                self.landed_since_s = None
+        if not view.on_ground:
+            self.landed_since_s = None
+        return vel, self.yaw_sp
+
+    def _offboard(self, view: VehicleView, dt: float) -> tuple[np.ndarray, float]:
+        sp = self.setpoint
+        vel = np.zeros(3)
+        if sp.velocity is not None:
+            vel += sp.velocity
+        if sp.position is not None:
+            vel += self.cfg.hold_gain_1_s * (sp.position - view.pos)
+        step = math.radians(self.cfg.yaw_rate_max_deg_s) * dt
+        if sp.yaw is not None:
+            err = (sp.yaw - self.yaw_sp + math.pi) % (2 * math.pi) - math.pi
+            self.yaw_sp += float(np.clip(err, -step, step))
+        elif sp.yaw_rate is not None:
+            self.yaw_sp += float(np.clip(sp.yaw_rate * dt, -step, step))
+        self.yaw_sp = (self.yaw_sp + math.pi) % (2 * math.pi) - math.pi
+        return vel, self.yaw_sp
+
+    # ---------------------------------------------------------------- output
+    def telemetry(self, view: VehicleView) -> None:
+        """Send every message that is due on every link."""
+        for link in self.links:
+            for msg_id, interval in self._intervals[link.name].items():
+                key = (link.name, msg_id)
+                due = self._next_due.get(key, math.ceil(view.t_s / interval - 1e-9) * interval)
+                if view.t_s + 1e-9 >= due:
+                    msg = self._message(msg_id, link, view)
+                    if msg is not None:
+                        link.send(msg)
+                    self._next_due[key] = due + interval if view.t_s - due < interval else view.t_s + interval
+
+    def _statustext(self, text: str) -> None:
+        for link in self.links:
+            link.send(link.mav.statustext_encode(mav.MAV_SEVERITY_WARNING, text.encode()[:50]))
+
+    def _geodetic(self, pos: np.ndarray) -> tuple[int, int, int]:
+        lat0 = math.radians(self.cfg.home_lat_deg)
+        lat = self.cfg.home_lat_deg + math.degrees(pos[0] / EARTH_RADIUS_M)
+        lon = self.cfg.home_lon_deg + math.degrees(pos[1] / (EARTH_RADIUS_M * math.cos(lat0)))
+        return int(lat * 1e7), int(lon * 1e7), int((self.cfg.home_alt_m - pos[2]) * 1000)
+
+    @property
+    def base_mode(self) -> int:
+        return mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+
+    def landed_state(self, view: VehicleView) -> int:
+        if view.on_ground and not (self.armed and self.mode == px4.TAKEOFF):
+            return mav.MAV_LANDED_STATE_ON_GROUND
+        if self.mode == px4.TAKEOFF:
+            return mav.MAV_LANDED_STATE_TAKEOFF
+        if self.mode == px4.LAND:
+            return mav.MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_IN_AIR
+
+    def _message(self, msg_id: int, link: UdpLink, v: VehicleView):
+        m, t_ms = link.mav, int(v.t_s * 1000)
+        if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
+            return m.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, self.base_mode, self.mode,
+                                      mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY, 3)
+        if msg_id == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return m.local_position_ned_encode(t_ms, *v.pos, *v.vel)
+        if msg_id == mav.MAVLINK_MSG_ID_ATTITUDE:
+            return m.attitude_encode(t_ms, *v.att, *v.rates)
+        if msg_id == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            lat, lon, alt = self._geodetic(v.pos)
+            hdg = int(math.degrees(v.att[2]) % 360 * 100)
+            return m.global_position_int_encode(t_ms, lat, lon, alt, int(-v.pos[2] * 1000),
+                                                *(int(x * 100) for x in v.vel), hdg)
+        if msg_id == mav.MAVLINK_MSG_ID_GPS_RAW_INT:
+            lat, lon, alt = self._geodetic(v.pos)
+            speed = int(math.hypot(v.vel[0], v.vel[1]) * 100)
+            cog = int(math.degrees(math.atan2(v.vel[1], v.vel[0])) % 360 * 100)
+            return m.gps_raw_int_encode(int(v.t_s * 1e6), 3, lat, lon, alt, 80, 120, speed, cog, 12)
+        if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
+            return m.sys_status_encode(SENSORS, SENSORS, SENSORS, 200, 16000, 1000, 90, 0, 0, 0, 0, 0, 0)
+        if msg_id == mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return m.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state(v))
+        if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            return m.home_position_encode(int(self.cfg.home_lat_deg * 1e7), int(self.cfg.home_lon_deg * 1e7),
+                                          int(self.cfg.home_alt_m * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0,
+                                          int(v.t_s * 1e6))
+        if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                    | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                    | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+            return m.autopilot_version_encode(caps, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                              0, 0, 1000 + self.sysid)
+        return None
+
+
+def msg_src(m) -> tuple[int, int]:
+    return m.get_srcSystem(), m.get_srcComponent()

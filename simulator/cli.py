@@ -1,0 +1,114 @@
+"""``mc-sim``: the world of the paper's simulation study, one PX4-like MAVLink
+autopilot per UAV. ``mc-sim identify`` fits the linear model of Eq. 9."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import threading
+import time
+from dataclasses import replace
+
+from protocol.shell import ProcessContext, add_common_options, run_process
+
+from .sensors import NoiseSettings
+from .world import SimConfig, World
+
+log = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mc-sim", description=__doc__.splitlines()[0])
+    p.add_argument("--scene", help="scene YAML: start positions (leader first) and cameras")
+    p.add_argument("--vehicles", type=int, help="number of vehicles (default: one per scene start, or 2)")
+    t = p.add_mutually_exclusive_group()
+    t.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second (default 1)")
+    t.add_argument("--lockstep", action="store_true",
+                   help="advance each control period only when every vehicle streaming setpoints has answered")
+    p.add_argument("--out", help="run folder for truth.csv, captures.csv, camera.csv, sim.json")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--port-offset", type=int, default=0, help="shift every PX4 SITL port by this much")
+    p.add_argument("--no-gcs-link", action="store_true", help="no ground-station link to UDP 14550")
+    p.add_argument("--noise", choices=("default", "off"), default="default",
+                   help="sensor noise and wind: the documented defaults, or none at all")
+    p.add_argument("--no-gnss-error", action="store_true", help="no GNSS noise or bias (other noise stays)")
+    p.add_argument("--wind", type=float, metavar="M_S", help="steady wind speed (from north)")
+    p.add_argument("--gusts", type=float, metavar="M_S", help="gust standard deviation")
+    p.add_argument("--offboard-loss-timeout", type=float, default=1.0, metavar="S",
+                   help="offboard-loss failsafe to Hold after this long without setpoints (COM_OF_LOSS_T)")
+    p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ", help="downward-camera frame rate")
+    p.add_argument("--sim-duration", type=float, metavar="S", help="stop after S simulated seconds")
+    add_common_options(p)
+    return p
+
+
+def sim_config(args: argparse.Namespace) -> SimConfig:
+    start = [(0.0, 0.0), (0.0, 10.0)]
+    cam = None
+    if args.scene:
+        from ground_station.scene import load_scene
+        scene = load_scene(args.scene)
+        start = [tuple(s) for s in scene.start]
+        d = scene.downward_camera
+        from .camera import DownwardCameraModel
+        cam = DownwardCameraModel(d.width_px, d.height_px, d.hfov_deg)
+    n = args.vehicles or len(start)
+    while len(start) < n:
+        start.append((start[-1][0], start[-1][1] + 10.0))
+    noise = NoiseSettings() if args.noise == "default" else NoiseSettings.off()
+    if args.no_gnss_error:
+        noise = replace(noise, gnss_white_m=0.0, gnss_bias_m=0.0)
+    if args.wind is not None:
+        noise = replace(noise, wind_mean_m_s=args.wind)
+    if args.gusts is not None:
+        noise = replace(noise, wind_gust_m_s=args.gusts)
+    cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
+                    port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
+                    camera_rate_hz=args.camera_rate, out_dir=args.out)
+    cfg = replace(cfg, autopilot=replace(cfg.autopilot, offboard_loss_timeout_s=args.offboard_loss_timeout))
+    return replace(cfg, camera=cam) if cam else cfg
+
+
+def serve(ctx: ProcessContext) -> int:
+    cfg = sim_config(ctx.args)
+    world = World(cfg)
+    bus_holder: list = []
+
+    def connect() -> None:
+        bus = ctx.open_bus()
+        if bus is not None:
+            bus_holder.append(bus)
+            world.attach_bus(bus, ctx.keys)
+            log.info("zenoh bus up: publishing UWB ranges and camera frames")
+    threading.Thread(target=connect, name="bus-connect", daemon=True).start()
+    mode = "lockstep" if cfg.lockstep else f"{cfg.speed:g}x real time"
+    print(f"mc-sim: {len(cfg.start_ne)} vehicles, {mode}, MAVLink offboard links on UDP "
+          f"{', '.join(str(14540 + i + cfg.port_offset) for i in range(len(cfg.start_ne)))}", flush=True)
+    wall0 = time.monotonic()
+    try:
+        world.run(ctx.stop, ctx.args.sim_duration)
+    finally:
+        stats = world.stats()
+        stats["wall_s"] = time.monotonic() - wall0
+        world.close()
+        if cfg.out_dir:
+            from pathlib import Path
+            (Path(cfg.out_dir) / "sim.json").write_text(json.dumps(stats, indent=1))
+        for bus in bus_holder:
+            bus.close()
+        log.info("stopped at t=%.1f s (%s)", stats["t_s"], json.dumps(stats))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["identify"]:
+        from .identify import main as identify_main
+        return identify_main(argv[1:])
+    args = build_parser().parse_args(argv)
+    return run_process("sim", "0", args, serve)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""Sensor and disturbance models, each seeded and switchable off.
+
+- :class:`GaussMarkov`: a first-order Gauss-Markov process (slowly drifting bias).
+- :class:`NavigationNoise`: what an autopilot's EKF reports: position (GNSS-like
+  white noise plus a drifting bias, about 1 m), velocity, attitude (white noise plus
+  a slow bias: 0.1 deg roll and pitch, 0.5 deg yaw).
+- :class:`Wind`: steady wind plus gusts.
+- :func:`uwb_ranges`: the range between every pair of UAVs with white noise.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class NoiseSettings:
+    gnss_white_m: float = 0.10          # per axis, horizontal, after the EKF
+    gnss_bias_m: float = 1.0            # per axis, horizontal, steady-state sigma
+    gnss_bias_time_s: float = 120.0
+    gnss_vertical_factor: float = 0.5   # vertical noise relative to horizontal
+    velocity_white_m_s: float = 0.03
+    attitude_white_deg: float = 0.1     # roll, pitch
+    yaw_white_deg: float = 0.5
+    attitude_bias_deg: float = 0.05
+    yaw_bias_deg: float = 0.3
+    attitude_bias_time_s: float = 300.0
+    uwb_white_m: float = 0.05
+    wind_mean_m_s: float = 0.0
+    wind_direction_deg: float = 0.0
+    wind_gust_m_s: float = 0.0
+    wind_gust_time_s: float = 5.0
+
+    @classmethod
+    def off(cls) -> "NoiseSettings":
+        return cls(**{name: 0.0 for name in cls.__dataclass_fields__ if not name.endswith("time_s")
+                      and name != "gnss_vertical_factor"})
+
+
+class GaussMarkov:
+    """x' = -x / tau + w, with steady-state standard deviation ``sigma`` per element."""
+
+    def __init__(self, rng: np.random.Generator, shape: tuple[int, ...], sigma: float | np.ndarray,
+                 tau_s: float) -> None:
+        self.rng, self.sigma, self.tau = rng, np.asarray(sigma, float), tau_s
+        self.value = rng.standard_normal(shape) * self.sigma
+
+    def step(self, dt: float) -> np.ndarray:
+        phi = math.exp(-dt / self.tau)
+        self.value = phi * self.value + math.sqrt(1 - phi * phi) * self.sigma * self.rng.standard_normal(
+            self.value.shape)
+        return self.value
+
+
+class NavigationNoise:
+    """The errors of the navigation solution an autopilot reports, for N vehicles."""
+
+    def __init__(self, n: int, cfg: NoiseSettings, rng: np.random.Generator) -> None:
+        self.cfg, self.rng = cfg, rng
+        v = cfg.gnss_vertical_factor
+        self.pos_bias = GaussMarkov(rng, (n, 3), np.array([1, 1, v]) * cfg.gnss_bias_m, cfg.gnss_bias_time_s)
+        att_sigma = np.radians([cfg.attitude_bias_deg, cfg.attitude_bias_deg, cfg.yaw_bias_deg])
+        self.att_bias = GaussMarkov(rng, (n, 3), att_sigma, cfg.attitude_bias_time_s)
+        self._pos_white = np.array([1, 1, v]) * cfg.gnss_white_m
+        self._att_white = np.radians([cfg.attitude_white_deg, cfg.attitude_white_deg, cfg.yaw_white_deg])
+
+    def step(self, dt: float) -> None:
+        self.pos_bias.step(dt)
+        self.att_bias.step(dt)
+
+    def position(self, true_pos: np.ndarray) -> np.ndarray:
+        return true_pos + self.pos_bias.value + self._pos_white * self.rng.standard_normal(true_pos.shape)
+
+    def velocity(self, true_vel: np.ndarray) -> np.ndarray:
+        return true_vel + self.cfg.velocity_white_m_s * self.rng.standard_normal(true_vel.shape)
+
+    def attitude(self, true_euler: np.ndarray) -> np.ndarray:
+        return true_euler + self.att_bias.value + self._att_white * self.rng.standard_normal(true_euler.shape)
+
+
+class Wind:
+    """Steady wind from ``wind_direction_deg`` plus first-order gusts, per vehicle."""
+
+    def __init__(self, n: int, cfg: NoiseSettings, rng: np.random.Generator) -> None:
+        d = math.radians(cfg.wind_direction_deg)
+        self.mean = -cfg.wind_mean_m_s * np.array([math.cos(d), math.sin(d), 0.0])   # blowing from d
+        self.gust = GaussMarkov(rng, (n, 3), np.array([1, 1, 0.3]) * cfg.wind_gust_m_s, cfg.wind_gust_time_s)
+
+    def step(self, dt: float) -> np.ndarray:
+        return self.mean + self.gust.step(dt)
+
+
+def uwb_ranges(pos: np.ndarray, sigma_m: float, rng: np.random.Generator) -> list[tuple[int, int, float]]:
+    """(i, j, range) for every pair i < j (vehicle indices from 0)."""
+    out = []
+    for i in range(len(pos)):
+        for j in range(i + 1, len(pos)):
+            r = float(np.linalg.norm(pos[i] - pos[j]) + sigma_m * rng.standard_normal())
+            out.append((i, j, max(r, 0.0)))
+    return out

@@ -1,0 +1,220 @@
+"""The world loop: vehicles, autopilots, sensors, time (real, scaled or lockstep),
+the ground-truth log and the zenoh side (UWB ranges, downward-camera frames)."""
+from __future__ import annotations
+
+import logging
+import math
+import select
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from threading import Event
+
+import numpy as np
+
+from protocol import px4
+from protocol.messages import DownwardFrame, UwbRange
+
+from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
+from .camera import DownwardCameraModel, GroundRenderer
+from .mavlink_link import UdpLink
+from .quadrotor import QuadParams, QuadState, Quadrotors, euler_from_quat
+from .sensors import NavigationNoise, NoiseSettings, Wind, uwb_ranges
+from .truth_log import TruthLog
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    start_ne: tuple[tuple[float, float], ...]
+    physics_hz: float = 500.0
+    tick_s: float = 0.01                 # autopilot and link period
+    speed: float = 1.0                   # sim seconds per wall second (not in lockstep)
+    lockstep: bool = False
+    lockstep_period_s: float = 0.05      # advance only when streamed-to vehicles answered
+    lockstep_wait_s: float = 0.25        # wall-time bound of one lockstep wait
+    port_offset: int = 0
+    gcs_link: bool = True
+    seed: int = 1
+    noise: NoiseSettings = field(default_factory=NoiseSettings)
+    autopilot: AutopilotSettings = field(default_factory=AutopilotSettings)
+    quad: QuadParams = field(default_factory=QuadParams)
+    camera: DownwardCameraModel = field(default_factory=DownwardCameraModel)
+    camera_rate_hz: float = 5.0
+    uwb_rate_hz: float = 10.0
+    truth_rate_hz: float = 20.0
+    out_dir: str | None = None
+
+
+class World:
+    def __init__(self, cfg: SimConfig) -> None:
+        self.cfg = cfg
+        n = len(cfg.start_ne)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.quads = Quadrotors(cfg.quad, QuadState.at_rest(np.asarray(cfg.start_ne, float)))
+        self.nav = NavigationNoise(n, cfg.noise, self.rng)
+        self.wind = Wind(n, cfg.noise, self.rng)
+        self.t_s = 0.0
+        self.autopilots = [self._autopilot(i) for i in range(n)]
+        self.log = TruthLog(cfg.out_dir) if cfg.out_dir else None
+        self.lockstep_misses = 0
+        self.lockstep_waits = 0
+        self._views: list[VehicleView] = []
+        self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0}
+        self._renderer = None
+        self._marks: dict[int, int] = {}
+        self._cam_pubs, self._uwb_pubs = [], []
+        self._update_views()
+
+    def attach_bus(self, bus, keys) -> None:
+        """Start publishing UWB ranges and camera frames on ``bus`` (may come late)."""
+        n = len(self.autopilots)
+        self._cam_pubs = [bus.publisher(keys.camera(i + 1), DownwardFrame) for i in range(n)]
+        self._uwb_pubs = [bus.publisher(keys.uwb(i + 1), UwbRange) for i in range(n)]
+
+    def _autopilot(self, i: int) -> Autopilot:
+        c, host = self.cfg, "127.0.0.1"
+        links = [UdpLink("offboard", (host, px4.autopilot_port(i, c.port_offset)),
+                         (host, px4.offboard_port(i, c.port_offset)), i + 1)]
+        if c.gcs_link:
+            links.append(UdpLink("gcs", (host, px4.autopilot_gcs_port(i, c.port_offset)),
+                                 (host, px4.gcs_port(c.port_offset)), i + 1))
+        return Autopilot(i + 1, links, c.autopilot, on_capture=lambda cap, i=i: self._on_capture(i, cap))
+
+    # ------------------------------------------------------------ the loop
+    def run(self, stop: Event, sim_duration_s: float | None = None) -> None:
+        wall0, sim0 = time.monotonic(), self.t_s
+        substeps = max(1, round(self.cfg.tick_s * self.cfg.physics_hz))
+        dt = self.cfg.tick_s / substeps
+        while not stop.is_set() and (sim_duration_s is None or self.t_s - sim0 < sim_duration_s - 1e-9):
+            self.poll(0.0)
+            if self.cfg.lockstep and self.t_s + 1e-9 >= self._next["lockstep"]:
+                if self._barrier(stop):
+                    wall0, sim0 = time.monotonic(), self.t_s
+                self._next["lockstep"] += self.cfg.lockstep_period_s
+            self.step(dt, substeps)
+            if not (self.cfg.lockstep and self._any_streaming()):
+                self._pace(wall0 + (self.t_s - sim0) / self.cfg.speed)
+            else:
+                wall0, sim0 = time.monotonic(), self.t_s
+
+    def step(self, dt: float, substeps: int) -> None:
+        """One tick: autopilots decide, physics advances, sensors and links report."""
+        vel_sp = np.zeros((len(self.autopilots), 3))
+        yaw_sp = np.zeros(len(self.autopilots))
+        for i, (ap, view) in enumerate(zip(self.autopilots, self._views)):
+            vel_sp[i], yaw_sp[i] = ap.control(view, self.cfg.tick_s)
+        armed = np.array([ap.armed for ap in self.autopilots])
+        self.quads.wind_m_s[:] = self.wind.step(self.cfg.tick_s)
+        self.quads.step(dt, vel_sp, yaw_sp, armed, substeps)
+        self.t_s = round(self.t_s + self.cfg.tick_s, 9)
+        self.nav.step(self.cfg.tick_s)
+        self._update_views()
+        for ap, view in zip(self.autopilots, self._views):
+            ap.telemetry(view)
+        self._periodic()
+
+    def _update_views(self) -> None:
+        s = self.quads.state
+        euler = euler_from_quat(s.quat)
+        pos, vel, att = self.nav.position(s.pos), self.nav.velocity(s.vel), self.nav.attitude(euler)
+        self._euler = euler
+        self._views = [VehicleView(self.t_s, pos[i], vel[i], att[i], s.omega[i].copy(), bool(s.on_ground[i]))
+                       for i in range(len(s.pos))]
+
+    def _due(self, name: str, rate_hz: float) -> bool:
+        if rate_hz <= 0 or self.t_s + 1e-9 < self._next[name]:
+            return False
+        self._next[name] = max(self._next[name] + 1.0 / rate_hz, self.t_s)
+        return True
+
+    def _periodic(self) -> None:
+        s = self.quads.state
+        if self.log and self._due("truth", self.cfg.truth_rate_hz):
+            deg = np.degrees(self._euler)
+            for i in range(len(s.pos)):
+                self.log.truth.write([self.t_s, i + 1, *s.pos[i].tolist(), *s.vel[i].tolist(),
+                                      float(deg[i, 0]), float(deg[i, 1]), float(deg[i, 2] % 360.0)])
+        if self._uwb_pubs and self._due("uwb", self.cfg.uwb_rate_hz):
+            for i, j, r in uwb_ranges(s.pos, self.cfg.noise.uwb_white_m, self.rng):
+                msg = UwbRange(t_s=self.t_s, uav_a=i + 1, uav_b=j + 1, range_m=r)
+                self._uwb_pubs[i].put(msg)
+                self._uwb_pubs[j].put(msg)
+        if self._cam_pubs and self._due("camera", self.cfg.camera_rate_hz):
+            self._publish_frames()
+
+    def _publish_frames(self) -> None:
+        s = self.quads.state
+        for i, pub in enumerate(self._cam_pubs):
+            if not pub.has_subscribers or s.pos[i, 2] > -2.0:
+                continue
+            if self._renderer is None:
+                self._renderer = GroundRenderer(self.cfg.camera, seed=self.cfg.seed)
+            image = self._renderer.render(s.pos[i], self._euler[i])
+            est = np.degrees(self._views[i].att)
+            pub.put(DownwardFrame(uav_id=i + 1, t_s=self.t_s, width_px=self.cfg.camera.width_px,
+                                  height_px=self.cfg.camera.height_px, hfov_deg=self.cfg.camera.hfov_deg,
+                                  roll_deg=float(est[0]), pitch_deg=float(est[1]), yaw_deg=float(est[2]),
+                                  image=image.tobytes()))
+            if self.log:
+                deg = np.degrees(self._euler[i])
+                self.log.camera.write([self.t_s, i + 1, *s.pos[i].tolist(), *map(float, deg)])
+
+    def _on_capture(self, i: int, cap: Capture) -> None:
+        s = self.quads.state
+        log.info("vehicle %d captured (sequence %d) at t=%.2f", i + 1, cap.sequence, cap.t_s)
+        if self.log:
+            yaw = math.degrees(self._euler[i, 2]) % 360.0
+            self.log.captures.write([cap.sequence - 1, cap.t_s, i + 1, *s.pos[i].tolist(), yaw])
+            self.log.captures.flush()
+
+    # ------------------------------------------------------------ time and links
+    def poll(self, timeout_s: float) -> None:
+        """Handle every packet waiting (or arriving within ``timeout_s``)."""
+        links = [(ap, link) for ap in self.autopilots for link in ap.links]
+        if timeout_s > 0:
+            select.select([link for _, link in links], [], [], timeout_s)
+        for (ap, link), view in ((pair, self._views[pair[0].sysid - 1]) for pair in links):
+            for msg in link.receive():
+                ap.handle(msg, link, view)
+
+    def _any_streaming(self) -> bool:
+        return any(ap.streaming for ap in self.autopilots)
+
+    def _barrier(self, stop: Event) -> bool:
+        """Lockstep: wait until every streaming vehicle sent a setpoint since the last
+        boundary (bounded; a miss is counted). Returns True if it waited at all."""
+        waiting = [ap for ap in self.autopilots if ap.streaming and ap.sysid in self._marks]
+        deadline = time.monotonic() + self.cfg.lockstep_wait_s
+        if waiting:
+            self.lockstep_waits += 1
+        while waiting and not stop.is_set():
+            if all(ap.setpoints_received > self._marks[ap.sysid] for ap in waiting):
+                break
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self.lockstep_misses += 1
+                break
+            self.poll(min(left, 0.05))
+        self._marks = {ap.sysid: ap.setpoints_received for ap in self.autopilots if ap.streaming}
+        return bool(waiting)
+
+    def _pace(self, wall_target: float) -> None:
+        while True:
+            left = wall_target - time.monotonic()
+            if left <= 0:
+                return
+            self.poll(min(left, 0.02))
+
+    def stats(self) -> dict:
+        return {"t_s": self.t_s, "lockstep_waits": self.lockstep_waits, "lockstep_misses": self.lockstep_misses,
+                "rejected": {ap.sysid: dict(ap.rejected) for ap in self.autopilots},
+                "bad_packets": {ap.sysid: sum(l.bad_packets for l in ap.links) for ap in self.autopilots}}
+
+    def close(self) -> None:
+        for ap in self.autopilots:
+            for link in ap.links:
+                link.close()
+        if self.log:
+            self.log.close()

@@ -1,0 +1,170 @@
+"""The agent's MAVLink client of its own autopilot (pymavlink, MAVLink 2).
+
+Commands are sent without blocking and retried like MAVSDK does (4 times at 0.5 s);
+their results arrive through :meth:`AutopilotClient.poll`, which also keeps the
+latest telemetry. Time is the autopilot's time_boot_ms.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+from protocol import px4  # noqa: E402
+from protocol.errors import LinkError  # noqa: E402
+
+log = logging.getLogger(__name__)
+ONBOARD_COMPUTER = 191
+RETRY_S, RETRIES = 0.5, 4
+
+
+@dataclass
+class Telemetry:
+    t_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+
+
+@dataclass
+class PendingCommand:
+    params: tuple[float, ...]
+    sent_wall: float
+    tries: int
+
+
+class AutopilotClient:
+    def __init__(self, url: str, target_system: int, source_system: int | None = None,
+                 link_timeout_s: float = 1.5) -> None:
+        self.target = target_system
+        self.conn = mavutil.mavlink_connection(url, source_system=source_system or 200 + target_system,
+                                               source_component=ONBOARD_COMPUTER, dialect="common")
+        self.link_timeout_s = link_timeout_s
+        self.heartbeat_wall: float | None = None
+        self.mode = 0
+        self.armed = False
+        self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
+        self.position: Telemetry | None = None
+        self.attitude_rad = (0.0, 0.0, 0.0)
+        self.attitude_t_s = 0.0
+        self.results: dict[int, int] = {}
+        self.pending: dict[int, PendingCommand] = {}
+        self.captured: list = []
+        self.statustext: list[str] = []
+
+    # ------------------------------------------------------------ link
+    @property
+    def link_ok(self) -> bool:
+        return self.heartbeat_wall is not None and time.monotonic() - self.heartbeat_wall < self.link_timeout_s
+
+    def wait_heartbeat(self, timeout_s: float, stop=None) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.heartbeat_wall is None:
+            if time.monotonic() > deadline or (stop is not None and stop.is_set()):
+                raise LinkError(f"no HEARTBEAT from system {self.target} within {timeout_s:.0f} s")
+            self.poll(0.2)
+
+    def poll(self, timeout_s: float):
+        """Receive one message (or none within ``timeout_s``), update the state, retry
+        pending commands; returns the message."""
+        msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
+        self._retry()
+        if msg is None or msg.get_srcSystem() != self.target:
+            return None
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcComponent() == px4.COMPONENT_AUTOPILOT:
+            self.heartbeat_wall = time.monotonic()
+            self.mode = msg.custom_mode
+            self.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif kind == "LOCAL_POSITION_NED":
+            self.position = Telemetry(msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        elif kind == "ATTITUDE":
+            self.attitude_rad = (msg.roll, msg.pitch, msg.yaw)
+            self.attitude_t_s = msg.time_boot_ms / 1000.0
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+        elif kind == "COMMAND_ACK":
+            if msg.result != mav.MAV_RESULT_IN_PROGRESS:
+                self.pending.pop(msg.command, None)
+                self.results[msg.command] = msg.result
+        elif kind == "CAMERA_IMAGE_CAPTURED":
+            self.captured.append(msg)
+        elif kind == "STATUSTEXT":
+            self.statustext.append(msg.text)
+            log.info("autopilot %d: %s", self.target, msg.text)
+        return msg
+
+    # ------------------------------------------------------------ commands
+    def send_command(self, command: int, *params: float) -> None:
+        p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
+        self.results.pop(command, None)
+        self.pending[command] = PendingCommand(p, time.monotonic(), 1)
+        self._send_command(command, p, 0)
+
+    def _send_command(self, command: int, p: tuple[float, ...], confirmation: int) -> None:
+        self.conn.mav.command_long_send(self.target, px4.COMPONENT_AUTOPILOT, command, confirmation, *p)
+
+    def _retry(self) -> None:
+        now = time.monotonic()
+        for command, pc in list(self.pending.items()):
+            if now - pc.sent_wall < RETRY_S:
+                continue
+            if pc.tries >= RETRIES:
+                self.pending.pop(command)
+                self.results[command] = -1            # no answer
+                continue
+            pc.tries += 1
+            pc.sent_wall = now
+            self._send_command(command, pc.params, pc.tries - 1)
+
+    def result(self, command: int) -> int | None:
+        """MAV_RESULT of the last ``command`` sent, -1 for no answer, None while waiting."""
+        return self.results.get(command)
+
+    def command(self, command: int, *params: float, timeout_s: float = 3.0) -> int:
+        """Send and wait for the result (for scripts and tests)."""
+        self.send_command(command, *params)
+        deadline = time.monotonic() + timeout_s
+        while self.result(command) is None and time.monotonic() < deadline:
+            self.poll(0.05)
+        return self.result(command) if self.result(command) is not None else -1
+
+    def arm(self) -> None:
+        self.send_command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    def takeoff(self, altitude_amsl_m: float) -> None:
+        self.send_command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, altitude_amsl_m)
+
+    def set_mode(self, custom: int) -> None:
+        main, sub = (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
+        self.send_command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+    def land(self) -> None:
+        self.send_command(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+
+    def capture(self, sequence: int) -> None:
+        """MAV_CMD_IMAGE_START_CAPTURE, one image with the given sequence number."""
+        self.send_command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, sequence)
+
+    def set_interval(self, msg_id: int, period_s: float) -> None:
+        self.send_command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, period_s * 1e6)
+
+    def send_velocity(self, t_s: float, vn: float, ve: float, vd: float, yaw_rad: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: velocity plus yaw (MAVSDK's type mask)."""
+        if not all(math.isfinite(v) for v in (vn, ve, vd, yaw_rad)):
+            raise ValueError("refusing to send a non-finite setpoint")
+        self.conn.mav.set_position_target_local_ned_send(
+            int(t_s * 1000) & 0xFFFFFFFF, self.target, px4.COMPONENT_AUTOPILOT, px4.FRAME_LOCAL_NED,
+            px4.VELOCITY_YAW, 0, 0, 0, vn, ve, vd, 0, 0, 0, yaw_rad, 0)
+
+    def close(self) -> None:
+        self.conn.close()

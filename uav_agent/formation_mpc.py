@@ -1,0 +1,195 @@
+"""The linear MPC of paper IV-C on the identified model (Eqs. 9-10), solved with OSQP.
+
+Decision variables are the predicted states x_1..x_h (6 each: north p, v, a, east
+p, v, a) and inputs u_0..u_{h-1} (reference velocity north, east). The problem is
+built once; each step only the linear cost and the initial-state bounds change, and
+the solver is warm-started with the previous solution shifted by one step.
+
+Positions are expressed relative to the current position before each solve: OSQP's
+relative tolerance would otherwise grow with the absolute position.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .model import UavModel
+
+NX, NU = 6, 2
+POS, VEL, ACC = (0, 3), (1, 4), (2, 5)
+OCTAGON = np.array([[1.0, 0.0], [0.0, 1.0], [math.sqrt(0.5), math.sqrt(0.5)], [math.sqrt(0.5), -math.sqrt(0.5)]])
+OCTAGON_SCALE = math.cos(math.pi / 8)   # faces of the octagon inscribed in the circle
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    horizon: int = 40
+    period_s: float = 0.05
+    speed_max_m_s: float = 5.0
+    accel_max_m_s2: float = 1.5
+    weight_position: float = 10.0
+    weight_terminal: float = 50.0
+    weight_velocity: float = 1.0
+    weight_input: float = 0.05
+    weight_input_rate: float = 2.0
+    weight_slack: float = 50.0            # soft speed and acceleration bounds
+    weight_slack_linear: float = 10.0
+    eps_abs: float = 1e-4
+    max_iter: int = 800
+    accept_residual: float = 1e-2        # an iterate cut by max_iter is used if this close
+
+
+@dataclass(frozen=True)
+class MpcResult:
+    """One solve: the first input and the whole predicted trajectory (absolute)."""
+    input_m_s: np.ndarray            # (2,) reference velocity north, east
+    states: np.ndarray               # (h, 6) predicted x_1..x_h: p, v, a per axis (north, east)
+    inputs: np.ndarray               # (h, 2)
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+class FormationMpc:
+    """The MPC of one UAV; leader and follower differ only in their reference."""
+
+    def __init__(self, model: UavModel, settings: MpcSettings = MpcSettings()) -> None:
+        self.model, self.s = model, settings
+        self.Ad, self.Bd = model.discrete(settings.period_s)
+        self._build()
+        self._prev: np.ndarray | None = None
+        self._prev_y: np.ndarray | None = None
+        self._u_prev = np.zeros(NU)
+
+    # ------------------------------------------------------------ set-up
+    def _build(self) -> None:
+        """Variables: states (h x 6), inputs (h x 2), then one slack per step for the
+        speed and one for the acceleration bounds: the state bounds are soft (an exact
+        penalty), so the problem stays feasible from any initial state."""
+        s, h = self.s, self.s.horizon
+        n_x, n_u = h * NX, h * NU
+        nz = n_x + n_u + 2 * h
+        self._nz = nz
+        wp = np.zeros(NX)
+        wp[list(POS)] = s.weight_position
+        wv = np.zeros(NX)
+        wv[list(VEL)] = s.weight_velocity
+        q_state = np.tile(wp + wv, h)
+        q_state[(h - 1) * NX + np.array(POS)] = s.weight_terminal
+        self._q_state = q_state
+        d = sp.diags([np.ones(n_u), -np.ones(n_u - NU)], [0, -NU], shape=(n_u, n_u))
+        P_u = s.weight_input * sp.eye(n_u) + s.weight_input_rate * (d.T @ d)
+        P_s = s.weight_slack * sp.eye(2 * h)
+        self._P = 2 * sp.triu(sp.block_diag([sp.diags(q_state), P_u, P_s]), format="csc")
+        self._q_slack = np.full(2 * h, s.weight_slack_linear)
+        # dynamics: -x_{k+1} + A x_k + B u_k = 0 (x_0 enters the bounds)
+        Ax = sp.kron(sp.eye(h), -sp.eye(NX)) + sp.kron(sp.eye(h, k=-1), self.Ad)
+        A_eq = sp.hstack([Ax, sp.kron(sp.eye(h), self.Bd), sp.csr_matrix((n_x, 2 * h))])
+        octo = sp.csr_matrix(OCTAGON)
+        sel_v = sp.csr_matrix(([1.0, 1.0], ([0, 1], [VEL[0], VEL[1]])), shape=(2, NX))
+        sel_a = sp.csr_matrix(([1.0, 1.0], ([0, 1], [ACC[0], ACC[1]])), shape=(2, NX))
+        ones4 = sp.csr_matrix(np.ones((4, 1)))
+        blocks = []
+        for sel, slack_col in ((sel_v, 0), (sel_a, 1)):
+            rows_x = sp.kron(sp.eye(h), octo @ sel)
+            slack = sp.kron(sp.eye(h), ones4)
+            zeros_s = sp.csr_matrix((4 * h, h))
+            s_cols = [slack, zeros_s] if slack_col == 0 else [zeros_s, slack]
+            blocks.append(sp.hstack([rows_x, sp.csr_matrix((4 * h, n_u)), -s_cols[0], -s_cols[1]]))
+            blocks.append(sp.hstack([rows_x, sp.csr_matrix((4 * h, n_u)), s_cols[0], s_cols[1]]))
+        A_in = sp.hstack([sp.csr_matrix((4 * h, n_x)), sp.kron(sp.eye(h), octo), sp.csr_matrix((4 * h, 2 * h))])
+        A_slack = sp.hstack([sp.csr_matrix((2 * h, n_x + n_u)), sp.eye(2 * h)])
+        self._A = sp.vstack([A_eq, *blocks, A_in, A_slack], format="csc")
+        self._dual_blocks = (NX, 4, 4, 4, 4, 4, 1, 1)
+        vlim = s.speed_max_m_s * OCTAGON_SCALE
+        alim = s.accel_max_m_s2 * OCTAGON_SCALE
+        inf = np.inf
+        self._l = np.concatenate([np.zeros(n_x), np.full(4 * h, -inf), np.full(4 * h, -vlim),
+                                  np.full(4 * h, -inf), np.full(4 * h, -alim), np.full(4 * h, -vlim),
+                                  np.zeros(2 * h)])
+        self._u = np.concatenate([np.zeros(n_x), np.full(4 * h, vlim), np.full(4 * h, inf),
+                                  np.full(4 * h, alim), np.full(4 * h, inf), np.full(4 * h, vlim),
+                                  np.full(2 * h, inf)])
+        self._solver = osqp.OSQP()
+        self._solver.setup(self._P, np.zeros(nz), self._A, self._l, self._u, verbose=False,
+                           eps_abs=s.eps_abs, eps_rel=0.0, check_dualgap=False, warm_starting=True,
+                           polishing=False, max_iter=s.max_iter, adaptive_rho=True)
+
+    # ------------------------------------------------------------ per step
+    def solve(self, x0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray) -> MpcResult:
+        """Track ``ref_pos`` / ``ref_vel`` ((h, 2) each: north, east at steps 1..h)
+        from the current state ``x0`` (6: p, v, a north; p, v, a east)."""
+        s, h = self.s, self.s.horizon
+        origin = np.array([x0[POS[0]], x0[POS[1]]])
+        rel0 = x0.copy()
+        rel0[list(POS)] = 0.0
+        rp = ref_pos - origin
+        target = np.zeros((h, NX))
+        target[:, list(POS)] = rp
+        target[:, list(VEL)] = ref_vel
+        q_x = -2 * self._q_state * target.ravel()
+        q_u = -2 * s.weight_input * ref_vel.ravel()
+        q_u[:NU] += -2 * s.weight_input_rate * self._u_prev
+        q = np.concatenate([q_x, q_u, self._q_slack])
+        b0 = -self.Ad @ rel0
+        l, u = self._l.copy(), self._u.copy()
+        l[:NX], u[:NX] = b0, b0
+        self._solver.update(q=q, l=l, u=u)
+        if self._prev is not None:
+            self._solver.warm_start(x=self._prev, y=self._prev_y)
+        t0 = time.perf_counter()
+        res = self._solver.solve()
+        elapsed = time.perf_counter() - t0
+        status = str(res.info.status)
+        ok = res.x is not None and np.isfinite(res.x).all() and (
+            res.info.status_val in (1, 2) or (res.info.status_val == 7 and res.info.prim_res < s.accept_residual))
+        if not ok:
+            return self._fallback(x0, origin, ref_vel, status, int(res.info.iter), elapsed)
+        z = res.x
+        self._prev = self._shift(z)
+        self._prev_y = self._shift_duals(res.y)
+        states = z[:h * NX].reshape(h, NX).copy()
+        states[:, list(POS)] += origin
+        inputs = z[h * NX:h * (NX + NU)].reshape(h, NU).copy()
+        self._u_prev = inputs[0].copy()
+        return MpcResult(inputs[0].copy(), states, inputs, True, status, int(res.info.iter), elapsed)
+
+    def _shift(self, z: np.ndarray) -> np.ndarray:
+        h = self.s.horizon
+        xs, us = z[:h * NX].reshape(h, NX), z[h * NX:h * (NX + NU)].reshape(h, NU)
+        sl = z[h * (NX + NU):].reshape(2, h)
+        xs = np.vstack([xs[1:], xs[-1:]])
+        us = np.vstack([us[1:], us[-1:]])
+        sl = np.hstack([sl[:, 1:], sl[:, -1:]])
+        return np.concatenate([xs.ravel(), us.ravel(), sl.ravel()])
+
+    def _shift_duals(self, y: np.ndarray) -> np.ndarray:
+        """Shift each block of constraint duals by one step (blocks of 6 or 4 rows per
+        step, one per slack)."""
+        h, out, row = self.s.horizon, [], 0
+        for width in self._dual_blocks:
+            block = y[row:row + width * h].reshape(h, width)
+            out.append(np.vstack([block[1:], block[-1:]]).ravel())
+            row += width * h
+        return np.concatenate(out)
+
+    def _fallback(self, x0, origin, ref_vel, status, iters, elapsed) -> MpcResult:
+        """Solver failure: the reference velocity, clipped to the limits, held."""
+        u0 = ref_vel[0].copy()
+        n = np.linalg.norm(u0)
+        if n > self.s.speed_max_m_s * OCTAGON_SCALE:
+            u0 *= self.s.speed_max_m_s * OCTAGON_SCALE / n
+        self._prev = None
+        self._u_prev = u0
+        states = np.tile(x0, (self.s.horizon, 1))
+        return MpcResult(u0, states, np.tile(u0, (self.s.horizon, 1)), False, status, iters, elapsed)
+
+    def qp(self) -> tuple[sp.csc_matrix, sp.csc_matrix, np.ndarray, np.ndarray]:
+        """The problem's constant matrices and bounds (for checks against other solvers)."""
+        return self._P, self._A, self._l, self._u
