@@ -1,16 +1,78 @@
-"""Ground-station operations over zenoh: upload, start, pause, resume, abort, status."""
+"""Ground-station operations over zenoh: upload a plan to the agents, command the
+mission (start, pause, resume, abort), follow its events and the agents' status."""
 from __future__ import annotations
 
-import argparse
-import sys
+import logging
+import uuid
+from dataclasses import dataclass
+from typing import Callable
+
+from protocol import codec
+from protocol.errors import LinkError, ProtocolError
+from protocol.keys import Keys
+from protocol.messages import AgentStatus, CommandAck, MissionCommand, MissionEvent, MissionPlan, PlanAck
+
+from .plan import Plan
+
+log = logging.getLogger(__name__)
 
 
-def _not_built(args: argparse.Namespace) -> int:
-    print(f"mc-gs {args.command}: not built yet", file=sys.stderr)
-    return 2
+def plan_agents(plan: Plan) -> list[int]:
+    """The UAV ids a plan names: ``uavs`` if present, else 1 (leader) and 2 (follower)."""
+    return [int(u) for u in plan.raw.get("uavs", [1, 2])]
 
 
-def add_operation_commands(sub) -> None:
-    for name in ("upload", "start", "pause", "resume", "abort", "status"):
-        p = sub.add_parser(name)
-        p.set_defaults(func=_not_built)
+def new_mission_id(plan: Plan) -> str:
+    return f"{plan.scene}-{uuid.uuid4().hex[:8]}"
+
+
+@dataclass
+class GroundStation:
+    bus: object
+    keys: Keys
+
+    def _ask(self, key: str, payload: bytes, cls, timeout_s: float):
+        for reply in self.bus.request(key, payload, timeout_s):
+            try:
+                return codec.decode(cls, reply)
+            except ProtocolError as exc:
+                log.warning("bad reply on %s: %s", key, exc)
+        return None
+
+    def upload(self, plan: Plan, mission_id: str, timeout_s: float = 5.0) -> dict[int, PlanAck]:
+        """Send the plan to every agent it names; raise LinkError naming any agent that
+        did not answer or refused."""
+        msg = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+        acks, problems = {}, []
+        for uav in plan_agents(plan):
+            ack = self._ask(self.keys.plan(uav), msg, PlanAck, timeout_s)
+            if ack is None:
+                problems.append(f"agent {uav} did not answer within {timeout_s:g} s")
+            elif not ack.accepted:
+                problems.append(f"agent {uav} refused the plan: {ack.reason}")
+            else:
+                acks[uav] = ack
+        if problems:
+            raise LinkError("upload failed: " + "; ".join(problems))
+        return acks
+
+    def command(self, command: str, mission_id: str, agents: list[int], timeout_s: float = 3.0) -> dict[int, CommandAck]:
+        msg = codec.encode(MissionCommand(mission_id=mission_id, command=command))
+        acks, problems = {}, []
+        for uav in agents:
+            ack = self._ask(self.keys.command(uav), msg, CommandAck, timeout_s)
+            if ack is None:
+                problems.append(f"agent {uav} did not answer")
+            elif not ack.accepted:
+                problems.append(f"agent {uav} refused {command}: {ack.reason}")
+            else:
+                acks[uav] = ack
+        if problems:
+            raise LinkError(f"{command} failed: " + "; ".join(problems))
+        return acks
+
+    def follow(self, on_event: Callable[[MissionEvent], None],
+               on_status: Callable[[AgentStatus], None] | None = None) -> None:
+        self.bus.subscribe(self.keys.events, MissionEvent, on_event)
+        if on_status is not None:
+            self.bus.subscribe(self.keys.status("*"), AgentStatus, on_status)

@@ -23,9 +23,9 @@ class ControlSettings:
     accel_max_m_s2: float = 1.5
     cruise_speed_m_s: float = 4.5     # the leader's desired speed along its straight line
     yaw_rate_max_deg_s: float = 45.0
-    weight_position: float = 10.0
+    weight_position: float = 3.0
     weight_input: float = 0.05
-    weight_input_rate: float = 2.0
+    weight_input_rate: float = 30.0
     stale_prediction_periods: float = 3.0
     model_file: str = ""              # identified model (mc-sim identify); "" = shipped one
 

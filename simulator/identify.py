@@ -67,17 +67,24 @@ def simulate_linear(ax: AxisModel, u: np.ndarray) -> np.ndarray:
     return y
 
 
-def fit_axis(u: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> tuple[AxisModel, dict]:
+def fit_axis(runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> AxisModel:
+    """Least-squares fit of (a2, a3, b3) with a1 = 0 (no position feedback inside the
+    vehicle) to runs of (input, position, velocity)."""
     def residual(theta):
         ax = AxisModel(0.0, *theta)
-        y = simulate_linear(ax, u)
-        return np.concatenate([(y[:, 1] - vel), 0.05 * (y[:, 0] - (pos - pos[0]))])
+        parts = []
+        for u, pos, vel in runs:
+            y = simulate_linear(ax, u)
+            parts += [y[:, 1] - vel, 0.05 * (y[:, 0] - (pos - pos[0]))]
+        return np.concatenate(parts)
     res = least_squares(residual, x0=[-2.0, -2.5, 2.0], bounds=([-200, -50, 0.01], [0, 0, 200]))
-    ax = AxisModel(0.0, *map(float, res.x))
+    return AxisModel(0.0, *map(float, res.x))
+
+
+def fit_quality(ax: AxisModel, u: np.ndarray, vel: np.ndarray) -> dict:
     y = simulate_linear(ax, u)
-    nrmse = float(np.sqrt(np.mean((y[:, 1] - vel) ** 2)) / np.std(vel))
-    return ax, {"nrmse_velocity": round(nrmse, 4),
-                "rmse_velocity_m_s": round(float(np.sqrt(np.mean((y[:, 1] - vel) ** 2))), 4)}
+    rmse = float(np.sqrt(np.mean((y[:, 1] - vel) ** 2)))
+    return {"nrmse_velocity": round(rmse / float(np.std(vel)), 4), "rmse_velocity_m_s": round(rmse, 4)}
 
 
 @dataclass
@@ -90,8 +97,10 @@ class Identification:
 def identify(seed: int = 3) -> Identification:
     u_n, u_e = excitation(seed), excitation(seed + 1)
     flight = fly(u_n, u_e)
-    north, fit_n = fit_axis(u_n, flight[:, 0], flight[:, 2])
-    east, fit_e = fit_axis(u_e, flight[:, 1], flight[:, 3])
+    # the airframe is symmetric: one model for both axes, fitted to both axes' data
+    axis = fit_axis([(u_n, flight[:, 0], flight[:, 2]), (u_e, flight[:, 1], flight[:, 3])])
+    north = east = axis
+    fit_n, fit_e = fit_quality(axis, u_n, flight[:, 2]), fit_quality(axis, u_e, flight[:, 3])
     meta = {"sample_s": SAMPLE_S, "fit": {"north": fit_n, "east": fit_e},
             "source": "mc-sim identify: steps and chirp on the nonlinear quadrotor (simulator/quadrotor.py)"}
     return Identification(UavModel(north, east, meta), u_n, flight)

@@ -32,11 +32,11 @@ class MpcSettings:
     period_s: float = 0.05
     speed_max_m_s: float = 5.0
     accel_max_m_s2: float = 1.5
-    weight_position: float = 10.0
+    weight_position: float = 3.0
     weight_terminal: float = 50.0
     weight_velocity: float = 1.0
     weight_input: float = 0.05
-    weight_input_rate: float = 2.0
+    weight_input_rate: float = 30.0
     weight_slack: float = 50.0            # soft speed and acceleration bounds
     weight_slack_linear: float = 10.0
     eps_abs: float = 1e-4

@@ -1,0 +1,260 @@
+"""The UAV agent process: its autopilot link, estimator, MPC and mission executor
+wired to the zenoh bus. One control step per LOCAL_POSITION_NED received."""
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ground_station.plan import Plan, parse_plan_text
+from protocol import codec, px4
+from protocol.errors import LinkError, PlanError, ProtocolError
+from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, MissionCommand, MissionEvent, MissionPlan,
+                               PlanAck, PredictedTrajectory, UavState)
+from protocol.shell import VERSION, ProcessContext
+
+from .autopilot_client import AutopilotClient, mav
+from .estimator import HorizontalKalman
+from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExecutor, Observation
+from .formation_mpc import FormationMpc, MpcSettings
+from .model import load_model
+
+log = logging.getLogger(__name__)
+ALTITUDE_GAIN_1_S = 1.0
+
+
+@dataclass
+class Peer:
+    """What this agent knows of the other UAV (written by the bus thread)."""
+    prediction: PredictedTrajectory | None = None
+    state: UavState | None = None
+    alive: bool = False
+    seen: bool = False
+
+
+class Agent:
+    def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_id: int, mavlink_url: str) -> None:
+        self.ctx, self.id, self.role, self.peer_id = ctx, uav_id, role, peer_id
+        c = ctx.settings.control
+        self.period_s = c.period_s
+        self.model = load_model(c.model_file or None)
+        self.mpc_settings = MpcSettings(horizon=c.horizon, period_s=c.period_s, speed_max_m_s=c.speed_max_m_s,
+                                        accel_max_m_s2=c.accel_max_m_s2, weight_position=c.weight_position,
+                                        weight_input=c.weight_input, weight_input_rate=c.weight_input_rate)
+        self.mpc = FormationMpc(self.model, self.mpc_settings)
+        self.kf = HorizontalKalman(self.model, c.period_s)
+        self.client = AutopilotClient(mavlink_url, uav_id, link_timeout_s=ctx.settings.mission.link_timeout_s)
+        self.peer = Peer()
+        self.inbox: queue.Queue = queue.Queue()
+        self.executor: MissionExecutor | None = None
+        self.mission_id = ""
+        self.accepted_mission: str | None = None
+        self.u_prev = np.zeros(2)
+        self.yaw_cmd: float | None = None
+        self.last_status_t = -1e9
+        self.last_decision = None
+        self.step_times: list[float] = []
+        self.bus = None
+
+    # ------------------------------------------------------------ bus side (bus thread)
+    def attach(self, bus) -> None:
+        k = self.ctx.keys
+        self.bus = bus
+        self.pub_state = bus.publisher(k.state(self.id), UavState)
+        self.pub_status = bus.publisher(k.status(self.id), AgentStatus)
+        self.pub_events = bus.publisher(k.events, MissionEvent)
+        if self.role == "leader":
+            self.pub_prediction = bus.publisher(k.prediction(self.id), PredictedTrajectory)
+            self.pub_capture = bus.publisher(k.capture, CaptureOrder)
+        else:
+            bus.subscribe(k.prediction(self.peer_id), PredictedTrajectory, self._on_prediction)
+            bus.subscribe(k.capture, CaptureOrder, lambda m: self.inbox.put(("capture", m)))
+        bus.subscribe(k.state(self.peer_id), UavState, self._on_peer_state)
+        bus.watch_liveliness(k.alive("agent", self.peer_id), self._on_peer_alive)
+        bus.queryable(k.plan(self.id), self._on_plan)
+        bus.queryable(k.command(self.id), self._on_command)
+
+    def _on_prediction(self, msg: PredictedTrajectory) -> None:
+        if msg.uav_id == self.peer_id:
+            self.peer.prediction = msg
+
+    def _on_peer_state(self, msg: UavState) -> None:
+        if msg.uav_id == self.peer_id:
+            self.peer.state = msg
+
+    def _on_peer_alive(self, key: str, alive: bool) -> None:
+        self.peer.alive = alive
+        self.peer.seen = self.peer.seen or alive
+        log.info("peer agent %d %s", self.peer_id, "is alive" if alive else "is gone")
+        self.inbox.put(("peer", alive))
+
+    def _on_plan(self, payload: bytes) -> bytes:
+        try:
+            msg = codec.decode(MissionPlan, payload)
+            plan = parse_plan_text(msg.plan_json, "uploaded plan")
+            if self.executor is not None and self.executor.phase not in ("planned", "done", "aborted"):
+                raise PlanError(f"mission {self.mission_id} is flying ({self.executor.phase})")
+            self.accepted_mission = msg.mission_id
+            self.inbox.put(("plan", (msg.mission_id, plan)))
+            ack = PlanAck(uav_id=self.id, mission_id=msg.mission_id, accepted=True, reason="",
+                          role=self.role, software_version=VERSION)
+        except (ProtocolError, PlanError) as exc:
+            log.warning("refused a plan: %s", exc)
+            ack = PlanAck(uav_id=self.id, mission_id="", accepted=False, reason=str(exc)[:500], role=self.role,
+                          software_version=VERSION)
+        return codec.encode(ack)
+
+    def _on_command(self, payload: bytes) -> bytes:
+        try:
+            msg = codec.decode(MissionCommand, payload)
+        except ProtocolError as exc:
+            return codec.encode(CommandAck(uav_id=self.id, command="abort", accepted=False, reason=str(exc)))
+        known = self.accepted_mission
+        ok = known is not None and msg.mission_id in (known, "")
+        reason = "" if ok else ("no plan uploaded" if known is None else f"unknown mission {msg.mission_id}")
+        if ok:
+            self.inbox.put(("command", msg.command))
+        return codec.encode(CommandAck(uav_id=self.id, command=msg.command, accepted=ok, reason=reason))
+
+    # ------------------------------------------------------------ main loop (main thread)
+    def run(self) -> int:
+        c = self.client
+        c.wait_heartbeat(30.0, self.ctx.stop)
+        for msg_id in (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_ATTITUDE):
+            c.set_interval(msg_id, self.period_s)
+        c.set_interval(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.5)
+        log.info("agent %d (%s) connected to its autopilot", self.id, self.role)
+        link_was_ok = True
+        while not self.ctx.stop.is_set():
+            msg = c.poll(0.1)
+            if c.link_ok != link_was_ok:
+                link_was_ok = c.link_ok
+                log.warning("autopilot link %s", "back" if link_was_ok else "lost: not commanding")
+                self._event("warning", -1, "autopilot link " + ("back" if link_was_ok else "lost"))
+            if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
+                t0 = time.perf_counter()
+                self.control_step()
+                self.step_times.append(time.perf_counter() - t0)
+        return 0
+
+    def _drain_inbox(self) -> tuple[list[str], CaptureOrder | None]:
+        commands, order = [], None
+        while True:
+            try:
+                kind, value = self.inbox.get_nowait()
+            except queue.Empty:
+                return commands, order
+            if kind == "plan":
+                self.mission_id, plan = value
+                self.executor = MissionExecutor(self.role, plan, self.mission_id, self._executor_settings())
+                self._event("plan_accepted", -1, f"{len(plan.constellations)} constellations")
+            elif kind == "command":
+                commands.append(value)
+            elif kind == "capture":
+                order = value
+            elif kind == "peer":
+                self._event("peer_back" if value else "peer_lost", -1, f"agent {self.peer_id}")
+
+    def _executor_settings(self) -> ExecutorSettings:
+        s = self.ctx.settings
+        return ExecutorSettings(horizon=s.control.horizon, period_s=s.control.period_s,
+                                cruise_speed_m_s=s.control.cruise_speed_m_s, mission=s.mission,
+                                stale_prediction_s=s.control.stale_prediction_periods * s.control.period_s)
+
+    def control_step(self) -> None:
+        c, tel = self.client, self.client.position
+        commands, order = self._drain_inbox()
+        x = self.kf.update(np.array([tel.north_m, tel.east_m]), np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s,
+                           self.u_prev)
+        yaw = c.attitude_rad[2]
+        if self.executor is None:
+            self._publish_state(tel, x, yaw, "idle", -1, 0.0)
+            return
+        offboard = c.mode == px4.OFFBOARD
+        in_air = c.landed_state in (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF,
+                                    mav.MAV_LANDED_STATE_LANDING) or tel.down_m < -1.0
+        peer_ok = self.peer.alive or not self.peer.seen
+        ob = Observation(tel.t_s, x, tel.down_m, yaw, c.armed, offboard, in_air, peer_alive=peer_ok,
+                         leader_prediction=self.peer.prediction, leader_state=self.peer.state,
+                         follower_state=self.peer.state, capture_order=order, commands=commands)
+        d = self.executor.decide(ob)
+        self.last_decision = d
+        self._act(d, tel)
+        u, states = self._control(x, d)
+        vd = float(np.clip(ALTITUDE_GAIN_1_S * ((d.down_m if d.down_m is not None else tel.down_m) - tel.down_m),
+                           -2.0, 1.0)) if d.ref_pos is not None else 0.0
+        yaw_sp = self._yaw_setpoint(d.yaw_rad, yaw)
+        c.send_velocity(tel.t_s, float(u[0]), float(u[1]), vd, yaw_sp)
+        self.u_prev = u
+        if self.role == "leader" and states is not None:
+            self.pub_prediction.put(PredictedTrajectory(uav_id=self.id, t0_s=tel.t_s, dt_s=self.period_s,
+                                                        step=d.step, down_m=tel.down_m,
+                                                        yaw_deg=math.degrees(yaw_sp), states=states))
+        if d.capture_order is not None:
+            self.pub_capture.put(d.capture_order)
+        if d.capture_sequence is not None:
+            c.capture(d.capture_sequence)
+        for kind, constellation, detail in d.events:
+            self._event(kind, constellation, detail, step=d.step)
+        self._publish_state(tel, x, yaw, d.phase, d.step, d.pose_error_m)
+
+    def _control(self, x: np.ndarray, d) -> tuple[np.ndarray, np.ndarray | None]:
+        if d.ref_pos is None:
+            return np.zeros(2), None
+        res = self.mpc.solve(x, d.ref_pos, d.ref_vel)
+        if not res.success:
+            log.debug("MPC %s after %d iterations: fallback input", res.status, res.iterations)
+        states = res.states[:, [0, 3, 1, 4, 2, 5]]       # north, east, vn, ve, an, ae
+        return res.input_m_s, states
+
+    def _yaw_setpoint(self, target: float, current: float) -> float:
+        if self.yaw_cmd is None:
+            self.yaw_cmd = current
+        step = math.radians(self.ctx.settings.control.yaw_rate_max_deg_s) * self.period_s
+        err = (target - self.yaw_cmd + math.pi) % (2 * math.pi) - math.pi
+        self.yaw_cmd = (self.yaw_cmd + float(np.clip(err, -step, step)) + math.pi) % (2 * math.pi) - math.pi
+        return self.yaw_cmd
+
+    def _act(self, d, tel) -> None:
+        c = self.client
+        for action in d.actions:
+            log.info("agent %d: %s", self.id, action)
+            if action == ARM:
+                c.arm()
+            elif action == TAKEOFF:
+                c.takeoff(488.0 + self.executor.altitude_m)
+            elif action == OFFBOARD:
+                c.set_mode(px4.OFFBOARD)
+            elif action == LAND:
+                c.land()
+
+    def _publish_state(self, tel, x, yaw, phase, step, err) -> None:
+        if self.bus is None:
+            return
+        self.pub_state.put(UavState(uav_id=self.id, t_s=tel.t_s, north_m=float(x[0]), east_m=float(x[3]),
+                                    down_m=tel.down_m, vn_m_s=float(x[1]), ve_m_s=float(x[4]), vd_m_s=tel.vd_m_s,
+                                    yaw_deg=math.degrees(yaw), step=step, phase=phase, pose_error_m=float(err),
+                                    localization="gnss"))
+        if tel.t_s - self.last_status_t >= self.ctx.settings.mission.status_period_s:
+            self.last_status_t = tel.t_s
+            ex = self.executor
+            self.pub_status.put(AgentStatus(
+                uav_id=self.id, role=self.role, mission_id=self.mission_id, t_s=tel.t_s, phase=phase,
+                autopilot_mode=px4.mode_name(self.client.mode), step=step,
+                steps_total=len(ex.steps) if ex else 0, north_m=float(x[0]), east_m=float(x[3]),
+                down_m=tel.down_m, speed_m_s=float(math.hypot(x[1], x[4])), formation_error_m=float(err),
+                link_ok=self.client.link_ok, peer_ok=self.peer.alive, localization="gnss",
+                dropped_messages=self.bus.dropped_total))
+
+    def _event(self, kind: str, constellation: int, detail: str, step: int | None = None) -> None:
+        if self.bus is None:
+            return
+        t = self.client.position.t_s if self.client.position else 0.0
+        self.pub_events.put(MissionEvent(mission_id=self.mission_id, kind=kind, t_s=t, uav_id=self.id,
+                                         step=-1 if step is None else step, constellation=constellation,
+                                         detail=detail))

@@ -1,0 +1,54 @@
+"""``mc-agent``: one UAV's agent (MPC, relative localization, mission executor)."""
+from __future__ import annotations
+
+import argparse
+import logging
+
+from protocol import px4
+from protocol.shell import ProcessContext, add_common_options, run_process
+
+log = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mc-agent", description=__doc__.splitlines()[0])
+    p.add_argument("--id", type=int, required=True, help="this UAV's MAVLink system id (1 = leader)")
+    p.add_argument("--role", choices=("leader", "follower"), required=True)
+    p.add_argument("--peer", type=int, help="the other UAV's id (default: 2 for the leader, 1 for a follower)")
+    p.add_argument("--mavlink", help="MAVLink URL (default udpin:127.0.0.1:(14540 + id - 1))")
+    p.add_argument("--port-offset", type=int, default=0, help="shift the default MAVLink port by this much")
+    add_common_options(p)
+    return p
+
+
+def serve(ctx: ProcessContext) -> int:
+    from .agent import Agent
+    a = ctx.args
+    if not 1 <= a.id <= 255:
+        log.error("--id must be 1..255")
+        return 2
+    peer = a.peer or (2 if a.role == "leader" else 1)
+    url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
+    agent = Agent(ctx, a.id, a.role, peer, url)
+    bus = ctx.open_bus()
+    if bus is None:
+        return 0
+    try:
+        agent.attach(bus)
+        return agent.run()
+    finally:
+        if agent.step_times:
+            import numpy as np
+            st = np.array(agent.step_times) * 1e3
+            log.info("control steps: %d, median %.2f ms, p99 %.2f ms", len(st), np.median(st), np.percentile(st, 99))
+        agent.client.close()
+        bus.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run_process("agent", str(args.id), args, serve)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,267 @@
+"""The mission executor (paper IV-C, V-B): pure logic, one step per telemetry.
+
+For each constellation in plan order: fly there in formation; when both UAVs have
+been within T_pos and T_vel of their poses (and on heading) for the hold time, the
+leader orders a synchronized capture a little ahead in time; both capture; go on.
+
+The executor neither talks MAVLink nor zenoh: it reads an :class:`Observation` and
+returns a :class:`Decision` the agent carries out.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ground_station.plan import Plan
+from protocol.config import MissionSettings
+from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
+
+from . import trajectory
+
+ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
+
+
+@dataclass
+class Observation:
+    t_s: float
+    state: np.ndarray               # KF state: p, v, a north; p, v, a east
+    down_m: float
+    yaw_rad: float
+    armed: bool
+    offboard: bool
+    in_air: bool
+    peer_alive: bool = True
+    leader_prediction: PredictedTrajectory | None = None     # follower
+    leader_state: UavState | None = None                     # follower
+    follower_state: UavState | None = None                   # leader
+    capture_order: CaptureOrder | None = None                # follower
+    commands: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Decision:
+    phase: str
+    step: int
+    ref_pos: np.ndarray | None = None       # (h, 2); None: hold still (zero velocity)
+    ref_vel: np.ndarray | None = None
+    yaw_rad: float = 0.0
+    down_m: float | None = None
+    actions: list[str] = field(default_factory=list)
+    capture_sequence: int | None = None
+    capture_order: CaptureOrder | None = None
+    events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
+    pose_error_m: float = 0.0
+    leader_stale: bool = False
+
+
+@dataclass(frozen=True)
+class ExecutorSettings:
+    horizon: int
+    period_s: float
+    cruise_speed_m_s: float
+    mission: MissionSettings
+    stale_prediction_s: float = 0.15
+    takeoff_tol_m: float = 1.0
+    offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
+    leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class MissionExecutor:
+    def __init__(self, role: str, plan: Plan, mission_id: str, cfg: ExecutorSettings) -> None:
+        self.role, self.plan, self.mission_id, self.cfg = role, plan, mission_id, cfg
+        self.index = 0 if role == "leader" else 1
+        self.steps = plan.steps()
+        self.phase = "planned"
+        self.step = 0
+        self.paused_from: str | None = None
+        self.hold_since: float | None = None
+        self.capture_at: float | None = None
+        self.capture_done: set[int] = set()
+        self.streaming_since: float | None = None
+        self.hold_pos: np.ndarray | None = None
+        self.ready_since: float | None = None
+        self.last_order: CaptureOrder | None = None
+        self._asked: dict[str, float] = {}
+        self.altitude_m = plan.flight_altitude_m
+
+    # ------------------------------------------------------------ helpers
+    def pose(self, step: int | None = None) -> tuple[np.ndarray, float]:
+        c = self.steps[self.step if step is None else step]
+        p = c.poses[self.index]
+        return np.array([p.north_m, p.east_m]), math.radians(p.yaw_deg)
+
+    def offset(self, step: int) -> np.ndarray:
+        return self.plan.offset(self.steps[step].id)
+
+    def _once(self, action: str, t_s: float, every_s: float = 3.0) -> bool:
+        last = self._asked.get(action)
+        if last is None or t_s - last > every_s:
+            self._asked[action] = t_s
+            return True
+        return False
+
+    # ------------------------------------------------------------ the step
+    def decide(self, ob: Observation) -> Decision:
+        d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
+        for cmd in ob.commands:
+            self._command(cmd, ob, d)
+        if self.phase in ("planned", "done", "aborted", "landing"):
+            if self.phase == "landing" and ob.offboard and self._once(LAND, ob.t_s):
+                d.actions.append(LAND)
+            d.ref_pos = None
+            return self._finish(d)
+        if self.phase == "takeoff":
+            self._takeoff(ob, d)
+        elif self.phase == "paused":
+            self._hold_here(ob, d)
+        elif not ob.peer_alive:
+            self._hold_here(ob, d)
+            d.leader_stale = True
+        elif self.role == "leader":
+            self._leader(ob, d)
+        else:
+            self._follower(ob, d)
+        return self._finish(d)
+
+    def _finish(self, d: Decision) -> Decision:
+        d.phase, d.step = self.phase, self.step
+        return d
+
+    def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
+        if cmd == "start" and self.phase == "planned":
+            self.phase = "takeoff"
+            d.events.append(("started", -1, f"{self.role} starting"))
+        elif cmd == "pause" and self.phase in ("transit", "holding", "capturing", "takeoff"):
+            self.paused_from, self.phase = self.phase, "paused"
+            self.hold_pos = ob.state[[0, 3]].copy()
+            d.events.append(("paused", -1, ""))
+        elif cmd == "resume" and self.phase == "paused":
+            self.phase, self.paused_from = self.paused_from or "transit", None
+            self.hold_since = None
+            d.events.append(("resumed", -1, ""))
+        elif cmd == "abort" and self.phase not in ("done", "aborted"):
+            self.phase = "landing"
+            d.events.append(("aborted", -1, "abort commanded: landing"))
+
+    def _takeoff(self, ob: Observation, d: Decision) -> None:
+        self.streaming_since = self.streaming_since if self.streaming_since is not None else ob.t_s
+        _, yaw = self.pose(0)
+        d.yaw_rad = ob.yaw_rad
+        if not ob.armed and not ob.in_air:
+            if self._once(ARM, ob.t_s, 1.0):
+                d.actions.append(ARM)
+            return
+        if not ob.in_air or ob.down_m > -self.altitude_m + self.cfg.takeoff_tol_m:
+            if not ob.offboard and ob.down_m > -1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
+                d.actions.append(TAKEOFF)
+            return
+        if not ob.offboard:
+            if ob.t_s - self.streaming_since > self.cfg.offboard_after_s and self._once(OFFBOARD, ob.t_s, 1.0):
+                d.actions.append(OFFBOARD)
+            return
+        self.phase, self.ready_since, self.hold_since = "transit", ob.t_s, None
+        self.hold_pos = ob.state[[0, 3]].copy()
+
+    def _hold_here(self, ob: Observation, d: Decision) -> None:
+        if self.hold_pos is None:
+            self.hold_pos = ob.state[[0, 3]].copy()
+        d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
+
+    # ------------------------------------------------------------ leader
+    def _leader(self, ob: Observation, d: Decision) -> None:
+        fol = ob.follower_state
+        follower_up = fol is not None and fol.phase in ("transit", "holding", "capturing")
+        if not follower_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
+            self._hold_here(ob, d)                     # wait for the follower to be in the air
+            return
+        target, yaw = self.pose()
+        pos = ob.state[[0, 3]]
+        d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
+                                                        self.cfg.period_s, self.cfg.horizon)
+        d.yaw_rad = yaw
+        err = float(np.linalg.norm(pos - target))
+        d.pose_error_m = err
+        m = self.cfg.mission
+        speed = float(np.hypot(ob.state[1], ob.state[4]))
+        mine = err < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s and abs(
+            wrap(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
+        theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
+                  and ob.t_s - fol.t_s < 0.5)
+        if self.phase == "capturing":
+            if ob.t_s + 1e-9 >= self.capture_at:
+                c = self.steps[self.step]
+                d.capture_sequence = c.id + 1
+                d.events.append(("capture", c.id, f"step {self.step + 1} of {len(self.steps)}"))
+                self.capture_done.add(self.step)
+                self._advance(d)
+            return
+        self.phase = "holding" if err < 2.0 else "transit"
+        if mine and theirs:
+            self.hold_since = self.hold_since if self.hold_since is not None else ob.t_s
+            if ob.t_s - self.hold_since + 1e-9 >= m.capture_hold_s:
+                self.capture_at = ob.t_s + m.capture_lead_s
+                self.phase = "capturing"
+                c = self.steps[self.step]
+                d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
+                                               capture_t_s=self.capture_at)
+        else:
+            self.hold_since = None
+
+    def _advance(self, d: Decision) -> None:
+        self.hold_since, self.capture_at = None, None
+        if self.step + 1 >= len(self.steps):
+            self.phase = "done"
+            d.events.append(("mission_complete", -1, f"{len(self.steps)} constellations captured"))
+            if self.cfg.mission.on_complete == "land":
+                self.phase = "landing"
+            return
+        self.step += 1
+        self.phase = "transit"
+        d.events.append(("leg_started", self.steps[self.step].id, f"step {self.step + 1}"))
+
+    # ------------------------------------------------------------ follower
+    def _follower(self, ob: Observation, d: Decision) -> None:
+        pred, lead = ob.leader_prediction, ob.leader_state
+        order = ob.capture_order
+        if order is not None and order.mission_id == self.mission_id and order.step not in self.capture_done:
+            self.last_order = order
+        if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
+            o = self.last_order
+            d.capture_sequence = o.constellation + 1
+            d.events.append(("capture", o.constellation, "follower"))
+            self.capture_done.add(o.step)
+            self.last_order = None
+        if pred is None:
+            self._hold_here(ob, d)
+            d.leader_stale = True
+            return
+        self.step = max(0, min(pred.step, len(self.steps) - 1))
+        offset = self.offset(self.step)
+        stale = ob.t_s - pred.t0_s > self.cfg.stale_prediction_s
+        if stale and lead is not None:
+            # keep the formation relative to the last known leader state
+            target = np.array([lead.north_m, lead.east_m]) + offset
+            d.ref_pos, d.ref_vel = trajectory.hold_reference(target, self.cfg.horizon)
+        else:
+            d.ref_pos, d.ref_vel = trajectory.shifted_prediction(pred.t0_s, pred.dt_s, pred.states, ob.t_s,
+                                                                 self.cfg.period_s, self.cfg.horizon, offset)
+        d.leader_stale = stale
+        _, d.yaw_rad = self.pose()
+        if lead is not None:
+            formation_target = np.array([lead.north_m, lead.east_m]) + offset
+            d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
+        m = self.cfg.mission
+        speed = float(np.hypot(ob.state[1], ob.state[4]))
+        on_pose = (d.pose_error_m < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s
+                   and abs(wrap(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
+        if lead is not None and lead.phase in ("done", "landing") and pred.step >= len(self.steps) - 1 \
+                and len(self.steps) - 1 in self.capture_done:
+            self.phase = "landing" if m.on_complete == "land" else "done"
+            return
+        self.phase = "capturing" if self.last_order else ("holding" if on_pose else "transit")
