@@ -71,3 +71,86 @@ def plot_plan(plan: Plan, cuboids: list[Cuboid], path: str | Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
+    """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12)."""
+    from .run_report import active_offsets, judge_captures, read_csv, tracks
+    run = Path(run_dir)
+    lead, fol = tracks(read_csv(run / "truth.csv"))
+    caps = read_csv(run / "captures.csv")
+    verdicts = judge_captures(plan, caps, lead, fol, 1e9)
+    offsets, steps = active_offsets(plan, lead.t, verdicts)
+    order = [plan.by_id[i] for i in plan.order]
+    lead_ref = np.array([[order[s].poses[0].north_m, order[s].poses[0].east_m, order[s].poses[0].yaw_deg]
+                         for s in steps])
+    fol_ref = lead.pos[:, :2] + offsets
+    cap_t = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
+    t = lead.t
+    out = []
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, dpi=110)
+    for ax, k, name in ((axes[0], 0, "north [m]"), (axes[1], 1, "east [m]")):
+        ax.plot(t, lead.pos[:, k], color=LEADER, lw=1.4, label="leader")
+        ax.plot(t, fol.pos[:, k], "--", color=FOLLOWER, lw=1.3, label="follower")
+        ax.plot(t, lead_ref[:, k], ":", color=LEADER, lw=1.2, label="leader reference")
+        ax.plot(t, fol_ref[:, k], ":", color=FOLLOWER, lw=1.2, label="follower reference")
+        ax.set_ylabel(name)
+    axes[2].plot(t, -lead.pos[:, 2], color=LEADER, lw=1.4)
+    axes[2].plot(t, -fol.pos[:, 2], "--", color=FOLLOWER, lw=1.3)
+    axes[2].axhline(plan.flight_altitude_m, color="0.5", ls=":", lw=1)
+    axes[2].set_ylabel("height [m]")
+    unwrap = lambda deg: np.degrees(np.unwrap(np.radians(deg)))
+    axes[3].plot(t, unwrap(lead.att_deg[:, 2]), color=LEADER, lw=1.4)
+    axes[3].plot(t, unwrap(fol.att_deg[:, 2]), "--", color=FOLLOWER, lw=1.3)
+    axes[3].plot(t, unwrap(lead_ref[:, 2]), ":", color="0.3", lw=1.0, label="reference yaw")
+    axes[3].set_ylabel("yaw [deg]")
+    axes[3].set_xlabel("time [s]")
+    axes[0].legend(loc="upper left", fontsize=8, ncol=4)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        for ct in cap_t:
+            ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
+    axes[0].set_title("Fig. 10: positions, height and heading (green: synchronized captures)")
+    fig.tight_layout()
+    out.append(run / "positions.png")
+    fig.savefig(out[-1])
+    plt.close(fig)
+
+    err = fol.pos[:, :2] - fol_ref
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, dpi=110)
+    axes[0].plot(t, err[:, 0], color="tab:purple", lw=1.2)
+    axes[0].set_ylabel("north error [m]")
+    axes[1].plot(t, err[:, 1], color="tab:purple", lw=1.2)
+    axes[1].set_ylabel("east error [m]")
+    axes[2].plot(t, np.linalg.norm(err, axis=1), color="black", lw=1.2)
+    axes[2].axhline(0.2, color="green", ls="--", lw=1, label="capture tolerance 0.2 m")
+    axes[2].set_ylabel("|formation error| [m]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].set_yscale("symlog", linthresh=0.1)
+    axes[2].legend(loc="upper right", fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        for ct in cap_t:
+            ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
+    axes[0].set_title("Fig. 11: formation error (follower against leader + reference offset), from ground truth")
+    fig.tight_layout()
+    out.append(run / "formation_error.png")
+    fig.savefig(out[-1])
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
+    draw_plan(ax, plan, _cuboids_of(plan), cones=False)
+    for line in list(ax.lines):
+        if line.get_label() in ("leader path", "follower path"):
+            line.remove()
+    ax.plot(lead.pos[:, 1], lead.pos[:, 0], color=LEADER, lw=1.4, label="leader")
+    ax.plot(fol.pos[:, 1], fol.pos[:, 0], "--", color=FOLLOWER, lw=1.2, label="follower")
+    ax.plot(fol_ref[:, 1], fol_ref[:, 0], ":", color=FOLLOWER, lw=1.0, alpha=0.8, label="follower reference")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Fig. 12: flown paths in the horizontal plane")
+    fig.tight_layout()
+    out.append(run / "xy.png")
+    fig.savefig(out[-1])
+    plt.close(fig)
+    return out

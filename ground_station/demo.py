@@ -1,0 +1,180 @@
+"""``mc-demo``: fly one whole mission locally and leave its run folder.
+
+Starts mc-router, mc-sim and two mc-agent processes, plans the scene and uploads
+the plan through the ground station's own code, starts the mission, records it,
+stops every process, judges the run from the simulator's ground truth and draws
+the paper's figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from protocol.bus import Bus, ZenohOptions, zenoh_config
+from protocol.errors import LinkError, MulticoverError
+from protocol.keys import Keys
+from protocol.messages import MissionEvent
+
+from .figures import _cuboids_of, plot_plan, plot_run
+from .launcher import Stack
+from .operations import GroundStation, new_mission_id, plan_agents
+from .plan import make_plan
+from .record import MissionRecord
+from .run_report import summarize
+from .scene import load_scene
+
+log = logging.getLogger("mc-demo")
+DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "scenes" / "paper.yaml"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mc-demo", description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default=str(DEFAULT_SCENE), help="scene YAML (default: the paper-like scene)")
+    p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
+    t = p.add_mutually_exclusive_group()
+    t.add_argument("--speed", type=float, help="run the simulator X times faster than real time")
+    t.add_argument("--lockstep", action="store_true", help="lockstep simulation: reproducible, as fast as it goes")
+    p.add_argument("--transitions", choices=("paper", "smooth"), default="paper",
+                   help="formation transitions: the paper's straight lines and jumps")
+    p.add_argument("--gnss-error", choices=("on", "off"), default="off",
+                   help="simulate GNSS noise and bias (default off: the follower flies on GNSS until "
+                        "relative localization is used)")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
+    p.add_argument("--fleet", default="demo")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--log-level", default="WARNING")
+    return p
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    if args.transitions == "smooth":
+        print("mc-demo: --transitions smooth is not built yet; use --transitions paper", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("truth.csv", "captures.csv", "relloc.csv", "summary.json", "camera.csv"):
+        (out / stale).unlink(missing_ok=True)
+    scene = load_scene(args.scene)
+    plan = make_plan(scene)
+    (out / "plan.json").write_text(plan.to_json())
+    plot_plan(plan, _cuboids_of(plan), out / "plan.png")
+    print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
+          f"{plan.raw['leader_path_m']:.0f} m ({plan.raw['planner']['tour']})", flush=True)
+
+    stack = Stack(out, fleet=args.fleet, vehicles=2)
+    sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
+    sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
+    done = threading.Event()
+    record = MissionRecord(out / "record.sqlite")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    bus = None
+    wall0 = time.monotonic()
+    try:
+        stack.start_router()
+        stack.start_sim(str(args.scene), sim_args)
+        stack.start_agent(1, "leader")
+        stack.start_agent(2, "follower")
+        bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
+        gs = GroundStation(bus, Keys(args.fleet))
+        mission_id = new_mission_id(plan)
+        captured: list[MissionEvent] = []
+
+        def on_event(e: MissionEvent) -> None:
+            if e.mission_id not in (mission_id, ""):
+                return
+            record.add_event(e)
+            if e.kind == "capture" and e.uav_id == 1:
+                captured.append(e)
+                print(f"  t={e.t_s:7.2f} s  captured constellation {e.constellation:3d}  "
+                      f"({len(captured)}/{len(plan.order)})", flush=True)
+            if e.kind == "mission_complete":
+                done.set()
+        gs.follow(on_event, record.add_status)
+        record.new_mission(mission_id, plan.scene, len(plan.order), plan.to_json())
+        _upload(gs, plan, mission_id, stack, stop)
+        gs.command("start", mission_id, plan_agents(plan))
+        print(f"mission {mission_id} started", flush=True)
+        while not done.is_set() and not stop.is_set():
+            if stack.failed():
+                raise LinkError(f"process(es) ended early: {', '.join(stack.failed())} "
+                                f"(see {out / 'logs'})")
+            if time.monotonic() - wall0 > args.timeout:
+                raise LinkError(f"mission not complete after {args.timeout:.0f} s")
+            done.wait(0.2)
+        if stop.is_set():
+            print("interrupted: stopping every process", file=sys.stderr)
+            return 130
+        time.sleep(0.5)
+    except MulticoverError as exc:
+        print(f"mc-demo: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if bus is not None:
+            bus.close()
+        codes = stack.stop()
+        record.close()
+        bad = {n: c for n, c in codes.items() if c not in (0, -15)}
+        if bad:
+            print(f"processes that did not stop cleanly: {bad}", file=sys.stderr)
+    wall = time.monotonic() - wall0
+    return report(out, plan, wall, args)
+
+
+def _upload(gs: GroundStation, plan, mission_id: str, stack: Stack, stop: threading.Event) -> None:
+    deadline = time.monotonic() + 60.0
+    while True:
+        try:
+            gs.upload(plan, mission_id, timeout_s=2.0)
+            return
+        except LinkError:
+            if time.monotonic() > deadline or stop.is_set() or stack.failed():
+                raise
+            time.sleep(0.5)
+
+
+def report(out: Path, plan, wall_s: float, args) -> int:
+    summary, verdicts = summarize(out, gnss_error=args.gnss_error == "on")
+    summary["wall_time_s"] = round(wall_s, 2)
+    summary["real_time_factor"] = round(summary["flight_time_s"] / wall_s, 2) if wall_s > 0 else None
+    summary["transitions"] = args.transitions
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    plot_run(out, plan)
+    fe, ft = summary["formation_error_m"], summary["formation_error_holding_m"]
+    ok = summary["captures_within_tolerance"] == summary["constellations"]
+    print(f"\nmission {'COMPLETE' if ok else 'INCOMPLETE'}: {summary['captures_within_tolerance']}/"
+          f"{summary['constellations']} constellations captured within tolerance (judged from ground truth)")
+    print(f"  mission time {summary['mission_time_s']:.1f} s (paper: 115 s), wall {wall_s:.1f} s, "
+          f"{summary['real_time_factor']}x real time")
+    print(f"  formation error rms {fe['rms']} m, max {fe['max']} m; while holding rms {ft['rms']} m")
+    print(f"  worst capture: formation {max(v.formation_error_m for v in verdicts):.3f} m, "
+          f"sync {max(v.sync_s for v in verdicts):.2f} s")
+    print(f"  downward-camera overlap min {summary['downward_overlap_min']}")
+    print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
+    for v in verdicts:
+        if not v.ok:
+            print(f"  step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
+    print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png summary.json)")
+    return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=getattr(logging, args.log_level, logging.WARNING),
+                        format="%(asctime)s mc-demo %(levelname)s: %(message)s")
+    try:
+        return run_demo(args)
+    except MulticoverError as exc:
+        print(f"mc-demo: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

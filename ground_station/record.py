@@ -1,0 +1,147 @@
+"""The mission record: SQLite in WAL mode, one transaction per change, so a killed
+ground station never leaves a half-written record and a restarted one finds the
+mission where it was."""
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from protocol.messages import AgentStatus, MissionEvent
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS missions (
+  id TEXT PRIMARY KEY, scene TEXT NOT NULL, created_wall REAL NOT NULL, state TEXT NOT NULL,
+  steps_total INTEGER NOT NULL, plan_json TEXT NOT NULL, updated_wall REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS events (
+  id INTEGER PRIMARY KEY AUTOINCREMENT, mission_id TEXT NOT NULL, t_s REAL, uav INTEGER, kind TEXT NOT NULL,
+  step INTEGER, constellation INTEGER, detail TEXT, wall REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS captures (
+  mission_id TEXT NOT NULL, constellation INTEGER NOT NULL, uav INTEGER NOT NULL, t_s REAL NOT NULL,
+  step INTEGER, PRIMARY KEY (mission_id, constellation, uav));
+CREATE TABLE IF NOT EXISTS agent_status (
+  id INTEGER PRIMARY KEY AUTOINCREMENT, mission_id TEXT, uav INTEGER NOT NULL, t_s REAL, phase TEXT, mode TEXT,
+  step INTEGER, steps_total INTEGER, north_m REAL, east_m REAL, down_m REAL, speed_m_s REAL,
+  formation_error_m REAL, link_ok INTEGER, peer_ok INTEGER, localization TEXT, wall REAL NOT NULL);
+CREATE INDEX IF NOT EXISTS events_mission ON events (mission_id, id);
+CREATE INDEX IF NOT EXISTS status_uav ON agent_status (uav, id);
+"""
+STATE_OF_EVENT = {"started": "flying", "paused": "paused", "resumed": "flying", "aborted": "aborted",
+                  "mission_complete": "complete"}
+
+
+@dataclass(frozen=True)
+class MissionSummary:
+    id: str
+    scene: str
+    state: str
+    steps_total: int
+    captured: int
+    created_wall: float
+
+
+class MissionRecord:
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=5.0)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._db.executescript(SCHEMA)
+
+    def _tx(self):
+        record = self
+
+        class _Tx:
+            def __enter__(self_inner):
+                record._lock.acquire()
+                record._db.execute("BEGIN IMMEDIATE")
+                return record._db
+
+            def __exit__(self_inner, exc_type, exc, tb):
+                try:
+                    record._db.execute("ROLLBACK" if exc_type else "COMMIT")
+                finally:
+                    record._lock.release()
+        return _Tx()
+
+    def new_mission(self, mission_id: str, scene: str, steps_total: int, plan_json: str) -> None:
+        now = time.time()
+        with self._tx() as db:
+            db.execute("INSERT OR REPLACE INTO missions VALUES (?, ?, ?, 'uploaded', ?, ?, ?)",
+                       (mission_id, scene, now, steps_total, plan_json, now))
+
+    def add_event(self, e: MissionEvent) -> None:
+        with self._tx() as db:
+            db.execute("INSERT INTO events (mission_id, t_s, uav, kind, step, constellation, detail, wall) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                       (e.mission_id, e.t_s, e.uav_id, e.kind, e.step, e.constellation, e.detail, time.time()))
+            if e.kind == "capture":
+                db.execute("INSERT OR IGNORE INTO captures VALUES (?, ?, ?, ?, ?)",
+                           (e.mission_id, e.constellation, e.uav_id, e.t_s, e.step))
+            state = STATE_OF_EVENT.get(e.kind)
+            if state and (e.kind != "started" or self._state(db, e.mission_id) in ("uploaded", "paused")):
+                db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?",
+                           (state, time.time(), e.mission_id))
+
+    def set_state(self, mission_id: str, state: str) -> None:
+        with self._tx() as db:
+            db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?", (state, time.time(), mission_id))
+
+    @staticmethod
+    def _state(db, mission_id: str) -> str | None:
+        row = db.execute("SELECT state FROM missions WHERE id = ?", (mission_id,)).fetchone()
+        return row[0] if row else None
+
+    def add_status(self, s: AgentStatus) -> None:
+        with self._tx() as db:
+            db.execute("INSERT INTO agent_status (mission_id, uav, t_s, phase, mode, step, steps_total, north_m, "
+                       "east_m, down_m, speed_m_s, formation_error_m, link_ok, peer_ok, localization, wall) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (s.mission_id, s.uav_id, s.t_s, s.phase, s.autopilot_mode, s.step, s.steps_total, s.north_m,
+                        s.east_m, s.down_m, s.speed_m_s, s.formation_error_m, int(s.link_ok), int(s.peer_ok),
+                        s.localization, time.time()))
+
+    # ------------------------------------------------------------ reading
+    def latest_mission(self) -> MissionSummary | None:
+        row = self._db.execute("SELECT id FROM missions ORDER BY created_wall DESC LIMIT 1").fetchone()
+        return self.mission(row[0]) if row else None
+
+    def mission(self, mission_id: str) -> MissionSummary | None:
+        row = self._db.execute("SELECT id, scene, state, steps_total, created_wall FROM missions WHERE id = ?",
+                               (mission_id,)).fetchone()
+        if row is None:
+            return None
+        captured = self._db.execute("SELECT COUNT(DISTINCT constellation) FROM captures WHERE mission_id = ?",
+                                    (mission_id,)).fetchone()[0]
+        return MissionSummary(row[0], row[1], row[2], row[3], captured, row[4])
+
+    def plan_json(self, mission_id: str) -> str:
+        return self._db.execute("SELECT plan_json FROM missions WHERE id = ?", (mission_id,)).fetchone()[0]
+
+    def events(self, mission_id: str) -> list[tuple]:
+        return self._db.execute("SELECT t_s, uav, kind, step, constellation, detail FROM events "
+                                "WHERE mission_id = ? ORDER BY id", (mission_id,)).fetchall()
+
+    def captures(self, mission_id: str) -> list[tuple]:
+        return self._db.execute("SELECT constellation, uav, t_s FROM captures WHERE mission_id = ? "
+                                "ORDER BY t_s, uav", (mission_id,)).fetchall()
+
+    def last_status(self, uav: int) -> dict | None:
+        cur = self._db.execute("SELECT * FROM agent_status WHERE uav = ? ORDER BY id DESC LIMIT 1", (uav,))
+        row = cur.fetchone()
+        return dict(zip([c[0] for c in cur.description], row)) if row else None
+
+    def integrity(self) -> str:
+        return self._db.execute("PRAGMA integrity_check").fetchone()[0]
+
+    def close(self) -> None:
+        self._db.close()
+
+
+def default_data_dir() -> Path:
+    import os
+    return Path(os.environ.get("MC_DATA", Path.home() / ".local" / "share" / "multicover"))
