@@ -30,7 +30,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .operations import add_operation_commands
+    from .console import add_operation_commands
     parser = argparse.ArgumentParser(prog="mc-gs", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", help="plan constellations and their order for a scene")

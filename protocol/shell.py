@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .bus import Bus, ZenohOptions, zenoh_config
+from .bus import DEFAULT_ROUTER, Bus, ZenohOptions, zenoh_config
 from .config import Settings, load_settings
 from .errors import LinkError, MulticoverError
 from .keys import Keys
@@ -59,8 +59,9 @@ class ProcessContext:
                             listen=tuple(a.listen), config_file=a.zenoh_config,
                             lease_ms=self.settings.bus.lease_ms)
 
-    def open_bus(self) -> Bus | None:
-        """Open the bus, waiting for the router; None if asked to stop meanwhile."""
+    def open_bus(self, wait_s: float | None = None) -> Bus | None:
+        """Open the bus, waiting for the router (at most ``wait_s``, then LinkError);
+        None if asked to stop meanwhile."""
         conf = zenoh_config(self.zenoh_options())
         result: list = []
         opener = threading.Thread(target=lambda: result.append(_open(conf, self.settings.bus.queue_size)),
@@ -71,6 +72,9 @@ class ProcessContext:
             if self.stop.wait(0.1):
                 return None
             waited += 0.1
+            if wait_s is not None and waited >= wait_s:
+                raise LinkError(f"no zenoh router answered at {', '.join(self.args.connect) or DEFAULT_ROUTER} "
+                                f"within {wait_s:g} s (is mc-router running?)")
             if abs(waited - 3.0) < 0.05:
                 log.info("waiting for the zenoh router (%s)", ", ".join(self.args.connect) or "default")
         if isinstance(result[0], Exception):

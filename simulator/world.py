@@ -85,9 +85,10 @@ class World:
     # ------------------------------------------------------------ the loop
     def run(self, stop: Event, sim_duration_s: float | None = None) -> None:
         wall0, sim0 = time.monotonic(), self.t_s
+        end_s = None if sim_duration_s is None else self.t_s + sim_duration_s
         substeps = max(1, round(self.cfg.tick_s * self.cfg.physics_hz))
         dt = self.cfg.tick_s / substeps
-        while not stop.is_set() and (sim_duration_s is None or self.t_s - sim0 < sim_duration_s - 1e-9):
+        while not stop.is_set() and (end_s is None or self.t_s < end_s - 1e-9):
             self.poll(0.0)
             if self.cfg.lockstep and self.t_s + 1e-9 >= self._next["lockstep"]:
                 if self._barrier(stop):

@@ -1,0 +1,177 @@
+"""The operator's commands of ``mc-gs``: upload, start, pause, resume, abort, status."""
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.live import Live
+from rich.progress import BarColumn, Progress, TextColumn
+from rich.table import Table
+
+from protocol.errors import LinkError, MulticoverError
+from protocol.messages import AgentStatus, MissionEvent
+from protocol.shell import ProcessContext, add_common_options, run_process
+
+from .operations import GroundStation, new_mission_id, plan_agents
+from .plan import load_plan, parse_plan_text
+from .record import MissionRecord, default_data_dir
+
+console = Console(stderr=False)
+
+
+def _record(args) -> MissionRecord:
+    return MissionRecord(Path(args.data or default_data_dir()) / "missions.sqlite")
+
+
+def _with_bus(args, body) -> int:
+    def serve(ctx: ProcessContext) -> int:
+        bus = ctx.open_bus(wait_s=args.timeout)
+        if bus is None:
+            return 130
+        try:
+            return body(ctx, GroundStation(bus, ctx.keys))
+        finally:
+            bus.close()
+    return run_process("gs", "0", args, serve)
+
+
+def cmd_upload(args) -> int:
+    try:
+        plan = load_plan(args.plan)
+    except MulticoverError as exc:
+        print(f"mc-gs upload: {exc}", file=sys.stderr)
+        return 2
+    mission_id = args.mission_id or new_mission_id(plan)
+
+    def body(ctx, gs: GroundStation) -> int:
+        try:
+            acks = gs.upload(plan, mission_id, timeout_s=args.timeout)
+        except LinkError as exc:
+            print(f"mc-gs upload: {exc}", file=sys.stderr)
+            return 1
+        rec = _record(args)
+        rec.new_mission(mission_id, plan.scene, len(plan.order), plan.to_json())
+        rec.close()
+        for uav, ack in sorted(acks.items()):
+            print(f"agent {uav}: accepted as {ack.role} (multicover {ack.software_version})")
+        print(f"mission {mission_id}: {len(plan.order)} constellations uploaded")
+        return 0
+    return _with_bus(args, body)
+
+
+def cmd_mission_command(args) -> int:
+    rec = _record(args)
+    mission = rec.mission(args.mission) if args.mission else rec.latest_mission()
+    if mission is None:
+        print(f"mc-gs {args.command}: no mission in the record {rec.path} (upload one first)", file=sys.stderr)
+        return 2
+    plan = parse_plan_text(rec.plan_json(mission.id))
+    rec.close()
+
+    def body(ctx, gs: GroundStation) -> int:
+        try:
+            gs.command(args.command, mission.id, plan_agents(plan), timeout_s=args.timeout)
+        except LinkError as exc:
+            print(f"mc-gs {args.command}: {exc}", file=sys.stderr)
+            return 1
+        if args.command == "abort":
+            r = _record(args)
+            r.set_state(mission.id, "aborted")
+            r.close()
+        print(f"mission {mission.id}: {args.command} accepted by agents {', '.join(map(str, plan_agents(plan)))}")
+        return 0
+    return _with_bus(args, body)
+
+
+def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None) -> Table:
+    mission = rec.latest_mission()
+    table = Table(title=f"mission {mission.id} ({mission.scene}): {mission.state}" if mission else "no mission")
+    for col in ("uav", "role", "phase", "mode", "step", "north m", "east m", "alt m", "speed m/s",
+                "formation err m", "link", "peer", "localization"):
+        table.add_column(col)
+    rows = live.values() if live else [s for u in (1, 2) if (s := rec.last_status(u))]
+    for s in rows:
+        g = (lambda k: getattr(s, k)) if isinstance(s, AgentStatus) else (lambda k: s[_COL.get(k, k)])
+        table.add_row(str(g("uav_id")), g("role") if isinstance(s, AgentStatus) else ("leader" if g("uav_id") == 1
+                                                                                       else "follower"),
+                      g("phase"), g("autopilot_mode"), f"{g('step') + 1}/{g('steps_total')}",
+                      f"{g('north_m'):.1f}", f"{g('east_m'):.1f}", f"{-g('down_m'):.1f}", f"{g('speed_m_s'):.2f}",
+                      f"{g('formation_error_m'):.2f}", "ok" if g("link_ok") else "LOST",
+                      "ok" if g("peer_ok") else "LOST", g("localization"))
+    return table
+
+
+_COL = {"uav_id": "uav", "autopilot_mode": "mode"}
+
+
+def cmd_status(args) -> int:
+    rec = _record(args)
+    if not args.follow:
+        mission = rec.latest_mission()
+        if mission is None:
+            print(f"no mission in the record {rec.path}")
+            return 0
+        console.print(status_table(rec))
+        console.print(f"captured {mission.captured} of {mission.steps_total} constellations")
+        for t, uav, kind, step, const, detail in rec.events(mission.id)[-args.events:]:
+            console.print(f"  t={t:8.2f}  uav {uav}  {kind:16s} {detail}")
+        return 0
+
+    def body(ctx, gs: GroundStation) -> int:
+        live: dict[int, AgentStatus] = {}
+        done = threading.Event()
+        progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"))
+        mission = rec.latest_mission()
+        task = progress.add_task("constellations", total=mission.steps_total if mission else 0,
+                                 completed=mission.captured if mission else 0)
+
+        def on_event(e: MissionEvent) -> None:
+            rec.add_event(e)
+            m = rec.mission(e.mission_id)
+            if m is not None:
+                progress.update(task, total=m.steps_total, completed=m.captured)
+            if e.kind in ("mission_complete", "aborted") and args.until_done:
+                done.set()
+
+        def on_status(s: AgentStatus) -> None:
+            live[s.uav_id] = s
+            rec.add_status(s)
+        gs.follow(on_event, on_status)
+        with Live(console=console, refresh_per_second=4) as view:
+            while not ctx.stop.is_set() and not done.is_set():
+                table = status_table(rec, dict(sorted(live.items())))
+                grid = Table.grid()
+                grid.add_row(table)
+                grid.add_row(progress)
+                view.update(grid)
+                time.sleep(0.25)
+        return 0
+    return _with_bus(args, body)
+
+
+def add_operation_commands(sub) -> None:
+    def common(p):
+        p.add_argument("--data", help="ground-station data folder (default $MC_DATA or ~/.local/share/multicover)")
+        p.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait this long for each agent")
+        add_common_options(p)
+    p = sub.add_parser("upload", help="send a plan to every agent it names and wait for their acknowledgements")
+    p.add_argument("plan")
+    p.add_argument("--mission-id", help="mission id (default: scene name and a random suffix)")
+    common(p)
+    p.set_defaults(func=cmd_upload)
+    for name, text in (("start", "start the uploaded mission"), ("pause", "hold both UAVs where they are"),
+                       ("resume", "go on after a pause"), ("abort", "end the mission: the UAVs land")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("--mission", help="mission id (default: the latest in the record)")
+        common(p)
+        p.set_defaults(func=cmd_mission_command)
+    p = sub.add_parser("status", help="the mission's progress, from the record; --follow: live, recording")
+    p.add_argument("--follow", action="store_true", help="follow live over zenoh and record events and status")
+    p.add_argument("--until-done", action="store_true", help="with --follow: end when the mission ends")
+    p.add_argument("--events", type=int, default=10, help="how many recent events to list")
+    common(p)
+    p.set_defaults(func=cmd_status)

@@ -1,0 +1,72 @@
+"""Shared fixtures: processes on free ports in their own process groups, always
+cleaned up."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ground_station.launcher import Stack, free_tcp_port
+from protocol.bus import Bus, ZenohOptions, zenoh_config
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = Path(__file__).resolve().parent / "data"
+BIN = Path(sys.executable).parent
+
+
+def exe(name: str) -> str:
+    return str(BIN / name)
+
+
+@pytest.fixture
+def stack(tmp_path):
+    s = Stack(tmp_path / "run", fleet=f"t{os.getpid()}x{free_tcp_port()}", log_level="INFO")
+    yield s
+    s.stop(timeout_s=3.0)
+
+
+@pytest.fixture
+def router(stack):
+    stack.start_router()
+    yield stack
+
+
+@pytest.fixture
+def bus(router):
+    b = Bus(zenoh_config(ZenohOptions(connect=(router.endpoint,))))
+    yield b
+    b.close()
+
+
+def wait_for(predicate, timeout_s: float, step_s: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step_s)
+    return predicate()
+
+
+@pytest.fixture
+def popen():
+    """Start a process in its own group; every one is killed at teardown."""
+    procs: list[subprocess.Popen] = []
+
+    def start(args, **kw):
+        p = subprocess.Popen(args, start_new_session=True, stdout=kw.pop("stdout", subprocess.PIPE),
+                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, **kw)
+        procs.append(p)
+        return p
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait(5)
