@@ -37,10 +37,10 @@ class MpcSettings:
     weight_velocity: float = 1.0
     weight_input: float = 0.05
     weight_input_rate: float = 30.0
-    weight_slack: float = 50.0            # soft speed and acceleration bounds
-    weight_slack_linear: float = 10.0
+    weight_slack: float = 1000.0          # soft speed and acceleration bounds
+    weight_slack_linear: float = 100.0
     eps_abs: float = 1e-4
-    max_iter: int = 800
+    max_iter: int = 4000
     accept_residual: float = 1e-2        # an iterate cut by max_iter is used if this close
 
 
@@ -140,6 +140,7 @@ class FormationMpc:
         b0 = -self.Ad @ rel0
         l, u = self._l.copy(), self._u.copy()
         l[:NX], u[:NX] = b0, b0
+        self._last_q, self._last_bounds = q, (l, u)
         self._solver.update(q=q, l=l, u=u)
         if self._prev is not None:
             self._solver.warm_start(x=self._prev, y=self._prev_y)

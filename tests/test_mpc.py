@@ -1,0 +1,128 @@
+"""The MPC, the estimator and the reference generation, without processes."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from uav_agent import trajectory
+from uav_agent.estimator import HorizontalKalman
+from uav_agent.formation_mpc import OCTAGON, OCTAGON_SCALE, FormationMpc, MpcSettings
+from uav_agent.model import AxisModel, UavModel, load_model
+
+MODEL = load_model()
+
+
+def rollout(mpc, x, target, steps, speed=4.5):
+    h = mpc.s.horizon
+    xs, us = [], []
+    for _ in range(steps):
+        rp, rv = trajectory.straight_line(x[[0, 3]], target, speed, mpc.s.period_s, h)
+        r = mpc.solve(x, rp, rv)
+        x = mpc.Ad @ x + mpc.Bd @ r.input_m_s
+        xs.append(x.copy())
+        us.append(r.input_m_s)
+    return np.array(xs), np.array(us)
+
+
+def test_model_file_and_exact_discretisation():
+    assert MODEL.north.a1 == 0.0 and MODEL.north.a2 < 0 and MODEL.north.b3 > 0
+    Ad, Bd = MODEL.discrete(0.05)
+    A, B = MODEL.continuous()
+    x, u = np.array([0, 1.0, 0.2, 0, -1.0, 0.1]), np.array([2.0, -1.0])
+    fine = x.copy()
+    for _ in range(5000):
+        fine = fine + 1e-5 * (A @ fine + B @ u)
+    assert np.allclose(Ad @ x + Bd @ u, fine, atol=1e-4)
+
+
+def test_reaches_the_target_without_steady_state_error_and_within_limits():
+    mpc = FormationMpc(MODEL)
+    x0 = np.zeros(6)
+    x0[0], x0[3] = 1000.0, -2000.0                  # far from the origin: positions are made relative
+    xs, us = rollout(mpc, x0, np.array([1040.0, -1970.0]), 500)
+    # no steady-state error beyond the solver's tolerance
+    assert np.linalg.norm(xs[-1, [0, 3]] - [1040.0, -1970.0]) < 5e-3
+    assert np.abs(xs[-1, [1, 4]]).max() < 5e-3
+    speed_lim = 5.0
+    assert (np.abs(us @ OCTAGON.T) <= speed_lim * OCTAGON_SCALE + 1e-3).all()
+    assert np.hypot(xs[:, 1], xs[:, 4]).max() <= speed_lim + 1e-2
+    assert np.hypot(xs[:, 2], xs[:, 5]).max() <= 1.5 + 0.02     # soft bound, exact penalty
+
+
+def test_follower_tracks_a_moving_reference():
+    lead, fol = FormationMpc(MODEL), FormationMpc(MODEL)
+    xl, xf = np.zeros(6), np.zeros(6)
+    xf[3] = 4.0
+    offset = np.array([0.0, 3.0])
+    errors, speeds = [], []
+    for k in range(900):
+        rp, rv = trajectory.straight_line(xl[[0, 3]], np.array([100.0, 50.0]), 4.0, 0.05, lead.s.horizon)
+        rl = lead.solve(xl, rp, rv)
+        states = rl.states[:, [0, 3, 1, 4, 2, 5]]
+        frp, frv = trajectory.shifted_prediction(k * 0.05, 0.05, states, k * 0.05, 0.05, fol.s.horizon, offset)
+        rf = fol.solve(xf, frp, frv)
+        xl = lead.Ad @ xl + lead.Bd @ rl.input_m_s
+        xf = fol.Ad @ xf + fol.Bd @ rf.input_m_s
+        errors.append(np.linalg.norm(xf[[0, 3]] - xl[[0, 3]] - offset))
+        speeds.append(np.hypot(xl[1], xl[4]))
+    errors, speeds = np.array(errors), np.array(speeds)
+    assert speeds[200:400].min() > 3.5
+    assert errors[200:400].max() < 0.05, "in formation while the leader moves"
+    assert errors[-1] < 5e-3
+
+
+def _exact_first_input(mpc):
+    """The QP the MPC just solved, solved again by the active-set solver daqp."""
+    daqp = pytest.importorskip("daqp")
+    P, A, _, _ = mpc.qp()
+    lo, hi = mpc._last_bounds
+    H = (P + sp.triu(P, 1).T).toarray()
+    lo, hi = np.maximum(lo, -1e9), np.minimum(hi, 1e9)
+    sense = np.where(np.isclose(lo, hi), 5, 0).astype(np.int32)     # 5: an equality row
+    x, _, exitflag, _ = daqp.solve(H, mpc._last_q, A.toarray(), hi, lo, sense)
+    assert exitflag >= 1
+    h = mpc.s.horizon
+    return x[h * 6:h * 6 + 2]
+
+
+def test_first_inputs_match_an_exact_solver_along_a_mission():
+    h = 20
+    mpc = FormationMpc(MODEL, MpcSettings(horizon=h))
+    x, worst = np.zeros(6), 0.0
+    for target in (np.array([40.0, 30.0]), np.array([10.0, -5.0])):
+        for _ in range(250):
+            rp, rv = trajectory.straight_line(x[[0, 3]], target, 4.5, 0.05, h)
+            r = mpc.solve(x, rp, rv)
+            worst = max(worst, float(np.abs(r.input_m_s - _exact_first_input(mpc)).max()))
+            x = mpc.Ad @ x + mpc.Bd @ r.input_m_s
+    assert worst < 1e-3
+
+
+def test_kalman_estimates_velocity_and_acceleration():
+    kf = HorizontalKalman(MODEL, 0.05)
+    Ad, Bd = MODEL.discrete(0.05)
+    x = np.zeros(6)
+    rng = np.random.default_rng(1)
+    u = np.array([3.0, -2.0])
+    est = None
+    for k in range(200):
+        x = Ad @ x + Bd @ u
+        est = kf.update(x[[0, 3]] + 0.1 * rng.standard_normal(2), x[[1, 4]] + 0.03 * rng.standard_normal(2),
+                        (k + 1) * 0.05, u)
+    assert np.abs(est - x).max() < 0.1
+
+
+def test_shifted_prediction_aligns_by_time_and_extrapolates():
+    states = np.zeros((10, 6))
+    states[:, 0] = np.arange(1, 11) * 0.5            # moving north at 10 m/s, rows at t0 + k dt
+    states[:, 2] = 10.0
+    pos, vel = trajectory.shifted_prediction(1.0, 0.05, states, 1.1, 0.05, 12, np.array([0.0, 2.0]))
+    assert np.allclose(pos[0], [1.5, 2.0]) and np.allclose(vel[:, 0], 10.0)
+    assert np.allclose(pos[-1], [6.5, 2.0])          # beyond the last row: its velocity
+
+
+def test_model_file_errors_are_named(tmp_path):
+    from protocol.errors import ConfigError
+    f = tmp_path / "m.json"
+    f.write_text('{"axes": {"north": {"a1": 0}}}')
+    with pytest.raises(ConfigError, match="m.json"):
+        load_model(f)
