@@ -117,7 +117,7 @@ def test_shifted_prediction_aligns_by_time_and_extrapolates():
     states[:, 2] = 10.0
     pos, vel = trajectory.shifted_prediction(1.0, 0.05, states, 1.1, 0.05, 12, np.array([0.0, 2.0]))
     assert np.allclose(pos[0], [1.5, 2.0]) and np.allclose(vel[:, 0], 10.0)
-    assert np.allclose(pos[-1], [6.5, 2.0])          # beyond the last row: its velocity
+    assert np.allclose(pos[-1], [7.0, 2.0])          # beyond the last row (t = 1.5): its velocity
 
 
 def test_model_file_errors_are_named(tmp_path):
