@@ -1,0 +1,132 @@
+"""Whole missions: the real processes over zenoh and MAVLink on loopback, judged
+from the simulator's ground truth (never from what the agents claim)."""
+import csv
+import json
+import math
+import signal
+import sqlite3
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from conftest import DATA, exe, wait_for
+
+SCENE = str(DATA / "one_building.yaml")
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def truth_at(truth, uav, t):
+    mine = [r for r in truth if int(r["uav"]) == uav]
+    return min(mine, key=lambda r: abs(float(r["t_s"]) - t))
+
+
+def check_run_by_truth(run, gnss_error_m=0.0):
+    """Every constellation captured once, in plan order, synchronized, in formation,
+    still and on heading; recomputed here from truth.csv and captures.csv."""
+    plan = json.loads((run / "plan.json").read_text())
+    truth, caps = rows(run / "truth.csv"), rows(run / "captures.csv")
+    consts = {c["id"]: c for c in plan["constellations"]}
+    seen = [int(c["constellation"]) for c in caps if int(c["uav"]) == 1]
+    assert seen == plan["order"], "each constellation captured once, in plan order"
+    worst = 0.0
+    for cid in plan["order"]:
+        mine = {int(c["uav"]): c for c in caps if int(c["constellation"]) == cid}
+        assert set(mine) == {1, 2}
+        t1, t2 = float(mine[1]["t_s"]), float(mine[2]["t_s"])
+        assert abs(t1 - t2) <= 0.1 + 1e-9
+        lead, fol = truth_at(truth, 1, t1), truth_at(truth, 2, t2)
+        p = consts[cid]["poses"]
+        planned = np.array([p[1]["x"] - p[0]["x"], p[1]["y"] - p[0]["y"]])
+        rel = np.array([float(fol["north_m"]) - float(lead["north_m"]), float(fol["east_m"]) - float(lead["east_m"])])
+        err = float(np.linalg.norm(rel - planned))
+        worst = max(worst, err)
+        assert err <= 0.2, f"constellation {cid}: formation error {err:.3f} m"
+        for r, pose in ((lead, p[0]), (fol, p[1])):
+            assert math.dist((float(r["vn_m_s"]), float(r["ve_m_s"]), float(r["vd_m_s"])), (0, 0, 0)) < 0.1
+            assert abs((float(r["yaw_deg"]) - pose["yaw_deg"] + 180) % 360 - 180) < 5.0
+        lead_err = math.dist((float(lead["north_m"]), float(lead["east_m"])), (p[0]["x"], p[0]["y"]))
+        assert lead_err <= max(0.2, gnss_error_m)
+        if gnss_error_m == 0.0:
+            assert math.dist((float(fol["north_m"]), float(fol["east_m"])), (p[1]["x"], p[1]["y"])) <= 0.2
+    return plan, worst
+
+
+@pytest.mark.timeout(240)
+def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--fleet",
+                        f"demo{time.monotonic_ns() % 100000}", "--timeout", "200"],
+                       capture_output=True, text=True, timeout=230, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for name in ("plan.json", "truth.csv", "captures.csv", "summary.json", "plan.png", "positions.png",
+                 "formation_error.png", "xy.png", "record.sqlite"):
+        assert (run / name).exists() and (run / name).stat().st_size > 0, name
+    plan, worst = check_run_by_truth(run)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["constellations"] == summary["captured"] == len(plan["order"]) == 4
+    assert summary["captures_within_tolerance"] == 4
+    mine = max(v["formation_error_m"] for v in summary["capture_verdicts"])
+    assert abs(mine - worst) < 0.02, "summary.json agrees with the truth recomputed here"
+    truth = rows(run / "truth.csv")
+    assert len({r["t_s"] for r in truth}) / float(truth[-1]["t_s"]) >= 19.0, "truth at 20 Hz or more"
+    for key in ("mission_time_s", "formation_error_m", "relloc_error_m", "downward_overlap_min",
+                "leader_path_m", "flown_leader_path_m", "downward_camera"):
+        assert key in summary
+    assert 0.0 < summary["downward_overlap_min"] <= 1.0
+    assert "COMPLETE" in r.stdout
+    db = sqlite3.connect(run / "record.sqlite")
+    assert db.execute("SELECT state FROM missions").fetchone()[0] == "complete"
+    assert db.execute("SELECT COUNT(*) FROM captures").fetchone()[0] == 8
+
+
+@pytest.mark.timeout(240)
+def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack, popen, tmp_path):
+    data = tmp_path / "gs"
+    plan_file = tmp_path / "plan.json"
+    subprocess.run([exe("mc-gs"), "plan", SCENE, "--out", str(plan_file)], check=True, timeout=60)
+    stack.start_router()
+    stack.start_sim(SCENE, ["--lockstep", "--no-gnss-error"])
+    stack.start_agent(1, "leader")
+    stack.start_agent(2, "follower")
+    common = ["--data", str(data), "--fleet", stack.fleet, "--connect", stack.endpoint]
+
+    def gs(*args, timeout=60):
+        return subprocess.run([exe("mc-gs"), *args, *common], capture_output=True, text=True, timeout=timeout)
+    assert wait_for(lambda: gs("upload", str(plan_file), "--timeout", "2").returncode == 0, 60.0, 0.5)
+    monitor = popen([exe("mc-gs"), "status", "--follow", *common], stdout=subprocess.DEVNULL)
+    time.sleep(1.0)
+    r = gs("start")
+    assert r.returncode == 0, r.stderr
+    db_path = data / "missions.sqlite"
+
+    def captured():
+        try:
+            with sqlite3.connect(db_path, timeout=1) as db:
+                return db.execute("SELECT COUNT(DISTINCT constellation) FROM captures").fetchone()[0]
+        except sqlite3.Error:
+            return 0
+    assert wait_for(lambda: captured() >= 1, 150.0, 0.2)
+    monitor.send_signal(signal.SIGKILL)
+    monitor.wait(5)
+    with sqlite3.connect(db_path) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    r = gs("status")
+    assert r.returncode == 0 and "captured" in r.stdout
+    popen([exe("mc-gs"), "status", "--follow", "--until-done", *common], stdout=subprocess.DEVNULL)
+    assert wait_for(lambda: captured() == 4 or not stack.procs["sim"].poll() is None, 150.0, 0.5)
+    with sqlite3.connect(db_path) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        dup = db.execute("SELECT constellation, uav, COUNT(*) FROM captures GROUP BY 1, 2 HAVING COUNT(*) > 1")
+        assert dup.fetchall() == []
+    # the record may miss captures made while no ground station listened; the truth has all of them
+    stack.stop("sim")
+    caps = rows(stack.out_dir / "captures.csv")
+    assert len(caps) == 8
+    r = gs("abort")
+    assert r.returncode in (0, 1)
