@@ -100,15 +100,22 @@ def _is_loopback(endpoint: str) -> bool:
 class Subscription(Generic[M]):
     """A typed subscription; see :meth:`Bus.subscribe`."""
 
-    def __init__(self, bus: "Bus", key: str, cls: type[M], handler: Callable[[M], None]) -> None:
+    def __init__(self, bus: "Bus", key: str, cls: type[M], handler: Callable[[M], None],
+                 inline: bool = False) -> None:
         self.key, self.cls, self.handler = key, cls, handler
         self.received = 0
         self.dropped = 0
         self._bus = bus
-        self._sub = bus.session.declare_subscriber(key, self._on_sample)
+        self._sub = bus.session.declare_subscriber(key, self._on_inline if inline else self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self._bus._enqueue(self, sample.payload.to_bytes())
+
+    def _on_inline(self, sample: zenoh.Sample) -> None:
+        try:
+            self.deliver(sample.payload.to_bytes())
+        except Exception:
+            log.exception("an inline handler on %s failed", self.key)
 
     def deliver(self, payload: bytes) -> None:
         try:
@@ -148,8 +155,8 @@ class Bus:
         self.session = zenoh.open(conf)
         self.drops: Counter[str] = Counter()
         self.overflow = 0
-        self._inbox: queue.Queue = queue.Queue(maxsize=queue_size)
-        self._closing = threading.Event()
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()     # C-level: wakes the thread fast
+        self._queue_size = queue_size
         self._owned: list[Any] = []
         self._thread = threading.Thread(target=self._run, name="bus", daemon=True)
         self._thread.start()
@@ -159,9 +166,13 @@ class Bus:
         self._owned.append(pub._pub)
         return pub
 
-    def subscribe(self, key: str, cls: type[M], handler: Callable[[M], None]) -> Subscription[M]:
-        """Call ``handler(msg)`` on the bus thread for every valid message on ``key``."""
-        sub = Subscription(self, key, cls, handler)
+    def subscribe(self, key: str, cls: type[M], handler: Callable[[M], None],
+                  inline: bool = False) -> Subscription[M]:
+        """Call ``handler(msg)`` on the bus thread for every valid message on ``key``.
+
+        ``inline``: decode and call it in zenoh's callback instead, saving a thread
+        hop; only for handlers that take microseconds (storing the latest value)."""
+        sub = Subscription(self, key, cls, handler, inline)
         self._owned.append(sub._sub)
         return sub
 
@@ -201,24 +212,23 @@ class Bus:
         return out
 
     def _enqueue(self, sub: Subscription, payload: bytes) -> None:
-        try:
-            self._inbox.put_nowait((sub.deliver, payload))
-        except queue.Full:
+        if self._inbox.qsize() >= self._queue_size:
             self.overflow += 1
             sub.dropped += 1
+            return
+        self._inbox.put((sub.deliver, payload))
 
     def _enqueue_call(self, fn: Callable[[], None]) -> None:
-        try:
-            self._inbox.put_nowait((fn, None))
-        except queue.Full:
+        if self._inbox.qsize() >= self._queue_size:
             self.overflow += 1
+            return
+        self._inbox.put((fn, None))
 
     def _run(self) -> None:
-        while not self._closing.is_set():
-            try:
-                fn, payload = self._inbox.get(timeout=0.1)
-            except queue.Empty:
-                continue
+        while True:
+            fn, payload = self._inbox.get()
+            if fn is None:
+                return
             try:
                 fn() if payload is None else fn(payload)
             except Exception:
@@ -229,7 +239,7 @@ class Bus:
         return sum(self.drops.values()) + self.overflow
 
     def close(self) -> None:
-        self._closing.set()
+        self._inbox.put((None, None))
         self._thread.join(timeout=1.0)
         for entity in reversed(self._owned):
             try:

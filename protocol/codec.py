@@ -89,15 +89,18 @@ def from_dict(cls: type[M], body: dict[str, Any]) -> M:
     if body.get("_v") != cls.VERSION:
         raise ProtocolError("_v", f"unknown version {body.get('_v')!r} (this build reads {cls.VERSION})")
     specs = _specs(cls)
-    known = {s.name for s in specs} | {"_t", "_v"}
-    unknown = sorted(str(k) for k in body if k not in known)
-    if unknown:
-        raise ProtocolError(unknown[0], "unknown field")
+    if len(body) != len(specs) + 2:
+        known = {s.name for s in specs} | {"_t", "_v"}
+        unknown = sorted(str(k) for k in body if k not in known)
+        if unknown:
+            raise ProtocolError(unknown[0], "unknown field")
     values = {}
     for spec in specs:
-        if spec.name not in body:
-            raise ProtocolError(spec.name, "missing field")
-        values[spec.name] = _check(spec, body[spec.name])
+        try:
+            value = body[spec.name]
+        except KeyError:
+            raise ProtocolError(spec.name, "missing field") from None
+        values[spec.name] = _check(spec, value)
     return cls(**values)
 
 
@@ -149,8 +152,10 @@ def _check_array(spec: _FieldSpec, value: Any) -> np.ndarray:
     if len(raw) != 8 * math.prod(shape):
         raise ProtocolError(spec.name, f"{len(raw)} bytes do not hold shape {tuple(shape)}")
     arr = np.frombuffer(raw, dtype=_F8).reshape(shape)
-    if not np.isfinite(arr).all():
-        raise ProtocolError(spec.name, "contains NaN or infinity")
+    # one reduction instead of an elementwise test: NaN and infinity survive a sum
+    # (sums beyond 1e308 are refused too: no field of ours carries such values)
+    if arr.size and not math.isfinite(float(np.add.reduce(arr, axis=None))):
+        raise ProtocolError(spec.name, "contains NaN or infinity (or values too large to add)")
     return arr
 
 

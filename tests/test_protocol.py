@@ -32,7 +32,7 @@ def _strategy_for(cls):
         elif spec.kind is bool:
             parts[name] = st.booleans()
         elif spec.kind is str:
-            parts[name] = st.sampled_from(spec.choices) if spec.choices else st.text(max_size=40)
+            parts[name] = st.sampled_from(spec.choices) if spec.choices else st.text(max_size=min(40, spec.max_len))
         elif spec.kind is bytes:
             parts[name] = st.binary(max_size=200)
     return st.builds(cls, **parts)
