@@ -208,3 +208,21 @@ def _relloc_error(run: Path, lead: Track, fol: Track) -> dict:
     est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
     e = np.linalg.norm((est - true_rel)[valid, :2], axis=1)
     return {**stats(e), "fixes": int(valid.sum())}
+
+
+def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2: float = 1.5) -> float:
+    """Rest-to-rest time over ``distance_m`` under speed and acceleration limits."""
+    d_ramp = speed_m_s ** 2 / accel_m_s2
+    if distance_m <= d_ramp:
+        return 2.0 * math.sqrt(distance_m / accel_m_s2)
+    return 2.0 * speed_m_s / accel_m_s2 + (distance_m - d_ramp) / speed_m_s
+
+
+def mission_time_lower_bound_s(plan: Plan, hold_s: float = 2.0) -> float:
+    """The plan's legs (each the longer UAV leg) flown at 5 m/s and 1.5 m/s^2, plus
+    the hold before every capture; the first leg starts where the UAVs reached altitude."""
+    pts = [np.array(plan.start[:2], float)]
+    for c in plan.steps():
+        pts.append(np.array([[p.north_m, p.east_m] for p in c.poses]))
+    legs = [float(np.linalg.norm(b - a, axis=1).max()) for a, b in zip(pts[:-1], pts[1:])]
+    return sum(leg_time_lower_bound_s(d) for d in legs) + hold_s * len(legs)

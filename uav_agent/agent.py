@@ -72,9 +72,9 @@ class Agent:
             self.pub_prediction = bus.publisher(k.prediction(self.id), PredictedTrajectory)
             self.pub_capture = bus.publisher(k.capture, CaptureOrder)
         else:
-            bus.subscribe(k.prediction(self.peer_id), PredictedTrajectory, self._on_prediction)
-            bus.subscribe(k.capture, CaptureOrder, lambda m: self.inbox.put(("capture", m)))
-        bus.subscribe(k.state(self.peer_id), UavState, self._on_peer_state)
+            bus.subscribe(k.prediction(self.peer_id), PredictedTrajectory, self._on_prediction, inline=True)
+            bus.subscribe(k.capture, CaptureOrder, lambda m: self.inbox.put(("capture", m)), inline=True)
+        bus.subscribe(k.state(self.peer_id), UavState, self._on_peer_state, inline=True)
         bus.watch_liveliness(k.alive("agent", self.peer_id), self._on_peer_alive)
         bus.queryable(k.plan(self.id), self._on_plan)
         bus.queryable(k.command(self.id), self._on_command)
