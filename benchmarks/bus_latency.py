@@ -57,7 +57,7 @@ def measure(layer: str, topology: str, n: int) -> np.ndarray:
     bus = Bus(zenoh_config(opts("ping", topology, port)))
     got = threading.Event()
     msg = PredictedTrajectory(uav_id=1, t0_s=0.0, dt_s=0.05, step=0, down_m=-50.0, yaw_deg=0.0,
-                              states=np.random.default_rng(0).standard_normal((50, 6)))
+                              states=np.random.default_rng(0).standard_normal((50, 6)), formation=np.zeros((50, 3)))
     if layer != "raw":
         pub = bus.publisher("bench/ping", PredictedTrajectory)
         bus.subscribe("bench/pong", PredictedTrajectory, lambda m: got.set(), inline=layer == "inline")
@@ -93,7 +93,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=3000)
     args = p.parse_args()
-    print(f"round trips of a 50x6 prediction ({len(codec.encode(PredictedTrajectory(uav_id=1, t0_s=0.0, dt_s=0.05, step=0, down_m=0.0, yaw_deg=0.0, states=np.zeros((50, 6)))))} bytes), n = {args.n}")
+    print(f"round trips of a 50x6 prediction ({len(codec.encode(PredictedTrajectory(uav_id=1, t0_s=0.0, dt_s=0.05, step=0, down_m=0.0, yaw_deg=0.0, states=np.zeros((50, 6)), formation=np.zeros((50, 3)))))} bytes), n = {args.n}")
     print("layers: raw = zenoh bytes; inline = typed decode in zenoh's callback; "
           "project = typed, handler on the bus thread")
     print(f"{'topology':10s} {'layer':8s} {'median us':>10s} {'p99 us':>10s}")

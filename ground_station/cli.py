@@ -15,7 +15,7 @@ from .scene import load_scene
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         scene = load_scene(args.scene)
-        plan = make_plan(scene, args.tour, args.time_budget)
+        plan = make_plan(scene, args.tour, args.time_budget, args.transitions)
     except MulticoverError as exc:
         print(f"mc-gs plan: {exc}", file=sys.stderr)
         return 2
@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="plan JSON file to write")
     p.add_argument("--plot", help="also draw the plan (paper Fig. 8) to this PNG")
     p.add_argument("--tour", default="auto", choices=("auto", "exact", "heuristic", "genetic"))
+    p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
+                   help="smooth: planned formation transitions, tour by flight time (default); paper: the "
+                        "paper's straight lines and formation jumps, tour by distance")
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
     p.set_defaults(func=cmd_plan)

@@ -40,8 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     t = p.add_mutually_exclusive_group()
     t.add_argument("--speed", type=float, help="run the simulator X times faster than real time")
     t.add_argument("--lockstep", action="store_true", help="lockstep simulation: reproducible, as fast as it goes")
-    p.add_argument("--transitions", choices=("paper", "smooth"), default="paper",
-                   help="formation transitions: the paper's straight lines and jumps")
+    p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
+                   help="smooth (default): each leg one planned motion of the formation; paper: the paper's "
+                        "straight lines and formation jumps, the baseline")
     p.add_argument("--gnss-error", choices=("on", "off"), default="off",
                    help="simulate GNSS noise and bias (default off: the follower flies on GNSS until "
                         "relative localization is used)")
@@ -53,15 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    if args.transitions == "smooth":
-        print("mc-demo: --transitions smooth is not built yet; use --transitions paper", file=sys.stderr)
-        return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("truth.csv", "captures.csv", "relloc.csv", "summary.json", "camera.csv"):
         (out / stale).unlink(missing_ok=True)
     scene = load_scene(args.scene)
-    plan = make_plan(scene)
+    plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
     plot_plan(plan, _cuboids_of(plan), out / "plan.png")
     print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "

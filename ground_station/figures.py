@@ -80,7 +80,7 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     lead, fol = tracks(read_csv(run / "truth.csv"))
     caps = read_csv(run / "captures.csv")
     verdicts = judge_captures(plan, caps, lead, fol, 1e9)
-    offsets, steps = active_offsets(plan, lead.t, verdicts)
+    offsets, steps = active_offsets(plan, lead.t, verdicts, lead, fol)
     order = [plan.by_id[i] for i in plan.order]
     lead_ref = np.array([[order[s].poses[0].north_m, order[s].poses[0].east_m, order[s].poses[0].yaw_deg]
                          for s in steps])
@@ -117,23 +117,26 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     fig.savefig(out[-1])
     plt.close(fig)
 
+    at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
+    w = slice(at_alt[0] if len(at_alt) else 0, None)          # from the leader at altitude on
     err = fol.pos[:, :2] - fol_ref
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, dpi=110)
-    axes[0].plot(t, err[:, 0], color="tab:purple", lw=1.2)
+    axes[0].plot(t[w], err[w, 0], color="tab:purple", lw=1.2)
     axes[0].set_ylabel("north error [m]")
-    axes[1].plot(t, err[:, 1], color="tab:purple", lw=1.2)
+    axes[1].plot(t[w], err[w, 1], color="tab:purple", lw=1.2)
     axes[1].set_ylabel("east error [m]")
-    axes[2].plot(t, np.linalg.norm(err, axis=1), color="black", lw=1.2)
+    axes[2].plot(t[w], np.linalg.norm(err[w], axis=1), color="black", lw=1.2)
     axes[2].axhline(0.2, color="green", ls="--", lw=1, label="capture tolerance 0.2 m")
     axes[2].set_ylabel("|formation error| [m]")
     axes[2].set_xlabel("time [s]")
-    axes[2].set_yscale("symlog", linthresh=0.1)
     axes[2].legend(loc="upper right", fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
         for ct in cap_t:
             ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
-    axes[0].set_title("Fig. 11: formation error (follower against leader + reference offset), from ground truth")
+    mode = plan.raw.get("transitions", "paper")
+    axes[0].set_title(f"Fig. 11: formation error, {mode} transitions (follower against leader + reference offset; "
+                      "ground truth)", fontsize=10)
     fig.tight_layout()
     out.append(run / "formation_error.png")
     fig.savefig(out[-1])

@@ -53,16 +53,35 @@ class Plan:
         return json.dumps(self.raw, indent=1)
 
 
-def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0) -> Plan:
-    """Plan the constellations of every visible segment and their visiting order."""
+TRANSITION_SPEED_M_S = 4.5
+TRANSITION_ACCEL_M_S2 = 1.2
+TRANSITION_YAW_RATE_DEG_S = 30.0
+
+
+def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0,
+              transitions: str = "smooth") -> Plan:
+    """Plan the constellations of every visible segment and their visiting order.
+
+    ``paper``: the tour minimises distance (the longer UAV leg, paper IV-B);
+    ``smooth``: it minimises the flight time of the planned transitions, turns included.
+    """
+    if transitions not in ("paper", "smooth"):
+        raise PlanError(f"transitions: {transitions!r} is not paper or smooth")
     t0 = time.perf_counter()
     lim = Limits.of(scene)
     segments = partition(visible_segments(scene), lim.l_max_m)
     consts = plan_constellations(scene, segments)
     start = np.asarray(scene.start[:2], float)
     poses = np.array([[[p.north_m, p.east_m] for p in c.poses] for c in consts]).reshape(len(consts), 2, 2)
-    cost = tour.leg_costs(start, poses)
+    dist = tour.leg_costs(start, poses)
+    if transitions == "smooth":
+        yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), 2)
+        cost = tour.leg_times(start, poses, np.zeros(2), yaws,   # the UAVs start facing north
+                              TRANSITION_SPEED_M_S, TRANSITION_ACCEL_M_S2, np.radians(TRANSITION_YAW_RATE_DEG_S))
+    else:
+        cost = dist
     result = tour.solve(cost, tour_method, time_budget_s)
+    dist_cost = tour.path_cost(dist, np.array(result.order, int))
     leader_pts = np.concatenate([start[:1], poses[list(result.order), 0]])
     leader_path = float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum())
     doc = {
@@ -84,9 +103,11 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
                       "face": s.face} for s in segments],
         "constellations": [_constellation_doc(c) for c in consts],
         "order": list(result.order),
-        "leader_path_m": round(leader_path, 3), "cost_m": round(result.cost_m, 3),
+        "leader_path_m": round(leader_path, 3), "cost_m": round(dist_cost, 3),
+        "transitions": transitions,
         "planner": {"tour": result.method, "optimal": result.optimal,
-                    "lower_bound_m": round(result.lower_bound_m, 3),
+                    "objective": "flight time (s)" if transitions == "smooth" else "distance (m)",
+                    "objective_value": round(result.cost_m, 3), "lower_bound": round(result.lower_bound_m, 3),
                     "time_s": round(time.perf_counter() - t0, 4)},
     }
     return parse_plan(doc)

@@ -117,16 +117,42 @@ def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Tr
     return verdicts
 
 
-def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict]) -> tuple[np.ndarray, np.ndarray]:
+def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict],
+                   lead: Track | None = None, fol: Track | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The reference formation offset and step index at every time: step i from the
-    capture of step i-1 to its own capture."""
+    capture of step i-1 to its own capture.
+
+    Paper transitions: the offset jumps to constellation i's at the start of leg i.
+    Smooth transitions: it blends from the previous offset (on the first leg, the
+    UAVs' offset when the leader reached altitude) with the leader's progress along
+    the leg, as the leader plans it (smoothstep of the distance covered)."""
     steps = np.zeros(len(t), int)
     for v in verdicts:
         if not math.isnan(v.t_s):
             steps[t > v.t_s + 1e-6] = v.step + 1
     steps = np.minimum(steps, len(plan.order) - 1)
     offsets = np.array([plan.offset(plan.order[s]) for s in range(len(plan.order))])
-    return offsets[steps], steps
+    out = offsets[steps]
+    if plan.raw.get("transitions") != "smooth" or lead is None or fol is None:
+        return out, steps
+    at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
+    first = at_alt[0] if len(at_alt) else 0
+    for i in range(len(plan.order)):
+        idx = np.flatnonzero(steps == i)
+        idx = idx[idx >= first]
+        if len(idx) == 0:
+            continue
+        k0 = idx[0]
+        start = lead.pos[k0, :2]
+        target = np.array([plan.steps()[i].poses[0].north_m, plan.steps()[i].poses[0].east_m])
+        length = float(np.linalg.norm(target - start))
+        off0 = offsets[i - 1] if i > 0 else fol.pos[k0, :2] - lead.pos[k0, :2]
+        if length < 1e-6:
+            continue
+        progress = np.clip((lead.pos[idx, :2] - start) @ ((target - start) / length) / length, 0.0, 1.0)
+        blend = progress * progress * (3 - 2 * progress)
+        out[idx] = off0 + np.outer(blend, offsets[i] - off0)
+    return out, steps
 
 
 def stats(x: np.ndarray) -> dict:
@@ -150,7 +176,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     cap_times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
     t_end = max(cap_times) if cap_times else float(lead.t[-1])
     win = (lead.t >= t_start) & (lead.t <= t_end)
-    offsets, steps = active_offsets(plan, lead.t, verdicts)
+    offsets, steps = active_offsets(plan, lead.t, verdicts, lead, fol)
     err_vec = fol.pos[:, :2] - lead.pos[:, :2] - offsets
     err = np.linalg.norm(err_vec, axis=1)
     lead_targets = np.array([[plan.by_id[plan.order[s]].poses[0].north_m, plan.by_id[plan.order[s]].poses[0].east_m]

@@ -40,6 +40,20 @@ def leg_costs(start: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.sqrt((diff ** 2).sum(-1)).max(-1)
 
 
+def leg_times(start: np.ndarray, poses: np.ndarray, start_yaw: np.ndarray, yaws: np.ndarray,
+              speed_m_s: float, accel_m_s2: float, yaw_rate_rad_s: float) -> np.ndarray:
+    """(n+1)x(n+1) flight times of smooth transitions: the longest UAV leg flown
+    rest to rest under the speed and acceleration limits, or the turn (smoothstep:
+    1.5 times the mean rate), whichever takes longer."""
+    dist = leg_costs(start, poses)
+    ramp = speed_m_s ** 2 / accel_m_s2
+    t_move = np.where(dist <= ramp, 2 * np.sqrt(dist / accel_m_s2),
+                      2 * speed_m_s / accel_m_s2 + (dist - ramp) / speed_m_s)
+    y = np.concatenate([start_yaw[None], yaws], axis=0)               # (n+1, k) rad
+    turn = np.abs((y[:, None, :] - y[None, :, :] + np.pi) % (2 * np.pi) - np.pi).max(-1)
+    return np.maximum(t_move, 1.5 * turn / yaw_rate_rad_s)
+
+
 def path_cost(cost: np.ndarray, order: np.ndarray) -> float:
     nodes = np.concatenate([[0], np.asarray(order) + 1])
     return float(cost[nodes[:-1], nodes[1:]].sum())

@@ -42,9 +42,11 @@ class UavState:
 
 @message("prediction")
 class PredictedTrajectory:
-    """The MPC's predicted trajectory: row k is the state at ``t0_s + k * dt_s``.
+    """The leader's predicted trajectory: row k is the state at ``t0_s + k * dt_s``.
 
-    Columns of ``states``: north_m, east_m, vn_m_s, ve_m_s, an_m_s2, ae_m_s2.
+    Columns of ``states``: north_m, east_m, vn_m_s, ve_m_s, an_m_s2, ae_m_s2. Row k of
+    ``formation`` is what the leader wants of the follower at the same time: the
+    offset north_m, east_m (follower minus leader) and the follower's yaw_deg.
     """
     uav_id: int = field(metadata=_ID)
     t0_s: float
@@ -53,6 +55,7 @@ class PredictedTrajectory:
     down_m: float
     yaw_deg: float
     states: np.ndarray = field(metadata={"shape": (None, 6)})
+    formation: np.ndarray = field(metadata={"shape": (None, 3)})
 
 
 @message("mission_plan")

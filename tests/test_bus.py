@@ -16,7 +16,7 @@ def test_typed_messages_flow_and_bad_ones_are_dropped(router, bus):
         bus.subscribe("mc/test/x", m.PredictedTrajectory, got.append)
         pub = other.publisher("mc/test/x", m.PredictedTrajectory)
         msg = m.PredictedTrajectory(uav_id=1, t0_s=1.0, dt_s=0.05, step=2, down_m=-50.0, yaw_deg=0.0,
-                                    states=np.arange(300.0).reshape(50, 6))
+                                    states=np.arange(300.0).reshape(50, 6), formation=np.zeros((50, 3)))
         assert wait_for(lambda: (pub.put(msg), bool(got))[1], 5.0)
         assert np.array_equal(got[0].states, msg.states) and got[0].step == 2
         other.session.put("mc/test/x", b"\x93garbage")

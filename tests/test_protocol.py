@@ -57,7 +57,8 @@ def test_round_trip(cls, data):
 
 def _prediction(states=None):
     return m.PredictedTrajectory(uav_id=1, t0_s=2.0, dt_s=0.05, step=0, down_m=-50.0, yaw_deg=90.0,
-                                 states=np.zeros((50, 6)) if states is None else states)
+                                 states=np.zeros((50, 6)) if states is None else states,
+                                 formation=np.zeros((50, 3)))
 
 
 def _body(msg):

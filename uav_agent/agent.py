@@ -151,6 +151,7 @@ class Agent:
                 return commands, order
             if kind == "plan":
                 self.mission_id, plan = value
+                self.executor_transitions = str(plan.raw.get("transitions", "paper"))
                 self.executor = MissionExecutor(self.role, plan, self.mission_id, self._executor_settings())
                 self._event("plan_accepted", -1, f"{len(plan.constellations)} constellations")
             elif kind == "command":
@@ -162,9 +163,11 @@ class Agent:
 
     def _executor_settings(self) -> ExecutorSettings:
         s = self.ctx.settings
+        transitions = self.executor_transitions
         return ExecutorSettings(horizon=s.control.horizon, period_s=s.control.period_s,
                                 cruise_speed_m_s=s.control.cruise_speed_m_s, mission=s.mission,
-                                stale_prediction_s=s.control.stale_prediction_periods * s.control.period_s)
+                                stale_prediction_s=s.control.stale_prediction_periods * s.control.period_s,
+                                transitions=transitions)
 
     def control_step(self) -> None:
         c, tel = self.client, self.client.position
@@ -192,9 +195,11 @@ class Agent:
         c.send_velocity(tel.t_s, float(u[0]), float(u[1]), vd, yaw_sp)
         self.u_prev = u
         if self.role == "leader" and states is not None:
+            formation = d.formation if d.formation is not None else np.zeros((len(states), 3))
             self.pub_prediction.put(PredictedTrajectory(uav_id=self.id, t0_s=tel.t_s, dt_s=self.period_s,
                                                         step=d.step, down_m=tel.down_m,
-                                                        yaw_deg=math.degrees(yaw_sp), states=states))
+                                                        yaw_deg=math.degrees(yaw_sp), states=states,
+                                                        formation=formation))
         if d.capture_order is not None:
             self.pub_capture.put(d.capture_order)
         if d.capture_sequence is not None:

@@ -54,6 +54,7 @@ class Decision:
     events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
     pose_error_m: float = 0.0
     leader_stale: bool = False
+    formation: np.ndarray | None = None     # leader: (h, 3) offset north, east, follower yaw (deg)
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ class ExecutorSettings:
     cruise_speed_m_s: float
     mission: MissionSettings
     stale_prediction_s: float = 0.15
+    transitions: str = "paper"            # paper: straight line and jumps; smooth: planned transitions
+    transition_accel_m_s2: float = 1.2    # below the vehicle's 1.5 m/s^2, a margin for tracking
+    yaw_rate_deg_s: float = 30.0
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
@@ -89,6 +93,8 @@ class MissionExecutor:
         self.last_order: CaptureOrder | None = None
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
+        self.leg: trajectory.Transition | None = None
+        self.leg_step = -1
 
     # ------------------------------------------------------------ helpers
     def pose(self, step: int | None = None) -> tuple[np.ndarray, float]:
@@ -182,9 +188,19 @@ class MissionExecutor:
             return
         target, yaw = self.pose()
         pos = ob.state[[0, 3]]
-        d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
-                                                        self.cfg.period_s, self.cfg.horizon)
-        d.yaw_rad = yaw
+        times = ob.t_s + self.cfg.period_s * np.arange(1, self.cfg.horizon + 1)
+        follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
+        if self.cfg.transitions == "smooth":
+            leg = self._transition(ob, pos)
+            ref = leg.sample(times)
+            d.ref_pos, d.ref_vel = ref["pos"], ref["vel"]
+            d.yaw_rad = float(leg.sample(np.array([ob.t_s]))["leader_yaw"][0])
+            d.formation = np.column_stack([ref["offset"], np.degrees(ref["follower_yaw"])])
+        else:
+            d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
+                                                            self.cfg.period_s, self.cfg.horizon)
+            d.yaw_rad = yaw
+            d.formation = np.tile([*self.offset(self.step), math.degrees(follower_yaw)], (self.cfg.horizon, 1))
         err = float(np.linalg.norm(pos - target))
         d.pose_error_m = err
         m = self.cfg.mission
@@ -212,6 +228,24 @@ class MissionExecutor:
                                                capture_t_s=self.capture_at)
         else:
             self.hold_since = None
+
+    def _transition(self, ob: Observation, pos: np.ndarray) -> trajectory.Transition:
+        """The planned motion of the formation to the current step's constellation."""
+        if self.leg is None or self.leg_step != self.step:
+            target, yaw = self.pose()
+            fol = ob.follower_state
+            if self.step == 0:
+                off0 = (np.array([fol.north_m, fol.east_m]) - pos) if fol else self.offset(0)
+                fyaw0 = math.radians(fol.yaw_deg) if fol else ob.yaw_rad
+            else:
+                off0 = self.offset(self.step - 1)
+                fyaw0 = math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
+            fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
+            self.leg = trajectory.Transition.plan(
+                ob.t_s, pos, target, off0, self.offset(self.step), (ob.yaw_rad, fyaw0), (yaw, fyaw1),
+                self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2, math.radians(self.cfg.yaw_rate_deg_s))
+            self.leg_step = self.step
+        return self.leg
 
     def _advance(self, d: Decision) -> None:
         self.hold_since, self.capture_at = None, None
@@ -244,15 +278,22 @@ class MissionExecutor:
         self.step = max(0, min(pred.step, len(self.steps) - 1))
         offset = self.offset(self.step)
         stale = ob.t_s - pred.t0_s > self.cfg.stale_prediction_s
+        rows = pred.formation if len(pred.formation) == len(pred.states) else None
         if stale and lead is not None:
             # keep the formation relative to the last known leader state
-            target = np.array([lead.north_m, lead.east_m]) + offset
+            now_offset = rows[0, :2] if rows is not None else offset
+            target = np.array([lead.north_m, lead.east_m]) + now_offset
             d.ref_pos, d.ref_vel = trajectory.hold_reference(target, self.cfg.horizon)
         else:
-            d.ref_pos, d.ref_vel = trajectory.shifted_prediction(pred.t0_s, pred.dt_s, pred.states, ob.t_s,
-                                                                 self.cfg.period_s, self.cfg.horizon, offset)
+            d.ref_pos, d.ref_vel = trajectory.shifted_prediction(
+                pred.t0_s, pred.dt_s, pred.states, ob.t_s, self.cfg.period_s, self.cfg.horizon,
+                rows[:, :2] if rows is not None else offset)
         d.leader_stale = stale
-        _, d.yaw_rad = self.pose()
+        if rows is not None:
+            t_rows = pred.t0_s + pred.dt_s * np.arange(1, len(rows) + 1)
+            d.yaw_rad = wrap(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
+        else:
+            _, d.yaw_rad = self.pose()
         if lead is not None:
             formation_target = np.array([lead.north_m, lead.east_m]) + offset
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
