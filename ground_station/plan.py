@@ -53,9 +53,7 @@ class Plan:
         return json.dumps(self.raw, indent=1)
 
 
-TRANSITION_SPEED_M_S = 4.5
-TRANSITION_ACCEL_M_S2 = 1.2
-TRANSITION_YAW_RATE_DEG_S = 30.0
+TRANSITION = {"speed_m_s": 4.5, "accel_m_s2": 1.2, "yaw_rate_deg_s": 30.0}   # smooth legs, as agents fly them
 
 
 def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0,
@@ -77,7 +75,8 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     if transitions == "smooth":
         yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), 2)
         cost = tour.leg_times(start, poses, np.zeros(2), yaws,   # the UAVs start facing north
-                              TRANSITION_SPEED_M_S, TRANSITION_ACCEL_M_S2, np.radians(TRANSITION_YAW_RATE_DEG_S))
+                              TRANSITION["speed_m_s"], TRANSITION["accel_m_s2"],
+                              np.radians(TRANSITION["yaw_rate_deg_s"]))
     else:
         cost = dist
     result = tour.solve(cost, tour_method, time_budget_s)
@@ -105,6 +104,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         "order": list(result.order),
         "leader_path_m": round(leader_path, 3), "cost_m": round(dist_cost, 3),
         "transitions": transitions,
+        **({"transition": dict(TRANSITION)} if transitions == "smooth" else {}),
         "planner": {"tour": result.method, "optimal": result.optimal,
                     "objective": "flight time (s)" if transitions == "smooth" else "distance (m)",
                     "objective_value": round(result.cost_m, 3), "lower_bound": round(result.lower_bound_m, 3),

@@ -151,7 +151,7 @@ class Agent:
                 return commands, order
             if kind == "plan":
                 self.mission_id, plan = value
-                self.executor_transitions = str(plan.raw.get("transitions", "paper"))
+                self.executor_plan = plan
                 self.executor = MissionExecutor(self.role, plan, self.mission_id, self._executor_settings())
                 self._event("plan_accepted", -1, f"{len(plan.constellations)} constellations")
             elif kind == "command":
@@ -163,11 +163,15 @@ class Agent:
 
     def _executor_settings(self) -> ExecutorSettings:
         s = self.ctx.settings
-        transitions = self.executor_transitions
+        plan = self.executor_plan.raw
+        leg = plan.get("transition", {})
         return ExecutorSettings(horizon=s.control.horizon, period_s=s.control.period_s,
-                                cruise_speed_m_s=s.control.cruise_speed_m_s, mission=s.mission,
+                                cruise_speed_m_s=float(leg.get("speed_m_s", s.control.cruise_speed_m_s)),
+                                mission=s.mission,
                                 stale_prediction_s=s.control.stale_prediction_periods * s.control.period_s,
-                                transitions=transitions)
+                                transitions=str(plan.get("transitions", "paper")),
+                                transition_accel_m_s2=float(leg.get("accel_m_s2", 1.2)),
+                                yaw_rate_deg_s=float(leg.get("yaw_rate_deg_s", 30.0)))
 
     def control_step(self) -> None:
         c, tel = self.client, self.client.position
