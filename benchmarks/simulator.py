@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ground_station.launcher import free_port_offset  # noqa: E402
 from protocol import px4  # noqa: E402
-from simulator.camera import DownwardCameraModel, GroundRenderer  # noqa: E402
+from protocol.downward_camera import DownwardCamera  # noqa: E402
+from simulator.camera import GroundRenderer  # noqa: E402
 from simulator.quadrotor import QuadParams, QuadState, Quadrotors  # noqa: E402
 from simulator.sensors import NoiseSettings  # noqa: E402
 from simulator.world import SimConfig, World  # noqa: E402
@@ -48,7 +49,7 @@ def world_rtf(n: int, seconds: float = 30.0) -> float:
 
 
 def render_ms(frames: int = 200) -> tuple[float, float]:
-    r = GroundRenderer(DownwardCameraModel())
+    r = GroundRenderer(DownwardCamera())
     rng = np.random.default_rng(0)
     ts = []
     for _ in range(frames):

@@ -39,37 +39,29 @@ class GroundStation:
                 log.warning("bad reply on %s: %s", key, exc)
         return None
 
-    def upload(self, plan: Plan, mission_id: str, timeout_s: float = 5.0) -> dict[int, PlanAck]:
-        """Send the plan to every agent it names; raise LinkError naming any agent that
-        did not answer or refused."""
-        msg = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+    def _ask_each(self, agents: list[int], key_of, payload: bytes, cls, what: str, timeout_s: float) -> dict:
+        """Ask every agent; raise LinkError naming each that did not answer or refused."""
         acks, problems = {}, []
-        for uav in plan_agents(plan):
-            ack = self._ask(self.keys.plan(uav), msg, PlanAck, timeout_s)
+        for uav in agents:
+            ack = self._ask(key_of(uav), payload, cls, timeout_s)
             if ack is None:
                 problems.append(f"agent {uav} did not answer within {timeout_s:g} s")
             elif not ack.accepted:
-                problems.append(f"agent {uav} refused the plan: {ack.reason}")
+                problems.append(f"agent {uav} refused {what}: {ack.reason}")
             else:
                 acks[uav] = ack
         if problems:
-            raise LinkError("upload failed: " + "; ".join(problems))
+            raise LinkError(f"{what} failed: " + "; ".join(problems))
         return acks
+
+    def upload(self, plan: Plan, mission_id: str, timeout_s: float = 5.0) -> dict[int, PlanAck]:
+        """Send the plan to every agent it names and collect their acknowledgements."""
+        msg = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+        return self._ask_each(plan_agents(plan), self.keys.plan, msg, PlanAck, "the plan", timeout_s)
 
     def command(self, command: str, mission_id: str, agents: list[int], timeout_s: float = 3.0) -> dict[int, CommandAck]:
         msg = codec.encode(MissionCommand(mission_id=mission_id, command=command))
-        acks, problems = {}, []
-        for uav in agents:
-            ack = self._ask(self.keys.command(uav), msg, CommandAck, timeout_s)
-            if ack is None:
-                problems.append(f"agent {uav} did not answer")
-            elif not ack.accepted:
-                problems.append(f"agent {uav} refused {command}: {ack.reason}")
-            else:
-                acks[uav] = ack
-        if problems:
-            raise LinkError(f"{command} failed: " + "; ".join(problems))
-        return acks
+        return self._ask_each(agents, self.keys.command, msg, CommandAck, command, timeout_s)
 
     def follow(self, on_event: Callable[[MissionEvent], None],
                on_status: Callable[[AgentStatus], None] | None = None) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simulator.camera import DownwardCameraModel, footprint, polygon_overlap
+from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
 
 from .plan import Plan, load_plan
 
@@ -184,7 +184,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     holding = (np.linalg.norm(lead.pos[:, :2] - lead_targets, axis=1) < 1.0) & (
         np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
     cam_doc = plan.raw.get("downward_camera", {})
-    cam = DownwardCameraModel(cam_doc.get("width_px", 640), cam_doc.get("height_px", 480),
+    cam = DownwardCamera(cam_doc.get("width_px", 640), cam_doc.get("height_px", 480),
                               cam_doc.get("hfov_deg", 60.0))
     overlap = np.array([polygon_overlap(footprint(cam, lead.pos[k], np.radians(lead.att_deg[k])),
                                         footprint(cam, fol.pos[k], np.radians(fol.att_deg[k])))

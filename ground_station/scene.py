@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from protocol.downward_camera import DownwardCamera
 from protocol.errors import SceneError
 
 
@@ -22,19 +23,6 @@ class Camera:
     focal_length_mm: float
     aperture_deg: float
     resolution_px: int
-
-
-@dataclass(frozen=True)
-class DownwardCamera:
-    """The downward camera used for relative localization."""
-    hfov_deg: float = 60.0
-    width_px: int = 640
-    height_px: int = 480
-
-    @property
-    def vfov_deg(self) -> float:
-        half = math.tan(math.radians(self.hfov_deg) / 2) * self.height_px / self.width_px
-        return math.degrees(2 * math.atan(half))
 
 
 @dataclass(frozen=True)
@@ -122,9 +110,9 @@ def parse_scene(data: Any) -> Scene:
         min_distance_m=_number(m.get("min_distance_m", 5.0), "min_distance_m", positive=True),
         min_baseline_m=_number(m.get("min_baseline_m", 2.0), "min_baseline_m", positive=True),
         downward_camera=DownwardCamera(
-            _number(down.get("hfov_deg", 60.0), "downward_camera.hfov_deg", positive=True),
             int(_number(down.get("width_px", 640), "downward_camera.width_px", positive=True, integer=True)),
-            int(_number(down.get("height_px", 480), "downward_camera.height_px", positive=True, integer=True))))
+            int(_number(down.get("height_px", 480), "downward_camera.height_px", positive=True, integer=True)),
+            _number(down.get("hfov_deg", 60.0), "downward_camera.hfov_deg", positive=True)))
     for i, p in enumerate(scene.start):
         for j, c in enumerate(scene.cuboids):
             if c.contains(np.array(p)):

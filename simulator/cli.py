@@ -49,9 +49,7 @@ def sim_config(args: argparse.Namespace) -> SimConfig:
         from ground_station.scene import load_scene
         scene = load_scene(args.scene)
         start = [tuple(s) for s in scene.start]
-        d = scene.downward_camera
-        from .camera import DownwardCameraModel
-        cam = DownwardCameraModel(d.width_px, d.height_px, d.hfov_deg)
+        cam = scene.downward_camera
     n = args.vehicles or len(start)
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))

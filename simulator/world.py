@@ -16,7 +16,9 @@ from protocol import px4
 from protocol.messages import DownwardFrame, UwbRange
 
 from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
-from .camera import DownwardCameraModel, GroundRenderer
+from protocol.downward_camera import DownwardCamera
+
+from .camera import GroundRenderer
 from .mavlink_link import UdpLink
 from .quadrotor import QuadParams, QuadState, Quadrotors, euler_from_quat
 from .sensors import NavigationNoise, NoiseSettings, Wind, uwb_ranges
@@ -40,7 +42,7 @@ class SimConfig:
     noise: NoiseSettings = field(default_factory=NoiseSettings)
     autopilot: AutopilotSettings = field(default_factory=AutopilotSettings)
     quad: QuadParams = field(default_factory=QuadParams)
-    camera: DownwardCameraModel = field(default_factory=DownwardCameraModel)
+    camera: DownwardCamera = field(default_factory=DownwardCamera)
     camera_rate_hz: float = 5.0
     uwb_rate_hz: float = 10.0
     truth_rate_hz: float = 20.0

@@ -1,0 +1,73 @@
+"""The downward camera's geometry, shared by the scene file, the simulator, the run
+report and the agents: a pinhole fixed to the airframe looking down."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+# camera axes in the body frame (FRD): image x -> body right, image y -> body back, optical axis down
+BODY_FROM_CAMERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class DownwardCamera:
+    """The pinhole downward camera fixed to the airframe (relative localization)."""
+    width_px: int = 640
+    height_px: int = 480
+    hfov_deg: float = 60.0
+
+    @property
+    def focal_px(self) -> float:
+        return (self.width_px / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+
+    @property
+    def vfov_deg(self) -> float:
+        return math.degrees(2 * math.atan((self.height_px / 2) / self.focal_px))
+
+    @property
+    def K(self) -> np.ndarray:
+        f = self.focal_px
+        return np.array([[f, 0.0, self.width_px / 2], [0.0, f, self.height_px / 2], [0.0, 0.0, 1.0]])
+
+
+def rotation_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Body-to-world rotation (ZYX)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+                     [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+                     [-sp, sr * cp, cr * cp]])
+
+
+def world_from_camera(euler: np.ndarray) -> np.ndarray:
+    return rotation_from_euler(*euler) @ BODY_FROM_CAMERA
+
+
+def ground_homography(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.ndarray:
+    """3x3 map from ground (north, east, 1) to image pixels (homogeneous)."""
+    r_cw = world_from_camera(euler).T
+    return cam.K @ np.column_stack([r_cw[:, 0], r_cw[:, 1], -r_cw @ pos])
+
+
+def footprint(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.ndarray:
+    """(4, 2) ground corners (north, east) of the image, or an empty array if the
+    camera sees the horizon."""
+    r_wc = world_from_camera(euler)
+    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
+    rays = np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]) @ r_wc.T
+    if (rays[:, 2] <= 1e-6).any() or pos[2] >= 0:
+        return np.zeros((0, 2))
+    scale = -pos[2] / rays[:, 2]
+    return pos[:2] + rays[:, :2] * scale[:, None]
+
+
+def polygon_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    """Area of the intersection of two convex polygons over the area of the smaller."""
+    if len(a) < 3 or len(b) < 3:
+        return 0.0
+    area, _ = cv2.intersectConvexConvex(a.astype(np.float32), b.astype(np.float32))
+    smaller = min(cv2.contourArea(a.astype(np.float32)), cv2.contourArea(b.astype(np.float32)))
+    return float(area / smaller) if smaller > 0 else 0.0
