@@ -145,7 +145,7 @@ class FormationMpc:
         if self._prev is not None:
             self._solver.warm_start(x=self._prev, y=self._prev_y)
         t0 = time.perf_counter()
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         elapsed = time.perf_counter() - t0
         status = str(res.info.status)
         ok = res.x is not None and np.isfinite(res.x).all() and (
