@@ -46,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gnss-error", choices=("on", "off"), default="off",
                    help="simulate GNSS noise and bias (default off: the follower flies on GNSS until "
                         "relative localization is used)")
+    p.add_argument("--relloc", choices=("on", "off"), default="off",
+                   help="the follower's relative localization (downward cameras + UWB; experimental, default off)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
     p.add_argument("--fleet", default="demo")
     p.add_argument("--seed", type=int, default=1)
@@ -78,8 +80,8 @@ def run_demo(args: argparse.Namespace) -> int:
     try:
         stack.start_router()
         stack.start_sim(str(args.scene), sim_args)
-        stack.start_agent(1, "leader")
-        stack.start_agent(2, "follower")
+        stack.start_agent(1, "leader", ["--relloc", args.relloc])
+        stack.start_agent(2, "follower", ["--relloc", args.relloc])
         bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)

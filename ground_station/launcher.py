@@ -100,7 +100,8 @@ class Stack:
 
     def start_agent(self, uav: int, role: str, extra: list[str] = ()) -> None:
         self.start(f"agent{uav}", "mc-agent", ["--id", str(uav), "--role", role, "--port-offset",
-                                               str(self.port_offset), *extra, *self.common()])
+                                               str(self.port_offset), "--out", str(self.out_dir), *extra,
+                                               *self.common()])
 
     def failed(self) -> list[str]:
         """Names of processes that have exited."""

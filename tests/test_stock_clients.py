@@ -43,3 +43,24 @@ def test_mavsdk_connects_arms_takes_off_and_flies_offboard_velocity(popen):
     assert telemetry.armed()
     offboard.stop()
     action.land()
+
+
+@pytest.mark.timeout(60)
+def test_mavproxy_connects_on_the_ground_station_link_and_shows_the_mode(popen, tmp_path):
+    mavproxy = exe("mavproxy.py")
+    import os
+    if not os.path.exists(mavproxy):
+        pytest.skip("MAVProxy is not installed")
+    from ground_station.launcher import free_port_offset
+    off = free_port_offset(1)
+    popen([exe("mc-sim"), "--vehicles", "1", "--port-offset", str(off), "--connect", "tcp/127.0.0.1:9",
+           "--duration", "40"], stdout=subprocess.DEVNULL)
+    p = popen([mavproxy, f"--master=udpin:127.0.0.1:{14550 + off}", "--non-interactive"], cwd=tmp_path)
+    seen = b""
+    deadline = time.monotonic() + 30
+    while b"Mode LOITER" not in seen and time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if not line:
+            break
+        seen += line
+    assert b"Detected vehicle 1:1" in seen and b"Mode LOITER" in seen, seen.decode(errors="replace")

@@ -23,6 +23,7 @@ from .estimator import HorizontalKalman
 from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExecutor, Observation
 from .formation_mpc import FormationMpc, MpcSettings
 from .model import load_model
+from .relative_localization import FollowerLocalizer, LeaderFeatures
 
 log = logging.getLogger(__name__)
 ALTITUDE_GAIN_1_S = 1.0
@@ -38,8 +39,12 @@ class Peer:
 
 
 class Agent:
-    def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_id: int, mavlink_url: str) -> None:
+    def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_id: int, mavlink_url: str,
+                 relloc: bool = True, out_dir: str | None = None) -> None:
         self.ctx, self.id, self.role, self.peer_id = ctx, uav_id, role, peer_id
+        self.relloc, self.out_dir = relloc, out_dir
+        self.localizer = None
+        self.localization = "gnss"
         c = ctx.settings.control
         self.period_s = c.period_s
         self.model = load_model(c.model_file or None)
@@ -75,6 +80,10 @@ class Agent:
             bus.subscribe(k.prediction(self.peer_id), PredictedTrajectory, self._on_prediction, inline=True)
             bus.subscribe(k.capture, CaptureOrder, lambda m: self.inbox.put(("capture", m)), inline=True)
         bus.subscribe(k.state(self.peer_id), UavState, self._on_peer_state, inline=True)
+        if self.relloc and self.role == "leader":
+            self.localizer = LeaderFeatures(bus, k, self.id)
+        elif self.relloc:
+            self.localizer = FollowerLocalizer(bus, k, self.id, self.peer_id, self.out_dir)
         bus.watch_liveliness(k.alive("agent", self.peer_id), self._on_peer_alive)
         bus.queryable(k.plan(self.id), self._on_plan)
         bus.queryable(k.command(self.id), self._on_command)
@@ -86,6 +95,8 @@ class Agent:
     def _on_peer_state(self, msg: UavState) -> None:
         if msg.uav_id == self.peer_id:
             self.peer.state = msg
+            if isinstance(self.localizer, FollowerLocalizer):
+                self.localizer.note_leader_state(msg)
 
     def _on_peer_alive(self, key: str, alive: bool) -> None:
         self.peer.alive = alive
@@ -176,8 +187,7 @@ class Agent:
     def control_step(self) -> None:
         c, tel = self.client, self.client.position
         commands, order = self._drain_inbox()
-        x = self.kf.update(np.array([tel.north_m, tel.east_m]), np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s,
-                           self.u_prev)
+        x = self.kf.update(self._position(tel), np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev)
         yaw = c.attitude_rad[2]
         if self.executor is None:
             self._publish_state(tel, x, yaw, "idle", -1, 0.0)
@@ -211,6 +221,19 @@ class Agent:
         for kind, constellation, detail in d.events:
             self._event(kind, constellation, detail, step=d.step)
         self._publish_state(tel, x, yaw, d.phase, d.step, d.pose_error_m)
+
+    def _position(self, tel) -> np.ndarray:
+        """The follower's position source: its navigation solution, corrected by
+        relative localization while fixes come in; GNSS alone otherwise."""
+        if not isinstance(self.localizer, FollowerLocalizer):
+            return np.array([tel.north_m, tel.east_m])
+        self.localizer.note_own_navigation(tel.t_s, tel.north_m, tel.east_m)
+        state = self.localizer.update(tel.t_s)
+        if state != self.localization:
+            log.info("localization: %s -> %s", self.localization, state)
+            self._event("warning", -1, f"localization {state}")
+            self.localization = state
+        return self.localizer.corrected(tel.north_m, tel.east_m)
 
     def _control(self, x: np.ndarray, d) -> tuple[np.ndarray, np.ndarray | None]:
         if d.ref_pos is None:
@@ -248,7 +271,7 @@ class Agent:
         self.pub_state.put(UavState(uav_id=self.id, t_s=tel.t_s, north_m=float(x[0]), east_m=float(x[3]),
                                     down_m=tel.down_m, vn_m_s=float(x[1]), ve_m_s=float(x[4]), vd_m_s=tel.vd_m_s,
                                     yaw_deg=math.degrees(yaw), step=step, phase=phase, pose_error_m=float(err),
-                                    localization="gnss"))
+                                    localization=self.localization))
         if tel.t_s - self.last_status_t >= self.ctx.settings.mission.status_period_s:
             self.last_status_t = tel.t_s
             ex = self.executor
@@ -257,7 +280,7 @@ class Agent:
                 autopilot_mode=px4.mode_name(self.client.mode), step=step,
                 steps_total=len(ex.steps) if ex else 0, north_m=float(x[0]), east_m=float(x[3]),
                 down_m=tel.down_m, speed_m_s=float(math.hypot(x[1], x[4])), formation_error_m=float(err),
-                link_ok=self.client.link_ok, peer_ok=self.peer.alive, localization="gnss",
+                link_ok=self.client.link_ok, peer_ok=self.peer.alive, localization=self.localization,
                 dropped_messages=self.bus.dropped_total))
 
     def _event(self, kind: str, constellation: int, detail: str, step: int | None = None) -> None:

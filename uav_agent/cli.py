@@ -17,6 +17,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer", type=int, help="the other UAV's id (default: 2 for the leader, 1 for a follower)")
     p.add_argument("--mavlink", help="MAVLink URL (default udpin:127.0.0.1:(14540 + id - 1))")
     p.add_argument("--port-offset", type=int, default=0, help="shift the default MAVLink port by this much")
+    p.add_argument("--relloc", choices=("on", "off"), default="off",
+                   help="relative localization from the downward cameras and UWB (experimental, default off)")
+    p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
     add_common_options(p)
     return p
 
@@ -29,7 +32,7 @@ def serve(ctx: ProcessContext) -> int:
         return 2
     peer = a.peer or (2 if a.role == "leader" else 1)
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
-    agent = Agent(ctx, a.id, a.role, peer, url)
+    agent = Agent(ctx, a.id, a.role, peer, url, relloc=a.relloc == "on", out_dir=a.out)
     bus = ctx.open_bus()
     if bus is None:
         return 0
@@ -42,6 +45,8 @@ def serve(ctx: ProcessContext) -> int:
             st = np.array(agent.step_times) * 1e3
             log.info("control steps: %d, median %.2f ms, p99 %.2f ms", len(st), np.median(st), np.percentile(st, 99))
         agent.client.close()
+        if agent.localizer is not None and hasattr(agent.localizer, "close"):
+            agent.localizer.close()
         bus.close()
 
 

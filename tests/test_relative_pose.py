@@ -1,0 +1,55 @@
+"""Relative position from rendered downward frames with known truth."""
+import numpy as np
+import pytest
+
+from protocol.downward_camera import DownwardCamera
+from simulator.camera import GroundRenderer
+from uav_agent.relative_pose import extract, match, relative_position
+
+CAM = DownwardCamera()
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    return GroundRenderer(CAM)
+
+
+def fix_for(renderer, pl, off, el, ef, rng, att_noise_deg=0.05, range_noise_m=0.05, previous=None):
+    pf = pl + off
+    a, b = match(extract(renderer.render(pl, el)), extract(renderer.render(pf, ef)))
+    noisy = lambda e: e + np.radians(att_noise_deg) * rng.standard_normal(3)
+    return relative_position(CAM, a, b, noisy(el), noisy(ef), float(np.linalg.norm(off)) +
+                             range_noise_m * rng.standard_normal(), previous)
+
+
+def test_relative_position_error_within_bound_across_baselines_and_attitudes(renderer):
+    rng = np.random.default_rng(3)
+    errors = []
+    for baseline in (2.0, 5.0, 10.0, 15.0, 20.0):
+        for _ in range(4):
+            pl = np.array([*rng.uniform(-200, 200, 2), -50.0])
+            ang = rng.uniform(0, 2 * np.pi)
+            off = np.array([baseline * np.cos(ang), baseline * np.sin(ang), rng.uniform(-0.3, 0.3)])
+            el = np.radians([*rng.uniform(-4, 4, 2), rng.uniform(0, 360)])
+            ef = el + np.radians([*rng.uniform(-3, 3, 2), rng.uniform(-3, 3)])
+            fix = fix_for(renderer, pl, off, el, ef, rng)
+            assert fix.valid, fix.reason
+            errors.append(np.linalg.norm(fix.rel_ned_m[:2] - off[:2]))
+    errors = np.array(errors)
+    assert np.sqrt(np.mean(errors ** 2)) < 0.15 and errors.max() < 0.35
+
+
+def test_degenerate_cases_are_rejected(renderer):
+    rng = np.random.default_rng(4)
+    pl, level = np.array([10.0, 20.0, -50.0]), np.zeros(3)
+    blank = np.full((CAM.height_px, CAM.width_px), 128, np.uint8)
+    a, b = match(extract(blank), extract(renderer.render(pl, level)))
+    assert not relative_position(CAM, a, b, level, level, 5.0).valid          # too few matches
+    far = fix_for(renderer, pl, np.array([120.0, 0.0, 0.0]), level, level, rng)
+    assert not far.valid                                                       # no overlap
+    near = fix_for(renderer, pl, np.array([0.2, 0.1, 0.0]), level, level, rng, range_noise_m=0.0)
+    assert not near.valid and "baseline" in near.reason                        # near-zero baseline
+    ok = fix_for(renderer, pl, np.array([6.0, 0.0, 0.0]), level, level, rng)
+    assert ok.valid
+    jump = fix_for(renderer, pl, np.array([6.0, 0.0, 0.0]), level, level, rng, previous=np.array([0.0, 9.0, 0.0]))
+    assert not jump.valid and "jump" in jump.reason
