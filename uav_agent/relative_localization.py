@@ -101,6 +101,7 @@ class FollowerLocalizer:
         self.own_nav: deque[tuple[float, float, float]] = deque(maxlen=400)
         self.fixes: deque[tuple[float, RelativeFix]] = deque()
         self.correction = Correction()
+        self._paired: deque[float] = deque(maxlen=20)
         self.previous: np.ndarray | None = None
         self.cam: DownwardCamera | None = None
         self._lock = threading.Lock()
@@ -110,9 +111,10 @@ class FollowerLocalizer:
             self._file = open(path, "w", newline="")
             self._csv = csv.writer(self._file)
             self._csv.writerow(RELLOC_COLUMNS)
+        self.own: deque[tuple[float, Features, np.ndarray]] = deque(maxlen=10)
         self.worker = LatestWorker("relloc", self._process)
         bus.subscribe(keys.camera(uav_id), DownwardFrame, self.worker.put, inline=True)
-        bus.subscribe(keys.features(leader_id), FeatureSet, self.leader_sets.append, inline=True)
+        bus.subscribe(keys.features(leader_id), FeatureSet, self._on_leader_set, inline=True)
         bus.subscribe(keys.uwb(uav_id), UwbRange, self.ranges.append, inline=True)
 
     def note_leader_state(self, s: UavState) -> None:
@@ -121,15 +123,34 @@ class FollowerLocalizer:
     def note_own_navigation(self, t_s: float, north_m: float, east_m: float) -> None:
         self.own_nav.append((t_s, north_m, east_m))
 
-    def _process(self, frame: DownwardFrame) -> None:
-        self.cam = DownwardCamera(frame.width_px, frame.height_px, frame.hfov_deg)
-        mine, att_f = frame_features(frame)
-        leader = min(self.leader_sets, key=lambda s: abs(s.t_s - frame.t_s), default=None)
-        if leader is None or abs(leader.t_s - frame.t_s) > PAIR_TOLERANCE_S:
+    def _on_leader_set(self, s: FeatureSet) -> None:
+        self.leader_sets.append(s)
+        self.worker.put(s)                     # pair it with an own frame already processed
+
+    def _process(self, item) -> None:
+        """An own frame (extract, then pair) or a leader feature set (pair): whichever
+        of the two arrives second makes the fix."""
+        if isinstance(item, DownwardFrame):
+            self.cam = DownwardCamera(item.width_px, item.height_px, item.hfov_deg)
+            feats, att = frame_features(item)
+            self.own.append((item.t_s, feats, att))
+            t = item.t_s
+        else:
+            t = item.t_s
+        own = min(self.own, key=lambda o: abs(o[0] - t), default=None)
+        leader = min(self.leader_sets, key=lambda s: abs(s.t_s - t), default=None)
+        if own is None or leader is None or abs(own[0] - leader.t_s) > PAIR_TOLERANCE_S:
             return
+        if own[0] in self._paired:
+            return
+        self._paired.append(own[0])
+        self._fix(own, leader)
+
+    def _fix(self, own: tuple[float, Features, np.ndarray], leader: FeatureSet) -> None:
+        t_s, mine, att_f = own
         rng = min((r for r in self.ranges if {r.uav_a, r.uav_b} == {self.uav_id, self.leader_id}),
-                  key=lambda r: abs(r.t_s - frame.t_s), default=None)
-        if rng is None or abs(rng.t_s - frame.t_s) > RANGE_TOLERANCE_S:
+                  key=lambda r: abs(r.t_s - t_s), default=None)
+        if rng is None or abs(rng.t_s - t_s) > RANGE_TOLERANCE_S:
             return
         lf = Features(leader.keypoints_px, np.frombuffer(leader.descriptors, np.uint8).reshape(-1, 32))
         a, b = match(lf, mine)
@@ -138,11 +159,11 @@ class FollowerLocalizer:
         if fix.valid:
             self.previous = fix.rel_ned_m
         if self._csv:
-            self._csv.writerow([f"{frame.t_s:.3f}", *(f"{v:.4f}" for v in fix.rel_ned_m), fix.matches,
+            self._csv.writerow([f"{t_s:.3f}", *(f"{v:.4f}" for v in fix.rel_ned_m), fix.matches,
                                 fix.inliers, int(fix.valid)])
             self._file.flush()
         with self._lock:
-            self.fixes.append((frame.t_s, fix))
+            self.fixes.append((t_s, fix))
 
     def update(self, t_now: float) -> str:
         """Fold new fixes into the correction; the localization state."""
