@@ -203,7 +203,7 @@ class Autopilot:
         elif custom not in (px4.HOLD, px4.POSCTL, px4.LAND, px4.RTL):
             return mav.MAV_RESULT_UNSUPPORTED
         if custom in (px4.HOLD, px4.POSCTL):
-            self.hold_pos = view.pos.copy()
+            self.hold_pos = self._stopping_point(view)
         self.mode = custom
         return mav.MAV_RESULT_ACCEPTED
 
@@ -280,7 +280,7 @@ class Autopilot:
                                           or view.t_s - self.setpoint.t_s > cfg.offboard_loss_timeout_s):
             log.warning("vehicle %d: offboard setpoints lost, failsafe to Hold", self.sysid)
             self._statustext("Failsafe: offboard signal lost, holding")
-            self.mode, self.hold_pos = px4.HOLD, view.pos.copy()
+            self.mode, self.hold_pos = px4.HOLD, self._stopping_point(view)
         if self.mode == px4.OFFBOARD:
             return self._offboard(view, dt)
         if self.hold_pos is None:
@@ -302,6 +302,12 @@ class Autopilot:
         if not view.on_ground:
             self.landed_since_s = None
         return vel, self.yaw_sp
+
+    def _stopping_point(self, view: VehicleView) -> np.ndarray:
+        """Where the vehicle comes to rest braking at 1.5 m/s^2: Hold brakes, then holds."""
+        stop = view.pos.copy()
+        stop[:2] += view.vel[:2] * np.linalg.norm(view.vel[:2]) / (2 * 1.5)
+        return stop
 
     def _offboard(self, view: VehicleView, dt: float) -> tuple[np.ndarray, float]:
         sp = self.setpoint

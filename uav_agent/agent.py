@@ -171,6 +171,28 @@ class Agent:
                 order = value
             elif kind == "peer":
                 self._event("peer_back" if value else "peer_lost", -1, f"agent {self.peer_id}")
+                flying = self.executor is not None and self.executor.phase in ("transit", "holding", "capturing")
+                if value and self.role == "leader" and flying:
+                    threading.Thread(target=self._rejoin_follower, name="rejoin", daemon=True).start()
+
+    def _rejoin_follower(self) -> None:
+        """A follower agent came (back) during the mission: hand it the plan and start
+        it; it joins the formation at the leader's current step."""
+        k = self.ctx.keys
+        plan = codec.encode(MissionPlan(mission_id=self.mission_id, fleet=k.fleet,
+                                        plan_json=self.executor_plan.to_json()))
+        for _ in range(10):
+            if self.ctx.stop.is_set():
+                return
+            acks = [codec.decode(PlanAck, r) for r in self.bus.request(k.plan(self.peer_id), plan, 2.0)]
+            if acks and acks[0].accepted:
+                start = codec.encode(MissionCommand(mission_id=self.mission_id, command="start"))
+                self.bus.request(k.command(self.peer_id), start, 2.0)
+                log.info("follower %d rejoined mission %s", self.peer_id, self.mission_id)
+                self._event("warning", -1, f"agent {self.peer_id} rejoined")
+                return
+            time.sleep(0.5)
+        log.warning("follower %d did not take the plan back", self.peer_id)
 
     def _executor_settings(self) -> ExecutorSettings:
         s = self.ctx.settings

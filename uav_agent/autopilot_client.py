@@ -50,6 +50,8 @@ class AutopilotClient:
                                                source_component=ONBOARD_COMPUTER, dialect="common")
         self.link_timeout_s = link_timeout_s
         self.heartbeat_wall: float | None = None
+        self.heartbeat_t_s = 0.0
+        self.message_wall = 0.0
         self.mode = 0
         self.armed = False
         self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
@@ -64,7 +66,12 @@ class AutopilotClient:
     # ------------------------------------------------------------ link
     @property
     def link_ok(self) -> bool:
-        return self.heartbeat_wall is not None and time.monotonic() - self.heartbeat_wall < self.link_timeout_s
+        """A heartbeat within the timeout of autopilot time, and some message within
+        the timeout of wall time (in lockstep the autopilot's clock may stall)."""
+        if self.heartbeat_wall is None or time.monotonic() - self.message_wall > self.link_timeout_s:
+            return False
+        now = self.position.t_s if self.position else self.heartbeat_t_s
+        return now - self.heartbeat_t_s < self.link_timeout_s
 
     def wait_heartbeat(self, timeout_s: float, stop=None) -> None:
         deadline = time.monotonic() + timeout_s
@@ -81,8 +88,10 @@ class AutopilotClient:
         if msg is None or msg.get_srcSystem() != self.target:
             return None
         kind = msg.get_type()
+        self.message_wall = time.monotonic()
         if kind == "HEARTBEAT" and msg.get_srcComponent() == px4.COMPONENT_AUTOPILOT:
             self.heartbeat_wall = time.monotonic()
+            self.heartbeat_t_s = self.position.t_s if self.position else 0.0
             self.mode = msg.custom_mode
             self.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "LOCAL_POSITION_NED":

@@ -93,6 +93,7 @@ class MissionExecutor:
         self.last_order: CaptureOrder | None = None
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
+        self.hold_reason: str | None = None
         self.leg: trajectory.Transition | None = None
         self.leg_step = -1
 
@@ -125,14 +126,18 @@ class MissionExecutor:
         if self.phase == "takeoff":
             self._takeoff(ob, d)
         elif self.phase == "paused":
-            self._hold_here(ob, d)
+            self._hold_here(ob, d, "paused")
         elif not ob.peer_alive:
-            self._hold_here(ob, d)
+            self._hold_here(ob, d, "peer lost")
+            self.hold_since = None                     # the capture rule starts again
             d.leader_stale = True
-        elif self.role == "leader":
-            self._leader(ob, d)
         else:
-            self._follower(ob, d)
+            if self.hold_reason in ("paused", "peer lost"):
+                self.hold_reason = None
+            if self.role == "leader":
+                self._leader(ob, d)
+            else:
+                self._follower(ob, d)
         return self._finish(d)
 
     def _finish(self, d: Decision) -> Decision:
@@ -174,9 +179,12 @@ class MissionExecutor:
         self.phase, self.ready_since, self.hold_since = "transit", ob.t_s, None
         self.hold_pos = ob.state[[0, 3]].copy()
 
-    def _hold_here(self, ob: Observation, d: Decision) -> None:
-        if self.hold_pos is None:
-            self.hold_pos = ob.state[[0, 3]].copy()
+    def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting") -> None:
+        """Hold still where the UAV was when the reason to hold began."""
+        if self.hold_pos is None or self.hold_reason != reason:
+            vel = ob.state[[1, 4]]
+            self.hold_pos = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * 1.5)   # brake, then hold
+            self.hold_reason = reason
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
 
     # ------------------------------------------------------------ leader
@@ -184,7 +192,7 @@ class MissionExecutor:
         fol = ob.follower_state
         follower_up = fol is not None and fol.phase in ("transit", "holding", "capturing")
         if not follower_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
-            self._hold_here(ob, d)                     # wait for the follower to be in the air
+            self._hold_here(ob, d, "waiting for the follower")
             return
         target, yaw = self.pose()
         pos = ob.state[[0, 3]]
@@ -272,7 +280,7 @@ class MissionExecutor:
             self.capture_done.add(o.step)
             self.last_order = None
         if pred is None:
-            self._hold_here(ob, d)
+            self._hold_here(ob, d, "no prediction")
             d.leader_stale = True
             return
         self.step = max(0, min(pred.step, len(self.steps) - 1))
