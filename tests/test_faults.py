@@ -72,3 +72,4 @@ def _try(fn) -> bool:
         return True
     except Exception:
         return False
+

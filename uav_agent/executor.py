@@ -123,6 +123,10 @@ class MissionExecutor:
                 d.actions.append(LAND)
             d.ref_pos = None
             return self._finish(d)
+        if self.phase != "takeoff" and ob.armed and ob.in_air and not ob.offboard:
+            # after a failsafe (a frozen process, a lost link): streaming again, ask again
+            if self._once(OFFBOARD, ob.t_s, 1.5):
+                d.actions.append(OFFBOARD)
         if self.phase == "takeoff":
             self._takeoff(ob, d)
         elif self.phase == "paused":

@@ -41,6 +41,7 @@ class MpcSettings:
     weight_slack_linear: float = 100.0
     eps_abs: float = 1e-4
     max_iter: int = 4000
+    time_limit_s: float = 0.03           # stay well inside the 50 ms control period
     accept_residual: float = 1e-2        # an iterate cut by max_iter is used if this close
 
 
@@ -119,7 +120,8 @@ class FormationMpc:
         self._solver = osqp.OSQP()
         self._solver.setup(self._P, np.zeros(nz), self._A, self._l, self._u, verbose=False,
                            eps_abs=s.eps_abs, eps_rel=0.0, check_dualgap=False, warm_starting=True,
-                           polishing=False, max_iter=s.max_iter, adaptive_rho=True)
+                           polishing=False, max_iter=s.max_iter, adaptive_rho=True,
+                           time_limit=s.time_limit_s)
 
     # ------------------------------------------------------------ per step
     def solve(self, x0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray) -> MpcResult:
@@ -149,7 +151,7 @@ class FormationMpc:
         elapsed = time.perf_counter() - t0
         status = str(res.info.status)
         ok = res.x is not None and np.isfinite(res.x).all() and (
-            res.info.status_val in (1, 2) or (res.info.status_val == 7 and res.info.prim_res < s.accept_residual))
+            res.info.status_val in (1, 2) or (res.info.status_val in (7, 8) and res.info.prim_res < s.accept_residual))
         if not ok:
             return self._fallback(x0, origin, ref_vel, status, int(res.info.iter), elapsed)
         z = res.x
