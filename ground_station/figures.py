@@ -93,7 +93,7 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     for ax, k, name in ((axes[0], 0, "north [m]"), (axes[1], 1, "east [m]")):
         ax.plot(t, lead.pos[:, k], color=LEADER, lw=1.4, label="leader")
         ax.plot(t, fol.pos[:, k], "--", color=FOLLOWER, lw=1.3, label="follower")
-        ax.plot(t, lead_ref[:, k], ":", color=LEADER, lw=1.2, label="leader reference")
+        ax.plot(t, lead_ref[:, k], ":", color=LEADER, lw=1.2, label="leader target (its constellation pose)")
         ax.plot(t, fol_ref[:, k], ":", color=FOLLOWER, lw=1.2, label="follower reference")
         ax.set_ylabel(name)
     axes[2].plot(t, -lead.pos[:, 2], color=LEADER, lw=1.4)
