@@ -7,7 +7,7 @@ from pathlib import Path
 
 from protocol.errors import MulticoverError
 
-from .figures import plot_plan, _cuboids_of
+from .figures import plot_plan, cuboids_of
 from .plan import make_plan
 from .scene import load_scene
 
@@ -21,7 +21,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 2
     Path(args.out).write_text(plan.to_json())
     if args.plot:
-        plot_plan(plan, _cuboids_of(plan), args.plot)
+        plot_plan(plan, cuboids_of(plan), args.plot)
     p = plan.raw["planner"]
     print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations, "
           f"leader path {plan.raw['leader_path_m']:.1f} m, tour cost {plan.raw['cost_m']:.1f} m "

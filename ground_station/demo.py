@@ -21,7 +21,7 @@ from protocol.errors import LinkError, MulticoverError
 from protocol.keys import Keys
 from protocol.messages import MissionEvent
 
-from .figures import _cuboids_of, plot_plan, plot_run
+from .figures import cuboids_of, plot_plan, plot_run
 from .launcher import Stack
 from .operations import GroundStation, new_mission_id, plan_agents
 from .plan import make_plan
@@ -63,7 +63,7 @@ def run_demo(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
-    plot_plan(plan, _cuboids_of(plan), out / "plan.png")
+    plot_plan(plan, cuboids_of(plan), out / "plan.png")
     print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
           f"{plan.raw['leader_path_m']:.0f} m ({plan.raw['planner']['tour']})", flush=True)
 

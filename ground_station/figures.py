@@ -17,12 +17,12 @@ from .scene import Cuboid  # noqa: E402
 LEADER, FOLLOWER = "tab:blue", "tab:red"
 
 
-def _cuboids_of(plan: Plan) -> list[Cuboid]:
+def cuboids_of(plan: Plan) -> list[Cuboid]:
     return [Cuboid(tuple(c["center"]), tuple(c["size"]), c.get("yaw_deg", 0.0), c["height_m"])
             for c in plan.raw.get("cuboids", [])]
 
 
-def draw_plan(ax, plan: Plan, cuboids: list[Cuboid], cones: bool = True) -> None:
+def draw_plan(ax, plan: Plan, cuboids: list[Cuboid], cones: bool = True, paths: bool = True) -> None:
     """Buildings, visible segments, camera poses with view cones, both paths, the start.
 
     Map view: east to the right, north up.
@@ -48,7 +48,7 @@ def draw_plan(ax, plan: Plan, cuboids: list[Cuboid], cones: bool = True) -> None
         lead = c.poses[0]
         ax.annotate(str(k + 1), (lead.east_m, lead.north_m), textcoords="offset points", xytext=(-9, 4),
                     fontsize=8, color="black")
-    for idx, (colour, name) in enumerate(((LEADER, "leader"), (FOLLOWER, "follower"))):
+    for idx, (colour, name) in enumerate(((LEADER, "leader"), (FOLLOWER, "follower")) if paths else ()):
         pts = np.array([plan.start[idx]] + [[c.poses[idx].north_m, c.poses[idx].east_m] for c in steps])
         ax.plot(pts[:, 1], pts[:, 0], color="c" if idx == 0 else colour, lw=1.4 if idx == 0 else 0.9,
                 ls="-" if idx == 0 else "--", label=f"{name} path", zorder=1)
@@ -143,10 +143,7 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
-    draw_plan(ax, plan, _cuboids_of(plan), cones=False)
-    for line in list(ax.lines):
-        if line.get_label() in ("leader path", "follower path"):
-            line.remove()
+    draw_plan(ax, plan, cuboids_of(plan), cones=False, paths=False)
     ax.plot(lead.pos[:, 1], lead.pos[:, 0], color=LEADER, lw=1.4, label="leader")
     ax.plot(fol.pos[:, 1], fol.pos[:, 0], "--", color=FOLLOWER, lw=1.2, label="follower")
     ax.plot(fol_ref[:, 1], fol_ref[:, 0], ":", color=FOLLOWER, lw=1.0, alpha=0.8, label="follower reference")

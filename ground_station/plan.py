@@ -6,6 +6,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ class Plan:
     def constellation(self, cid: int) -> Constellation:
         return self.by_id[cid]
 
-    @property
+    @cached_property
     def by_id(self) -> dict[int, Constellation]:
         return {c.id: c for c in self.constellations}
 

@@ -4,6 +4,7 @@ mission where it was."""
 from __future__ import annotations
 
 import sqlite3
+from contextlib import contextmanager
 import threading
 import time
 from dataclasses import dataclass
@@ -52,21 +53,17 @@ class MissionRecord:
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(SCHEMA)
 
+    @contextmanager
     def _tx(self):
-        record = self
-
-        class _Tx:
-            def __enter__(self_inner):
-                record._lock.acquire()
-                record._db.execute("BEGIN IMMEDIATE")
-                return record._db
-
-            def __exit__(self_inner, exc_type, exc, tb):
-                try:
-                    record._db.execute("ROLLBACK" if exc_type else "COMMIT")
-                finally:
-                    record._lock.release()
-        return _Tx()
+        """One transaction: committed whole, or rolled back whole."""
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
 
     def new_mission(self, mission_id: str, scene: str, steps_total: int, plan_json: str) -> None:
         now = time.time()

@@ -93,6 +93,7 @@ class Autopilot:
         self.rejected: Counter[str] = Counter()
         self.landed_since_s: float | None = None
         self.capture_index = 0
+        self._last_view_t = 0.0
         self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
                            for link in links}
         self._next_due: dict[tuple[str, int], float] = {}
@@ -264,8 +265,6 @@ class Autopilot:
     def streaming(self) -> bool:
         """Setpoints arrived recently: lockstep waits for this vehicle."""
         return self.setpoint is not None and self._last_view_t - self.setpoint.t_s <= self.cfg.offboard_max_gap_s
-
-    _last_view_t = 0.0
 
     def control(self, view: VehicleView, dt: float) -> tuple[np.ndarray, float]:
         """The velocity (world, m/s) and yaw (rad) for the inner loops."""

@@ -175,12 +175,12 @@ class World:
     # ------------------------------------------------------------ time and links
     def poll(self, timeout_s: float) -> None:
         """Handle every packet waiting (or arriving within ``timeout_s``)."""
-        links = [(ap, link) for ap in self.autopilots for link in ap.links]
         if timeout_s > 0:
-            select.select([link for _, link in links], [], [], timeout_s)
-        for (ap, link), view in ((pair, self._views[pair[0].sysid - 1]) for pair in links):
-            for msg in link.receive():
-                ap.handle(msg, link, view)
+            select.select([link for ap in self.autopilots for link in ap.links], [], [], timeout_s)
+        for ap, view in zip(self.autopilots, self._views):
+            for link in ap.links:
+                for msg in link.receive():
+                    ap.handle(msg, link, view)
 
     def _any_streaming(self) -> bool:
         return any(ap.streaming for ap in self.autopilots)

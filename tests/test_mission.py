@@ -119,14 +119,15 @@ def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack,
     r = gs("status")
     assert r.returncode == 0 and "captured" in r.stdout
     popen([exe("mc-gs"), "status", "--follow", "--until-done", *common], stdout=subprocess.DEVNULL)
-    assert wait_for(lambda: captured() == 4 or not stack.procs["sim"].poll() is None, 150.0, 0.5)
+    assert wait_for(lambda: captured() == 4, 150.0, 0.5), "the restarted monitor records the captures"
     with sqlite3.connect(db_path) as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         dup = db.execute("SELECT constellation, uav, COUNT(*) FROM captures GROUP BY 1, 2 HAVING COUNT(*) > 1")
         assert dup.fetchall() == []
-    # the record may miss captures made while no ground station listened; the truth has all of them
     stack.stop("sim")
     caps = rows(stack.out_dir / "captures.csv")
     assert len(caps) == 8
     r = gs("abort")
-    assert r.returncode in (0, 1)
+    assert r.returncode == 0, r.stderr
+    with sqlite3.connect(db_path) as db:
+        assert db.execute("SELECT state FROM missions").fetchone()[0] == "aborted"

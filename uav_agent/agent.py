@@ -62,7 +62,6 @@ class Agent:
         self.u_prev = np.zeros(2)
         self.yaw_cmd: float | None = None
         self.last_status_t = -1e9
-        self.last_decision = None
         self.step_times: list[float] = []
         self.bus = None
 
@@ -222,7 +221,6 @@ class Agent:
                          leader_prediction=self.peer.prediction, leader_state=self.peer.state,
                          follower_state=self.peer.state, capture_order=order, commands=commands)
         d = self.executor.decide(ob)
-        self.last_decision = d
         self._act(d, tel)
         u, states = self._control(x, d)
         vd = float(np.clip(ALTITUDE_GAIN_1_S * ((d.down_m if d.down_m is not None else tel.down_m) - tel.down_m),

@@ -53,7 +53,6 @@ class Decision:
     capture_order: CaptureOrder | None = None
     events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
     pose_error_m: float = 0.0
-    leader_stale: bool = False
     formation: np.ndarray | None = None     # leader: (h, 3) offset north, east, follower yaw (deg)
 
 
@@ -67,13 +66,10 @@ class ExecutorSettings:
     transitions: str = "paper"            # paper: straight line and jumps; smooth: planned transitions
     transition_accel_m_s2: float = 1.2    # below the vehicle's 1.5 m/s^2, a margin for tracking
     yaw_rate_deg_s: float = 30.0
+    brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
-
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class MissionExecutor:
@@ -134,7 +130,6 @@ class MissionExecutor:
         elif not ob.peer_alive:
             self._hold_here(ob, d, "peer lost")
             self.hold_since = None                     # the capture rule starts again
-            d.leader_stale = True
         else:
             if self.hold_reason in ("paused", "peer lost"):
                 self.hold_reason = None
@@ -187,7 +182,7 @@ class MissionExecutor:
         """Hold still where the UAV was when the reason to hold began."""
         if self.hold_pos is None or self.hold_reason != reason:
             vel = ob.state[[1, 4]]
-            self.hold_pos = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * 1.5)   # brake, then hold
+            self.hold_pos = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
             self.hold_reason = reason
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
 
@@ -218,7 +213,7 @@ class MissionExecutor:
         m = self.cfg.mission
         speed = float(np.hypot(ob.state[1], ob.state[4]))
         mine = err < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s and abs(
-            wrap(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
+            trajectory.wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
         theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
                   and ob.t_s - fol.t_s < 0.5)
         if self.phase == "capturing":
@@ -285,7 +280,6 @@ class MissionExecutor:
             self.last_order = None
         if pred is None:
             self._hold_here(ob, d, "no prediction")
-            d.leader_stale = True
             return
         self.step = max(0, min(pred.step, len(self.steps) - 1))
         offset = self.offset(self.step)
@@ -300,10 +294,9 @@ class MissionExecutor:
             d.ref_pos, d.ref_vel = trajectory.shifted_prediction(
                 pred.t0_s, pred.dt_s, pred.states, ob.t_s, self.cfg.period_s, self.cfg.horizon,
                 rows[:, :2] if rows is not None else offset)
-        d.leader_stale = stale
         if rows is not None:
             t_rows = pred.t0_s + pred.dt_s * np.arange(1, len(rows) + 1)
-            d.yaw_rad = wrap(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
+            d.yaw_rad = trajectory.wrap_rad(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
         else:
             _, d.yaw_rad = self.pose()
         if lead is not None:
@@ -312,7 +305,7 @@ class MissionExecutor:
         m = self.cfg.mission
         speed = float(np.hypot(ob.state[1], ob.state[4]))
         on_pose = (d.pose_error_m < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s
-                   and abs(wrap(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
+                   and abs(trajectory.wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in ("done", "landing") and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done:
             self.phase = "landing" if m.on_complete == "land" else "done"

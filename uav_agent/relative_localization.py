@@ -197,20 +197,20 @@ class FollowerLocalizer:
             self._file.close()
 
 
+def _interpolate(times: np.ndarray, north: np.ndarray, east: np.ndarray, t: float) -> np.ndarray | None:
+    """(north, east) at time t, or None if t lies outside the record (0.2 s slack)."""
+    if len(times) == 0 or t < times[0] - 0.2 or t > times[-1] + 0.2:
+        return None
+    return np.array([np.interp(t, times, north), np.interp(t, times, east)])
+
+
 def _at(states: deque, t: float) -> np.ndarray | None:
-    """The leader's estimated position at time t, interpolated from its states."""
-    if not states:
-        return None
-    ts = np.array([s.t_s for s in states])
-    if t < ts[0] - 0.2 or t > ts[-1] + 0.2:
-        return None
-    return np.array([np.interp(t, ts, [s.north_m for s in states]), np.interp(t, ts, [s.east_m for s in states])])
+    """The leader's estimated position at time t, from its published states."""
+    return _interpolate(np.array([s.t_s for s in states]), np.array([s.north_m for s in states]),
+                        np.array([s.east_m for s in states]), t)
 
 
 def _nav_at(nav: deque, t: float) -> np.ndarray | None:
-    if not nav:
-        return None
-    a = np.array(nav)
-    if t < a[0, 0] - 0.2 or t > a[-1, 0] + 0.2:
-        return None
-    return np.array([np.interp(t, a[:, 0], a[:, 1]), np.interp(t, a[:, 0], a[:, 2])])
+    """The follower's own navigation position at time t."""
+    a = np.array(nav).reshape(-1, 3)
+    return _interpolate(a[:, 0], a[:, 1], a[:, 2], t)
