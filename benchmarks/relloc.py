@@ -4,7 +4,12 @@ each pose variant: the default (5-point RANSAC inliers, translation direction wi
 the attitude-given rotation, UWB scale) against plain 5-point (cv2.recoverPose, its
 own rotation, UWB scale).
 
-Run: .venv/bin/python benchmarks/relloc.py [--pairs 60]
+Then over whole missions with the simulator's default noise (GNSS bias about 1 m
+per UAV): the error of the fused relative position the follower flew on (holding,
+transit) and the formation error at capture, on relative localization beside the
+same mission on GNSS only.
+
+Run: .venv/bin/python benchmarks/relloc.py [--pairs 60] [--scene paper] [--seeds 1 2 3]
 """
 from __future__ import annotations
 
@@ -22,6 +27,9 @@ from protocol.downward_camera import DownwardCamera, world_from_camera  # noqa: 
 from simulator.camera import GroundRenderer  # noqa: E402
 from uav_agent.relative_pose import extract, match, relative_position  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from demo_runs import run_demo  # noqa: E402
+
 
 def plain_five_point(cam, a, b, el, range_m):
     E, mask = cv2.findEssentialMat(a, b, cam.K, method=cv2.RANSAC, prob=0.999, threshold=1.0)
@@ -38,7 +46,35 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pairs", type=int, default=60)
     p.add_argument("--attitude-noise-deg", type=float, default=0.1)
+    p.add_argument("--scene", default="paper")
+    p.add_argument("--seeds", nargs="*", type=int, default=[1, 2, 3])
     args = p.parse_args()
+    per_fix(args)
+    if args.seeds:
+        missions(args.scene, args.seeds)
+
+
+def missions(scene: str, seeds: list[int]) -> None:
+    print(f"missions on '{scene}', GNSS error on, seeds {seeds}:")
+    print(f"{'seed':>4s} {'mode':8s} {'fused hold rms/p95 m':>21s} {'fused transit rms/p95 m':>24s} "
+          f"{'capture err mean/max m':>23s} {'ok':>5s} {'mission s':>9s}")
+    means = {"relative": [], "gnss": []}
+    for seed in seeds:
+        for mode, relloc in (("relative", "on"), ("gnss", "off")):
+            s = run_demo(scene, "--gnss-error", "on", "--relloc", relloc, "--seed", str(seed), tag=f"rl{relloc}")
+            fe = np.array([v["formation_error_m"] for v in s["capture_verdicts"]], float)
+            means[mode].append(np.nanmean(fe))
+            f = s["relloc_fused_error_m"]
+            cell = lambda d: f"{d['rms']:.3f}/{d['p95']:.3f}" if d["rms"] is not None else "-"
+            print(f"{seed:4d} {mode:8s} {cell(f['holding']):>21s} {cell(f['transit']):>24s} "
+                  f"{np.nanmean(fe):11.3f}/{np.nanmax(fe):.3f} {s['captures_within_tolerance']:>2d}/"
+                  f"{s['constellations']:<2d} {s['mission_time_s']:9.1f}")
+    ratio = np.mean(means["gnss"]) / np.mean(means["relative"])
+    print(f"  formation error at capture, GNSS only / relative: {ratio:.1f}x (target >= 5x); "
+          f"fused error while holding: target <= 0.10 m rms")
+
+
+def per_fix(args) -> None:
     cv2.setNumThreads(1)
     cam = DownwardCamera()
     r = GroundRenderer(cam)

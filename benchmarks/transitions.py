@@ -7,23 +7,12 @@ Run: .venv/bin/python benchmarks/transitions.py [--scenes paper city_block long_
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def run(scene: str, mode: str) -> dict:
-    out = Path(tempfile.mkdtemp(prefix=f"mc-{mode}-")) / "run"
-    subprocess.run([str(Path(sys.executable).with_name("mc-demo")), "--scene", str(ROOT / "scenes" / f"{scene}.yaml"),
-                    "--lockstep", "--transitions", mode, "--out", str(out), "--fleet", f"tr{mode}{scene}"],
-                   capture_output=True, timeout=1200)
-    s = json.loads((out / "summary.json").read_text())
-    s["run_dir"] = str(out)
-    return s
+from demo_runs import run_demo  # noqa: E402
 
 
 def main() -> None:
@@ -33,7 +22,7 @@ def main() -> None:
     print(f"{'scene':12s} {'mode':7s} {'mission s':>9s} {'transit rms m':>13s} {'transit max m':>13s} "
           f"{'overlap min':>11s} {'<50 % s':>8s} {'captures ok':>11s}")
     for scene in args.scenes:
-        res = {mode: run(scene, mode) for mode in ("paper", "smooth")}
+        res = {mode: run_demo(scene, "--transitions", mode, tag=f"tr{mode}") for mode in ("paper", "smooth")}
         for mode, s in res.items():
             ft = s["formation_error_transit_m"]
             print(f"{scene:12s} {mode:7s} {s['mission_time_s']:9.1f} {ft['rms']:13.3f} {ft['max']:13.3f} "

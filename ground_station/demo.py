@@ -43,11 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
                    help="smooth (default): each leg one planned motion of the formation; paper: the paper's "
                         "straight lines and formation jumps, the baseline")
-    p.add_argument("--gnss-error", choices=("on", "off"), default="off",
-                   help="simulate GNSS noise and bias (default off: the follower flies on GNSS until "
-                        "relative localization is used)")
-    p.add_argument("--relloc", choices=("on", "off"), default="off",
-                   help="the follower's relative localization (downward cameras + UWB; experimental, default off)")
+    p.add_argument("--gnss-error", choices=("on", "off"), default="on",
+                   help="simulate GNSS noise and a drifting bias of about 1 m per UAV (default on)")
+    p.add_argument("--relloc", choices=("on", "off"), default="on",
+                   help="the follower's relative localization: downward cameras + UWB (default on; off: the "
+                        "follower flies on its own GNSS and the formation is off by the bias difference)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
     p.add_argument("--fleet", default="demo")
     p.add_argument("--seed", type=int, default=1)
@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("truth.csv", "captures.csv", "relloc.csv", "summary.json", "camera.csv"):
+    for stale in ("truth.csv", "captures.csv", "relloc.csv", "localization.csv", "formation.csv", "summary.json",
+                  "camera.csv"):
         (out / stale).unlink(missing_ok=True)
     scene = load_scene(args.scene)
     plan = make_plan(scene, transitions=args.transitions)

@@ -75,12 +75,12 @@ def plot_plan(plan: Plan, cuboids: list[Cuboid], path: str | Path) -> None:
 
 def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12)."""
-    from .run_report import active_offsets, judge_captures, read_csv, tracks
+    from .run_report import active_offsets, judge_captures, read_csv, recorded_formation, tracks
     run = Path(run_dir)
     lead, fol = tracks(read_csv(run / "truth.csv"))
     caps = read_csv(run / "captures.csv")
     verdicts = judge_captures(plan, caps, lead, fol, 1e9)
-    offsets, steps = active_offsets(plan, lead.t, verdicts, lead, fol)
+    offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run))
     order = [plan.by_id[i] for i in plan.order]
     lead_ref = np.array([[order[s].poses[0].north_m, order[s].poses[0].east_m, order[s].poses[0].yaw_deg]
                          for s in steps])

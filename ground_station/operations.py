@@ -63,8 +63,22 @@ class GroundStation:
         msg = codec.encode(MissionCommand(mission_id=mission_id, command=command))
         return self._ask_each(agents, self.keys.command, msg, CommandAck, command, timeout_s)
 
+    def catch_up(self, on_event: Callable[[MissionEvent], None], timeout_s: float = 2.0) -> int:
+        """Hand the agents' event histories to ``on_event`` on the bus thread, oldest
+        first (what happened while this ground station was not listening); the count."""
+        events = []
+        for payload in self.bus.request(self.keys.history("*"), b"", timeout_s):
+            try:
+                events.append(codec.decode(MissionEvent, payload))
+            except ProtocolError as exc:
+                log.warning("dropped a history reply: %s", exc)
+        for e in sorted(events, key=lambda e: e.t_s):
+            self.bus.call_soon(lambda e=e: on_event(e))
+        return len(events)
+
     def follow(self, on_event: Callable[[MissionEvent], None],
                on_status: Callable[[AgentStatus], None] | None = None) -> None:
         self.bus.subscribe(self.keys.events, MissionEvent, on_event)
+        self.catch_up(on_event)
         if on_status is not None:
             self.bus.subscribe(self.keys.status("*"), AgentStatus, on_status)

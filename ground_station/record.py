@@ -27,6 +27,7 @@ CREATE TABLE IF NOT EXISTS agent_status (
   step INTEGER, steps_total INTEGER, north_m REAL, east_m REAL, down_m REAL, speed_m_s REAL,
   formation_error_m REAL, link_ok INTEGER, peer_ok INTEGER, localization TEXT, wall REAL NOT NULL);
 CREATE INDEX IF NOT EXISTS events_mission ON events (mission_id, id);
+CREATE UNIQUE INDEX IF NOT EXISTS events_once ON events (mission_id, uav, kind, t_s, step, constellation);
 CREATE INDEX IF NOT EXISTS status_uav ON agent_status (uav, id);
 """
 STATE_OF_EVENT = {"started": "flying", "paused": "paused", "resumed": "flying", "aborted": "aborted",
@@ -73,9 +74,12 @@ class MissionRecord:
 
     def add_event(self, e: MissionEvent) -> None:
         with self._tx() as db:
-            db.execute("INSERT INTO events (mission_id, t_s, uav, kind, step, constellation, detail, wall) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                       (e.mission_id, e.t_s, e.uav_id, e.kind, e.step, e.constellation, e.detail, time.time()))
+            new = db.execute("INSERT OR IGNORE INTO events (mission_id, t_s, uav, kind, step, constellation, detail, "
+                             "wall) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                             (e.mission_id, e.t_s, e.uav_id, e.kind, e.step, e.constellation, e.detail,
+                              time.time())).rowcount
+            if not new:
+                return                                   # already recorded (live and from an agent's history)
             if e.kind == "capture":
                 db.execute("INSERT OR IGNORE INTO captures VALUES (?, ?, ?, ?, ?)",
                            (e.mission_id, e.constellation, e.uav_id, e.t_s, e.step))

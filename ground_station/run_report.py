@@ -71,6 +71,9 @@ def angle_diff_deg(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
+NAV_SMOOTHING_TOL_M = 0.5     # beyond the GNSS bias: the agent's estimator lags its drift
+
+
 def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Track,
                    abs_tol_m: float) -> list[CaptureVerdict]:
     verdicts = []
@@ -105,8 +108,11 @@ def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Tr
             v.problems.append(f"moving at {max(v.speeds_m_s):.2f} m/s")
         if max(v.heading_errors_deg) > HEADING_TOL_DEG:
             v.problems.append(f"heading off by {max(v.heading_errors_deg):.1f} deg")
-        if v.leader_error_m > abs_tol_m:
-            v.problems.append(f"leader {v.leader_error_m:.2f} m from its pose (tolerance {abs_tol_m:.2f} m)")
+        tol = abs_tol_m
+        if "nav_error_m" in caps and abs_tol_m > POS_TOL_M:      # its GNSS error at that moment, as simulated
+            tol = float(caps["nav_error_m"][[i for _, u, i in rows if u == 1][0]]) + NAV_SMOOTHING_TOL_M
+        if v.leader_error_m > tol:
+            v.problems.append(f"leader {v.leader_error_m:.2f} m from its pose (tolerance {tol:.2f} m)")
         v.ok = not v.problems
         verdicts.append(v)
     times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
@@ -117,15 +123,18 @@ def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Tr
     return verdicts
 
 
-def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict],
-                   lead: Track | None = None, fol: Track | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The reference formation offset and step index at every time: step i from the
-    capture of step i-1 to its own capture.
+def recorded_formation(run: Path) -> dict[str, np.ndarray] | None:
+    """The leader's planned formation offsets (formation.csv), if it wrote them."""
+    path = run / "formation.csv"
+    return read_csv(path) if path.exists() else None
 
-    Paper transitions: the offset jumps to constellation i's at the start of leg i.
-    Smooth transitions: it blends from the previous offset (on the first leg, the
-    UAVs' offset when the leader reached altitude) with the leader's progress along
-    the leg, as the leader plans it (smoothstep of the distance covered)."""
+
+def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict],
+                   formation: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The reference formation offset and step index at every time: step i from the
+    capture of step i-1 to its own capture, with constellation i's offset; where the
+    leader recorded the offset it planned (formation.csv: smooth transitions blend
+    it along each leg), that one."""
     steps = np.zeros(len(t), int)
     for v in verdicts:
         if not math.isnan(v.t_s):
@@ -133,25 +142,11 @@ def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict],
     steps = np.minimum(steps, len(plan.order) - 1)
     offsets = np.array([plan.offset(plan.order[s]) for s in range(len(plan.order))])
     out = offsets[steps]
-    if plan.raw.get("transitions") != "smooth" or lead is None or fol is None:
-        return out, steps
-    at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
-    first = at_alt[0] if len(at_alt) else 0
-    for i in range(len(plan.order)):
-        idx = np.flatnonzero(steps == i)
-        idx = idx[idx >= first]
-        if len(idx) == 0:
-            continue
-        k0 = idx[0]
-        start = lead.pos[k0, :2]
-        target = np.array([plan.steps()[i].poses[0].north_m, plan.steps()[i].poses[0].east_m])
-        length = float(np.linalg.norm(target - start))
-        off0 = offsets[i - 1] if i > 0 else fol.pos[k0, :2] - lead.pos[k0, :2]
-        if length < 1e-6:
-            continue
-        progress = np.clip((lead.pos[idx, :2] - start) @ ((target - start) / length) / length, 0.0, 1.0)
-        blend = progress * progress * (3 - 2 * progress)
-        out[idx] = off0 + np.outer(blend, offsets[i] - off0)
+    if formation and len(formation.get("t_s", [])) > 1:
+        ft = formation["t_s"]
+        inside = t <= ft[-1]                       # before the first row: its offset
+        for c, name in enumerate(("offset_north_m", "offset_east_m")):
+            out[inside, c] = np.interp(t[inside], ft, formation[name])
     return out, steps
 
 
@@ -176,12 +171,12 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     cap_times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
     t_end = max(cap_times) if cap_times else float(lead.t[-1])
     win = (lead.t >= t_start) & (lead.t <= t_end)
-    offsets, steps = active_offsets(plan, lead.t, verdicts, lead, fol)
+    offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run))
     err_vec = fol.pos[:, :2] - lead.pos[:, :2] - offsets
     err = np.linalg.norm(err_vec, axis=1)
     lead_targets = np.array([[plan.by_id[plan.order[s]].poses[0].north_m, plan.by_id[plan.order[s]].poses[0].east_m]
                              for s in steps])
-    holding = (np.linalg.norm(lead.pos[:, :2] - lead_targets, axis=1) < 1.0) & (
+    holding = (np.linalg.norm(lead.pos[:, :2] - lead_targets, axis=1) < 1.0 + abs_tol) & (
         np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
     cam_doc = plan.raw.get("downward_camera", {})
     cam = DownwardCamera(cam_doc.get("width_px", 640), cam_doc.get("height_px", 480),
@@ -191,6 +186,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
                         for k in np.flatnonzero(win)])
     flown = float(np.linalg.norm(np.diff(lead.pos[win, :2], axis=0), axis=1).sum()) if win.sum() > 1 else 0.0
     relloc = _relloc_error(run, lead, fol)
+    fused = _fused_error(run, lead, fol, holding)
     summary = {
         "mission_time_s": round(t_end - t_start, 2),
         "flight_time_s": round(t_end, 2),
@@ -201,6 +197,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         "formation_error_transit_m": stats(err[win & ~holding]),
         "formation_error_holding_m": stats(err[win & holding]),
         "relloc_error_m": relloc,
+        "relloc_fused_error_m": fused,
         "downward_overlap_min": round(float(overlap.min()), 4) if len(overlap) else None,
         "downward_overlap_below_50pct_s": round(float((overlap < 0.5).sum() * np.median(np.diff(lead.t))), 2)
         if len(overlap) > 1 else None,
@@ -234,6 +231,21 @@ def _relloc_error(run: Path, lead: Track, fol: Track) -> dict:
     est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
     e = np.linalg.norm((est - true_rel)[valid, :2], axis=1)
     return {**stats(e), "fixes": int(valid.sum())}
+
+
+def _fused_error(run: Path, lead: Track, fol: Track, holding: np.ndarray) -> dict:
+    """The relative position the follower flew on (localization.csv) against truth,
+    while holding and in transit, over the times it was on relative localization."""
+    path = run / "localization.csv"
+    r = read_csv(path) if path.exists() else {}
+    if len(r.get("t_s", [])) == 0:
+        return {"holding": stats(np.zeros(0)), "transit": stats(np.zeros(0)), "on_relative_fraction": 0.0}
+    on = r["state"] == 1
+    true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(2)])
+    e = np.linalg.norm(np.column_stack([r["rel_north_m"], r["rel_east_m"]]) - true_rel, axis=1)
+    hold = np.interp(r["t_s"], lead.t, holding.astype(float)) > 0.5
+    return {"holding": stats(e[on & hold]), "transit": stats(e[on & ~hold]),
+            "on_relative_fraction": round(float(on.mean()), 4)}
 
 
 def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2: float = 1.5) -> float:

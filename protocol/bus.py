@@ -189,13 +189,16 @@ class Bus:
         sub = self.session.liveliness().declare_subscriber(key, on_sample, history=True)
         self._owned.append(sub)
 
-    def queryable(self, key: str, handler: Callable[[bytes], bytes]) -> None:
-        """Answer every query on ``key`` with ``handler(payload)`` run on the bus thread."""
+    def queryable(self, key: str, handler: Callable[[bytes], bytes | list[bytes]]) -> None:
+        """Answer every query on ``key`` with ``handler(payload)`` run on the bus thread
+        (a list: one reply per item)."""
         def on_query(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             def answer() -> None:
                 try:
-                    query.reply(query.key_expr, handler(payload))
+                    replies = handler(payload)
+                    for reply in (replies if isinstance(replies, list) else [replies]):
+                        query.reply(query.key_expr, reply)
                 finally:
                     query.drop()
             self._enqueue_call(answer)
@@ -217,6 +220,10 @@ class Bus:
             sub.dropped += 1
             return
         self._inbox.put((sub.deliver, payload))
+
+    def call_soon(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the bus thread, after the handlers already queued."""
+        self._enqueue_call(fn)
 
     def _enqueue_call(self, fn: Callable[[], None]) -> None:
         if self._inbox.qsize() >= self._queue_size:

@@ -41,6 +41,11 @@ class Keys:
         """Queryable of agent ``uav``: a get with a MissionCommand payload."""
         return f"{self.root}/uav/{uav}/command"
 
+    def history(self, uav: int | str) -> str:
+        """Queryable of agent ``uav``: its MissionEvents of the current mission, one reply
+        each (a ground station that was down catches up with them)."""
+        return f"{self.root}/uav/{uav}/history"
+
     @property
     def capture(self) -> str:
         return f"{self.root}/mission/capture"

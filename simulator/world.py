@@ -169,7 +169,8 @@ class World:
         log.info("vehicle %d captured (sequence %d) at t=%.2f", i + 1, cap.sequence, cap.t_s)
         if self.log:
             yaw = math.degrees(self._euler[i, 2]) % 360.0
-            self.log.captures.write([cap.sequence - 1, cap.t_s, i + 1, *s.pos[i].tolist(), yaw])
+            nav_error = float(np.linalg.norm(self.nav.pos_bias.value[i, :2]))
+            self.log.captures.write([cap.sequence - 1, cap.t_s, i + 1, *s.pos[i].tolist(), yaw, nav_error])
             self.log.captures.flush()
 
     # ------------------------------------------------------------ time and links

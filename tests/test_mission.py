@@ -60,8 +60,8 @@ def check_run_by_truth(run, gnss_error_m=0.0):
 @pytest.mark.timeout(240)
 def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
     run = tmp_path / "run"
-    r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--fleet",
-                        f"demo{time.monotonic_ns() % 100000}", "--timeout", "200"],
+    r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
+                        "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200"],
                        capture_output=True, text=True, timeout=230, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr
     for name in ("plan.json", "truth.csv", "captures.csv", "summary.json", "plan.png", "positions.png",
@@ -131,3 +131,22 @@ def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack,
     assert r.returncode == 0, r.stderr
     with sqlite3.connect(db_path) as db:
         assert db.execute("SELECT state FROM missions").fetchone()[0] == "aborted"
+
+
+@pytest.mark.timeout(300)
+def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
+    """With the simulator's GNSS bias (about 1 m per UAV, drifting), a GNSS-only
+    formation is off by the bias difference; on relative localization every capture
+    must be within 0.2 m of the planned offset."""
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "on",
+                        "--relloc", "on", "--fleet", f"relloc{time.monotonic_ns() % 100000}", "--timeout", "260"],
+                       capture_output=True, text=True, timeout=290, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    check_run_by_truth(run, gnss_error_m=3.0)
+    fixes = rows(run / "relloc.csv")
+    assert sum(int(f["valid"]) for f in fixes) >= 0.8 * len(fixes) > 100
+    summary = json.loads((run / "summary.json").read_text())
+    fused = summary["relloc_fused_error_m"]
+    assert fused["on_relative_fraction"] > 0.9
+    assert fused["holding"]["rms"] < 0.15

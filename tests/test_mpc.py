@@ -108,7 +108,8 @@ def test_kalman_estimates_velocity_and_acceleration():
         x = Ad @ x + Bd @ u
         est = kf.update(x[[0, 3]] + 0.1 * rng.standard_normal(2), x[[1, 4]] + 0.03 * rng.standard_normal(2),
                         (k + 1) * 0.05, u)
-    assert np.abs(est - x).max() < 0.1
+    err = np.abs(est - x)
+    assert err[[0, 1, 3, 4]].max() < 0.05 and err[[2, 5]].max() < 0.2     # acceleration: only from velocity
 
 
 def test_shifted_prediction_aligns_by_time_and_extrapolates():

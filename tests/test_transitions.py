@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ground_station import tour
-from uav_agent.trajectory import Transition, Trapezoid
+from protocol.transition import Transition, Trapezoid
 
 
 @pytest.mark.parametrize("length", [0.5, 5.0, 20.0, 200.0])

@@ -7,7 +7,9 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -16,17 +18,21 @@ from protocol import codec, px4
 from protocol.errors import LinkError, PlanError, ProtocolError
 from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, MissionCommand, MissionEvent, MissionPlan,
                                PlanAck, PredictedTrajectory, UavState)
+from protocol.run_log import CsvLog
 from protocol.shell import VERSION, ProcessContext
 
 from .autopilot_client import AutopilotClient, mav
-from .estimator import HorizontalKalman
+from .estimator import HorizontalKalman, VerticalFilter
 from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExecutor, Observation
 from .formation_mpc import FormationMpc, MpcSettings
 from .model import load_model
 from .relative_localization import FollowerLocalizer, LeaderFeatures
 
 log = logging.getLogger(__name__)
-ALTITUDE_GAIN_1_S = 1.0
+ALTITUDE_GAIN_1_S = 0.5
+RELATIVE_POSITION_NOISE_M = 0.05
+HISTORY_EVENTS = 5000
+FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 
 
 @dataclass
@@ -43,6 +49,8 @@ class Agent:
                  relloc: bool = True, out_dir: str | None = None) -> None:
         self.ctx, self.id, self.role, self.peer_id = ctx, uav_id, role, peer_id
         self.relloc, self.out_dir = relloc, out_dir
+        self.formation_log = (CsvLog(Path(out_dir) / "formation.csv", FORMATION_COLUMNS)
+                              if out_dir and role == "leader" else None)
         self.localizer = None
         self.localization = "gnss"
         c = ctx.settings.control
@@ -53,6 +61,7 @@ class Agent:
                                         weight_input=c.weight_input, weight_input_rate=c.weight_input_rate)
         self.mpc = FormationMpc(self.model, self.mpc_settings)
         self.kf = HorizontalKalman(self.model, c.period_s)
+        self.vertical = VerticalFilter()
         self.client = AutopilotClient(mavlink_url, uav_id, link_timeout_s=ctx.settings.mission.link_timeout_s)
         self.peer = Peer()
         self.inbox: queue.Queue = queue.Queue()
@@ -64,6 +73,7 @@ class Agent:
         self.last_status_t = -1e9
         self.step_times: list[float] = []
         self.bus = None
+        self.history: deque[MissionEvent] = deque(maxlen=HISTORY_EVENTS)
 
     # ------------------------------------------------------------ bus side (bus thread)
     def attach(self, bus) -> None:
@@ -86,10 +96,13 @@ class Agent:
         bus.watch_liveliness(k.alive("agent", self.peer_id), self._on_peer_alive)
         bus.queryable(k.plan(self.id), self._on_plan)
         bus.queryable(k.command(self.id), self._on_command)
+        bus.queryable(k.history(self.id), lambda _: [codec.encode(e) for e in list(self.history)])
 
     def _on_prediction(self, msg: PredictedTrajectory) -> None:
         if msg.uav_id == self.peer_id:
             self.peer.prediction = msg
+            if isinstance(self.localizer, FollowerLocalizer):
+                self.localizer.note_leader_prediction(msg)
 
     def _on_peer_state(self, msg: UavState) -> None:
         if msg.uav_id == self.peer_id:
@@ -208,7 +221,10 @@ class Agent:
     def control_step(self) -> None:
         c, tel = self.client, self.client.position
         commands, order = self._drain_inbox()
-        x = self.kf.update(self._position(tel), np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev)
+        pos, pos_noise_m = self._position(tel)
+        x = self.kf.update(pos, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev, pos_noise_m)
+        if isinstance(self.localizer, FollowerLocalizer):
+            self.localizer.record_fused(tel.t_s, x[[0, 3]], self.localization)
         yaw = c.attitude_rad[2]
         if self.executor is None:
             self._publish_state(tel, x, yaw, "idle", -1, 0.0)
@@ -217,13 +233,14 @@ class Agent:
         in_air = c.landed_state in (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF,
                                     mav.MAV_LANDED_STATE_LANDING) or tel.down_m < -1.0
         peer_ok = self.peer.alive or not self.peer.seen
-        ob = Observation(tel.t_s, x, tel.down_m, yaw, c.armed, offboard, in_air, peer_alive=peer_ok,
-                         leader_prediction=self.peer.prediction, leader_state=self.peer.state,
+        down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s)
+        ob = Observation(tel.t_s, x, down, yaw, c.armed, offboard, in_air, peer_alive=peer_ok,
+                         vd_m_s=self.vertical.vd_m_s, leader_prediction=self.peer.prediction, leader_state=self.peer.state,
                          follower_state=self.peer.state, capture_order=order, commands=commands)
         d = self.executor.decide(ob)
         self._act(d, tel)
         u, states = self._control(x, d)
-        vd = float(np.clip(ALTITUDE_GAIN_1_S * ((d.down_m if d.down_m is not None else tel.down_m) - tel.down_m),
+        vd = float(np.clip(ALTITUDE_GAIN_1_S * ((d.down_m if d.down_m is not None else down) - down),
                            -2.0, 1.0)) if d.ref_pos is not None else 0.0
         yaw_sp = self._yaw_setpoint(d.yaw_rad, yaw)
         c.send_velocity(tel.t_s, float(u[0]), float(u[1]), vd, yaw_sp)
@@ -234,6 +251,8 @@ class Agent:
                                                         step=d.step, down_m=tel.down_m,
                                                         yaw_deg=math.degrees(yaw_sp), states=states,
                                                         formation=formation))
+        if self.formation_log is not None and d.formation is not None:
+            self.formation_log.row(f"{tel.t_s + self.period_s:.3f}", d.step, *map(float, d.formation[0]))
         if d.capture_order is not None:
             self.pub_capture.put(d.capture_order)
         if d.capture_sequence is not None:
@@ -242,18 +261,22 @@ class Agent:
             self._event(kind, constellation, detail, step=d.step)
         self._publish_state(tel, x, yaw, d.phase, d.step, d.pose_error_m)
 
-    def _position(self, tel) -> np.ndarray:
-        """The follower's position source: its navigation solution, corrected by
-        relative localization while fixes come in; GNSS alone otherwise."""
+    def _position(self, tel) -> tuple[np.ndarray, float | None]:
+        """The position measurement and its noise (None: the estimator's default for
+        GNSS): for the follower, the leader's estimate plus the filtered relative
+        position while fixes come in; its own navigation solution otherwise."""
+        gnss = np.array([tel.north_m, tel.east_m])
         if not isinstance(self.localizer, FollowerLocalizer):
-            return np.array([tel.north_m, tel.east_m])
-        self.localizer.note_own_navigation(tel.t_s, tel.north_m, tel.east_m)
-        state = self.localizer.update(tel.t_s)
+            return gnss, None
+        state = self.localizer.update(tel.t_s, np.array([tel.vn_m_s, tel.ve_m_s]))
         if state != self.localization:
             log.info("localization: %s -> %s", self.localization, state)
             self._event("warning", -1, f"localization {state}")
             self.localization = state
-        return self.localizer.corrected(tel.north_m, tel.east_m)
+        fused = self.localizer.position(tel.t_s)
+        if state == "gnss" or fused is None:
+            return gnss, None
+        return fused, RELATIVE_POSITION_NOISE_M
 
     def _control(self, x: np.ndarray, d) -> tuple[np.ndarray, np.ndarray | None]:
         if d.ref_pos is None:
@@ -307,6 +330,9 @@ class Agent:
         if self.bus is None:
             return
         t = self.client.position.t_s if self.client.position else 0.0
-        self.pub_events.put(MissionEvent(mission_id=self.mission_id, kind=kind, t_s=t, uav_id=self.id,
-                                         step=-1 if step is None else step, constellation=constellation,
-                                         detail=detail))
+        event = MissionEvent(mission_id=self.mission_id, kind=kind, t_s=t, uav_id=self.id,
+                             step=-1 if step is None else step, constellation=constellation, detail=detail)
+        if kind == "plan_accepted":
+            self.history.clear()                 # the history is the current mission's
+        self.history.append(event)
+        self.pub_events.put(event)

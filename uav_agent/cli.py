@@ -45,8 +45,10 @@ def serve(ctx: ProcessContext) -> int:
             st = np.array(agent.step_times) * 1e3
             log.info("control steps: %d, median %.2f ms, p99 %.2f ms", len(st), np.median(st), np.percentile(st, 99))
         agent.client.close()
-        if agent.localizer is not None and hasattr(agent.localizer, "close"):
+        if agent.localizer is not None:
             agent.localizer.close()
+        if agent.formation_log is not None:
+            agent.formation_log.close()
         bus.close()
 
 

@@ -15,8 +15,8 @@ from .model import UavModel
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    position_noise_m: float = 0.15
-    velocity_noise_m_s: float = 0.05
+    position_noise_m: float = 0.5        # white, but GNSS also drifts: trust the velocity more
+    velocity_noise_m_s: float = 0.03
     accel_process_m_s2: float = 0.8        # model error, as acceleration noise per sqrt(s)
 
 
@@ -61,3 +61,25 @@ class HorizontalKalman:
         self.x = self.x + K @ y
         self.P = (np.eye(6) - K @ self.H) @ self.P
         return self.x.copy()
+
+
+class VerticalFilter:
+    """Altitude for the altitude hold: a complementary filter (the reported vertical
+    speed integrated, pulled toward the reported down position with ``time_s``), so
+    that GNSS-grade vertical noise does not become vertical speed commands."""
+
+    def __init__(self, time_s: float = 2.0) -> None:
+        self.time_s = time_s
+        self.down_m: float | None = None
+        self.vd_m_s = 0.0
+        self.t_s: float | None = None
+
+    def update(self, down_m: float, vd_m_s: float, t_s: float) -> float:
+        if self.down_m is None or self.t_s is None or not 0 <= t_s - self.t_s < 1.0:
+            self.down_m, self.vd_m_s = down_m, vd_m_s
+        else:
+            dt = t_s - self.t_s
+            self.down_m += vd_m_s * dt + (down_m - self.down_m) * min(dt / self.time_s, 1.0)
+            self.vd_m_s += (vd_m_s - self.vd_m_s) * min(dt / 0.5, 1.0)
+        self.t_s = t_s
+        return self.down_m

@@ -17,6 +17,7 @@ import numpy as np
 from ground_station.plan import Plan
 from protocol.config import MissionSettings
 from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
+from protocol.transition import Transition, wrap_rad
 
 from . import trajectory
 
@@ -38,6 +39,11 @@ class Observation:
     follower_state: UavState | None = None                   # leader
     capture_order: CaptureOrder | None = None                # follower
     commands: list[str] = field(default_factory=list)
+    vd_m_s: float = 0.0                                      # filtered vertical speed
+
+    @property
+    def speed_m_s(self) -> float:
+        return float(math.sqrt(self.state[1] ** 2 + self.state[4] ** 2 + self.vd_m_s ** 2))
 
 
 @dataclass
@@ -90,7 +96,7 @@ class MissionExecutor:
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
         self.hold_reason: str | None = None
-        self.leg: trajectory.Transition | None = None
+        self.leg: Transition | None = None
         self.leg_step = -1
 
     # ------------------------------------------------------------ helpers
@@ -211,9 +217,9 @@ class MissionExecutor:
         err = float(np.linalg.norm(pos - target))
         d.pose_error_m = err
         m = self.cfg.mission
-        speed = float(np.hypot(ob.state[1], ob.state[4]))
-        mine = err < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s and abs(
-            trajectory.wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
+        speed = ob.speed_m_s
+        mine = self._still_on_pose(err, speed) and abs(
+            wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
         theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
                   and ob.t_s - fol.t_s < 0.5)
         if self.phase == "capturing":
@@ -236,7 +242,7 @@ class MissionExecutor:
         else:
             self.hold_since = None
 
-    def _transition(self, ob: Observation, pos: np.ndarray) -> trajectory.Transition:
+    def _transition(self, ob: Observation, pos: np.ndarray) -> Transition:
         """The planned motion of the formation to the current step's constellation."""
         if self.leg is None or self.leg_step != self.step:
             target, yaw = self.pose()
@@ -248,11 +254,17 @@ class MissionExecutor:
                 off0 = self.offset(self.step - 1)
                 fyaw0 = math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
             fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
-            self.leg = trajectory.Transition.plan(
+            self.leg = Transition.plan(
                 ob.t_s, pos, target, off0, self.offset(self.step), (ob.yaw_rad, fyaw0), (yaw, fyaw1),
                 self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2, math.radians(self.cfg.yaw_rate_deg_s))
             self.leg_step = self.step
         return self.leg
+
+    def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
+        """The capture rule on this UAV's estimates, inside the tolerances by the margins."""
+        m = self.cfg.mission
+        return (error_m < m.capture_position_tol_m - m.capture_position_margin_m
+                and speed_m_s < m.capture_speed_tol_m_s - m.capture_speed_margin_m_s)
 
     def _advance(self, d: Decision) -> None:
         self.hold_since, self.capture_at = None, None
@@ -296,16 +308,16 @@ class MissionExecutor:
                 rows[:, :2] if rows is not None else offset)
         if rows is not None:
             t_rows = pred.t0_s + pred.dt_s * np.arange(1, len(rows) + 1)
-            d.yaw_rad = trajectory.wrap_rad(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
+            d.yaw_rad = wrap_rad(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
         else:
             _, d.yaw_rad = self.pose()
         if lead is not None:
             formation_target = np.array([lead.north_m, lead.east_m]) + offset
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
         m = self.cfg.mission
-        speed = float(np.hypot(ob.state[1], ob.state[4]))
-        on_pose = (d.pose_error_m < m.capture_position_tol_m and speed < m.capture_speed_tol_m_s
-                   and abs(trajectory.wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
+        speed = ob.speed_m_s
+        on_pose = (self._still_on_pose(d.pose_error_m, speed)
+                   and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in ("done", "landing") and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done:
             self.phase = "landing" if m.on_complete == "land" else "done"

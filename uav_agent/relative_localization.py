@@ -1,13 +1,12 @@
 """Relative localization inside the agents: the leader publishes the features of its
 downward frames; the follower pairs them with its own frame of the same time and
-the UWB range, computes fixes on its own thread, and turns them into a correction
-of its GNSS-like position (the estimated bias of its navigation solution against
-the leader's position plus the relative fix), so that its position, and with it the
-formation, is as precise as the relative geometry.
+the UWB range, computes fixes on its own thread and filters them
+(:mod:`relative_fusion`); its position for the controller is then the leader's
+estimate plus the filtered relative position, so that the formation is as precise
+as the relative geometry whatever the two GNSS biases are.
 """
 from __future__ import annotations
 
-import csv
 import logging
 import math
 import threading
@@ -18,13 +17,18 @@ from pathlib import Path
 import numpy as np
 
 from protocol.downward_camera import DownwardCamera
-from protocol.messages import DownwardFrame, FeatureSet, UavState, UwbRange
+from protocol.run_log import CsvLog
+from protocol.messages import DownwardFrame, FeatureSet, PredictedTrajectory, UavState, UwbRange
 
+from .relative_fusion import LOCALIZATION_STATES, FusionSettings, RelativeFilter
+from .trajectory import prediction_at
 from .relative_pose import Features, RelativeFix, extract, match, relative_position
 
 log = logging.getLogger(__name__)
 PAIR_TOLERANCE_S = 0.03        # frames farther apart in time are not paired
 RANGE_TOLERANCE_S = 0.12
+LEADER_STATE_MAX_AGE_S = 0.5
+FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state"]      # state: index in LOCALIZATION_STATES
 RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid"]
 
 
@@ -82,35 +86,27 @@ class LeaderFeatures:
                                 pitch_deg=frame.pitch_deg, yaw_deg=frame.yaw_deg, keypoints_px=feats.keypoints_px,
                                 descriptor_bytes=32, descriptors=feats.descriptors.tobytes()))
 
-
-@dataclass
-class Correction:
-    bias_ne: np.ndarray | None = None
-    last_valid_t: float = -1e9
+    def close(self) -> None:
+        self.worker.stop()
 
 
 class FollowerLocalizer:
-    """Follower side: fixes from the two frames and the range; a correction for GNSS."""
+    """Follower side: fixes from the two frames and the range, filtered into its position."""
 
     def __init__(self, bus, keys, uav_id: int, leader_id: int, out_dir: str | None,
-                 gain: float = 0.2) -> None:
-        self.uav_id, self.leader_id, self.gain = uav_id, leader_id, gain
+                 fusion: FusionSettings = FusionSettings()) -> None:
+        self.uav_id, self.leader_id = uav_id, leader_id
         self.leader_sets: deque[FeatureSet] = deque(maxlen=10)
         self.ranges: deque[UwbRange] = deque(maxlen=30)
-        self.leader_states: deque[UavState] = deque(maxlen=200)
-        self.own_nav: deque[tuple[float, float, float]] = deque(maxlen=400)
+        self.leader_state: UavState | None = None
+        self.leader_prediction: PredictedTrajectory | None = None
         self.fixes: deque[tuple[float, RelativeFix]] = deque()
-        self.correction = Correction()
+        self.filter = RelativeFilter(fusion)
         self._paired: deque[float] = deque(maxlen=20)
-        self.previous: np.ndarray | None = None
         self.cam: DownwardCamera | None = None
         self._lock = threading.Lock()
-        self._csv = None
-        if out_dir:
-            path = Path(out_dir) / "relloc.csv"
-            self._file = open(path, "w", newline="")
-            self._csv = csv.writer(self._file)
-            self._csv.writerow(RELLOC_COLUMNS)
+        self._fixes_log = CsvLog(Path(out_dir) / "relloc.csv", RELLOC_COLUMNS, 1) if out_dir else None
+        self._fused_log = CsvLog(Path(out_dir) / "localization.csv", FUSED_COLUMNS) if out_dir else None
         self.own: deque[tuple[float, Features, np.ndarray]] = deque(maxlen=10)
         self.worker = LatestWorker("relloc", self._process)
         bus.subscribe(keys.camera(uav_id), DownwardFrame, self.worker.put, inline=True)
@@ -118,10 +114,10 @@ class FollowerLocalizer:
         bus.subscribe(keys.uwb(uav_id), UwbRange, self.ranges.append, inline=True)
 
     def note_leader_state(self, s: UavState) -> None:
-        self.leader_states.append(s)
+        self.leader_state = s
 
-    def note_own_navigation(self, t_s: float, north_m: float, east_m: float) -> None:
-        self.own_nav.append((t_s, north_m, east_m))
+    def note_leader_prediction(self, p: PredictedTrajectory) -> None:
+        self.leader_prediction = p
 
     def _on_leader_set(self, s: FeatureSet) -> None:
         self.leader_sets.append(s)
@@ -155,62 +151,56 @@ class FollowerLocalizer:
         lf = Features(leader.keypoints_px, np.frombuffer(leader.descriptors, np.uint8).reshape(-1, 32))
         a, b = match(lf, mine)
         att_l = np.radians([leader.roll_deg, leader.pitch_deg, leader.yaw_deg])
-        fix = relative_position(self.cam, a, b, att_l, att_f, rng.range_m, self.previous)
-        if fix.valid:
-            self.previous = fix.rel_ned_m
-        if self._csv:
-            self._csv.writerow([f"{t_s:.3f}", *(f"{v:.4f}" for v in fix.rel_ned_m), fix.matches,
-                                fix.inliers, int(fix.valid)])
-            self._file.flush()
+        fix = relative_position(self.cam, a, b, att_l, att_f, rng.range_m)
         with self._lock:
             self.fixes.append((t_s, fix))
 
-    def update(self, t_now: float) -> str:
-        """Fold new fixes into the correction; the localization state."""
+    def update(self, t_s: float, own_velocity_ne: np.ndarray) -> str:
+        """Move the relative filter to t_s and fold in the new fixes; the
+        localization state."""
+        lead = self.leader_at(t_s)
+        if lead is not None:
+            self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
         with self._lock:
             fixes, self.fixes = list(self.fixes), deque()
         for t_fix, fix in fixes:
-            if not fix.valid:
-                continue
-            lead = _at(self.leader_states, t_fix)
-            own = _nav_at(self.own_nav, t_fix)
-            if lead is None or own is None:
-                continue
-            sample = own - (lead + fix.rel_ned_m[:2])
-            c = self.correction
-            c.bias_ne = sample if c.bias_ne is None else c.bias_ne + self.gain * (sample - c.bias_ne)
-            c.last_valid_t = t_fix
-        age = t_now - self.correction.last_valid_t
-        if self.correction.bias_ne is None or age > 30.0:
-            self.correction.bias_ne = None
-            return "gnss"
-        return "relative" if age < 2.0 else "relative_degraded"
+            used = fix.valid and self.filter.fix(t_fix, fix.rel_ned_m[:2])     # the filter's gate: jumps
+            if self._fixes_log:
+                self._fixes_log.row(f"{t_fix:.3f}", *map(float, fix.rel_ned_m), fix.matches, fix.inliers, int(used))
+        return self.filter.state(t_s) if lead is not None else "gnss"
 
-    def corrected(self, north_m: float, east_m: float) -> np.ndarray:
-        b = self.correction.bias_ne
-        p = np.array([north_m, east_m])
-        return p if b is None else p - b
+    def leader_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The leader's estimated position and velocity at t_s: from its prediction
+        (it knows its own accelerations), else extrapolated from its latest state."""
+        p = self.leader_prediction
+        if p is not None:
+            found = prediction_at(p.t0_s, p.dt_s, p.states, t_s)
+            if found is not None:
+                return found
+        s = self.leader_state
+        if s is None or abs(t_s - s.t_s) > LEADER_STATE_MAX_AGE_S:
+            return None
+        dt = t_s - s.t_s
+        return np.array([s.north_m + s.vn_m_s * dt, s.east_m + s.ve_m_s * dt]), np.array([s.vn_m_s, s.ve_m_s])
+
+    def position(self, t_s: float) -> np.ndarray | None:
+        """The follower's position in the leader's frame of reference: the leader's
+        estimate plus the filtered relative position (None if either is missing)."""
+        lead = self.leader_at(t_s)
+        return None if lead is None or self.filter.r is None else lead[0] + self.filter.r
+
+    def record_fused(self, t_s: float, own_ne: np.ndarray, source: str) -> None:
+        """The relative position the controller flies on: own estimate minus the
+        leader's, both at t_s."""
+        lead = self.leader_at(t_s)
+        if self._fused_log is None or lead is None:
+            return
+        rel = own_ne - lead[0]
+        self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION_STATES.index(source))
 
     def close(self) -> None:
         self.worker.stop()
-        if self._csv:
-            self._file.close()
+        for log_file in (self._fixes_log, self._fused_log):
+            if log_file:
+                log_file.close()
 
-
-def _interpolate(times: np.ndarray, north: np.ndarray, east: np.ndarray, t: float) -> np.ndarray | None:
-    """(north, east) at time t, or None if t lies outside the record (0.2 s slack)."""
-    if len(times) == 0 or t < times[0] - 0.2 or t > times[-1] + 0.2:
-        return None
-    return np.array([np.interp(t, times, north), np.interp(t, times, east)])
-
-
-def _at(states: deque, t: float) -> np.ndarray | None:
-    """The leader's estimated position at time t, from its published states."""
-    return _interpolate(np.array([s.t_s for s in states]), np.array([s.north_m for s in states]),
-                        np.array([s.east_m for s in states]), t)
-
-
-def _nav_at(nav: deque, t: float) -> np.ndarray | None:
-    """The follower's own navigation position at time t."""
-    a = np.array(nav).reshape(-1, 3)
-    return _interpolate(a[:, 0], a[:, 1], a[:, 2], t)

@@ -82,7 +82,10 @@ def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: n
     if range_m < 0.5:
         return RelativeFix(zero, n, 0, False, f"baseline {range_m:.2f} m too short")
     K = cam.K
-    _, mask = cv2.findEssentialMat(px_leader, px_follower, K, method=cv2.RANSAC, prob=0.999, threshold=1.0)
+    try:
+        _, mask = cv2.findEssentialMat(px_leader, px_follower, K, method=cv2.RANSAC, prob=0.999, threshold=1.0)
+    except cv2.error as exc:                   # degenerate point sets make its polynomial solver fail
+        return RelativeFix(zero, n, 0, False, f"5-point solver failed: {str(exc).splitlines()[-1][:80]}")
     inl = mask.ravel().astype(bool) if mask is not None else np.zeros(n, bool)
     if inl.sum() < MIN_INLIERS or inl.mean() < MIN_INLIER_RATIO:
         return RelativeFix(zero, n, int(inl.sum()), False, f"{int(inl.sum())} RANSAC inliers of {n}")

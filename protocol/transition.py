@@ -1,0 +1,123 @@
+"""The planned motion of the formation over one leg (smooth transitions), shared by
+the planner's leg times, the agents' executor and the run report's reference."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+PATH_SAMPLES = 65
+
+
+@dataclass(frozen=True)
+class Trapezoid:
+    """Rest-to-rest motion over ``length_m`` with speed and acceleration limits."""
+    length_m: float
+    speed_m_s: float
+    accel_m_s2: float
+
+    @property
+    def ramp_s(self) -> float:
+        return min(self.speed_m_s / self.accel_m_s2, math.sqrt(self.length_m / self.accel_m_s2))
+
+    @property
+    def peak_m_s(self) -> float:
+        return self.accel_m_s2 * self.ramp_s
+
+    @property
+    def duration_s(self) -> float:
+        ramp_len = self.peak_m_s * self.ramp_s
+        return 2 * self.ramp_s + max(self.length_m - ramp_len, 0.0) / max(self.peak_m_s, 1e-9)
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and speed along the line at times ``t`` since the start."""
+        t = np.clip(np.asarray(t, float), 0.0, self.duration_s)
+        a, tr, vp, T = self.accel_m_s2, self.ramp_s, self.peak_m_s, self.duration_s
+        s = np.where(t < tr, 0.5 * a * t ** 2,
+                     np.where(t < T - tr, 0.5 * a * tr ** 2 + vp * (t - tr), self.length_m - 0.5 * a * (T - t) ** 2))
+        v = np.where(t < tr, a * t, np.where(t < T - tr, vp, a * (T - t)))
+        return np.minimum(s, self.length_m), np.maximum(v, 0.0)
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def wrap_rad(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Offsets (n, 2) from ``offset_from`` to ``offset_to`` at fractions ``u``: the
+    baseline's length and bearing interpolated, so a formation that swaps sides
+    turns around the leader instead of passing through it."""
+    u = np.asarray(u, float)[:, None]
+    r0, r1 = np.linalg.norm(offset_from), np.linalg.norm(offset_to)
+    if min(r0, r1) < 1e-6:
+        return offset_from + u * (offset_to - offset_from)
+    a0 = math.atan2(offset_from[1], offset_from[0])
+    turn = float(wrap_rad(math.atan2(offset_to[1], offset_to[0]) - a0))
+    r, a = r0 + u * (r1 - r0), a0 + u * turn
+    return np.hstack([r * np.cos(a), r * np.sin(a)])
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One leg flown as one planned motion of the formation (smooth transitions).
+
+    One path parameter u in [0, 1] moves both UAVs: the leader along the straight
+    line, the follower along leader + offset(u) with the offset blended in polar
+    form. u follows a trapezoidal profile scaled by the longer of the two paths'
+    rates, so neither UAV exceeds the speed and acceleration limits (the leg takes
+    as long as its longer UAV path, as in the paper's tour cost). Both headings turn
+    smoothly, no faster than ``yaw_rate_rad_s``, taking at least as long.
+    """
+    t0_s: float
+    start_ne: np.ndarray
+    end_ne: np.ndarray
+    profile: Trapezoid                   # over u, in path units of the longer path
+    path_scale_m: float                  # max over u of the longer path's |d position / du|
+    offset_from: np.ndarray
+    offset_to: np.ndarray
+    yaw_from: tuple[float, float]        # leader, follower (rad)
+    yaw_to: tuple[float, float]
+    yaw_rate_rad_s: float
+
+    @classmethod
+    def plan(cls, t0_s: float, start_ne, end_ne, offset_from, offset_to, yaw_from, yaw_to, speed_m_s: float,
+             accel_m_s2: float, yaw_rate_rad_s: float) -> "Transition":
+        start_ne, end_ne = np.asarray(start_ne, float), np.asarray(end_ne, float)
+        offset_from, offset_to = np.asarray(offset_from, float), np.asarray(offset_to, float)
+        u = np.linspace(0.0, 1.0, PATH_SAMPLES)
+        follower = start_ne + np.outer(u, end_ne - start_ne) + polar_blend(offset_from, offset_to, u)
+        rate = np.linalg.norm(np.diff(follower, axis=0), axis=1).max() * (PATH_SAMPLES - 1)
+        scale = max(float(np.linalg.norm(end_ne - start_ne)), float(rate))
+        return cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2), scale, offset_from, offset_to,
+                   tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s)
+
+    @property
+    def turn_s(self) -> float:
+        turn = max(abs(float(wrap_rad(b - a))) for a, b in zip(self.yaw_from, self.yaw_to))
+        return max(self.profile.duration_s, 1.5 * turn / self.yaw_rate_rad_s)   # smoothstep peaks at 1.5x mean
+
+    @property
+    def duration_s(self) -> float:
+        return max(self.profile.duration_s, self.turn_s)
+
+    def sample(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """Leader position and velocity (n, 2), formation offset (n, 2), leader and
+        follower yaw (n,) at absolute times ``t``."""
+        tau = np.asarray(t, float) - self.t0_s
+        s, v = self.profile.at(tau)
+        if self.path_scale_m > 1e-9:
+            u, du = s / self.path_scale_m, v / self.path_scale_m
+        else:
+            u, du = np.ones_like(s), np.zeros_like(v)
+        d = self.end_ne - self.start_ne
+        turn = smoothstep(tau / self.turn_s) if self.turn_s > 0 else np.ones_like(tau)
+        yaws = [a + wrap_rad(b - a) * turn for a, b in zip(self.yaw_from, self.yaw_to)]
+        return {"pos": self.start_ne + np.outer(u, d), "vel": np.outer(du, d),
+                "offset": polar_blend(self.offset_from, self.offset_to, u),
+                "leader_yaw": wrap_rad(yaws[0]), "follower_yaw": wrap_rad(yaws[1])}

@@ -1,0 +1,92 @@
+"""The follower's relative filter and the formation's motion over a leg (pure)."""
+import math
+
+import numpy as np
+
+from protocol.transition import Transition, polar_blend
+from uav_agent.relative_fusion import FusionSettings, RelativeFilter
+
+
+def fly(filt, truth, t_end, rng, fix_every=4, delay_steps=2, outliers=()):
+    """20 Hz propagation with noisy velocities; fixes (0.25 m noise) every
+    ``fix_every`` steps, handed over ``delay_steps`` late. Returns errors."""
+    errs, pending = [], []
+    for k in range(int(t_end / 0.05)):
+        t = k * 0.05
+        filt.propagate(t, truth.vel(t) + 0.04 * rng.standard_normal(2))
+        if k % fix_every == 0:
+            fix = truth.pos(t) + 0.25 * rng.standard_normal(2)
+            pending.append((k + delay_steps, t, fix + (5.0 if k in outliers else 0.0)))
+        for due, t_fix, fix in [p for p in pending if p[0] == k]:
+            filt.fix(t_fix, fix)
+        pending = [p for p in pending if p[0] > k]
+        if filt.r is not None:
+            errs.append(np.linalg.norm(filt.r - truth.pos(t)))
+    return np.array(errs)
+
+
+class Swing:
+    """The follower swinging around the leader: 10 m baseline, 0.1 rad/s."""
+    def pos(self, t):
+        return 10.0 * np.array([math.cos(0.1 * t), math.sin(0.1 * t)])
+
+    def vel(self, t):
+        return np.array([-math.sin(0.1 * t), math.cos(0.1 * t)])
+
+
+def test_filter_averages_fixes_well_below_their_noise():
+    errs = fly(RelativeFilter(), Swing(), 60.0, np.random.default_rng(1))
+    tail = errs[400:]
+    assert np.sqrt(np.mean(tail ** 2)) < 0.10          # fixes are 0.25 m per axis
+
+
+def test_late_fixes_are_taken_against_the_estimate_of_their_time():
+    late = fly(RelativeFilter(), Swing(), 60.0, np.random.default_rng(2), delay_steps=8)[400:]
+    assert np.sqrt(np.mean(late ** 2)) < 0.12
+
+
+def test_an_outlier_is_gated_and_counted():
+    f = RelativeFilter()
+    errs = fly(f, Swing(), 30.0, np.random.default_rng(3), outliers={200})
+    assert f.rejected >= 1 and errs[210:260].max() < 0.3
+
+
+def test_a_wrong_start_is_recovered_by_restarting():
+    f = RelativeFilter()
+    f.propagate(0.0, np.zeros(2))
+    f.fix(0.0, np.array([30.0, 0.0]))                 # a wrong first fix
+    errs = fly(f, Swing(), 30.0, np.random.default_rng(4))
+    assert f.rejected >= FusionSettings().restart_after_rejections - 1
+    assert errs[-100:].max() < 0.3
+
+
+def test_state_degrades_then_falls_back_to_gnss():
+    f = RelativeFilter(FusionSettings(degraded_after_s=2.0, fallback_after_s=10.0))
+    assert f.state(0.0) == "gnss"
+    f.propagate(0.0, np.zeros(2))
+    f.fix(0.0, np.array([5.0, 0.0]))
+    assert f.state(1.0) == "relative"
+    assert f.state(5.0) == "relative_degraded"
+    assert f.state(11.0) == "gnss"
+    f.fix(11.0, np.array([5.0, 0.0]))
+    assert f.state(11.5) == "relative"
+
+
+def test_polar_blend_turns_a_swapping_formation_around_the_leader():
+    u = np.linspace(0, 1, 101)
+    off = polar_blend(np.array([0.0, 10.0]), np.array([0.0, -4.0]), u)
+    assert np.allclose(off[0], [0, 10]) and np.allclose(off[-1], [0, -4], atol=1e-9)
+    assert np.linalg.norm(off, axis=1).min() >= 4.0 - 1e-9       # never through the leader
+
+
+def test_neither_uav_exceeds_the_limits_on_a_leg():
+    leg = Transition.plan(0.0, [0, 0], [40, 0], [0, 10], [0, -10], (0.0, 0.0), (0.0, 0.0), 4.5, 1.2,
+                          math.radians(30))
+    t = np.linspace(0, leg.duration_s, 4001)
+    r = leg.sample(t)
+    for path in (r["pos"], r["pos"] + r["offset"]):
+        v = np.linalg.norm(np.diff(path, axis=0), axis=1) / np.diff(t)
+        assert v.max() <= 4.5 * 1.01
+    fol_len = np.linalg.norm(np.diff(r["pos"] + r["offset"], axis=0), axis=1).sum()
+    assert fol_len > 40 * 1.1                          # the follower's path is the longer one ...
+    assert leg.duration_s > 40 / 4.5 + 4.5 / 1.2       # ... and sets the pace

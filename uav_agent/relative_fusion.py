@@ -1,0 +1,100 @@
+"""The follower's relative position to the leader, filtered.
+
+A Kalman filter on r = follower minus leader (north, east): it moves with the two
+velocity estimates (own from the autopilot, the leader's from its shared state),
+and each relative fix corrects it. GNSS biases never enter, so the formation is as
+precise as the fixes averaged over the filter's memory. A fix arrives late (image
+processing, transport); its innovation is taken against the filter's own value at
+the fix's time and applied now, which is exact for this additive model. Fixes far
+outside the filter's uncertainty are rejected (gate); a run of rejections means the
+filter is wrong, not the fixes, and it restarts from the next fix.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+CHI2_GATE_2DOF = 11.8           # 99.7 %
+LOCALIZATION_STATES = ("gnss", "relative", "relative_degraded")
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    fix_sigma_m: float = 0.25
+    velocity_sigma_m_s: float = 0.05      # of the relative velocity, per axis
+    degraded_after_s: float = 2.0
+    fallback_after_s: float = 30.0
+    restart_after_rejections: int = 8
+
+
+class RelativeFilter:
+    def __init__(self, cfg: FusionSettings = FusionSettings()) -> None:
+        self.cfg = cfg
+        self.r: np.ndarray | None = None
+        self.P = np.eye(2)
+        self.t_s: float | None = None
+        self.last_fix_t = -1e9
+        self.rejected_in_row = 0
+        self.accepted = self.rejected = 0
+        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)
+
+    def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> None:
+        """Move the estimate to t_s with the relative velocity (follower minus leader)."""
+        if self.r is not None and self.t_s is not None and t_s > self.t_s:
+            dt = t_s - self.t_s
+            self.r = self.r + np.asarray(rel_velocity_ne, float) * dt
+            self.P = self.P + np.eye(2) * self.cfg.velocity_sigma_m_s ** 2 * dt
+        self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
+        if self.r is not None:
+            self._history.append((self.t_s, self.r.copy()))
+
+    def fix(self, t_fix_s: float, rel_ne: np.ndarray) -> bool:
+        """Fold in a relative fix of time t_fix_s; whether it was accepted."""
+        rel_ne = np.asarray(rel_ne, float)
+        if self.r is None:
+            self._restart(t_fix_s, rel_ne)
+            return True
+        then = self._at(t_fix_s)
+        innovation = rel_ne - then
+        S = self.P + np.eye(2) * self.cfg.fix_sigma_m ** 2
+        if float(innovation @ np.linalg.solve(S, innovation)) > CHI2_GATE_2DOF:
+            self.rejected += 1
+            self.rejected_in_row += 1
+            if self.rejected_in_row >= self.cfg.restart_after_rejections:
+                self._restart(t_fix_s, rel_ne + (self.r - then))
+            return False
+        K = self.P @ np.linalg.inv(S)
+        self.r = self.r + K @ innovation
+        self.P = (np.eye(2) - K) @ self.P
+        self._history = deque(((t, r + K @ innovation) for t, r in self._history), maxlen=self._history.maxlen)
+        self.last_fix_t = max(self.last_fix_t, t_fix_s)
+        self.rejected_in_row = 0
+        self.accepted += 1
+        return True
+
+    def state(self, t_s: float) -> str:
+        """'relative' while fixes come in; 'relative_degraded' for a while after they
+        stop; 'gnss' (the estimate is not to be used) after the fallback limit."""
+        age = t_s - self.last_fix_t
+        if self.r is None or age > self.cfg.fallback_after_s:
+            return "gnss"
+        return "relative" if age <= self.cfg.degraded_after_s else "relative_degraded"
+
+    def _restart(self, t_fix_s: float, rel_ne: np.ndarray) -> None:
+        self.r = rel_ne.copy()
+        self.P = np.eye(2) * self.cfg.fix_sigma_m ** 2
+        self._history.clear()
+        self.t_s = max(self.t_s or t_fix_s, t_fix_s)
+        self.last_fix_t = t_fix_s
+        self.rejected_in_row = 0
+        self.accepted += 1
+
+    def _at(self, t_s: float) -> np.ndarray:
+        """The estimate as it was at t_s (the oldest or newest one outside the record)."""
+        if not self._history or t_s >= self._history[-1][0]:
+            return self.r
+        times = np.array([t for t, _ in self._history])
+        k = int(np.clip(np.searchsorted(times, t_s), 0, len(times) - 1))
+        return self._history[k][1]
