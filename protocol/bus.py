@@ -189,9 +189,9 @@ class Bus:
         sub = self.session.liveliness().declare_subscriber(key, on_sample, history=True)
         self._owned.append(sub)
 
-    def queryable(self, key: str, handler: Callable[[bytes], bytes | list[bytes]]) -> None:
-        """Answer every query on ``key`` with ``handler(payload)`` run on the bus thread
-        (a list: one reply per item)."""
+    def queryable(self, key: str, handler: Callable[[bytes], bytes | list[bytes]], inline: bool = False) -> None:
+        """Answer every query on ``key`` with ``handler(payload)`` run on the bus thread,
+        or on zenoh's thread if ``inline`` (a list: one reply per item)."""
         def on_query(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             def answer() -> None:
@@ -201,13 +201,18 @@ class Bus:
                         query.reply(query.key_expr, reply)
                 finally:
                     query.drop()
-            self._enqueue_call(answer)
+            if inline:
+                answer()
+            else:
+                self._enqueue_call(answer)
         q = self.session.declare_queryable(key, on_query)
         self._owned.append(q)
 
     def request(self, key: str, payload: bytes, timeout_s: float) -> list[bytes]:
-        """Send a query and collect the payloads of every OK reply within ``timeout_s``."""
-        replies = self.session.get(key, payload=payload, timeout=timeout_s)
+        """Send a query and collect the payloads of every OK reply within ``timeout_s``
+        (all of them: several replies on one key are not consolidated)."""
+        replies = self.session.get(key, payload=payload, timeout=timeout_s,
+                                   consolidation=zenoh.ConsolidationMode.NONE)
         out = []
         for reply in replies:
             if reply.ok is not None:

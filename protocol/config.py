@@ -35,7 +35,7 @@ class MissionSettings:
     capture_position_tol_m: float = 0.2   # paper V-B: T_pos
     capture_speed_tol_m_s: float = 0.1    # T_vel
     capture_position_margin_m: float = 0.05   # the agents' estimates must be this far inside T_pos
-    capture_speed_margin_m_s: float = 0.03    # ... and T_vel, so that the true state is inside too
+    capture_speed_margin_m_s: float = 0.015   # ... and T_vel, so that the true state is inside too
     capture_hold_s: float = 2.0
     capture_lead_s: float = 0.15          # capture moment agreed this far ahead
     heading_tol_deg: float = 5.0

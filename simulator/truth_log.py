@@ -9,7 +9,7 @@ from pathlib import Path
 TRUTH_COLUMNS = ["t_s", "uav", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s",
                  "roll_deg", "pitch_deg", "yaw_deg"]
 CAPTURE_COLUMNS = ["constellation", "t_s", "uav", "north_m", "east_m", "down_m", "yaw_deg",
-                   "nav_error_m"]          # horizontal error of the navigation solution's bias
+                   "nav_error_m"]          # the largest horizontal GNSS bias of that UAV over the last minute
 CAMERA_COLUMNS = ["t_s", "uav", "north_m", "east_m", "down_m", "roll_deg", "pitch_deg", "yaw_deg"]
 
 

@@ -6,6 +6,7 @@ import logging
 import math
 import select
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event
@@ -13,16 +14,17 @@ from threading import Event
 import numpy as np
 
 from protocol import px4
+from protocol.downward_camera import DownwardCamera
 from protocol.messages import DownwardFrame, UwbRange
 
 from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
-from protocol.downward_camera import DownwardCamera
-
 from .camera import GroundRenderer
 from .mavlink_link import UdpLink
 from .quadrotor import QuadParams, QuadState, Quadrotors, euler_from_quat
 from .sensors import NavigationNoise, NoiseSettings, Wind, uwb_ranges
 from .truth_log import TruthLog
+
+BIAS_WINDOW_S = 60.0           # captures.csv nav_error_m: the largest GNSS bias over this window
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +66,7 @@ class World:
         self.lockstep_waits = 0
         self._views: list[VehicleView] = []
         self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0}
+        self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
         self._marks: dict[int, int] = {}
         self._cam_pubs, self._uwb_pubs = [], []
@@ -136,6 +139,7 @@ class World:
         s = self.quads.state
         if self.log and self._due("truth", self.cfg.truth_rate_hz):
             deg = np.degrees(self._euler)
+            self._bias_history.append(np.linalg.norm(self.nav.pos_bias.value[:, :2], axis=1))
             for i in range(len(s.pos)):
                 self.log.truth.write([self.t_s, i + 1, *s.pos[i].tolist(), *s.vel[i].tolist(),
                                       float(deg[i, 0]), float(deg[i, 1]), float(deg[i, 2] % 360.0)])
@@ -169,7 +173,7 @@ class World:
         log.info("vehicle %d captured (sequence %d) at t=%.2f", i + 1, cap.sequence, cap.t_s)
         if self.log:
             yaw = math.degrees(self._euler[i, 2]) % 360.0
-            nav_error = float(np.linalg.norm(self.nav.pos_bias.value[i, :2]))
+            nav_error = max(float(b[i]) for b in self._bias_history) if self._bias_history else 0.0
             self.log.captures.write([cap.sequence - 1, cap.t_s, i + 1, *s.pos[i].tolist(), yaw, nav_error])
             self.log.captures.flush()
 

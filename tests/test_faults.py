@@ -22,8 +22,9 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
-@pytest.mark.timeout(240)
-def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
+def _fly_and_kill(stack, bus, victim: int):
+    """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
+    restart it 3 s later; the events, the plan and the kill's mission time."""
     stack.start_sim(SCENE, ["--lockstep", "--no-gnss-error"])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
@@ -43,27 +44,41 @@ def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
     gs.command("start", mission, [1, 2])
     assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 150.0, 0.2)
     time.sleep(1.0)                                   # mid-leg, on the way to the second constellation
-    stack.kill("agent2")
+    survivor = 3 - victim
+    stack.kill(f"agent{victim}")
     killed_at = time.monotonic()
-    assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == 1 for e in events), 3.0, 0.05)
-    assert time.monotonic() - killed_at < 3.0, "the leader notices the follower's liveliness go"
+    assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == survivor for e in events), 2.0, 0.05), \
+        "the other agent notices within 2 s"
+    assert time.monotonic() - killed_at < 2.0
     time.sleep(3.0)
-    stack.start_agent(2, "follower")
-    assert done.wait(200.0), f"the mission completes after the follower rejoins: {[(e.uav_id, e.kind, e.detail) for e in events]}"
+    stack.start_agent(victim, "leader" if victim == 1 else "follower")
+    assert done.wait(200.0), f"the mission completes after the restart: {[(e.uav_id, e.kind, e.detail) for e in events]}"
     time.sleep(1.0)                                   # the last capture command reaches the simulator
     stack.stop("sim")
+    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == survivor)
+    back = next(e for e in events if e.kind == "peer_back" and e.uav_id == survivor and e.t_s > lost.t_s)
+    return plan, lost, back
+
+
+def _check_once_each_and_held(stack, plan, lost, back):
     truth, caps = rows(stack.out_dir / "truth.csv"), rows(stack.out_dir / "captures.csv")
-    leader_caps = [int(c["constellation"]) for c in caps if c["uav"] == "1"]
-    follower_caps = [int(c["constellation"]) for c in caps if c["uav"] == "2"]
-    assert leader_caps == list(plan.order) and follower_caps == list(plan.order), "none lost, none twice"
-    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
-    back = next(e for e in events if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
-    # from 4.5 m/s at 1.5 m/s^2 the leader needs 3 s to stop, then it holds
-    lead = [r for r in truth if r["uav"] == "1" and lost.t_s + 4.0 <= float(r["t_s"]) <= back.t_s]
-    speeds = [np.hypot(float(r["vn_m_s"]), float(r["ve_m_s"])) for r in lead]
-    assert speeds and max(speeds) < 0.5, "the leader holds while its follower is gone"
-    fol = [r for r in truth if r["uav"] == "2" and lost.t_s + 5.0 <= float(r["t_s"]) <= back.t_s]
-    assert max(np.hypot(float(r["vn_m_s"]), float(r["ve_m_s"])) for r in fol) < 0.5, "the failsafe holds it"
+    for uav in ("1", "2"):
+        assert [int(c["constellation"]) for c in caps if c["uav"] == uav] == list(plan.order), "none lost, none twice"
+    # 1 s to the autopilot's failsafe, then from 4.5 m/s a UAV needs 3 s and more to settle; then it holds
+    for uav in ("1", "2"):
+        held = [np.hypot(float(r["vn_m_s"]), float(r["ve_m_s"])) for r in truth
+                if r["uav"] == uav and lost.t_s + 7.0 <= float(r["t_s"]) <= back.t_s]
+        assert held and max(held) < 0.5, f"uav {uav} holds while the other agent is gone"
+
+
+@pytest.mark.timeout(240)
+def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
+    _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=2))
+
+
+@pytest.mark.timeout(240)
+def test_a_killed_leader_agent_restarts_and_resumes_where_it_stopped(stack, bus):
+    _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=1))
 
 
 def _try(fn) -> bool:

@@ -96,7 +96,7 @@ class Agent:
         bus.watch_liveliness(k.alive("agent", self.peer_id), self._on_peer_alive)
         bus.queryable(k.plan(self.id), self._on_plan)
         bus.queryable(k.command(self.id), self._on_command)
-        bus.queryable(k.history(self.id), lambda _: [codec.encode(e) for e in list(self.history)])
+        bus.queryable(k.history(self.id), lambda _: [codec.encode(e) for e in list(self.history)], inline=True)
 
     def _on_prediction(self, msg: PredictedTrajectory) -> None:
         if msg.uav_id == self.peer_id:
@@ -123,7 +123,7 @@ class Agent:
             if self.executor is not None and self.executor.phase not in ("planned", "done", "aborted"):
                 raise PlanError(f"mission {self.mission_id} is flying ({self.executor.phase})")
             self.accepted_mission = msg.mission_id
-            self.inbox.put(("plan", (msg.mission_id, plan)))
+            self.inbox.put(("plan", (msg.mission_id, plan, self._peer_captures(msg.mission_id))))
             ack = PlanAck(uav_id=self.id, mission_id=msg.mission_id, accepted=True, reason="",
                           role=self.role, software_version=VERSION)
         except (ProtocolError, PlanError) as exc:
@@ -173,10 +173,13 @@ class Agent:
             except queue.Empty:
                 return commands, order
             if kind == "plan":
-                self.mission_id, plan = value
+                self.mission_id, plan, captured = value
                 self.executor_plan = plan
                 self.executor = MissionExecutor(self.role, plan, self.mission_id, self._executor_settings())
                 self._event("plan_accepted", -1, f"{len(plan.constellations)} constellations")
+                if captured:
+                    self.executor.resume(captured)
+                    self._event("warning", -1, f"resuming: {len(captured)} constellations already captured")
             elif kind == "command":
                 commands.append(value)
             elif kind == "capture":
@@ -184,12 +187,27 @@ class Agent:
             elif kind == "peer":
                 self._event("peer_back" if value else "peer_lost", -1, f"agent {self.peer_id}")
                 flying = self.executor is not None and self.executor.phase in ("transit", "holding", "capturing")
-                if value and self.role == "leader" and flying:
-                    threading.Thread(target=self._rejoin_follower, name="rejoin", daemon=True).start()
+                if value and flying:
+                    threading.Thread(target=self._hand_over_mission, name="rejoin", daemon=True).start()
 
-    def _rejoin_follower(self) -> None:
-        """A follower agent came (back) during the mission: hand it the plan and start
-        it; it joins the formation at the leader's current step."""
+    def _peer_captures(self, mission_id: str) -> set[int]:
+        """Constellations the peer has captured in this mission (its event history):
+        non-empty when this agent restarts mid-mission."""
+        done = set()
+        for payload in self.bus.request(self.ctx.keys.history(self.peer_id), b"", 1.0):
+            try:
+                e = codec.decode(MissionEvent, payload)
+            except ProtocolError:
+                continue
+            if e.kind == "capture" and e.mission_id == mission_id:
+                done.add(e.constellation)
+        if done:
+            log.info("agent %d has captured %s of mission %s", self.peer_id, sorted(done), mission_id)
+        return done
+
+    def _hand_over_mission(self) -> None:
+        """The peer agent came (back) during the mission: hand it the plan and start
+        it; it learns from this agent's history what is captured and joins in."""
         k = self.ctx.keys
         plan = codec.encode(MissionPlan(mission_id=self.mission_id, fleet=k.fleet,
                                         plan_json=self.executor_plan.to_json()))
@@ -200,11 +218,11 @@ class Agent:
             if acks and acks[0].accepted:
                 start = codec.encode(MissionCommand(mission_id=self.mission_id, command="start"))
                 self.bus.request(k.command(self.peer_id), start, 2.0)
-                log.info("follower %d rejoined mission %s", self.peer_id, self.mission_id)
+                log.info("agent %d rejoined mission %s", self.peer_id, self.mission_id)
                 self._event("warning", -1, f"agent {self.peer_id} rejoined")
                 return
             time.sleep(0.5)
-        log.warning("follower %d did not take the plan back", self.peer_id)
+        log.warning("agent %d did not take the plan back", self.peer_id)
 
     def _executor_settings(self) -> ExecutorSettings:
         s = self.ctx.settings

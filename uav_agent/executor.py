@@ -99,6 +99,13 @@ class MissionExecutor:
         self.leg: Transition | None = None
         self.leg_step = -1
 
+    def resume(self, captured_constellations: set[int]) -> None:
+        """Continue a mission of which these constellations are already captured (an
+        agent restarted mid-mission): from the first one that is not."""
+        self.capture_done = {i for i, c in enumerate(self.steps) if c.id in captured_constellations}
+        remaining = [i for i in range(len(self.steps)) if i not in self.capture_done]
+        self.step = remaining[0] if remaining else len(self.steps) - 1
+
     # ------------------------------------------------------------ helpers
     def pose(self, step: int | None = None) -> tuple[np.ndarray, float]:
         c = self.steps[self.step if step is None else step]
