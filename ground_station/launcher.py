@@ -66,6 +66,7 @@ class Stack:
     vehicles: int = 2
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     log_level: str = "INFO"
+    config_file: str | None = None            # one settings file for every process
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -78,7 +79,8 @@ class Stack:
         return f"tcp/127.0.0.1:{self.router_port}"
 
     def common(self) -> list[str]:
-        return ["--connect", self.endpoint, "--fleet", self.fleet, "--log-level", self.log_level]
+        config = ["--config", self.config_file] if self.config_file else []
+        return ["--connect", self.endpoint, "--fleet", self.fleet, "--log-level", self.log_level, *config]
 
     def start(self, name: str, program: str, args: list[str]) -> subprocess.Popen:
         logfile = open(self.out_dir / "logs" / f"{name}.log", "w")
@@ -90,8 +92,9 @@ class Stack:
         return proc
 
     def start_router(self) -> None:
+        config = ["--config", self.config_file] if self.config_file else []
         self.start("router", "mc-router", ["--listen", self.endpoint, "--fleet", self.fleet,
-                                           "--log-level", self.log_level])
+                                           "--log-level", self.log_level, *config])
 
     def start_sim(self, scene: str, extra: list[str]) -> None:
         self.start("sim", "mc-sim", ["--scene", scene, "--vehicles", str(self.vehicles), "--out", str(self.out_dir),

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse.csgraph import minimum_spanning_tree
 
+from protocol.transition import path_scale_m, trapezoid_duration_s, turn_duration_s
+
 EXACT_MAX = 13
 
 
@@ -42,16 +44,18 @@ def leg_costs(start: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 def leg_times(start: np.ndarray, poses: np.ndarray, start_yaw: np.ndarray, yaws: np.ndarray,
               speed_m_s: float, accel_m_s2: float, yaw_rate_rad_s: float) -> np.ndarray:
-    """(n+1)x(n+1) flight times of smooth transitions: the longest UAV leg flown
-    rest to rest under the speed and acceleration limits, or the turn (smoothstep:
-    1.5 times the mean rate), whichever takes longer."""
-    dist = leg_costs(start, poses)
-    ramp = speed_m_s ** 2 / accel_m_s2
-    t_move = np.where(dist <= ramp, 2 * np.sqrt(dist / accel_m_s2),
-                      2 * speed_m_s / accel_m_s2 + (dist - ramp) / speed_m_s)
-    y = np.concatenate([start_yaw[None], yaws], axis=0)               # (n+1, k) rad
-    turn = np.abs((y[:, None, :] - y[None, :, :] + np.pi) % (2 * np.pi) - np.pi).max(-1)
-    return np.maximum(t_move, 1.5 * turn / yaw_rate_rad_s)
+    """(n+1)x(n+1) flight times of smooth transitions (:mod:`protocol.transition`, k = 2:
+    leader and follower): the longer UAV path flown rest to rest under the speed and
+    acceleration limits, or the heading turn, whichever takes longer."""
+    pts = np.concatenate([start[None], poses], axis=0)            # (n+1, 2, 2)
+    y = np.concatenate([start_yaw[None], yaws], axis=0)            # (n+1, 2) rad
+    leader, offset = pts[:, 0], pts[:, 1] - pts[:, 0]
+    out = np.zeros((len(pts), len(pts)))
+    for i in range(len(pts)):                                     # one row at a time: memory stays small
+        scale = path_scale_m(leader - leader[i], np.broadcast_to(offset[i], offset.shape), offset)
+        out[i] = np.maximum(trapezoid_duration_s(scale, speed_m_s, accel_m_s2),
+                            turn_duration_s(np.broadcast_to(y[i], y.shape), y, yaw_rate_rad_s))
+    return out
 
 
 def path_cost(cost: np.ndarray, order: np.ndarray) -> float:

@@ -27,8 +27,7 @@ class Trapezoid:
 
     @property
     def duration_s(self) -> float:
-        ramp_len = self.peak_m_s * self.ramp_s
-        return 2 * self.ramp_s + max(self.length_m - ramp_len, 0.0) / max(self.peak_m_s, 1e-9)
+        return float(trapezoid_duration_s(self.length_m, self.speed_m_s, self.accel_m_s2))
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance and speed along the line at times ``t`` since the start."""
@@ -49,18 +48,52 @@ def wrap_rad(a):
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
+def _polar(offset_from: np.ndarray, offset_to: np.ndarray):
+    r0, r1 = np.linalg.norm(offset_from, axis=-1), np.linalg.norm(offset_to, axis=-1)
+    a0 = np.arctan2(offset_from[..., 1], offset_from[..., 0])
+    turn = wrap_rad(np.arctan2(offset_to[..., 1], offset_to[..., 0]) - a0)
+    return r0, r1, a0, turn
+
+
 def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Offsets (n, 2) from ``offset_from`` to ``offset_to`` at fractions ``u``: the
     baseline's length and bearing interpolated, so a formation that swaps sides
     turns around the leader instead of passing through it."""
     u = np.asarray(u, float)[:, None]
-    r0, r1 = np.linalg.norm(offset_from), np.linalg.norm(offset_to)
+    r0, r1, a0, turn = _polar(np.asarray(offset_from, float), np.asarray(offset_to, float))
     if min(r0, r1) < 1e-6:
         return offset_from + u * (offset_to - offset_from)
-    a0 = math.atan2(offset_from[1], offset_from[0])
-    turn = float(wrap_rad(math.atan2(offset_to[1], offset_to[0]) - a0))
     r, a = r0 + u * (r1 - r0), a0 + u * turn
     return np.hstack([r * np.cos(a), r * np.sin(a)])
+
+
+def path_scale_m(leader_move_ne: np.ndarray, offset_from: np.ndarray, offset_to: np.ndarray) -> np.ndarray:
+    """The larger of the two UAVs' path rates over a leg, max over u of |d position /
+    du| (the leader's is its straight move), vectorised over leading dimensions: the
+    leg is flown as a trapezoid of this length."""
+    d, o0, o1 = (np.asarray(x, float) for x in (leader_move_ne, offset_from, offset_to))
+    u = np.linspace(0.0, 1.0, PATH_SAMPLES)
+    r0, r1, a0, turn = (x[..., None] for x in _polar(o0, o1))
+    r, a = r0 + u * (r1 - r0), a0 + u * turn
+    polar = np.stack([(r1 - r0) * np.cos(a) - r * turn * np.sin(a),
+                      (r1 - r0) * np.sin(a) + r * turn * np.cos(a)], axis=-1)
+    linear = np.broadcast_to((o1 - o0)[..., None, :], polar.shape)
+    rate = np.where((np.minimum(r0, r1) < 1e-6)[..., None], linear, polar) + d[..., None, :]
+    return np.maximum(np.linalg.norm(d, axis=-1), np.linalg.norm(rate, axis=-1).max(-1))
+
+
+def trapezoid_duration_s(length_m: np.ndarray, speed_m_s: float, accel_m_s2: float) -> np.ndarray:
+    """Rest-to-rest time over ``length_m`` (vectorised :class:`Trapezoid`)."""
+    length_m = np.asarray(length_m, float)
+    ramp = np.minimum(speed_m_s / accel_m_s2, np.sqrt(length_m / accel_m_s2))
+    peak = accel_m_s2 * ramp
+    return 2 * ramp + np.maximum(length_m - peak * ramp, 0.0) / np.maximum(peak, 1e-9)
+
+
+def turn_duration_s(yaw_from: np.ndarray, yaw_to: np.ndarray, yaw_rate_rad_s: float) -> np.ndarray:
+    """The heading turn's time, smoothstep (peaking at 1.5 times the mean rate), the
+    largest over the UAVs (last axis)."""
+    return 1.5 * np.abs(wrap_rad(np.asarray(yaw_to) - np.asarray(yaw_from))).max(-1) / yaw_rate_rad_s
 
 
 @dataclass(frozen=True)
@@ -90,17 +123,13 @@ class Transition:
              accel_m_s2: float, yaw_rate_rad_s: float) -> "Transition":
         start_ne, end_ne = np.asarray(start_ne, float), np.asarray(end_ne, float)
         offset_from, offset_to = np.asarray(offset_from, float), np.asarray(offset_to, float)
-        u = np.linspace(0.0, 1.0, PATH_SAMPLES)
-        follower = start_ne + np.outer(u, end_ne - start_ne) + polar_blend(offset_from, offset_to, u)
-        rate = np.linalg.norm(np.diff(follower, axis=0), axis=1).max() * (PATH_SAMPLES - 1)
-        scale = max(float(np.linalg.norm(end_ne - start_ne)), float(rate))
+        scale = float(path_scale_m(end_ne - start_ne, offset_from, offset_to))
         return cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2), scale, offset_from, offset_to,
                    tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s)
 
     @property
     def turn_s(self) -> float:
-        turn = max(abs(float(wrap_rad(b - a))) for a, b in zip(self.yaw_from, self.yaw_to))
-        return max(self.profile.duration_s, 1.5 * turn / self.yaw_rate_rad_s)   # smoothstep peaks at 1.5x mean
+        return max(self.profile.duration_s, float(turn_duration_s(self.yaw_from, self.yaw_to, self.yaw_rate_rad_s)))
 
     @property
     def duration_s(self) -> float:

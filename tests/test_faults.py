@@ -1,5 +1,6 @@
 """Faults during a mission, judged from the simulator's ground truth."""
 import csv
+import signal
 import threading
 import time
 
@@ -9,6 +10,7 @@ import pytest
 from ground_station.operations import GroundStation, new_mission_id
 from ground_station.plan import make_plan
 from ground_station.scene import load_scene
+from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.keys import Keys
 from protocol.messages import MissionEvent
 
@@ -22,9 +24,10 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
-def _fly_and_kill(stack, bus, victim: int):
-    """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
-    restart it 3 s later; the events, the plan and the kill's mission time."""
+def _start_mission(stack, bus):
+    """Simulator and both agents on lockstep, a plan uploaded and started, run until
+    a second after the first capture (mid-leg); the ground station, plan, mission id,
+    the events as they come and a 'complete' flag."""
     stack.start_sim(SCENE, ["--lockstep", "--no-gnss-error"])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
@@ -44,6 +47,13 @@ def _fly_and_kill(stack, bus, victim: int):
     gs.command("start", mission, [1, 2])
     assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 150.0, 0.2)
     time.sleep(1.0)                                   # mid-leg, on the way to the second constellation
+    return gs, plan, mission, events, done
+
+
+def _fly_and_kill(stack, bus, victim: int):
+    """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
+    restart it 3 s later; the plan and the other agent's lost and back events."""
+    gs, plan, mission, events, done = _start_mission(stack, bus)
     survivor = 3 - victim
     stack.kill(f"agent{victim}")
     killed_at = time.monotonic()
@@ -88,3 +98,68 @@ def _try(fn) -> bool:
     except Exception:
         return False
 
+
+@pytest.fixture
+def short_lease(tmp_path, stack):
+    """A stack whose processes declare a 1 s zenoh lease (a frozen one is gone in
+    about a second) and a ground-station bus on its router."""
+    config = tmp_path / "short_lease.yaml"
+    config.write_text("bus:\n  lease_ms: 1000\n")
+    stack.config_file = str(config)
+    stack.start_router()
+    b = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
+    yield stack, b
+    b.close()
+
+
+@pytest.mark.timeout(240)
+def test_a_frozen_follower_agent_is_held_by_its_autopilot_and_recovers(short_lease):
+    """SIGSTOP: the autopilot's offboard-loss failsafe holds the vehicle, the leader
+    sees the frozen agent go within the (short) lease and holds; SIGCONT: the agent
+    catches up with its telemetry and the mission completes, every capture once."""
+    stack, b = short_lease
+    gs, plan, mission, events, done = _start_mission(stack, b)
+    stack.kill("agent2", signal.SIGSTOP)
+    frozen_at = time.monotonic()
+    assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == 1 for e in events), 4.0, 0.05), \
+        "the leader notices the frozen follower within the lease"
+    noticed_s = time.monotonic() - frozen_at
+    time.sleep(max(0.0, 4.0 - noticed_s))
+    stack.kill("agent2", signal.SIGCONT)
+    assert done.wait(200.0), f"the mission completes after SIGCONT: {[(e.uav_id, e.kind) for e in events]}"
+    time.sleep(1.0)
+    stack.stop("sim")
+    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
+    back = next(e for e in events if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
+    _check_once_each_and_held(stack, plan, lost, back)
+    assert "failsafe to Hold" in (stack.out_dir / "logs" / "sim.log").read_text()
+
+
+@pytest.mark.timeout(240)
+def test_the_router_dies_and_restarts_and_the_mission_resumes(short_lease):
+    """The agents lose each other (they hold), reconnect by themselves to the
+    restarted router and finish the mission; the ground station catches up with what
+    it missed from the agents' histories."""
+    stack, b = short_lease
+    gs, plan, mission, events, done = _start_mission(stack, b)
+    stack.kill("router")
+    stack.procs["router"].wait(5)
+    time.sleep(3.0)
+    stack.start_router()
+    assert wait_for(lambda: done.is_set() or any(e.kind == "mission_complete" for e in _history(gs)),
+                    200.0, 1.0), "the mission completes after the router is back"
+    time.sleep(1.0)
+    history = _history(gs)
+    stack.stop("sim")
+    lost = next(e for e in history if e.kind == "peer_lost" and e.uav_id == 1)
+    back = next(e for e in history if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
+    _check_once_each_and_held(stack, plan, lost, back)
+
+
+def _history(gs) -> list[MissionEvent]:
+    """The agents' event histories (what was published while the router was down
+    never reached the ground station live)."""
+    seen: list[MissionEvent] = []
+    gs.catch_up(seen.append)
+    time.sleep(0.3)                                   # handed over on the bus thread
+    return seen

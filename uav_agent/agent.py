@@ -160,6 +160,8 @@ class Agent:
                 log.warning("autopilot link %s", "back" if link_was_ok else "lost: not commanding")
                 self._event("warning", -1, "autopilot link " + ("back" if link_was_ok else "lost"))
             if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
+                while c.poll(0.0) is not None:
+                    pass                         # the newest telemetry wins (a backlog after a freeze)
                 t0 = time.perf_counter()
                 self.control_step()
                 self.step_times.append(time.perf_counter() - t0)

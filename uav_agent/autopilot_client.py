@@ -81,9 +81,10 @@ class AutopilotClient:
             self.poll(0.2)
 
     def poll(self, timeout_s: float):
-        """Receive one message (or none within ``timeout_s``), update the state, retry
-        pending commands; returns the message."""
-        msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
+        """Receive one message (or none within ``timeout_s``; 0: only one already
+        waiting), update the state, retry pending commands; returns the message."""
+        msg = (self.conn.recv_match(blocking=True, timeout=timeout_s) if timeout_s > 0
+               else self.conn.recv_match(blocking=False))
         self._retry()
         if msg is None or msg.get_srcSystem() != self.target:
             return None
