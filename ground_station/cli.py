@@ -26,7 +26,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations, "
           f"leader path {plan.raw['leader_path_m']:.1f} m, tour cost {plan.raw['cost_m']:.1f} m "
           f"({p['tour']}{', optimal' if p['optimal'] else ''}, {p['time_s']:.2f} s) -> {args.out}")
+    legs = plan.raw.get("legs", [])
+    if legs:
+        worst = min(legs, key=lambda leg: leg["min_overlap"])
+        print(f"  smooth legs: downward-camera overlap >= {worst['min_overlap']:.0%} (worst on the leg to "
+              f"constellation {worst['to']}), UAVs >= {min(leg['min_separation_m'] for leg in legs):.1f} m apart")
+        if worst["min_overlap"] < MIN_LEG_OVERLAP:
+            print(f"  warning: under {MIN_LEG_OVERLAP:.0%} overlap, relative localization will lose the leader "
+                  "on that leg", file=sys.stderr)
     return 0
+
+
+MIN_LEG_OVERLAP = 0.5
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -12,10 +12,12 @@ from typing import Any
 
 import numpy as np
 
+from protocol.downward_camera import DownwardCamera
 from protocol.errors import PlanError
 
 from . import tour
 from .constellation import Constellation, Limits, Pose, plan_constellations
+from .leg_check import check_legs
 from .scene import Scene
 from .surfaces import Segment, partition, visible_segments
 
@@ -106,12 +108,22 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         "leader_path_m": round(leader_path, 3), "cost_m": round(dist_cost, 3),
         "transitions": transitions,
         **({"transition": dict(TRANSITION)} if transitions == "smooth" else {}),
+        **({"legs": _leg_checks(scene, consts, result.order)} if transitions == "smooth" else {}),
         "planner": {"tour": result.method, "optimal": result.optimal,
                     "objective": "flight time (s)" if transitions == "smooth" else "distance (m)",
                     "objective_value": round(result.cost_m, 3), "lower_bound": round(result.lower_bound_m, 3),
                     "time_s": round(time.perf_counter() - t0, 4)},
     }
     return parse_plan(doc)
+
+
+def _leg_checks(scene, consts: list[Constellation], order) -> list[dict]:
+    cam = DownwardCamera(scene.downward_camera.width_px, scene.downward_camera.height_px,
+                         scene.downward_camera.hfov_deg)
+    checks = check_legs(np.asarray(scene.start[:2], float), [consts[i] for i in order], cam,
+                        scene.flight_altitude_m, TRANSITION)
+    return [{"to": c.to_constellation, "duration_s": c.duration_s, "min_overlap": c.min_overlap,
+             "min_separation_m": c.min_separation_m} for c in checks]
 
 
 def _constellation_doc(c: Constellation) -> dict:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 # camera axes in the body frame (FRD): image x -> body right, image y -> body back, optical axis down
@@ -65,9 +64,48 @@ def footprint(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.nda
 
 
 def polygon_overlap(a: np.ndarray, b: np.ndarray) -> float:
-    """Area of the intersection of two convex polygons over the area of the smaller."""
+    """Area of the intersection of two convex polygons over the area of the smaller
+    (Sutherland-Hodgman clipping: exact also when edges are collinear, as footprints
+    of equal headings are)."""
     if len(a) < 3 or len(b) < 3:
         return 0.0
-    area, _ = cv2.intersectConvexConvex(a.astype(np.float32), b.astype(np.float32))
-    smaller = min(cv2.contourArea(a.astype(np.float32)), cv2.contourArea(b.astype(np.float32)))
-    return float(area / smaller) if smaller > 0 else 0.0
+    smaller = min(abs(_area(a)), abs(_area(b)))
+    return float(abs(_area(_clip(a, b))) / smaller) if smaller > 0 else 0.0
+
+
+def _area(poly: np.ndarray) -> float:
+    if len(poly) < 3:
+        return 0.0
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _clip(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """``subject`` clipped by the convex polygon ``clip``."""
+    sign = 1.0 if _area(clip) > 0 else -1.0
+    out = [np.asarray(p, float) for p in subject]
+    for p0, p1 in zip(clip, np.roll(clip, -1, axis=0)):
+        edge = p1 - p0
+        inside = lambda q: sign * (edge[0] * (q[1] - p0[1]) - edge[1] * (q[0] - p0[0])) >= -1e-9
+        pts, out = out, []
+        for k, cur in enumerate(pts):
+            prev = pts[k - 1]
+            if inside(cur):
+                if not inside(prev):
+                    out.append(_cross_point(prev, cur, p0, p1))
+                out.append(cur)
+            elif inside(prev):
+                out.append(_cross_point(prev, cur, p0, p1))
+        if not out:
+            return np.zeros((0, 2))
+    return np.array(out)
+
+
+def _cross_point(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Where segment a-b crosses the line p0-p1."""
+    d, e = b - a, p1 - p0
+    denom = d[0] * e[1] - d[1] * e[0]
+    if abs(denom) < 1e-12:
+        return b
+    t = ((p0[0] - a[0]) * e[1] - (p0[1] - a[1]) * e[0]) / denom
+    return a + t * d

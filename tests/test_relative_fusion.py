@@ -90,3 +90,23 @@ def test_neither_uav_exceeds_the_limits_on_a_leg():
     fol_len = np.linalg.norm(np.diff(r["pos"] + r["offset"], axis=0), axis=1).sum()
     assert fol_len > 40 * 1.1                          # the follower's path is the longer one ...
     assert leg.duration_s > 40 / 4.5 + 4.5 / 1.2       # ... and sets the pace
+
+
+def test_overlap_of_footprints_with_collinear_edges_is_exact():
+    from protocol.downward_camera import polygon_overlap
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    for dx in (0.0, 2.0, 5.0, 9.99):
+        assert abs(polygon_overlap(square, square + [dx, 0.0]) - (10.0 - dx) / 10.0) < 1e-9
+    assert polygon_overlap(square, square + [0.0, 10.5]) == 0.0
+    assert abs(polygon_overlap(square, square[::-1] + [3.0, 4.0]) - 0.42) < 1e-9     # either orientation
+
+
+def test_planned_legs_keep_the_downward_cameras_overlapping():
+    from ground_station.plan import make_plan
+    from ground_station.scene import load_scene
+    from conftest import DATA
+    plan = make_plan(load_scene(str(DATA / "one_building.yaml")))
+    legs = plan.raw["legs"]
+    assert [leg["to"] for leg in legs] == list(plan.order)
+    assert min(leg["min_overlap"] for leg in legs) >= 0.5
+    assert min(leg["min_separation_m"] for leg in legs) >= plan.raw["limits"]["b_min_m"] - 1e-6
