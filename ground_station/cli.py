@@ -55,8 +55,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
     p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("keygen", help="write a new MAVLink 2 signing key (64 hex digits, owner-only)")
+    p.add_argument("file", help="key file to create; give it to the agents and autopilots as "
+                                "mavlink.signing_key_file (docs/security.md)")
+    p.set_defaults(func=cmd_keygen)
+    p = sub.add_parser("secure-fleet", help="write zenoh passwords, the router's access control and each "
+                                            "process's settings for a fleet (docs/security.md)")
+    p.add_argument("--fleet", default="default")
+    p.add_argument("--agents", type=int, nargs="+", default=[1, 2], metavar="ID")
+    p.add_argument("--listen", default="tcp/0.0.0.0:7447", help="the router's endpoint")
+    p.add_argument("--out", required=True, help="folder to write (keep it private)")
+    p.set_defaults(func=cmd_secure_fleet)
     add_operation_commands(sub)
     return parser
+
+
+def cmd_secure_fleet(args: argparse.Namespace) -> int:
+    from protocol.zenoh_security import write_fleet_security
+    paths = write_fleet_security(args.out, args.fleet, args.agents, args.listen)
+    print(f"router: mc-router --preset multi-host --zenoh-config {paths['router']} --listen {args.listen}")
+    for name, path in paths.items():
+        if name != "router":
+            print(f"{name}: --config {path}")
+    return 0
+
+
+def cmd_keygen(args: argparse.Namespace) -> int:
+    from protocol.mavlink_signing import write_signing_key
+    if Path(args.file).exists():
+        print(f"mc-gs keygen: {args.file} exists; not overwriting a key", file=sys.stderr)
+        return 2
+    write_signing_key(args.file)
+    print(f"wrote a MAVLink signing key to {args.file}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

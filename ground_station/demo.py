@@ -16,9 +16,12 @@ import threading
 import time
 from pathlib import Path
 
+import yaml
+
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.errors import LinkError, MulticoverError
 from protocol.keys import Keys
+from protocol.mavlink_signing import write_signing_key
 from protocol.messages import MissionEvent
 
 from .figures import cuboids_of, plot_plan, plot_run
@@ -55,6 +58,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _signed_config(out: Path) -> Path:
+    """A settings file for every process of the run: MAVLink 2 signing with a fresh
+    key between each agent and its autopilot."""
+    key = out / "mavlink.key"
+    write_signing_key(key)
+    config = out / "settings.yaml"
+    config.write_text(yaml.safe_dump({"mavlink": {"signing_key_file": str(key.resolve())}}))
+    return config
+
+
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -68,7 +81,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
           f"{plan.raw['leader_path_m']:.0f} m ({plan.raw['planner']['tour']})", flush=True)
 
-    stack = Stack(out, fleet=args.fleet, vehicles=2)
+    stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(_signed_config(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
     done = threading.Event()

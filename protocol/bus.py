@@ -35,6 +35,8 @@ class ZenohOptions:
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     lease_ms: int | None = None
+    user: str = ""                        # usrpwd authentication to the router
+    password: str = ""
 
 
 def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
@@ -80,6 +82,9 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
     if opts.lease_ms:
         _insert(conf, "transport/link/tx/lease", int(opts.lease_ms))
         _insert(conf, "transport/link/tx/keep_alive", 4)
+    if opts.user:
+        _insert(conf, "transport/auth/usrpwd/user", opts.user)
+        _insert(conf, "transport/auth/usrpwd/password", opts.password)
     return conf
 
 

@@ -49,6 +49,13 @@ class MissionSettings:
 class BusSettings:
     lease_ms: int = 10_000                # zenoh lease: how fast a hung peer is declared dead
     queue_size: int = 1024                # messages waiting for a process's own thread
+    user: str = ""                        # zenoh usrpwd authentication (docs/security.md)
+    password_file: str = ""
+
+
+@dataclass(frozen=True)
+class MavlinkSettings:
+    signing_key_file: str = ""            # 64 hex digits (mc-gs keygen); "" = unsigned MAVLink
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,7 @@ class Settings:
     control: ControlSettings = field(default_factory=ControlSettings)
     mission: MissionSettings = field(default_factory=MissionSettings)
     bus: BusSettings = field(default_factory=BusSettings)
+    mavlink: MavlinkSettings = field(default_factory=MavlinkSettings)
 
 
 def load_settings(path: str | Path | None = None, **overrides: Any) -> Settings:

@@ -19,6 +19,7 @@ from .bus import DEFAULT_ROUTER, Bus, ZenohOptions, zenoh_config
 from .config import Settings, load_settings
 from .errors import LinkError, MulticoverError
 from .keys import Keys
+from .zenoh_security import read_password
 
 VERSION = "0.1.0"
 log = logging.getLogger("multicover")
@@ -55,9 +56,10 @@ class ProcessContext:
 
     def zenoh_options(self) -> ZenohOptions:
         a = self.args
+        b = self.settings.bus
         return ZenohOptions(preset=a.preset, mode=a.mode, connect=tuple(a.connect),
-                            listen=tuple(a.listen), config_file=a.zenoh_config,
-                            lease_ms=self.settings.bus.lease_ms)
+                            listen=tuple(a.listen), config_file=a.zenoh_config, lease_ms=b.lease_ms,
+                            user=b.user, password=read_password(b.password_file) if b.password_file else "")
 
     def open_bus(self, wait_s: float | None = None) -> Bus | None:
         """Open the bus, waiting for the router (at most ``wait_s``, then LinkError);

@@ -9,6 +9,7 @@ import threading
 import time
 from dataclasses import replace
 
+from protocol.mavlink_signing import load_signing_key
 from protocol.shell import ProcessContext, add_common_options, run_process
 
 from .sensors import NoiseSettings
@@ -42,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def sim_config(args: argparse.Namespace) -> SimConfig:
+def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
     cam = None
     if args.scene:
@@ -64,11 +65,13 @@ def sim_config(args: argparse.Namespace) -> SimConfig:
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out)
     cfg = replace(cfg, autopilot=replace(cfg.autopilot, offboard_loss_timeout_s=args.offboard_loss_timeout))
+    if signing_key_file:
+        cfg = replace(cfg, signing_key=load_signing_key(signing_key_file))
     return replace(cfg, camera=cam) if cam else cfg
 
 
 def serve(ctx: ProcessContext) -> int:
-    cfg = sim_config(ctx.args)
+    cfg = sim_config(ctx.args, ctx.settings.mavlink.signing_key_file)
     world = World(cfg)
     bus_holder: list = []
 

@@ -6,6 +6,8 @@ import socket
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from protocol.mavlink_signing import enable_signing
+
 log = logging.getLogger(__name__)
 
 
@@ -16,7 +18,7 @@ class UdpLink:
     """
 
     def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int], sysid: int,
-                 compid: int = 1) -> None:
+                 compid: int = 1, signing_key: bytes | None = None) -> None:
         self.name = name
         self.remote = remote
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -25,7 +27,10 @@ class UdpLink:
         self.sock.setblocking(False)
         self.mav = mavlink2.MAVLink(self, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
+        if signing_key:
+            enable_signing(self.mav, signing_key)
         self.bad_packets = 0
+        self.unsigned_rejected = 0
         self.sent = 0
         self.heard = False
 
@@ -57,7 +62,10 @@ class UdpLink:
                 continue
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
-                    self.bad_packets += 1
+                    if "signature" in str(getattr(m, "reason", "")):
+                        self.unsigned_rejected += 1
+                    else:
+                        self.bad_packets += 1
                     continue
                 self.remote = addr
                 self.heard = True

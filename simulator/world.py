@@ -49,6 +49,7 @@ class SimConfig:
     uwb_rate_hz: float = 10.0
     truth_rate_hz: float = 20.0
     out_dir: str | None = None
+    signing_key: bytes | None = None     # MAVLink 2 signing on every link
 
 
 class World:
@@ -81,10 +82,10 @@ class World:
     def _autopilot(self, i: int) -> Autopilot:
         c, host = self.cfg, "127.0.0.1"
         links = [UdpLink("offboard", (host, px4.autopilot_port(i, c.port_offset)),
-                         (host, px4.offboard_port(i, c.port_offset)), i + 1)]
+                         (host, px4.offboard_port(i, c.port_offset)), i + 1, signing_key=c.signing_key)]
         if c.gcs_link:
             links.append(UdpLink("gcs", (host, px4.autopilot_gcs_port(i, c.port_offset)),
-                                 (host, px4.gcs_port(c.port_offset)), i + 1))
+                                 (host, px4.gcs_port(c.port_offset)), i + 1, signing_key=c.signing_key))
         return Autopilot(i + 1, links, c.autopilot, on_capture=lambda cap, i=i: self._on_capture(i, cap))
 
     # ------------------------------------------------------------ the loop
@@ -218,7 +219,9 @@ class World:
     def stats(self) -> dict:
         return {"t_s": self.t_s, "lockstep_waits": self.lockstep_waits, "lockstep_misses": self.lockstep_misses,
                 "rejected": {ap.sysid: dict(ap.rejected) for ap in self.autopilots},
-                "bad_packets": {ap.sysid: sum(l.bad_packets for l in ap.links) for ap in self.autopilots}}
+                "bad_packets": {ap.sysid: sum(l.bad_packets for l in ap.links) for ap in self.autopilots},
+                "unsigned_rejected": {ap.sysid: sum(l.unsigned_rejected for l in ap.links)
+                                      for ap in self.autopilots}}
 
     def close(self) -> None:
         for ap in self.autopilots:

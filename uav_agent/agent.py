@@ -18,6 +18,7 @@ from protocol import codec, px4
 from protocol.errors import LinkError, PlanError, ProtocolError
 from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, MissionCommand, MissionEvent, MissionPlan,
                                PlanAck, PredictedTrajectory, UavState)
+from protocol.mavlink_signing import load_signing_key
 from protocol.run_log import CsvLog
 from protocol.shell import VERSION, ProcessContext
 
@@ -62,7 +63,9 @@ class Agent:
         self.mpc = FormationMpc(self.model, self.mpc_settings)
         self.kf = HorizontalKalman(self.model, c.period_s)
         self.vertical = VerticalFilter()
-        self.client = AutopilotClient(mavlink_url, uav_id, link_timeout_s=ctx.settings.mission.link_timeout_s)
+        key_file = ctx.settings.mavlink.signing_key_file
+        self.client = AutopilotClient(mavlink_url, uav_id, link_timeout_s=ctx.settings.mission.link_timeout_s,
+                                      signing_key=load_signing_key(key_file) if key_file else None)
         self.peer = Peer()
         self.inbox: queue.Queue = queue.Queue()
         self.executor: MissionExecutor | None = None

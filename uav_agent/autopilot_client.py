@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
 from protocol import px4  # noqa: E402
 from protocol.errors import LinkError  # noqa: E402
+from protocol.mavlink_signing import enable_signing  # noqa: E402
 
 log = logging.getLogger(__name__)
 ONBOARD_COMPUTER = 191
@@ -44,10 +45,12 @@ class PendingCommand:
 
 class AutopilotClient:
     def __init__(self, url: str, target_system: int, source_system: int | None = None,
-                 link_timeout_s: float = 1.5) -> None:
+                 link_timeout_s: float = 1.5, signing_key: bytes | None = None) -> None:
         self.target = target_system
         self.conn = mavutil.mavlink_connection(url, source_system=source_system or 200 + target_system,
                                                source_component=ONBOARD_COMPUTER, dialect="common")
+        if signing_key:
+            enable_signing(self.conn.mav, signing_key)
         self.link_timeout_s = link_timeout_s
         self.heartbeat_wall: float | None = None
         self.heartbeat_t_s = 0.0

@@ -1,0 +1,122 @@
+"""MAVLink 2 signing between an agent and its autopilot: unsigned and wrongly signed
+commands are refused, correctly signed ones accepted."""
+import json
+import signal
+import subprocess
+import threading
+
+import pytest
+
+from conftest import exe
+from protocol.errors import ConfigError
+from protocol.mavlink_signing import load_signing_key, write_signing_key
+from uav_agent.autopilot_client import AutopilotClient, mav
+
+
+def test_signing_key_files_are_checked(tmp_path):
+    good = tmp_path / "k"
+    key = write_signing_key(good)
+    assert load_signing_key(good) == key and good.stat().st_mode & 0o077 == 0
+    for text, problem in (("zz" * 32, "not hexadecimal"), ("ab" * 16, "16 bytes, expected 32")):
+        (tmp_path / "bad").write_text(text)
+        with pytest.raises(ConfigError, match=problem):
+            load_signing_key(tmp_path / "bad")
+    with pytest.raises(ConfigError, match="No such file"):
+        load_signing_key(tmp_path / "missing")
+
+
+def _arm_with(url: str, key: bytes | None, hear: bool = True) -> AutopilotClient:
+    """A client signing with ``key`` (None: unsigned) sends MAV_CMD_COMPONENT_ARM_DISARM;
+    ``hear``: it first waits for the autopilot's (signed) heartbeat and then for the
+    COMMAND_ACK, whose result is left in ``client.last``."""
+    c = AutopilotClient(url, 1, signing_key=key)
+    if hear:
+        c.wait_heartbeat(10.0)
+        c.armed_before = c.armed
+        c.last = c.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=2.0)
+    else:
+        for _ in range(5):
+            c.send_command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            c.poll(0.2)
+    c.close()
+    return c
+
+
+@pytest.mark.timeout(60)
+def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, popen):
+    from ground_station.launcher import free_port_offset
+    key_file = tmp_path / "fleet.key"
+    key = write_signing_key(key_file)
+    (tmp_path / "signed.yaml").write_text(f"mavlink:\n  signing_key_file: {key_file}\n")
+    off = free_port_offset(1)
+    sim = popen([exe("mc-sim"), "--vehicles", "1", "--port-offset", str(off), "--no-gcs-link", "--connect",
+                 "tcp/127.0.0.1:9", "--config", str(tmp_path / "signed.yaml"), "--out", str(tmp_path),
+                 "--duration", "50"], stdout=subprocess.DEVNULL)
+    url = f"udpin:127.0.0.1:{14540 + off}"
+    unsigned = _arm_with(url, None)
+    assert unsigned.last == -1 and not unsigned.armed, "an unsigned command is dropped"
+    _arm_with(url, bytes(32), hear=False)            # it cannot hear the autopilot either
+    signed = _arm_with(url, key)
+    assert not signed.armed_before, "neither the unsigned nor the wrongly signed command armed it"
+    assert signed.last == mav.MAV_RESULT_ACCEPTED, "a correctly signed command is accepted"
+    sim.send_signal(signal.SIGTERM)
+    sim.wait(10)
+    stats = json.loads((tmp_path / "sim.json").read_text())
+    assert stats["unsigned_rejected"]["1"] >= 6, "the unsigned and the wrongly signed ones, counted"
+
+
+
+def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
+    from protocol.bus import Bus, ZenohOptions, zenoh_config
+    from protocol.zenoh_security import read_password
+    import yaml
+    if user is None:
+        return Bus(zenoh_config(ZenohOptions(connect=(endpoint,))))
+    bus = yaml.safe_load(paths[user].read_text())["bus"]
+    return Bus(zenoh_config(ZenohOptions(connect=(endpoint,), user=user,
+                                         password=read_password(bus["password_file"]))))
+
+
+@pytest.mark.timeout(90)
+def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_path, popen):
+    """usrpwd authentication and the fleet's access control on the router: a client
+    without the password hears nothing; an agent cannot speak for the other agent;
+    the simulator cannot upload a plan; the ground station can."""
+    import time
+    from conftest import wait_for
+    from ground_station.launcher import free_tcp_port
+    from protocol.codec import decode, encode
+    from protocol.keys import Keys
+    from protocol.messages import MissionCommand, UavState
+    from protocol.zenoh_security import write_fleet_security
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    paths = write_fleet_security(tmp_path, "sec", [1, 2], endpoint)
+    popen([exe("mc-router"), "--zenoh-config", str(paths["router"]), "--listen", endpoint], stdout=subprocess.DEVNULL)
+    keys = Keys("sec")
+    gs, uav1, uav2, sim = (_bus(endpoint, paths, u) for u in ("gs", "uav1", "uav2", "sim"))
+    opened: list = []
+    threading.Thread(target=lambda: opened.append(_bus(endpoint, paths, None)), daemon=True).start()
+    try:
+        time.sleep(3.0)
+        assert opened == [], "a client without the password never gets a session"
+        heard: list[UavState] = []
+        gs.subscribe(keys.state("*"), UavState, heard.append)
+        commands: list[bytes] = []
+        uav1.queryable(keys.command(1), lambda p: commands.append(p) or b"ok")
+        time.sleep(1.0)
+
+        def state(uav_id):
+            return UavState(uav_id=uav_id, t_s=1.0, north_m=0.0, east_m=0.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                            vd_m_s=0.0, yaw_deg=0.0, step=0, phase="idle", pose_error_m=0.0, localization="gnss")
+        for bus, key, uav_id in ((uav2, keys.state(1), 1), (sim, keys.state(2), 2), (uav2, keys.state(2), 2)):
+            bus.publisher(key, UavState).put(state(uav_id))
+        assert wait_for(lambda: len(heard) >= 1, 5.0, 0.05)
+        time.sleep(1.0)
+        assert [(s.uav_id) for s in heard] == [2], "only uav2 speaking for itself is heard"
+        start = encode(MissionCommand(mission_id="", command="start"))
+        assert sim.request(keys.command(1), start, 1.5) == [], "the simulator may not command an agent"
+        assert gs.request(keys.command(1), start, 3.0) == [b"ok"], "the ground station may"
+        assert len(commands) == 1 and decode(MissionCommand, commands[0]).command == "start"
+    finally:
+        for bus in (gs, uav1, uav2, sim, *opened):
+            bus.close()
