@@ -67,6 +67,8 @@ class Stack:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     log_level: str = "INFO"
     config_file: str | None = None            # one settings file for every process
+    router_host: str = "127.0.0.1"
+    router_netns: str | None = None           # run the router in this network namespace (tests)
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -76,15 +78,19 @@ class Stack:
 
     @property
     def endpoint(self) -> str:
-        return f"tcp/127.0.0.1:{self.router_port}"
+        return f"tcp/{self.router_host}:{self.router_port}"
+
+    def _options(self) -> list[str]:
+        config = ["--config", self.config_file] if self.config_file else []
+        preset = [] if self.router_host.startswith("127.") else ["--preset", "multi-host"]
+        return ["--fleet", self.fleet, "--log-level", self.log_level, *preset, *config]
 
     def common(self) -> list[str]:
-        config = ["--config", self.config_file] if self.config_file else []
-        return ["--connect", self.endpoint, "--fleet", self.fleet, "--log-level", self.log_level, *config]
+        return ["--connect", self.endpoint, *self._options()]
 
-    def start(self, name: str, program: str, args: list[str]) -> subprocess.Popen:
+    def start(self, name: str, program: str, args: list[str], prefix: list[str] = ()) -> subprocess.Popen:
         logfile = open(self.out_dir / "logs" / f"{name}.log", "w")
-        proc = subprocess.Popen(_command(program) + args, stdout=logfile, stderr=subprocess.STDOUT,
+        proc = subprocess.Popen([*prefix, *_command(program), *args], stdout=logfile, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
         logfile.close()
         self.procs[name] = proc
@@ -92,9 +98,8 @@ class Stack:
         return proc
 
     def start_router(self) -> None:
-        config = ["--config", self.config_file] if self.config_file else []
-        self.start("router", "mc-router", ["--listen", self.endpoint, "--fleet", self.fleet,
-                                           "--log-level", self.log_level, *config])
+        prefix = ["ip", "netns", "exec", self.router_netns] if self.router_netns else []
+        self.start("router", "mc-router", ["--listen", self.endpoint, *self._options()], prefix)
 
     def start_sim(self, scene: str, extra: list[str]) -> None:
         self.start("sim", "mc-sim", ["--scene", scene, "--vehicles", str(self.vehicles), "--out", str(self.out_dir),

@@ -8,7 +8,6 @@ import select
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 from threading import Event
 
 import numpy as np

@@ -62,7 +62,7 @@ def _fly_and_kill(stack, bus, victim: int):
     assert time.monotonic() - killed_at < 2.0
     time.sleep(3.0)
     stack.start_agent(victim, "leader" if victim == 1 else "follower")
-    assert done.wait(200.0), f"the mission completes after the restart: {[(e.uav_id, e.kind, e.detail) for e in events]}"
+    assert done.wait(200.0), f"the mission completes after the restart: {[(e.uav_id, e.kind) for e in events]}"
     time.sleep(1.0)                                   # the last capture command reaches the simulator
     stack.stop("sim")
     lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == survivor)
@@ -146,8 +146,15 @@ def test_the_router_dies_and_restarts_and_the_mission_resumes(short_lease):
     stack.procs["router"].wait(5)
     time.sleep(3.0)
     stack.start_router()
+    finish_after_outage(stack, gs, plan, done, 200.0)
+
+
+def finish_after_outage(stack, gs, plan, done, timeout_s: float) -> None:
+    """The mission completes (seen live or in the agents' histories: what was sent
+    during the outage never reached the ground station live); then every capture
+    once, and both UAVs held while the leader had lost its follower."""
     assert wait_for(lambda: done.is_set() or any(e.kind == "mission_complete" for e in _history(gs)),
-                    200.0, 1.0), "the mission completes after the router is back"
+                    timeout_s, 1.0), "the mission completes once the network is back"
     time.sleep(1.0)
     history = _history(gs)
     stack.stop("sim")

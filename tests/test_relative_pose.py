@@ -14,12 +14,12 @@ def renderer():
     return GroundRenderer(CAM)
 
 
-def fix_for(renderer, pl, off, el, ef, rng, att_noise_deg=0.05, range_noise_m=0.05, previous=None):
+def fix_for(renderer, pl, off, el, ef, rng, att_noise_deg=0.05, range_noise_m=0.05):
     pf = pl + off
     a, b = match(extract(renderer.render(pl, el)), extract(renderer.render(pf, ef)))
     noisy = lambda e: e + np.radians(att_noise_deg) * rng.standard_normal(3)
     return relative_position(CAM, a, b, noisy(el), noisy(ef), float(np.linalg.norm(off)) +
-                             range_noise_m * rng.standard_normal(), previous)
+                             range_noise_m * rng.standard_normal())
 
 
 def test_relative_position_error_within_bound_across_baselines_and_attitudes(renderer):
@@ -50,6 +50,4 @@ def test_degenerate_cases_are_rejected(renderer):
     near = fix_for(renderer, pl, np.array([0.2, 0.1, 0.0]), level, level, rng, range_noise_m=0.0)
     assert not near.valid and "baseline" in near.reason                        # near-zero baseline
     ok = fix_for(renderer, pl, np.array([6.0, 0.0, 0.0]), level, level, rng)
-    assert ok.valid
-    jump = fix_for(renderer, pl, np.array([6.0, 0.0, 0.0]), level, level, rng, previous=np.array([0.0, 9.0, 0.0]))
-    assert not jump.valid and "jump" in jump.reason
+    assert ok.valid                          # jumps: tests/test_relative_fusion.py (the filter's gate)

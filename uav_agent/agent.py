@@ -15,7 +15,7 @@ import numpy as np
 
 from ground_station.plan import Plan, parse_plan_text
 from protocol import codec, px4
-from protocol.errors import LinkError, PlanError, ProtocolError
+from protocol.errors import PlanError, ProtocolError
 from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, MissionCommand, MissionEvent, MissionPlan,
                                PlanAck, PredictedTrajectory, UavState)
 from protocol.mavlink_signing import load_signing_key
@@ -163,8 +163,7 @@ class Agent:
                 log.warning("autopilot link %s", "back" if link_was_ok else "lost: not commanding")
                 self._event("warning", -1, "autopilot link " + ("back" if link_was_ok else "lost"))
             if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
-                while c.poll(0.0) is not None:
-                    pass                         # the newest telemetry wins (a backlog after a freeze)
+                c.drain()
                 t0 = time.perf_counter()
                 self.control_step()
                 self.step_times.append(time.perf_counter() - t0)
@@ -258,8 +257,9 @@ class Agent:
         peer_ok = self.peer.alive or not self.peer.seen
         down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s)
         ob = Observation(tel.t_s, x, down, yaw, c.armed, offboard, in_air, peer_alive=peer_ok,
-                         vd_m_s=self.vertical.vd_m_s, leader_prediction=self.peer.prediction, leader_state=self.peer.state,
-                         follower_state=self.peer.state, capture_order=order, commands=commands)
+                         vd_m_s=self.vertical.vd_m_s, leader_prediction=self.peer.prediction,
+                         leader_state=self.peer.state, follower_state=self.peer.state, capture_order=order,
+                         commands=commands)
         d = self.executor.decide(ob)
         self._act(d, tel)
         u, states = self._control(x, d)

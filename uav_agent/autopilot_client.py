@@ -117,6 +117,14 @@ class AutopilotClient:
         return msg
 
     # ------------------------------------------------------------ commands
+    def drain(self) -> int:
+        """Take every message already waiting (after a freeze, a backlog of
+        telemetry: the newest sample wins); how many."""
+        count = 0
+        while self.poll(0.0) is not None:
+            count += 1
+        return count
+
     def send_command(self, command: int, *params: float) -> None:
         p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
         self.results.pop(command, None)

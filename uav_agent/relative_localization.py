@@ -8,7 +8,6 @@ as the relative geometry whatever the two GNSS biases are.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 from collections import deque
 from dataclasses import dataclass

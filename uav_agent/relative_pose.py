@@ -7,7 +7,8 @@ from both airframes' attitude estimates and only the translation direction is
 solved: with world-frame rays r1 (leader) and r2 (follower) to the same ground
 point, the epipolar constraint is linear in the direction t: t . (r1 x r2) = 0.
 The UWB range gives the scale. The result is follower minus leader in the world
-frame; every degenerate case is reported, never handed on.
+frame; every degenerate case is reported, never handed on (a jump inconsistent with
+the motion is the relative filter's to reject: :mod:`relative_fusion`).
 """
 from __future__ import annotations
 
@@ -71,8 +72,7 @@ def _rays(cam: DownwardCamera, px: np.ndarray, euler: np.ndarray) -> np.ndarray:
 
 
 def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: np.ndarray,
-                      euler_leader: np.ndarray, euler_follower: np.ndarray, range_m: float,
-                      previous: np.ndarray | None = None, max_jump_m: float = 3.0) -> RelativeFix:
+                      euler_leader: np.ndarray, euler_follower: np.ndarray, range_m: float) -> RelativeFix:
     """Follower-minus-leader position (world NED) from matched pixels, both attitude
     estimates (roll, pitch, yaw in rad) and the UWB range."""
     n = len(px_leader)
@@ -102,10 +102,7 @@ def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: n
                     zip(r1[keep][:50], r2[keep][:50])])
     if np.median(np.sign(lam[:, 0])) < 0:
         t = -t
-    rel = range_m * t
-    if previous is not None and np.linalg.norm(rel - previous) > max_jump_m:
-        return RelativeFix(rel, n, int(keep.sum()), False, "jump inconsistent with the motion")
-    return RelativeFix(rel, n, int(keep.sum()), True)
+    return RelativeFix(range_m * t, n, int(keep.sum()), True)
 
 
 def _direction(normals: np.ndarray) -> np.ndarray:

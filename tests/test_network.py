@@ -1,0 +1,100 @@
+"""The router on the far side of an emulated radio link: its own network namespace,
+a veth pair with netem delay and loss, as a separate host. The agents, the
+simulator and the ground station reach it only across that link (MAVLink stays on
+each agent's host, as it would on the vehicle). Needs root (ip netns, tc); skipped
+with the reason otherwise."""
+import os
+import subprocess
+import threading
+import time
+
+import pytest
+
+from conftest import DATA, wait_for
+from ground_station.launcher import Stack, free_tcp_port
+from ground_station.operations import GroundStation, new_mission_id
+from ground_station.plan import make_plan
+from ground_station.run_report import summarize
+from ground_station.scene import load_scene
+from protocol.bus import Bus, ZenohOptions, zenoh_config
+from protocol.keys import Keys
+from protocol.messages import MissionEvent
+from test_faults import _try, finish_after_outage
+
+SCENE = str(DATA / "one_building.yaml")
+
+
+def _run(*cmd: str) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture
+def radio_link(request):
+    """Namespace with the router's end of a veth pair, 10.77.<n>.1 here and .2 there;
+    with ``netem`` (the parameter), 100 ms delay and 5 % loss each way; yields
+    (namespace, router address, a function that cuts or restores the link)."""
+    netem = getattr(request, "param", False)
+    if os.geteuid() != 0:
+        pytest.skip("network namespaces need root")
+    n = os.getpid() % 250 + 1
+    ns, here, there = f"mcnet{os.getpid()}", f"mch{os.getpid()}"[:15], f"mct{os.getpid()}"[:15]
+    if _run("ip", "netns", "add", ns).returncode != 0:
+        pytest.skip("cannot create a network namespace here")
+    try:
+        for cmd in (["ip", "link", "add", here, "type", "veth", "peer", "name", there],
+                    ["ip", "link", "set", there, "netns", ns],
+                    ["ip", "addr", "add", f"10.77.{n}.1/30", "dev", here], ["ip", "link", "set", here, "up"],
+                    ["ip", "netns", "exec", ns, "ip", "addr", "add", f"10.77.{n}.2/30", "dev", there],
+                    ["ip", "netns", "exec", ns, "ip", "link", "set", there, "up"],
+                    ["ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up"],
+                    *([["tc", "qdisc", "add", "dev", here, "root", "netem", "delay", "100ms", "loss", "5%"],
+                       ["ip", "netns", "exec", ns, "tc", "qdisc", "add", "dev", there, "root", "netem", "delay",
+                        "100ms", "loss", "5%"]] if netem else [])):
+            r = _run(*cmd)
+            if r.returncode != 0:
+                pytest.skip(f"{' '.join(cmd)}: {r.stderr.strip()}")
+
+        def link(up: bool) -> None:
+            _run("ip", "link", "set", here, "up" if up else "down")
+        yield ns, f"10.77.{n}.2", link
+    finally:
+        _run("ip", "link", "del", here)
+        _run("ip", "netns", "del", ns)
+
+
+@pytest.mark.timeout(400)
+@pytest.mark.parametrize("radio_link", [False, True], ids=["plain-link", "netem-100ms-5pct"], indirect=True)
+def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_link):
+    ns, router_ip, link = radio_link
+    config = tmp_path / "radio.yaml"
+    config.write_text("bus:\n  lease_ms: 3000\ncontrol:\n  stale_prediction_periods: 20\n")
+    stack = Stack(tmp_path / "run", fleet=f"net{os.getpid()}", config_file=str(config), router_host=router_ip,
+                  router_port=free_tcp_port(), router_netns=ns, log_level="INFO")
+    bus = None
+    try:
+        stack.start_router()
+        stack.start_sim(SCENE, ["--speed", "1", "--no-gnss-error"])
+        stack.start_agent(1, "leader")
+        stack.start_agent(2, "follower")
+        bus = Bus(zenoh_config(ZenohOptions(preset="multi-host", connect=(stack.endpoint,))))
+        plan = make_plan(load_scene(SCENE))
+        (stack.out_dir / "plan.json").write_text(plan.to_json())
+        gs = GroundStation(bus, Keys(stack.fleet))
+        events: list[MissionEvent] = []
+        done = threading.Event()
+        gs.follow(lambda e: (events.append(e), e.kind == "mission_complete" and done.set()))
+        mission = new_mission_id(plan)
+        assert wait_for(lambda: _try(lambda: gs.upload(plan, mission, timeout_s=5.0)), 90.0, 1.0)
+        gs.command("start", mission, [1, 2], timeout_s=5.0)
+        assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 200.0, 0.5)
+        time.sleep(2.0)
+        link(False)                                   # the radio link is cut for 15 s
+        time.sleep(15.0)
+        link(True)
+        finish_after_outage(stack, gs, plan, done, 250.0)
+        summary, _ = summarize(stack.out_dir, gnss_error=False)
+        assert summary["captures_within_tolerance"] == summary["constellations"], "judged from ground truth"
+    finally:
+        if bus is not None:
+            bus.close()
+        stack.stop(timeout_s=3.0)
