@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
+from protocol.messages import LOCALIZATION
 
 from .plan import Plan, load_plan
 
@@ -240,7 +241,7 @@ def _fused_error(run: Path, lead: Track, fol: Track, holding: np.ndarray) -> dic
     r = read_csv(path) if path.exists() else {}
     if len(r.get("t_s", [])) == 0:
         return {"holding": stats(np.zeros(0)), "transit": stats(np.zeros(0)), "on_relative_fraction": 0.0}
-    on = r["state"] == 1
+    on = r["state"] == LOCALIZATION.index("relative")
     true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(2)])
     e = np.linalg.norm(np.column_stack([r["rel_north_m"], r["rel_east_m"]]) - true_rel, axis=1)
     hold = np.interp(r["t_s"], lead.t, holding.astype(float)) > 0.5

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 
 CHI2_GATE_2DOF = 11.8           # 99.7 %
-LOCALIZATION_STATES = ("gnss", "relative", "relative_degraded")
 
 
 @dataclass(frozen=True)

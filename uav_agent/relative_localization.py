@@ -17,9 +17,9 @@ import numpy as np
 
 from protocol.downward_camera import DownwardCamera
 from protocol.run_log import CsvLog
-from protocol.messages import DownwardFrame, FeatureSet, PredictedTrajectory, UavState, UwbRange
+from protocol.messages import LOCALIZATION, DownwardFrame, FeatureSet, PredictedTrajectory, UavState, UwbRange
 
-from .relative_fusion import LOCALIZATION_STATES, FusionSettings, RelativeFilter
+from .relative_fusion import FusionSettings, RelativeFilter
 from .trajectory import prediction_at
 from .relative_pose import Features, RelativeFix, extract, match, relative_position
 
@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 PAIR_TOLERANCE_S = 0.03        # frames farther apart in time are not paired
 RANGE_TOLERANCE_S = 0.12
 LEADER_STATE_MAX_AGE_S = 0.5
-FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state"]      # state: index in LOCALIZATION_STATES
+FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state"]      # state: index in messages.LOCALIZATION
 RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid"]
 
 
@@ -195,7 +195,7 @@ class FollowerLocalizer:
         if self._fused_log is None or lead is None:
             return
         rel = own_ne - lead[0]
-        self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION_STATES.index(source))
+        self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION.index(source))
 
     def close(self) -> None:
         self.worker.stop()
