@@ -187,7 +187,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
                         for k in np.flatnonzero(win)])
     flown = float(np.linalg.norm(np.diff(lead.pos[win, :2], axis=0), axis=1).sum()) if win.sum() > 1 else 0.0
     relloc = _relloc_error(run, lead, fol)
-    fused = _fused_error(run, lead, fol, holding)
+    fused = _fused_error(run, lead, fol, holding, (t_start, t_end))
     summary = {
         "mission_time_s": round(t_end - t_start, 2),
         "flight_time_s": round(t_end, 2),
@@ -234,19 +234,21 @@ def _relloc_error(run: Path, lead: Track, fol: Track) -> dict:
     return {**stats(e), "fixes": int(valid.sum())}
 
 
-def _fused_error(run: Path, lead: Track, fol: Track, holding: np.ndarray) -> dict:
+def _fused_error(run: Path, lead: Track, fol: Track, holding: np.ndarray, window: tuple[float, float]) -> dict:
     """The relative position the follower flew on (localization.csv) against truth,
-    while holding and in transit, over the times it was on relative localization."""
+    while holding and in transit, over the mission's ``window`` (leader at altitude to
+    the last capture) where it was on relative localization."""
     path = run / "localization.csv"
     r = read_csv(path) if path.exists() else {}
     if len(r.get("t_s", [])) == 0:
         return {"holding": stats(np.zeros(0)), "transit": stats(np.zeros(0)), "on_relative_fraction": 0.0}
-    on = r["state"] == LOCALIZATION.index("relative")
+    on = (r["state"] == LOCALIZATION.index("relative")) & (r["t_s"] >= window[0]) & (r["t_s"] <= window[1])
     true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(2)])
     e = np.linalg.norm(np.column_stack([r["rel_north_m"], r["rel_east_m"]]) - true_rel, axis=1)
     hold = np.interp(r["t_s"], lead.t, holding.astype(float)) > 0.5
+    inside = (r["t_s"] >= window[0]) & (r["t_s"] <= window[1])
     return {"holding": stats(e[on & hold]), "transit": stats(e[on & ~hold]),
-            "on_relative_fraction": round(float(on.mean()), 4)}
+            "on_relative_fraction": round(float(on.sum() / max(inside.sum(), 1)), 4)}
 
 
 def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2: float = 1.5) -> float:

@@ -110,3 +110,12 @@ def test_planned_legs_keep_the_downward_cameras_overlapping():
     assert [leg["to"] for leg in legs] == list(plan.order)
     assert min(leg["min_overlap"] for leg in legs) >= 0.5
     assert min(leg["min_separation_m"] for leg in legs) >= plan.raw["limits"]["b_min_m"] - 1e-6
+
+
+def test_a_fix_keeps_its_range_and_direction_with_the_filtered_height():
+    from uav_agent.relative_fusion import horizontal_fix
+    fix = np.array([2.4, 1.8, 0.9])                   # 3 m horizontal, a noisy 0.9 m height difference
+    h = horizontal_fix(fix, down_m=0.2)
+    assert np.isclose(np.hypot(*h) ** 2 + 0.2 ** 2, fix @ fix)           # the range is kept
+    assert np.isclose(h[1] / h[0], 0.75)                                  # so is the direction
+    assert np.hypot(*h) > 3.0                                             # the noise no longer shortens it

@@ -4,6 +4,7 @@ import json
 import signal
 import subprocess
 import threading
+import time
 
 import pytest
 
@@ -120,3 +121,42 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
     finally:
         for bus in (gs, uav1, uav2, sim, *opened):
             bus.close()
+
+
+def test_the_agent_drops_garbage_and_implausible_telemetry_from_its_autopilot():
+    """Random bytes, NaN, infinite and absurd LOCAL_POSITION_NED and ATTITUDE from the
+    autopilot's port: never in the client's state (so never into the estimator, the
+    MPC or a setpoint), counted; valid telemetry after them is taken."""
+    import math
+    import random
+    import socket
+
+    from ground_station.launcher import free_tcp_port
+    from pymavlink.dialects.v20 import common as mavlink2
+    port = free_tcp_port()
+    client = AutopilotClient(f"udpin:127.0.0.1:{port}", 1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    class Out:
+        def write(self, buf):
+            sock.sendto(buf, ("127.0.0.1", port))
+    fake = mavlink2.MAVLink(Out(), srcSystem=1, srcComponent=1)
+    rng = random.Random(5)
+    try:
+        for _ in range(200):
+            sock.sendto(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))), ("127.0.0.1", port))
+        bad = [(math.nan, 0, 0, 0, 0, 0), (0, math.inf, 0, 0, 0, 0), (1e9, 0, 0, 0, 0, 0), (0, 0, 0, 500.0, 0, 0)]
+        for values in bad:
+            fake.local_position_ned_send(1000, *values)
+        fake.attitude_send(1000, math.nan, 0, 0, 0, 0, 0)
+        fake.local_position_ned_send(2000, 1.0, 2.0, -30.0, 0.5, 0.0, 0.0)
+        deadline = time.monotonic() + 5.0
+        while client.position is None and time.monotonic() < deadline:
+            client.poll(0.05)
+        client.drain()
+        assert client.position is not None and (client.position.north_m, client.position.east_m) == (1.0, 2.0)
+        assert client.rejected["LOCAL_POSITION_NED"] == 4 and client.rejected["ATTITUDE"] == 1
+        assert all(math.isfinite(a) for a in client.attitude_rad)
+    finally:
+        sock.close()
+        client.close()

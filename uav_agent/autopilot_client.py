@@ -10,6 +10,7 @@ import logging
 import math
 import os
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -21,6 +22,12 @@ from protocol.errors import LinkError  # noqa: E402
 from protocol.mavlink_signing import enable_signing  # noqa: E402
 
 log = logging.getLogger(__name__)
+MAX_POSITION_M = 1e5
+MAX_SPEED_M_S = 100.0
+
+
+def _plausible(values, bound: float) -> bool:
+    return all(math.isfinite(v) and abs(v) <= bound for v in values)
 ONBOARD_COMPUTER = 191
 RETRY_S, RETRIES = 0.5, 4
 
@@ -59,6 +66,7 @@ class AutopilotClient:
         self.armed = False
         self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
         self.position: Telemetry | None = None
+        self.rejected: Counter[str] = Counter()
         self.attitude_rad = (0.0, 0.0, 0.0)
         self.attitude_t_s = 0.0
         self.results: dict[int, int] = {}
@@ -99,8 +107,13 @@ class AutopilotClient:
             self.mode = msg.custom_mode
             self.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "LOCAL_POSITION_NED":
-            self.position = Telemetry(msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            if not _plausible(values[:3], MAX_POSITION_M) or not _plausible(values[3:], MAX_SPEED_M_S):
+                return self._reject(kind, values)
+            self.position = Telemetry(msg.time_boot_ms / 1000.0, *values)
         elif kind == "ATTITUDE":
+            if not _plausible((msg.roll, msg.pitch, msg.yaw), 2 * math.pi):
+                return self._reject(kind, (msg.roll, msg.pitch, msg.yaw))
             self.attitude_rad = (msg.roll, msg.pitch, msg.yaw)
             self.attitude_t_s = msg.time_boot_ms / 1000.0
         elif kind == "EXTENDED_SYS_STATE":
@@ -115,6 +128,13 @@ class AutopilotClient:
             self.statustext.append(msg.text)
             log.info("autopilot %d: %s", self.target, msg.text)
         return msg
+
+    def _reject(self, kind: str, values) -> None:
+        """Telemetry no controller should see (NaN, absurd): dropped and counted."""
+        self.rejected[kind] += 1
+        if self.rejected[kind] in (1, 10, 100, 1000):
+            log.warning("autopilot %d: dropped %s %s (%d so far)", self.target, kind, values, self.rejected[kind])
+        return None
 
     # ------------------------------------------------------------ commands
     def drain(self) -> int:

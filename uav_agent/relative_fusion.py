@@ -11,6 +11,7 @@ filter is wrong, not the fixes, and it restarts from the next fix.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -26,6 +27,20 @@ class FusionSettings:
     degraded_after_s: float = 2.0
     fallback_after_s: float = 30.0
     restart_after_rejections: int = 8
+    down_gain: float = 0.05                # per fix, low-pass of the fixes' height difference
+
+
+def horizontal_fix(rel_ned_m: np.ndarray, down_m: float) -> np.ndarray:
+    """A fix's horizontal part with its vertical replaced by ``down_m`` (a filtered
+    height difference): a fix's own vertical component is noisy (about 0.6 m at small
+    baselines) and, through the range it must add up to, would shorten or lengthen
+    the horizontal part; the range and the horizontal direction are kept."""
+    rel = np.asarray(rel_ned_m, float)
+    horizontal = float(np.hypot(rel[0], rel[1]))
+    if horizontal < 1e-9:
+        return rel[:2].copy()
+    length = math.sqrt(max(float(rel @ rel) - down_m ** 2, 0.0))
+    return rel[:2] * (length / horizontal)
 
 
 class RelativeFilter:

@@ -19,7 +19,7 @@ from protocol.downward_camera import DownwardCamera
 from protocol.run_log import CsvLog
 from protocol.messages import LOCALIZATION, DownwardFrame, FeatureSet, PredictedTrajectory, UavState, UwbRange
 
-from .relative_fusion import FusionSettings, RelativeFilter
+from .relative_fusion import FusionSettings, RelativeFilter, horizontal_fix
 from .trajectory import prediction_at
 from .relative_pose import Features, RelativeFix, extract, match, relative_position
 
@@ -100,7 +100,8 @@ class FollowerLocalizer:
         self.leader_state: UavState | None = None
         self.leader_prediction: PredictedTrajectory | None = None
         self.fixes: deque[tuple[float, RelativeFix]] = deque()
-        self.filter = RelativeFilter(fusion)
+        self.fusion, self.filter = fusion, RelativeFilter(fusion)
+        self.down_m: float | None = None              # filtered height difference, follower - leader
         self._paired: deque[float] = deque(maxlen=20)
         self.cam: DownwardCamera | None = None
         self._lock = threading.Lock()
@@ -163,7 +164,10 @@ class FollowerLocalizer:
         with self._lock:
             fixes, self.fixes = list(self.fixes), deque()
         for t_fix, fix in fixes:
-            used = fix.valid and self.filter.fix(t_fix, fix.rel_ned_m[:2])     # the filter's gate: jumps
+            if fix.valid:
+                d = fix.rel_ned_m[2]
+                self.down_m = d if self.down_m is None else self.down_m + self.fusion.down_gain * (d - self.down_m)
+            used = fix.valid and self.filter.fix(t_fix, horizontal_fix(fix.rel_ned_m, self.down_m))   # gate: jumps
             if self._fixes_log:
                 self._fixes_log.row(f"{t_fix:.3f}", *map(float, fix.rel_ned_m), fix.matches, fix.inliers, int(used))
         return self.filter.state(t_s) if lead is not None else "gnss"
