@@ -10,18 +10,17 @@ from __future__ import annotations
 import logging
 import threading
 from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from protocol.downward_camera import DownwardCamera
-from protocol.run_log import CsvLog
 from protocol.messages import LOCALIZATION, DownwardFrame, FeatureSet, PredictedTrajectory, UavState, UwbRange
+from protocol.run_log import CsvLog
 
 from .relative_fusion import FusionSettings, RelativeFilter, horizontal_fix
-from .trajectory import prediction_at
 from .relative_pose import Features, RelativeFix, extract, match, relative_position
+from .trajectory import prediction_at
 
 log = logging.getLogger(__name__)
 PAIR_TOLERANCE_S = 0.03        # frames farther apart in time are not paired
@@ -102,6 +101,7 @@ class FollowerLocalizer:
         self.fixes: deque[tuple[float, RelativeFix]] = deque()
         self.fusion, self.filter = fusion, RelativeFilter(fusion)
         self.down_m: float | None = None              # filtered height difference, follower - leader
+        self._step_lead: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (-1.0, None)
         self._paired: deque[float] = deque(maxlen=20)
         self.cam: DownwardCamera | None = None
         self._lock = threading.Lock()
@@ -157,8 +157,10 @@ class FollowerLocalizer:
 
     def update(self, t_s: float, own_velocity_ne: np.ndarray) -> str:
         """Move the relative filter to t_s and fold in the new fixes; the
-        localization state."""
+        localization state. The leader's kinematics at t_s are kept for the step's
+        ``position`` and ``record_fused`` (one lookup, one consistent value)."""
         lead = self.leader_at(t_s)
+        self._step_lead = (t_s, lead)
         if lead is not None:
             self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
         with self._lock:
@@ -189,17 +191,21 @@ class FollowerLocalizer:
     def position(self, t_s: float) -> np.ndarray | None:
         """The follower's position in the leader's frame of reference: the leader's
         estimate plus the filtered relative position (None if either is missing)."""
-        lead = self.leader_at(t_s)
+        lead = self._lead_of_step(t_s)
         return None if lead is None or self.filter.r is None else lead[0] + self.filter.r
 
     def record_fused(self, t_s: float, own_ne: np.ndarray, source: str) -> None:
         """The relative position the controller flies on: own estimate minus the
         leader's, both at t_s."""
-        lead = self.leader_at(t_s)
+        lead = self._lead_of_step(t_s)
         if self._fused_log is None or lead is None:
             return
         rel = own_ne - lead[0]
         self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION.index(source))
+
+    def _lead_of_step(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        cached_t, lead = self._step_lead
+        return lead if cached_t == t_s else self.leader_at(t_s)
 
     def close(self) -> None:
         self.worker.stop()
