@@ -13,12 +13,8 @@ from .scene import load_scene
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    try:
-        scene = load_scene(args.scene)
-        plan = make_plan(scene, args.tour, args.time_budget, args.transitions)
-    except MulticoverError as exc:
-        print(f"mc-gs plan: {exc}", file=sys.stderr)
-        return 2
+    scene = load_scene(args.scene)
+    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs))
     Path(args.out).write_text(plan.to_json())
     if args.plot:
         plot_plan(plan, cuboids_of(plan), args.plot)
@@ -54,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's straight lines and formation jumps, tour by distance")
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
+    p.add_argument("--uavs", type=int, nargs=2, default=[1, 2], metavar=("LEADER", "FOLLOWER"),
+                   help="the MAVLink ids of the UAVs that fly it (default 1 2)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("keygen", help="write a new MAVLink 2 signing key (64 hex digits, owner-only)")
     p.add_argument("file", help="key file to create; give it to the agents and autopilots as "
@@ -63,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
                                             "process's settings for a fleet (docs/security.md)")
     p.add_argument("--fleet", default="default")
     p.add_argument("--agents", type=int, nargs="+", default=[1, 2], metavar="ID")
-    p.add_argument("--listen", default="tcp/0.0.0.0:7447", help="the router's endpoint")
+    p.add_argument("--listen", default="tcp/0.0.0.0:7447",
+                   help="the router's endpoint; tls/HOST:PORT for mutual TLS with the fleet's own CA")
+    p.add_argument("--router-host", action="append", default=[], metavar="ADDRESS",
+                   help="an address the clients reach the router at, for its TLS certificate "
+                        "(default: the --listen host)")
     p.add_argument("--out", required=True, help="folder to write (keep it private)")
     p.set_defaults(func=cmd_secure_fleet)
     add_operation_commands(sub)
@@ -72,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_secure_fleet(args: argparse.Namespace) -> int:
     from protocol.zenoh_security import write_fleet_security
-    paths = write_fleet_security(args.out, args.fleet, args.agents, args.listen)
+    paths = write_fleet_security(args.out, args.fleet, args.agents, args.listen, args.router_host)
     print(f"router: mc-router --preset multi-host --zenoh-config {paths['router']} --listen {args.listen}")
     for name, path in paths.items():
         if name != "router":
@@ -92,7 +94,11 @@ def cmd_keygen(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except MulticoverError as exc:
+        print(f"mc-gs {args.command}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

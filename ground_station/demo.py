@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _signed_config(out: Path) -> Path:
+def signed_settings(out: Path) -> Path:
     """A settings file for every process of the run: MAVLink 2 signing with a fresh
     key between each agent and its autopilot."""
     key = out / "mavlink.key"
@@ -81,7 +81,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
           f"{plan.raw['leader_path_m']:.0f} m ({plan.raw['planner']['tour']})", flush=True)
 
-    stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(_signed_config(out)))
+    stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(signed_settings(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
     done = threading.Event()

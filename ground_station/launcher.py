@@ -80,13 +80,13 @@ class Stack:
     def endpoint(self) -> str:
         return f"tcp/{self.router_host}:{self.router_port}"
 
-    def _options(self) -> list[str]:
+    def _options(self, fleet: str | None = None) -> list[str]:
         config = ["--config", self.config_file] if self.config_file else []
         preset = [] if self.router_host.startswith("127.") else ["--preset", "multi-host"]
-        return ["--fleet", self.fleet, "--log-level", self.log_level, *preset, *config]
+        return ["--fleet", fleet or self.fleet, "--log-level", self.log_level, *preset, *config]
 
-    def common(self) -> list[str]:
-        return ["--connect", self.endpoint, *self._options()]
+    def common(self, fleet: str | None = None) -> list[str]:
+        return ["--connect", self.endpoint, *self._options(fleet)]
 
     def start(self, name: str, program: str, args: list[str], prefix: list[str] = ()) -> subprocess.Popen:
         logfile = open(self.out_dir / "logs" / f"{name}.log", "w")
@@ -106,10 +106,11 @@ class Stack:
                                      "--port-offset", str(self.port_offset), "--no-gcs-link", *extra,
                                      *self.common()])
 
-    def start_agent(self, uav: int, role: str, extra: list[str] = ()) -> None:
+    def start_agent(self, uav: int, role: str, extra: list[str] = (), fleet: str | None = None,
+                    out_dir: Path | None = None) -> None:
         self.start(f"agent{uav}", "mc-agent", ["--id", str(uav), "--role", role, "--port-offset",
-                                               str(self.port_offset), "--out", str(self.out_dir), *extra,
-                                               *self.common()])
+                                               str(self.port_offset), "--out", str(out_dir or self.out_dir),
+                                               *extra, *self.common(fleet)])
 
     def failed(self) -> list[str]:
         """Names of processes that have exited."""

@@ -60,7 +60,7 @@ TRANSITION = {"speed_m_s": 4.5, "accel_m_s2": 1.2, "yaw_rate_deg_s": 30.0}   # s
 
 
 def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0,
-              transitions: str = "smooth") -> Plan:
+              transitions: str = "smooth", uavs: tuple[int, int] = (1, 2)) -> Plan:
     """Plan the constellations of every visible segment and their visiting order.
 
     ``paper``: the tour minimises distance (the longer UAV leg, paper IV-B);
@@ -96,6 +96,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         "limits": {"d_max_m": round(lim.d_max_m, 4), "l_max_m": round(lim.l_max_m, 4),
                    "b_max_m": round(lim.b_max_m, 4), "d_min_m": lim.d_min_m, "b_min_m": lim.b_min_m},
         "start": [list(p) for p in scene.start[:2]],
+        "uavs": _uavs(list(uavs)),
         "cuboids": [{"center": list(c.center), "size": list(c.size), "yaw_deg": c.yaw_deg,
                      "height_m": c.height_m} for c in scene.cuboids],
         "downward_camera": {"hfov_deg": scene.downward_camera.hfov_deg,
@@ -140,6 +141,8 @@ def load_plan(path: str | Path) -> Plan:
         text = Path(path).read_text()
     except OSError as exc:
         raise PlanError(f"{path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise PlanError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     return parse_plan_text(text, str(path))
 
 
@@ -152,6 +155,17 @@ def parse_plan_text(text: str, where: str = "plan") -> Plan:
         return parse_plan(doc)
     except PlanError as exc:
         raise PlanError(f"{where}: {exc}") from None
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _uavs(value: Any) -> list[int]:
+    ids = _arr(value, "uavs")
+    if len(ids) != 2 or not all(_is_int(u) and 1 <= u <= 255 for u in ids) or ids[0] == ids[1]:
+        raise PlanError(f"uavs: expected two different MAVLink ids 1..255 (leader, follower), got {value!r}")
+    return ids
 
 
 def parse_plan(doc: Any) -> Plan:
@@ -168,21 +182,24 @@ def parse_plan(doc: Any) -> Plan:
     start = tuple(_point(p, f"start[{i}]") for i, p in enumerate(_arr(d["start"], "start")))
     if len(start) < 2:
         raise PlanError("start: needs the leader's and the follower's start")
-    segs = tuple(Segment(int(_num(s.get("id"), f"segments[{i}].id")),
-                         _point(s.get("start"), f"segments[{i}].start"),
-                         _point(s.get("end"), f"segments[{i}].end"),
-                         int(_num(s.get("cuboid", -1), f"segments[{i}].cuboid")),
-                         int(_num(s.get("face", -1), f"segments[{i}].face")))
-                 for i, s in enumerate(_arr(d.get("segments", []), "segments")))
+    segs = tuple(_segment(s, f"segments[{i}]") for i, s in enumerate(_arr(d.get("segments", []), "segments")))
     consts = tuple(_constellation(c, f"constellations[{i}]")
                    for i, c in enumerate(_arr(d["constellations"], "constellations")))
     ids = [c.id for c in consts]
     if len(set(ids)) != len(ids):
         raise PlanError("constellations: duplicate ids")
+    _uavs(d.get("uavs", [1, 2]))
     order = tuple(_arr(d["order"], "order"))
-    if sorted(order) != sorted(ids) or not all(isinstance(i, int) for i in order):
+    if not all(_is_int(i) for i in order) or sorted(order) != sorted(ids):
         raise PlanError("order: must list every constellation id exactly once")
     return Plan(str(d["scene"]), alt, start, segs, consts, tuple(int(i) for i in order), d)
+
+
+def _segment(s: Any, key: str) -> Segment:
+    s = _obj(s, key)
+    return Segment(int(_num(s.get("id"), f"{key}.id")), _point(s.get("start"), f"{key}.start"),
+                   _point(s.get("end"), f"{key}.end"), int(_num(s.get("cuboid", -1), f"{key}.cuboid")),
+                   int(_num(s.get("face", -1), f"{key}.face")))
 
 
 def _constellation(c: Any, key: str) -> Constellation:
@@ -200,8 +217,7 @@ def _constellation(c: Any, key: str) -> Constellation:
     return Constellation(int(_num(c.get("id"), f"{key}.id")), int(_num(c.get("segment", -1), f"{key}.segment")),
                          (ps[0], ps[1]), _num(c.get("baseline_m", base), f"{key}.baseline_m"),
                          _num(c.get("distance_m", 0.0), f"{key}.distance_m"),
-                         float(cost.get("depth", 0.0)), float(cost.get("match", 0.0)),
-                         float(cost.get("total", 0.0)))
+                         *(_num(cost.get(k, 0.0), f"{key}.cost.{k}") for k in ("depth", "match", "total")))
 
 
 def _obj(v: Any, key: str) -> dict:

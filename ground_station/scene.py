@@ -72,6 +72,8 @@ def load_scene(path: str | Path) -> Scene:
         text = Path(path).read_text()
     except OSError as exc:
         raise SceneError(f"{path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -37,6 +37,9 @@ class ZenohOptions:
     lease_ms: int | None = None
     user: str = ""                        # usrpwd authentication to the router
     password: str = ""
+    tls_ca_file: str = ""                 # TLS: the CA that signed the router's certificate
+    tls_cert_file: str = ""               # this process's certificate and key (mutual TLS)
+    tls_key_file: str = ""
 
 
 def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
@@ -85,7 +88,24 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
     if opts.user:
         _insert(conf, "transport/auth/usrpwd/user", opts.user)
         _insert(conf, "transport/auth/usrpwd/password", opts.password)
+    _insert_tls(conf, opts, mode)
     return conf
+
+
+def _insert_tls(conf: zenoh.Config, opts: ZenohOptions, mode: str) -> None:
+    """The router presents its certificate and asks for the clients'; a client checks
+    the router's against the CA and presents its own."""
+    if not (opts.tls_ca_file or opts.tls_cert_file):
+        return
+    for path in (opts.tls_ca_file, opts.tls_cert_file, opts.tls_key_file):
+        if not path or not Path(path).is_file():
+            raise ConfigError(f"TLS needs the CA, certificate and key files; {path or 'one is not set'}: "
+                              "no such file")
+    side = "listen" if mode == "router" else "connect"
+    _insert(conf, "transport/link/tls/root_ca_certificate", str(opts.tls_ca_file))
+    _insert(conf, f"transport/link/tls/{side}_certificate", str(opts.tls_cert_file))
+    _insert(conf, f"transport/link/tls/{side}_private_key", str(opts.tls_key_file))
+    _insert(conf, "transport/link/tls/enable_mtls", True)
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:

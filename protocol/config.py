@@ -25,8 +25,8 @@ class ControlSettings:
     yaw_rate_max_deg_s: float = 45.0
     weight_position: float = 3.0
     weight_input: float = 0.05
-    weight_input_rate: float = 30.0
-    stale_prediction_periods: float = 3.0
+    weight_input_rate: float = 3.0
+    stale_prediction_periods: float = 20.0
     model_file: str = ""              # identified model (mc-sim identify); "" = shipped one
 
 
@@ -51,6 +51,9 @@ class BusSettings:
     queue_size: int = 1024                # messages waiting for a process's own thread
     user: str = ""                        # zenoh usrpwd authentication (docs/security.md)
     password_file: str = ""
+    tls_ca_file: str = ""                 # zenoh over TLS (tls/ endpoints): the fleet's CA certificate
+    tls_cert_file: str = ""               # this process's certificate and key (mutual TLS)
+    tls_key_file: str = ""
 
 
 @dataclass(frozen=True)
@@ -73,7 +76,7 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> Settings:
     if path:
         try:
             loaded = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
+        except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
             raise ConfigError(f"config {path}: {exc}") from None
         if loaded is not None and not isinstance(loaded, dict):
             raise ConfigError(f"config {path}: expected a mapping at the top level")

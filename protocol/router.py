@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+from dataclasses import replace
 
 import zenoh
 
-from .bus import zenoh_config, ZenohOptions
+from .bus import zenoh_config
 from .shell import ProcessContext, add_common_options, run_process
 
 log = logging.getLogger(__name__)
@@ -17,10 +18,8 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def serve(ctx: ProcessContext) -> int:
-    a = ctx.args
-    opts = ZenohOptions(preset=a.preset, mode="router", connect=tuple(a.connect),
-                        listen=tuple(a.listen) or (DEFAULT_LISTEN,),
-                        config_file=a.zenoh_config, lease_ms=ctx.settings.bus.lease_ms)
+    opts = replace(ctx.zenoh_options(), mode="router", listen=tuple(ctx.args.listen) or (DEFAULT_LISTEN,),
+                   user="", password="")
     with zenoh.open(zenoh_config(opts)) as session:
         session.liveliness().declare_token(ctx.keys.alive("router", session.zid()))
         log.info("router %s listening on %s", session.zid(), ", ".join(opts.listen))

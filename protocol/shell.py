@@ -59,7 +59,8 @@ class ProcessContext:
         b = self.settings.bus
         return ZenohOptions(preset=a.preset, mode=a.mode, connect=tuple(a.connect),
                             listen=tuple(a.listen), config_file=a.zenoh_config, lease_ms=b.lease_ms,
-                            user=b.user, password=read_password(b.password_file) if b.password_file else "")
+                            user=b.user, password=read_password(b.password_file) if b.password_file else "",
+                            tls_ca_file=b.tls_ca_file, tls_cert_file=b.tls_cert_file, tls_key_file=b.tls_key_file)
 
     def open_bus(self, wait_s: float | None = None) -> Bus | None:
         """Open the bus, waiting for the router (at most ``wait_s``, then LinkError);

@@ -10,8 +10,11 @@ control then enforces the fleet's roles:
   ``uav/<i>/`` key space (and the mission's events and capture orders);
 - the simulator (user ``sim``) publishes only under ``sim/``.
 
+With a ``tls/`` listen endpoint the links are TLS, and mutual: the fleet's own CA
+(:mod:`protocol.tls_certificates`) signs the router's certificate and one per process.
+
 ``write_fleet_security`` writes the router's zenoh configuration, the password
-dictionary and one settings file per process (docs/security.md).
+dictionary, the certificates and one settings file per process (docs/security.md).
 """
 from __future__ import annotations
 
@@ -45,19 +48,35 @@ def acl(fleet: str, agents: list[int]) -> dict:
             "policies": policies}
 
 
-def write_fleet_security(out_dir: str | Path, fleet: str, agents: list[int], listen: str) -> dict[str, Path]:
-    """Passwords, the router's zenoh configuration and a settings file per process;
-    the paths by name (router, gs, sim, uav<i>)."""
+def _tls_files(out: Path, users: list[str], listen: str, router_hosts: list[str]) -> dict[str, Path]:
+    from .errors import ConfigError
+    from .tls_certificates import write_fleet_certificates
+    host = listen.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    hosts = list(router_hosts) or ([] if host in ("0.0.0.0", "::") else [host])
+    if not hosts:
+        raise ConfigError(f"{listen}: name the address(es) the clients reach the router at (--router-host)")
+    return write_fleet_certificates(out / "tls", users, hosts)
+
+
+def write_fleet_security(out_dir: str | Path, fleet: str, agents: list[int], listen: str,
+                         router_hosts: list[str] = ()) -> dict[str, Path]:
+    """Passwords, the router's zenoh configuration, TLS certificates for a ``tls/``
+    endpoint and a settings file per process; the paths by name (router, gs, sim, uav<i>)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     users = ["gs", "sim", *(f"uav{i}" for i in agents)]
+    tls = _tls_files(out, users, listen, router_hosts) if listen.startswith("tls/") else {}
     passwords = {u: secrets.token_urlsafe(18) for u in users}
     dictionary = out / "zenoh_users.txt"
     dictionary.write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
     dictionary.chmod(0o600)
     router = out / "router.json5"
-    router.write_text(json.dumps({"mode": "router", "listen": {"endpoints": [listen]},
-                                  "transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary.resolve())}}},
+    transport = {"auth": {"usrpwd": {"dictionary_file": str(dictionary.resolve())}}}
+    if tls:
+        transport["link"] = {"tls": {"root_ca_certificate": str(tls["ca"].resolve()),
+                                     "listen_certificate": str(tls["router"].resolve()),
+                                     "listen_private_key": str(tls["router_key"].resolve()), "enable_mtls": True}}
+    router.write_text(json.dumps({"mode": "router", "listen": {"endpoints": [listen]}, "transport": transport,
                                   "access_control": acl(fleet, agents)}, indent=2))
     paths = {"router": router}
     for u, p in passwords.items():
@@ -65,8 +84,11 @@ def write_fleet_security(out_dir: str | Path, fleet: str, agents: list[int], lis
         secret.write_text(p + "\n")
         secret.chmod(0o600)
         settings = out / f"{u}.yaml"
-        settings.write_text(yaml.safe_dump({"fleet": fleet, "bus": {"user": u,
-                                                                    "password_file": str(secret.resolve())}}))
+        bus = {"user": u, "password_file": str(secret.resolve())}
+        if tls:
+            bus.update(tls_ca_file=str(tls["ca"].resolve()), tls_cert_file=str(tls[u].resolve()),
+                       tls_key_file=str(tls[f"{u}_key"].resolve()))
+        settings.write_text(yaml.safe_dump({"fleet": fleet, "bus": bus}))
         paths[u] = settings
     return paths
 

@@ -182,16 +182,16 @@ class Autopilot:
                 self.landed_since_s = view.t_s
             return mav.MAV_RESULT_ACCEPTED
         if p[0] == 0.0:
-            if self.armed and not view.on_ground and int(p[1]) != 21196:
+            if self.armed and not view.on_ground and _whole(p[1]) != 21196:
                 return mav.MAV_RESULT_DENIED
             self.armed = False
             return mav.MAV_RESULT_ACCEPTED
         return mav.MAV_RESULT_DENIED
 
     def _cmd_set_mode(self, p, link, view) -> int:
-        if not int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not _whole(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mav.MAV_RESULT_DENIED
-        return self._set_mode(px4.custom_mode(int(p[1]), int(p[2])), view)
+        return self._set_mode(px4.custom_mode(_whole(p[1]), _whole(p[2])), view)
 
     def _set_mode(self, custom: int, view: VehicleView) -> int:
         if custom == px4.OFFBOARD:
@@ -226,14 +226,14 @@ class Autopilot:
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_request_message(self, p, link, view) -> int:
-        msg = self._message(int(p[0]), link, view)
+        msg = self._message(_whole(p[0], invalid=-1), link, view)
         if msg is None:
             return mav.MAV_RESULT_DENIED
         self._pending.append((link, msg))
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_message_interval(self, p, link, view) -> int:
-        msg_id, interval_us = int(p[0]), p[1]
+        msg_id, interval_us = _whole(p[0], invalid=-1), p[1]
         if self._message(msg_id, link, view) is None:
             return mav.MAV_RESULT_DENIED
         table = self._intervals[link.name]
@@ -249,7 +249,7 @@ class Autopilot:
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_capture(self, p, link, view) -> int:
-        sequence = int(p[3]) if math.isfinite(p[3]) else 0
+        sequence = _whole(p[3])
         self.capture_index += 1
         self.on_capture(Capture(view.t_s, sequence))
         lat, lon, alt = self._geodetic(view.pos)
@@ -394,6 +394,12 @@ class Autopilot:
             return m.autopilot_version_encode(caps, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                               0, 0, 1000 + self.sysid)
         return None
+
+
+def _whole(param: float, invalid: int = 0) -> int:
+    """A COMMAND_LONG parameter that stands for an integer; ``invalid`` if it is not a
+    finite number within int32."""
+    return int(param) if math.isfinite(param) and abs(param) < 2**31 else invalid
 
 
 def msg_src(m) -> tuple[int, int]:

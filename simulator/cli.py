@@ -9,6 +9,8 @@ import threading
 import time
 from dataclasses import replace
 
+from protocol.errors import ConfigError
+from protocol.keys import Keys
 from protocol.mavlink_signing import load_signing_key
 from protocol.shell import ProcessContext, add_common_options, run_process
 
@@ -20,8 +22,13 @@ log = logging.getLogger(__name__)
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mc-sim", description=__doc__.splitlines()[0])
-    p.add_argument("--scene", help="scene YAML: start positions (leader first) and cameras")
+    p.add_argument("--scene", action="append", default=[],
+                   help="scene YAML: start positions (leader first) and cameras; repeat it to put several "
+                        "scenes' vehicles in one world (their starts in order, the first scene's camera)")
     p.add_argument("--vehicles", type=int, help="number of vehicles (default: one per scene start, or 2)")
+    p.add_argument("--fleets", metavar="NAME,NAME...",
+                   help="several fleets in one world: the vehicles split into as many equal consecutive "
+                        "groups, each publishing under its fleet's keys (default: all in --fleet)")
     t = p.add_mutually_exclusive_group()
     t.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second (default 1)")
     t.add_argument("--lockstep", action="store_true",
@@ -48,9 +55,9 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     cam = None
     if args.scene:
         from ground_station.scene import load_scene
-        scene = load_scene(args.scene)
-        start = [tuple(s) for s in scene.start]
-        cam = scene.downward_camera
+        scenes = [load_scene(path) for path in args.scene]
+        start = [tuple(s) for scene in scenes for s in scene.start]
+        cam = scenes[0].downward_camera
     n = args.vehicles or len(start)
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))
@@ -70,8 +77,20 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     return replace(cfg, camera=cam) if cam else cfg
 
 
+def fleet_keys(ctx: ProcessContext, vehicles: int) -> list[Keys]:
+    """The keys each vehicle publishes under: ``--fleets`` split evenly, or ``--fleet``."""
+    if not ctx.args.fleets:
+        return [ctx.keys] * vehicles
+    names = [n.strip() for n in ctx.args.fleets.split(",") if n.strip()]
+    if not names or vehicles % len(names):
+        raise ConfigError(f"--fleets: {vehicles} vehicles do not split evenly into {len(names)} fleets")
+    per = vehicles // len(names)
+    return [Keys(names[i // per]) for i in range(vehicles)]
+
+
 def serve(ctx: ProcessContext) -> int:
     cfg = sim_config(ctx.args, ctx.settings.mavlink.signing_key_file)
+    keys = fleet_keys(ctx, len(cfg.start_ne))
     world = World(cfg)
     bus_holder: list = []
 
@@ -79,7 +98,7 @@ def serve(ctx: ProcessContext) -> int:
         bus = ctx.open_bus()
         if bus is not None:
             bus_holder.append(bus)
-            world.attach_bus(bus, ctx.keys)
+            world.attach_bus(bus, keys)
             log.info("zenoh bus up: publishing UWB ranges and camera frames")
     threading.Thread(target=connect, name="bus-connect", daemon=True).start()
     mode = "lockstep" if cfg.lockstep else f"{cfg.speed:g}x real time"

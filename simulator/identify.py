@@ -3,6 +3,11 @@ quadrotor with steps and chirps of reference velocity, fit a1, a2, a3, b3 of Eq.
 per axis by least squares, write the model file the agents' MPC reads, and plot
 the linear against the nonlinear response.
 
+The steps ramp at the MPC's acceleration bound (1.5 m/s^2): the MPC never asks for
+sharper changes, and a model fitted to tilt-saturated full steps is twice as slow as
+the vehicle where it flies. The vehicle's velocity loop holds a steady velocity
+exactly, so the fit keeps a unit steady-state gain (b3 = -a2, a1 = 0).
+
 Run: ``mc-sim identify [--out MODEL.json] [--plot FIG9.png]``
 """
 from __future__ import annotations
@@ -25,8 +30,13 @@ PHYSICS_HZ = 500.0
 ALTITUDE_M = 50.0
 
 
+STEP_RATE_M_S2 = 1.5
+
+
 def excitation(seed: int = 3, duration_s: float = 160.0) -> np.ndarray:
-    """Reference velocity for one axis: random steps (to 4.5 m/s) and a chirp."""
+    """Reference velocity for one axis: random steps (to 4.5 m/s, ramping at
+    STEP_RATE_M_S2) and a chirp (its amplitude shrinking so that its acceleration
+    stays within the same bound)."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, SAMPLE_S)
     u = np.zeros_like(t)
@@ -38,7 +48,11 @@ def excitation(seed: int = 3, duration_s: float = 160.0) -> np.ndarray:
         k += hold
     tc = t[half:] - t[half]
     f = 0.02 + (0.6 - 0.02) * tc / tc[-1]
-    u[half:] = 2.0 * np.sin(2 * np.pi * np.cumsum(f) * SAMPLE_S)
+    prev = 0.0
+    for k in range(half):
+        u[k] = prev = prev + np.clip(u[k] - prev, -STEP_RATE_M_S2 * SAMPLE_S, STEP_RATE_M_S2 * SAMPLE_S)
+    amplitude = np.minimum(2.0, STEP_RATE_M_S2 / (2 * np.pi * f))      # its acceleration within the bound too
+    u[half:] = amplitude * np.sin(2 * np.pi * np.cumsum(f) * SAMPLE_S)
     return u
 
 
@@ -68,17 +82,17 @@ def simulate_linear(ax: AxisModel, u: np.ndarray) -> np.ndarray:
 
 
 def fit_axis(runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> AxisModel:
-    """Least-squares fit of (a2, a3, b3) with a1 = 0 (no position feedback inside the
-    vehicle) to runs of (input, position, velocity)."""
+    """Least-squares fit of (a2, a3) with a1 = 0 (no position feedback inside the
+    vehicle) and b3 = -a2 (unit steady-state gain) to runs of (input, position, velocity)."""
     def residual(theta):
-        ax = AxisModel(0.0, *theta)
+        ax = AxisModel(0.0, theta[0], theta[1], -theta[0])
         parts = []
         for u, pos, vel in runs:
             y = simulate_linear(ax, u)
             parts += [y[:, 1] - vel, 0.05 * (y[:, 0] - (pos - pos[0]))]
         return np.concatenate(parts)
-    res = least_squares(residual, x0=[-2.0, -2.5, 2.0], bounds=([-200, -50, 0.01], [0, 0, 200]))
-    return AxisModel(0.0, *map(float, res.x))
+    res = least_squares(residual, x0=[-2.0, -2.5], bounds=([-200, -50], [-0.01, 0]))
+    return AxisModel(0.0, float(res.x[0]), float(res.x[1]), -float(res.x[0]))
 
 
 def fit_quality(ax: AxisModel, u: np.ndarray, vel: np.ndarray) -> dict:
@@ -102,7 +116,7 @@ def identify(seed: int = 3) -> Identification:
     north = east = axis
     fit_n, fit_e = fit_quality(axis, u_n, flight[:, 2]), fit_quality(axis, u_e, flight[:, 3])
     meta = {"sample_s": SAMPLE_S, "fit": {"north": fit_n, "east": fit_e},
-            "source": "mc-sim identify: steps and chirp on the nonlinear quadrotor (simulator/quadrotor.py)"}
+            "source": "mc-sim identify: ramped steps and chirp on the nonlinear quadrotor (simulator/quadrotor.py)"}
     return Identification(UavModel(north, east, meta), u_n, flight)
 
 

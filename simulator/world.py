@@ -69,14 +69,15 @@ class World:
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
         self._marks: dict[int, int] = {}
-        self._cam_pubs, self._uwb_pubs = [], []
+        self._cam_pubs, self._uwb_pubs, self._fleet_of = [], [], []
         self._update_views()
 
-    def attach_bus(self, bus, keys) -> None:
-        """Start publishing UWB ranges and camera frames on ``bus`` (may come late)."""
-        n = len(self.autopilots)
-        self._cam_pubs = [bus.publisher(keys.camera(i + 1), DownwardFrame) for i in range(n)]
-        self._uwb_pubs = [bus.publisher(keys.uwb(i + 1), UwbRange) for i in range(n)]
+    def attach_bus(self, bus, keys_of_vehicle: list) -> None:
+        """Start publishing UWB ranges and camera frames on ``bus`` (may come late),
+        each vehicle's under its own fleet's keys; UWB ranges only within a fleet."""
+        self._fleet_of = [k.fleet for k in keys_of_vehicle]
+        self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
+        self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
 
     def _autopilot(self, i: int) -> Autopilot:
         c, host = self.cfg, "127.0.0.1"
@@ -145,6 +146,8 @@ class World:
                                       float(deg[i, 0]), float(deg[i, 1]), float(deg[i, 2] % 360.0)])
         if self._uwb_pubs and self._due("uwb", self.cfg.uwb_rate_hz):
             for i, j, r in uwb_ranges(s.pos, self.cfg.noise.uwb_white_m, self.rng):
+                if self._fleet_of[i] != self._fleet_of[j]:
+                    continue
                 msg = UwbRange(t_s=self.t_s, uav_a=i + 1, uav_b=j + 1, range_m=r)
                 self._uwb_pubs[i].put(msg)
                 self._uwb_pubs[j].put(msg)

@@ -2,6 +2,7 @@
 cleaned up."""
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -70,3 +71,27 @@ def popen():
             except ProcessLookupError:
                 pass
         p.wait(5)
+
+
+@contextlib.contextmanager
+def agent_side_mavlink():
+    """An agent's AutopilotClient on a free port and a MAVLink sender posing as its
+    autopilot (system 1); both closed afterwards."""
+    import socket
+
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from uav_agent.autopilot_client import AutopilotClient
+    port = free_tcp_port()
+    client = AutopilotClient(f"udpin:127.0.0.1:{port}", 1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    class Out:
+        def write(self, buf):
+            sock.sendto(buf, ("127.0.0.1", port))
+    try:
+        yield client, mavlink2.MAVLink(Out(), srcSystem=1, srcComponent=1), lambda raw: sock.sendto(
+            raw, ("127.0.0.1", port))
+    finally:
+        sock.close()
+        client.close()

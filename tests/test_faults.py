@@ -167,6 +167,6 @@ def _history(gs) -> list[MissionEvent]:
     """The agents' event histories (what was published while the router was down
     never reached the ground station live)."""
     seen: list[MissionEvent] = []
-    gs.catch_up(seen.append)
-    time.sleep(0.3)                                   # handed over on the bus thread
+    count = gs.catch_up(seen.append)
+    wait_for(lambda: len(seen) >= count, 5.0, 0.05)   # handed over on the bus thread
     return seen

@@ -1,12 +1,15 @@
 """The router on the far side of an emulated radio link: its own network namespace,
-a veth pair with netem delay and loss, as a separate host. The agents, the
+reached over a veth pair or over a link with delay and loss, as a separate host. The agents, the
 simulator and the ground station reach it only across that link (MAVLink stays on
-each agent's host, as it would on the vehicle). Needs root (ip netns, tc); skipped
-with the reason otherwise."""
+each agent's host, as it would on the vehicle). Needs root (ip netns, TUN devices);
+skipped with the reason otherwise."""
 import os
+import signal
 import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -28,42 +31,63 @@ def _run(*cmd: str) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, timeout=10)
 
 
+def _veth(ns: str, n: int):
+    """A veth pair, 10.77.<n>.1 here and .2 in ``ns``; (router address, cut/restore, cleanup)."""
+    here, there = f"mch{os.getpid()}"[:15], f"mct{os.getpid()}"[:15]
+    for cmd in (["ip", "link", "add", here, "type", "veth", "peer", "name", there],
+                ["ip", "link", "set", there, "netns", ns],
+                ["ip", "addr", "add", f"10.77.{n}.1/30", "dev", here], ["ip", "link", "set", here, "up"],
+                ["ip", "netns", "exec", ns, "ip", "addr", "add", f"10.77.{n}.2/30", "dev", there],
+                ["ip", "netns", "exec", ns, "ip", "link", "set", there, "up"]):
+        r = _run(*cmd)
+        if r.returncode != 0:
+            _run("ip", "link", "del", here)
+            pytest.skip(f"{' '.join(cmd)}: {r.stderr.strip()}")
+    return (f"10.77.{n}.2", lambda up: _run("ip", "link", "set", here, "up" if up else "down"),
+            lambda: _run("ip", "link", "del", here))
+
+
+def _emulated(ns: str, n: int):
+    """tests/link_emulator.py: 100 ms delay and 5 % loss each way on every IP packet."""
+    proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("link_emulator.py")), ns, f"10.78.{n}",
+                             "--delay-ms", "100", "--loss", "0.05"], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    line = proc.stdout.readline().split()
+    if line[:1] != ["ready"]:
+        proc.kill()
+        pytest.skip(f"the link emulator did not start (exit {proc.wait(5)})")
+
+    def cleanup():
+        proc.terminate()
+        proc.wait(5)
+    return line[2], lambda up: proc.send_signal(signal.SIGUSR2 if up else signal.SIGUSR1), cleanup
+
+
 @pytest.fixture
 def radio_link(request):
-    """Namespace with the router's end of a veth pair, 10.77.<n>.1 here and .2 there;
-    with ``netem`` (the parameter), 100 ms delay and 5 % loss each way; yields
-    (namespace, router address, a function that cuts or restores the link)."""
-    netem = getattr(request, "param", False)
+    """A namespace holding the router's end of the link: a plain veth pair, or (the
+    parameter) a link with 100 ms delay and 5 % loss each way, emulated in user space
+    on TUN devices (the kernel need not have tc netem). Yields (namespace, router
+    address, a function that cuts or restores the link)."""
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root")
     n = os.getpid() % 250 + 1
-    ns, here, there = f"mcnet{os.getpid()}", f"mch{os.getpid()}"[:15], f"mct{os.getpid()}"[:15]
+    ns = f"mcnet{os.getpid()}"
     if _run("ip", "netns", "add", ns).returncode != 0:
         pytest.skip("cannot create a network namespace here")
+    cleanup = None
     try:
-        for cmd in (["ip", "link", "add", here, "type", "veth", "peer", "name", there],
-                    ["ip", "link", "set", there, "netns", ns],
-                    ["ip", "addr", "add", f"10.77.{n}.1/30", "dev", here], ["ip", "link", "set", here, "up"],
-                    ["ip", "netns", "exec", ns, "ip", "addr", "add", f"10.77.{n}.2/30", "dev", there],
-                    ["ip", "netns", "exec", ns, "ip", "link", "set", there, "up"],
-                    ["ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up"],
-                    *([["tc", "qdisc", "add", "dev", here, "root", "netem", "delay", "100ms", "loss", "5%"],
-                       ["ip", "netns", "exec", ns, "tc", "qdisc", "add", "dev", there, "root", "netem", "delay",
-                        "100ms", "loss", "5%"]] if netem else [])):
-            r = _run(*cmd)
-            if r.returncode != 0:
-                pytest.skip(f"{' '.join(cmd)}: {r.stderr.strip()}")
-
-        def link(up: bool) -> None:
-            _run("ip", "link", "set", here, "up" if up else "down")
-        yield ns, f"10.77.{n}.2", link
+        _run("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
+        router_ip, link, cleanup = (_emulated if getattr(request, "param", False) else _veth)(ns, n)
+        yield ns, router_ip, link
     finally:
-        _run("ip", "link", "del", here)
+        if cleanup is not None:
+            cleanup()
         _run("ip", "netns", "del", ns)
 
 
 @pytest.mark.timeout(400)
-@pytest.mark.parametrize("radio_link", [False, True], ids=["plain-link", "netem-100ms-5pct"], indirect=True)
+@pytest.mark.parametrize("radio_link", [False, True], ids=["plain-link", "delay-100ms-loss-5pct"], indirect=True)
 def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_link):
     ns, router_ip, link = radio_link
     config = tmp_path / "radio.yaml"

@@ -11,6 +11,7 @@ import pytest
 from conftest import exe
 from protocol.errors import ConfigError
 from protocol.mavlink_signing import load_signing_key, write_signing_key
+from protocol.zenoh_security import read_password, write_fleet_security
 from uav_agent.autopilot_client import AutopilotClient, mav
 
 
@@ -69,7 +70,6 @@ def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, po
 
 def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
     from protocol.bus import Bus, ZenohOptions, zenoh_config
-    from protocol.zenoh_security import read_password
     import yaml
     if user is None:
         return Bus(zenoh_config(ZenohOptions(connect=(endpoint,))))
@@ -89,7 +89,6 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
     from protocol.codec import decode, encode
     from protocol.keys import Keys
     from protocol.messages import MissionCommand, UavState
-    from protocol.zenoh_security import write_fleet_security
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     paths = write_fleet_security(tmp_path, "sec", [1, 2], endpoint)
     popen([exe("mc-router"), "--zenoh-config", str(paths["router"]), "--listen", endpoint], stdout=subprocess.DEVNULL)
@@ -129,22 +128,11 @@ def test_the_agent_drops_garbage_and_implausible_telemetry_from_its_autopilot():
     MPC or a setpoint), counted; valid telemetry after them is taken."""
     import math
     import random
-    import socket
-
-    from ground_station.launcher import free_tcp_port
-    from pymavlink.dialects.v20 import common as mavlink2
-    port = free_tcp_port()
-    client = AutopilotClient(f"udpin:127.0.0.1:{port}", 1)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    class Out:
-        def write(self, buf):
-            sock.sendto(buf, ("127.0.0.1", port))
-    fake = mavlink2.MAVLink(Out(), srcSystem=1, srcComponent=1)
+    from conftest import agent_side_mavlink
     rng = random.Random(5)
-    try:
+    with agent_side_mavlink() as (client, fake, send_raw):
         for _ in range(200):
-            sock.sendto(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))), ("127.0.0.1", port))
+            send_raw(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))))
         bad = [(math.nan, 0, 0, 0, 0, 0), (0, math.inf, 0, 0, 0, 0), (1e9, 0, 0, 0, 0, 0), (0, 0, 0, 500.0, 0, 0)]
         for values in bad:
             fake.local_position_ned_send(1000, *values)
@@ -157,6 +145,46 @@ def test_the_agent_drops_garbage_and_implausible_telemetry_from_its_autopilot():
         assert client.position is not None and (client.position.north_m, client.position.east_m) == (1.0, 2.0)
         assert client.rejected["LOCAL_POSITION_NED"] == 4 and client.rejected["ATTITUDE"] == 1
         assert all(math.isfinite(a) for a in client.attitude_rad)
+
+
+@pytest.mark.timeout(90)
+def test_tls_admits_only_holders_of_a_fleet_certificate(tmp_path, popen):
+    """Mutual TLS with the fleet's own CA (mc-gs secure-fleet --listen tls/...): a client
+    with its fleet certificate talks; one without a certificate, one with another
+    fleet's certificate and a plain-TCP one never get a session."""
+    from conftest import wait_for
+    from ground_station.launcher import free_tcp_port
+    from protocol.bus import Bus, ZenohOptions, zenoh_config
+    from protocol.messages import UwbRange
+    from protocol.tls_certificates import write_fleet_certificates
+    port = free_tcp_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    paths = write_fleet_security(tmp_path / "fleet", "tls", [1, 2], endpoint)
+    other = write_fleet_certificates(tmp_path / "other", ["gs"], ["127.0.0.1"])
+    popen([exe("mc-router"), "--zenoh-config", str(paths["router"]), "--listen", endpoint], stdout=subprocess.DEVNULL)
+
+    def client(user, ca=None, cert=None, key=None, ep=endpoint):
+        import yaml
+        b = yaml.safe_load(paths[user].read_text())["bus"]
+        return Bus(zenoh_config(ZenohOptions(connect=(ep,), user=user, password=read_password(b["password_file"]),
+                                             tls_ca_file=ca or b["tls_ca_file"],
+                                             tls_cert_file=cert or b["tls_cert_file"],
+                                             tls_key_file=key or b["tls_key_file"])))
+    opened: list = []
+    strangers = [lambda: client("sim", cert=str(other["gs"]), key=str(other["gs_key"])),
+                 lambda: client("sim", ca=str(other["ca"])),
+                 lambda: _bus(f"tcp/127.0.0.1:{port}", paths, "sim")]
+    for open_one in strangers:
+        threading.Thread(target=lambda f=open_one: opened.append(f()), daemon=True).start()
+    gs, uav1 = client("gs"), client("uav1")
+    try:
+        heard: list = []
+        gs.subscribe("mc/tls/sim/uav/1/uwb", UwbRange, heard.append)
+        time.sleep(1.0)
+        uav1.publisher("mc/tls/sim/uav/1/uwb", UwbRange).put(UwbRange(t_s=1.0, uav_a=1, uav_b=2, range_m=10.0))
+        assert wait_for(lambda: heard, 5.0, 0.05), "fleet members talk over TLS"
+        time.sleep(2.0)
+        assert opened == [], "no certificate of this fleet, no session"
     finally:
-        sock.close()
-        client.close()
+        for bus in (gs, uav1, *opened):
+            bus.close()

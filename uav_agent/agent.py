@@ -123,6 +123,7 @@ class Agent:
         try:
             msg = codec.decode(MissionPlan, payload)
             plan = parse_plan_text(msg.plan_json, "uploaded plan")
+            self._check_named(plan)
             if self.executor is not None and self.executor.phase not in ("planned", "done", "aborted"):
                 raise PlanError(f"mission {self.mission_id} is flying ({self.executor.phase})")
             self.accepted_mission = msg.mission_id
@@ -134,6 +135,13 @@ class Agent:
             ack = PlanAck(uav_id=self.id, mission_id="", accepted=False, reason=str(exc)[:500], role=self.role,
                           software_version=VERSION)
         return codec.encode(ack)
+
+    def _check_named(self, plan) -> None:
+        leader, follower = plan.raw.get("uavs", [1, 2])
+        mine, peer = (leader, follower) if self.role == "leader" else (follower, leader)
+        if (mine, peer) != (self.id, self.peer_id):
+            raise PlanError(f"uavs: the plan has {mine} as the {self.role} with {peer}, "
+                            f"this is agent {self.id} with {self.peer_id}")
 
     def _on_command(self, payload: bytes) -> bytes:
         try:

@@ -44,6 +44,9 @@ def serve(ctx: ProcessContext) -> int:
             import numpy as np
             st = np.array(agent.step_times) * 1e3
             log.info("control steps: %d, median %.2f ms, p99 %.2f ms", len(st), np.median(st), np.percentile(st, 99))
+        if agent.executor is not None and sum(agent.executor.prediction_steps):
+            fresh, stale = agent.executor.prediction_steps
+            log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)
         agent.client.close()
         if agent.localizer is not None:
             agent.localizer.close()

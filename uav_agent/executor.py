@@ -10,6 +10,7 @@ returns a :class:`Decision` the agent carries out.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +21,10 @@ from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
 from protocol.transition import Transition, wrap_rad
 
 from . import trajectory
+
+AGE_WINDOW_S = 5.0             # the follower state's recent ages, for the capture lead
+FRESH_S = 0.5                  # the follower is holding only on a state younger than this
+LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 
@@ -72,6 +77,8 @@ class ExecutorSettings:
     transitions: str = "paper"            # paper: straight line and jumps; smooth: planned transitions
     transition_accel_m_s2: float = 1.2    # below the vehicle's 1.5 m/s^2, a margin for tracking
     yaw_rate_deg_s: float = 30.0
+    leg_announce_s: float = 0.15          # a leg starts this long after the leader plans it: its prediction
+                                          # reaches the follower first, so both start together
     brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
@@ -84,6 +91,7 @@ class MissionExecutor:
         self.index = 0 if role == "leader" else 1
         self.steps = plan.steps()
         self.phase = "planned"
+        self.after_landing = "done"       # or "aborted": the phase once on the ground, disarmed
         self.step = 0
         self.paused_from: str | None = None
         self.hold_since: float | None = None
@@ -98,6 +106,8 @@ class MissionExecutor:
         self.hold_reason: str | None = None
         self.leg: Transition | None = None
         self.leg_step = -1
+        self.follower_ages: deque[tuple[float, float]] = deque()
+        self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
 
     def resume(self, captured_constellations: set[int]) -> None:
         """Continue a mission of which these constellations are already captured (an
@@ -130,6 +140,8 @@ class MissionExecutor:
         if self.phase in ("planned", "done", "aborted", "landing"):
             if self.phase == "landing" and ob.offboard and self._once(LAND, ob.t_s):
                 d.actions.append(LAND)
+            if self.phase == "landing" and not ob.armed and not ob.in_air:
+                self.phase = self.after_landing
             d.ref_pos = None
             return self._finish(d)
         if self.phase != "takeoff" and ob.armed and ob.in_air and not ob.offboard:
@@ -169,7 +181,7 @@ class MissionExecutor:
             self.hold_since = None
             d.events.append(("resumed", -1, ""))
         elif cmd == "abort" and self.phase not in ("done", "aborted"):
-            self.phase = "landing"
+            self.phase, self.after_landing = "landing", "aborted"
             d.events.append(("aborted", -1, "abort commanded: landing"))
 
     def _takeoff(self, ob: Observation, d: Decision) -> None:
@@ -202,6 +214,7 @@ class MissionExecutor:
     # ------------------------------------------------------------ leader
     def _leader(self, ob: Observation, d: Decision) -> None:
         fol = ob.follower_state
+        self._note_follower_age(ob)
         follower_up = fol is not None and fol.phase in ("transit", "holding", "capturing")
         if not follower_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
             self._hold_here(ob, d, "waiting for the follower")
@@ -228,7 +241,7 @@ class MissionExecutor:
         mine = self._still_on_pose(err, speed) and abs(
             wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
         theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
-                  and ob.t_s - fol.t_s < 0.5)
+                  and ob.t_s - fol.t_s < FRESH_S)
         if self.phase == "capturing":
             if ob.t_s + 1e-9 >= self.capture_at:
                 c = self.steps[self.step]
@@ -241,13 +254,28 @@ class MissionExecutor:
         if mine and theirs:
             self.hold_since = self.hold_since if self.hold_since is not None else ob.t_s
             if ob.t_s - self.hold_since + 1e-9 >= m.capture_hold_s:
-                self.capture_at = ob.t_s + m.capture_lead_s
+                self.capture_at = ob.t_s + self._capture_lead_s()
                 self.phase = "capturing"
                 c = self.steps[self.step]
                 d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
                                                capture_t_s=self.capture_at)
         else:
             self.hold_since = None
+
+    def _note_follower_age(self, ob: Observation) -> None:
+        """How old the follower's state is on arrival: its delay plus its period."""
+        fol = ob.follower_state
+        if fol is not None and ob.t_s - fol.t_s < LEAD_MAX_S / 2:
+            self.follower_ages.append((ob.t_s, ob.t_s - fol.t_s))
+        while self.follower_ages and ob.t_s - self.follower_ages[0][0] > AGE_WINDOW_S:
+            self.follower_ages.popleft()
+
+    def _capture_lead_s(self) -> float:
+        """Agree the capture moment far enough ahead for the order to reach the
+        follower in time over a slow or lossy link (twice the follower state's worst
+        recent age: a lost packet's retransmission delays the order as much)."""
+        worst = max((age for _, age in self.follower_ages), default=0.0)
+        return max(self.cfg.mission.capture_lead_s, 2.0 * worst)
 
     def _transition(self, ob: Observation, pos: np.ndarray) -> Transition:
         """The planned motion of the formation to the current step's constellation."""
@@ -262,7 +290,7 @@ class MissionExecutor:
                 fyaw0 = math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
             fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
             self.leg = Transition.plan(
-                ob.t_s, pos, target, off0, self.offset(self.step), (ob.yaw_rad, fyaw0), (yaw, fyaw1),
+                ob.t_s + self.cfg.leg_announce_s, pos, target, off0, self.offset(self.step), (ob.yaw_rad, fyaw0), (yaw, fyaw1),
                 self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2, math.radians(self.cfg.yaw_rate_deg_s))
             self.leg_step = self.step
         return self.leg
@@ -303,6 +331,7 @@ class MissionExecutor:
         self.step = max(0, min(pred.step, len(self.steps) - 1))
         offset = self.offset(self.step)
         stale = ob.t_s - pred.t0_s > self.cfg.stale_prediction_s
+        self.prediction_steps[stale] += 1
         rows = pred.formation if len(pred.formation) == len(pred.states) else None
         if stale and lead is not None:
             # keep the formation relative to the last known leader state
