@@ -5,7 +5,10 @@ simulator's truth (each once, formation within 0.2 m), the agents' control step
 (median, p99) and every process's memory over the run, beside one pair measured the
 same way in the same run.
 
-Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on]
+The simulator runs at real time (as the vehicles would fly; ``--lockstep``: as fast as
+the two cores allow, which saturates them by design).
+
+Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--lockstep]
 """
 from __future__ import annotations
 
@@ -76,9 +79,9 @@ def rss_mb(pid: int) -> float:
 
 
 class LoadRun:
-    def __init__(self, pairs: int, sim_seconds: float, relloc: str, scene: Path) -> None:
+    def __init__(self, pairs: int, sim_seconds: float, relloc: str, scene: Path, timing: list[str]) -> None:
         self.out = Path(tempfile.mkdtemp(prefix=f"mc-load{pairs}-"))
-        self.sim_seconds, self.relloc = sim_seconds, relloc
+        self.sim_seconds, self.relloc, self.timing = sim_seconds, relloc, timing
         tag = time.monotonic_ns() % 100000
         self.fleets, self.scenes = [], []
         for k in range(pairs):
@@ -97,7 +100,7 @@ class LoadRun:
         s.start_router()
         scenes = [a for p in self.scenes for a in ("--scene", str(p))]
         s.start("sim", "mc-sim", [*scenes, "--vehicles", str(s.vehicles), "--fleets",
-                                  ",".join(f.name for f in self.fleets), "--lockstep", "--out", str(self.out),
+                                  ",".join(f.name for f in self.fleets), *self.timing, "--out", str(self.out),
                                   "--port-offset", str(s.port_offset), "--no-gcs-link", *s.common()])
         for f in self.fleets:
             (self.out / f.name).mkdir()
@@ -196,8 +199,8 @@ class LoadRun:
         return out
 
 
-def measure(pairs: int, sim_seconds: float, relloc: str, scene: Path) -> dict:
-    run = LoadRun(pairs, sim_seconds, relloc, scene)
+def measure(pairs: int, sim_seconds: float, relloc: str, scene: Path, timing: list[str]) -> dict:
+    run = LoadRun(pairs, sim_seconds, relloc, scene, timing)
     wall0 = time.monotonic()
     run.start()
     try:
@@ -234,10 +237,12 @@ def main() -> None:
     p.add_argument("--sim-seconds", type=float, default=600.0)
     p.add_argument("--relloc", choices=("on", "off"), default="on")
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
+    p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     args = p.parse_args()
-    base = measure(1, 0.0, args.relloc, Path(args.scene))
+    timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
+    base = measure(1, 0.0, args.relloc, Path(args.scene), timing)
     report(base)
-    load = measure(args.pairs, args.sim_seconds, args.relloc, Path(args.scene))
+    load = measure(args.pairs, args.sim_seconds, args.relloc, Path(args.scene), timing)
     report(load)
     print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
           f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")

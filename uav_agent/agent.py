@@ -28,10 +28,13 @@ from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExe
 from .formation_mpc import FormationMpc, MpcSettings
 from .model import load_model
 from .relative_localization import FollowerLocalizer, LeaderFeatures
+from .step_timing import StepTimes
 
 log = logging.getLogger(__name__)
 ALTITUDE_GAIN_1_S = 0.5
 RELATIVE_POSITION_NOISE_M = 0.05
+HOLDING_GNSS_NOISE_M = 5.0     # holding for a capture, a UAV on GNSS leans on its velocity: chasing the
+                               # position's drifting bias would move it (by up to 0.05 m/s)
 HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 
@@ -74,7 +77,7 @@ class Agent:
         self.u_prev = np.zeros(2)
         self.yaw_cmd: float | None = None
         self.last_status_t = -1e9
-        self.step_times: list[float] = []
+        self.step_times, self.solve_times = StepTimes(), StepTimes()
         self.bus = None
         self.history: deque[MissionEvent] = deque(maxlen=HISTORY_EVENTS)
 
@@ -124,10 +127,11 @@ class Agent:
             msg = codec.decode(MissionPlan, payload)
             plan = parse_plan_text(msg.plan_json, "uploaded plan")
             self._check_named(plan)
-            if self.executor is not None and self.executor.phase not in ("planned", "done", "aborted"):
-                raise PlanError(f"mission {self.mission_id} is flying ({self.executor.phase})")
-            self.accepted_mission = msg.mission_id
-            self.inbox.put(("plan", (msg.mission_id, plan, self._peer_captures(msg.mission_id))))
+            if msg.mission_id != self.accepted_mission:       # the same mission again: already have it
+                if self.executor is not None and self.executor.phase not in ("planned", "done", "aborted"):
+                    raise PlanError(f"mission {self.mission_id} is flying ({self.executor.phase})")
+                self.accepted_mission = msg.mission_id
+                self.inbox.put(("plan", (msg.mission_id, plan, self._peer_captures(msg.mission_id))))
             ack = PlanAck(uav_id=self.id, mission_id=msg.mission_id, accepted=True, reason="",
                           role=self.role, software_version=VERSION)
         except (ProtocolError, PlanError) as exc:
@@ -174,7 +178,7 @@ class Agent:
                 c.drain()
                 t0 = time.perf_counter()
                 self.control_step()
-                self.step_times.append(time.perf_counter() - t0)
+                self.step_times.add(time.perf_counter() - t0)
         return 0
 
     def _drain_inbox(self) -> tuple[list[str], CaptureOrder | None]:
@@ -295,10 +299,13 @@ class Agent:
     def _position(self, tel) -> tuple[np.ndarray, float | None]:
         """The position measurement and its noise (None: the estimator's default for
         GNSS): for the follower, the leader's estimate plus the filtered relative
-        position while fixes come in; its own navigation solution otherwise."""
+        position while fixes come in; its own navigation solution otherwise, weighed
+        lightly while holding for a capture."""
         gnss = np.array([tel.north_m, tel.east_m])
+        gnss_noise = HOLDING_GNSS_NOISE_M if self.executor and self.executor.phase in ("holding", "capturing") \
+            else None
         if not isinstance(self.localizer, FollowerLocalizer):
-            return gnss, None
+            return gnss, gnss_noise
         state = self.localizer.update(tel.t_s, np.array([tel.vn_m_s, tel.ve_m_s]))
         if state != self.localization:
             log.info("localization: %s -> %s", self.localization, state)
@@ -306,13 +313,14 @@ class Agent:
             self.localization = state
         fused = self.localizer.position(tel.t_s)
         if state == "gnss" or fused is None:
-            return gnss, None
+            return gnss, gnss_noise
         return fused, RELATIVE_POSITION_NOISE_M
 
     def _control(self, x: np.ndarray, d) -> tuple[np.ndarray, np.ndarray | None]:
         if d.ref_pos is None:
             return np.zeros(2), None
         res = self.mpc.solve(x, d.ref_pos, d.ref_vel)
+        self.solve_times.add(res.solve_time_s)
         if not res.success:
             log.debug("MPC %s after %d iterations: fallback input", res.status, res.iterations)
         states = res.states[:, [0, 3, 1, 4, 2, 5]]       # north, east, vn, ve, an, ae

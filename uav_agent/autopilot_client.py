@@ -10,7 +10,7 @@ import logging
 import math
 import os
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -71,8 +71,8 @@ class AutopilotClient:
         self.attitude_t_s = 0.0
         self.results: dict[int, int] = {}
         self.pending: dict[int, PendingCommand] = {}
-        self.captured: list = []
-        self.statustext: list[str] = []
+        self.captured: deque = deque(maxlen=100)
+        self.statustext: deque[str] = deque(maxlen=100)
 
     # ------------------------------------------------------------ link
     @property

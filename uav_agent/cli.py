@@ -40,10 +40,12 @@ def serve(ctx: ProcessContext) -> int:
         agent.attach(bus)
         return agent.run()
     finally:
-        if agent.step_times:
-            import numpy as np
-            st = np.array(agent.step_times) * 1e3
-            log.info("control steps: %d, median %.2f ms, p99 %.2f ms", len(st), np.median(st), np.percentile(st, 99))
+        if agent.step_times.count:
+            log.info("control steps: %d, median %.2f ms, p99 %.2f ms", agent.step_times.count,
+                     *agent.step_times.summary_ms())
+        if agent.solve_times.count:
+            log.info("of which MPC solves: %d, median %.2f ms, p99 %.2f ms", agent.solve_times.count,
+                     *agent.solve_times.summary_ms())
         if agent.executor is not None and sum(agent.executor.prediction_steps):
             fresh, stale = agent.executor.prediction_steps
             log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)

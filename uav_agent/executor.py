@@ -25,6 +25,7 @@ from . import trajectory
 AGE_WINDOW_S = 5.0             # the follower state's recent ages, for the capture lead
 FRESH_S = 0.5                  # the follower is holding only on a state younger than this
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
+LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 
@@ -77,8 +78,7 @@ class ExecutorSettings:
     transitions: str = "paper"            # paper: straight line and jumps; smooth: planned transitions
     transition_accel_m_s2: float = 1.2    # below the vehicle's 1.5 m/s^2, a margin for tracking
     yaw_rate_deg_s: float = 30.0
-    leg_announce_s: float = 0.15          # a leg starts this long after the leader plans it: its prediction
-                                          # reaches the follower first, so both start together
+    leg_announce_s: float = 0.15          # a leg starts at least this long after the leader plans it
     brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
@@ -107,6 +107,7 @@ class MissionExecutor:
         self.leg: Transition | None = None
         self.leg_step = -1
         self.follower_ages: deque[tuple[float, float]] = deque()
+        self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
 
     def resume(self, captured_constellations: set[int]) -> None:
@@ -224,11 +225,7 @@ class MissionExecutor:
         times = ob.t_s + self.cfg.period_s * np.arange(1, self.cfg.horizon + 1)
         follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
         if self.cfg.transitions == "smooth":
-            leg = self._transition(ob, pos)
-            ref = leg.sample(times)
-            d.ref_pos, d.ref_vel = ref["pos"], ref["vel"]
-            d.yaw_rad = float(leg.sample(np.array([ob.t_s]))["leader_yaw"][0])
-            d.formation = np.column_stack([ref["offset"], np.degrees(ref["follower_yaw"])])
+            self._smooth_reference(ob, d, pos, times)
         else:
             d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
                                                             self.cfg.period_s, self.cfg.horizon)
@@ -277,22 +274,49 @@ class MissionExecutor:
         worst = max((age for _, age in self.follower_ages), default=0.0)
         return max(self.cfg.mission.capture_lead_s, 2.0 * worst)
 
-    def _transition(self, ob: Observation, pos: np.ndarray) -> Transition:
-        """The planned motion of the formation to the current step's constellation."""
-        if self.leg is None or self.leg_step != self.step:
-            target, yaw = self.pose()
-            fol = ob.follower_state
-            if self.step == 0:
-                off0 = (np.array([fol.north_m, fol.east_m]) - pos) if fol else self.offset(0)
-                fyaw0 = math.radians(fol.yaw_deg) if fol else ob.yaw_rad
-            else:
-                off0 = self.offset(self.step - 1)
-                fyaw0 = math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
-            fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
-            self.leg = Transition.plan(
-                ob.t_s + self.cfg.leg_announce_s, pos, target, off0, self.offset(self.step), (ob.yaw_rad, fyaw0), (yaw, fyaw1),
-                self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2, math.radians(self.cfg.yaw_rate_deg_s))
-            self.leg_step = self.step
+    def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray, times: np.ndarray) -> None:
+        leg = self._transition(ob, pos)
+        if leg is None:                                # the follower has not heard of the step yet
+            off0, fyaw0 = self._leg_start(ob, pos)
+            self._hold_here(ob, d, "announcing the leg")
+            d.formation = np.tile([*off0, math.degrees(fyaw0)], (self.cfg.horizon, 1))
+            return
+        ref = leg.sample(times)
+        d.ref_pos, d.ref_vel = ref["pos"], ref["vel"]
+        d.yaw_rad = float(leg.sample(np.array([ob.t_s]))["leader_yaw"][0])
+        d.formation = np.column_stack([ref["offset"], np.degrees(ref["follower_yaw"])])
+
+    def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, float]:
+        """The formation offset and follower heading a leg starts from."""
+        fol = ob.follower_state
+        if self.step == 0:
+            return ((np.array([fol.north_m, fol.east_m]) - pos) if fol else self.offset(0),
+                    math.radians(fol.yaw_deg) if fol else ob.yaw_rad)
+        return self.offset(self.step - 1), math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
+
+    def _transition(self, ob: Observation, pos: np.ndarray) -> Transition | None:
+        """The planned motion of the formation to the current step's constellation,
+        planned once the follower's state shows it has the step (the leader's
+        prediction reached it), to start after the round trip that took: the
+        prediction that shows the start then reaches the follower before the start,
+        and both UAVs start together. None while waiting."""
+        if self.leg is not None and self.leg_step == self.step:
+            return self.leg
+        if self.step_started_s is None:
+            self.step_started_s = ob.t_s
+        waited = ob.t_s - self.step_started_s
+        fol = ob.follower_state
+        heard = fol is not None and fol.step == self.step and ob.t_s - fol.t_s < FRESH_S
+        if not heard and waited < LEG_ACK_TIMEOUT_S:
+            return None
+        target, yaw = self.pose()
+        off0, fyaw0 = self._leg_start(ob, pos)
+        fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
+        self.leg = Transition.plan(
+            ob.t_s + max(self.cfg.leg_announce_s, waited), pos, target, off0, self.offset(self.step),
+            (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2,
+            math.radians(self.cfg.yaw_rate_deg_s))
+        self.leg_step, self.hold_reason = self.step, None
         return self.leg
 
     def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
@@ -310,6 +334,7 @@ class MissionExecutor:
                 self.phase = "landing"
             return
         self.step += 1
+        self.step_started_s = None
         self.phase = "transit"
         d.events.append(("leg_started", self.steps[self.step].id, f"step {self.step + 1}"))
 

@@ -1,0 +1,25 @@
+"""Durations of a repeated step (the control step, the MPC solve) in a fixed ring:
+the agent's memory does not grow with the length of a mission."""
+from __future__ import annotations
+
+import numpy as np
+
+RING = 1 << 16                   # about 55 min of 20 Hz steps
+
+
+class StepTimes:
+    def __init__(self, size: int = RING) -> None:
+        self._ring = np.zeros(size)
+        self.count = 0
+
+    def add(self, seconds: float) -> None:
+        self._ring[self.count % len(self._ring)] = seconds
+        self.count += 1
+
+    def __len__(self) -> int:
+        return self.count
+
+    def summary_ms(self) -> tuple[float, float]:
+        """Median and 99th percentile of the stored durations (ms)."""
+        kept = self._ring[:min(self.count, len(self._ring))] * 1e3
+        return float(np.median(kept)), float(np.percentile(kept, 99))
