@@ -33,7 +33,7 @@ def main() -> None:
         out = Path(tempfile.mkdtemp(prefix="mc-mission-")) / "run"
         t0 = time.monotonic()
         subprocess.run([demo, "--scene", args.scene, "--lockstep", "--out", str(out), "--fleet", f"benchm{k}"],
-                       check=True, capture_output=True, timeout=900)
+                       capture_output=True, timeout=900)            # judged below, complete or not
         wall = time.monotonic() - t0
         s = json.loads((out / "summary.json").read_text())
         bound = mission_time_lower_bound_s(load_plan(out / "plan.json"))

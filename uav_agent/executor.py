@@ -297,9 +297,9 @@ class MissionExecutor:
     def _transition(self, ob: Observation, pos: np.ndarray) -> Transition | None:
         """The planned motion of the formation to the current step's constellation,
         planned once the follower's state shows it has the step (the leader's
-        prediction reached it), to start after the round trip that took: the
+        prediction reached it), to start twice the round trip that took later: the
         prediction that shows the start then reaches the follower before the start,
-        and both UAVs start together. None while waiting."""
+        even as the delay varies, and both UAVs start together. None while waiting."""
         if self.leg is not None and self.leg_step == self.step:
             return self.leg
         if self.step_started_s is None:
@@ -313,7 +313,7 @@ class MissionExecutor:
         off0, fyaw0 = self._leg_start(ob, pos)
         fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
         self.leg = Transition.plan(
-            ob.t_s + max(self.cfg.leg_announce_s, waited), pos, target, off0, self.offset(self.step),
+            ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, off0, self.offset(self.step),
             (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2,
             math.radians(self.cfg.yaw_rate_deg_s))
         self.leg_step, self.hold_reason = self.step, None

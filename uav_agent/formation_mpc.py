@@ -36,9 +36,9 @@ class MpcSettings:
     weight_terminal: float = 50.0
     weight_velocity: float = 1.0
     weight_input: float = 0.05
-    weight_input_rate: float = 30.0
+    weight_input_rate: float = 3.0
     weight_slack: float = 1000.0          # soft speed and acceleration bounds
-    weight_slack_linear: float = 100.0
+    weight_slack_linear: float = 1000.0
     eps_abs: float = 1e-4
     max_iter: int = 4000
     time_limit_s: float = 0.03           # stay well inside the 50 ms control period
