@@ -4,8 +4,11 @@ cameras' footprints on the ground and the distance between the UAVs.
 
 With the offset blended in polar form and both headings equal (the constellations
 face their wall, both UAVs alike), the baseline's length moves monotonically between
-its two ends, so a leg keeps the worse of its two ends' overlaps; the check is what
-proves it for each leg of a plan, and names any leg that does not.
+its two ends, so a leg mostly keeps the worse of its two ends' overlaps. Not always:
+a long baseline (near b_max) that turns with the headings passes, mid-leg, through
+offsets diagonal to the cameras' axes, which overlap less. Such a leg gets
+intermediate formations: the baseline shortened mid-leg (``baseline_dip``, the
+smallest that restores the overlap while the UAVs stay b_min apart).
 """
 from __future__ import annotations
 
@@ -18,6 +21,8 @@ from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
 from protocol.transition import Transition
 
 SAMPLES_PER_LEG = 41
+PLANNED_OVERLAP = 0.55          # what a leg must keep as planned: a margin for the airframes' tilt
+DIPS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 
 
 @dataclass(frozen=True)
@@ -26,11 +31,14 @@ class LegCheck:
     duration_s: float
     min_overlap: float              # fraction of a footprint seen by both cameras
     min_separation_m: float
+    baseline_dip: float = 0.0
 
 
 def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m: float,
-               transition: dict) -> list[LegCheck]:
-    """One LegCheck per leg, the first from the start positions (UAVs facing north)."""
+               transition: dict, min_separation_m: float = 2.0) -> list[LegCheck]:
+    """One LegCheck per leg, the first from the start positions (UAVs facing north),
+    with the smallest baseline dip that keeps PLANNED_OVERLAP (none if the direct
+    blend does; the direct blend if no dip does)."""
     out = []
     lead, off = np.asarray(start_ne[0], float), np.asarray(start_ne[1], float) - np.asarray(start_ne[0], float)
     yaws = (0.0, 0.0)
@@ -38,11 +46,23 @@ def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitu
         to_lead = np.array([c.poses[0].north_m, c.poses[0].east_m])
         to_off = np.array([c.poses[1].north_m, c.poses[1].east_m]) - to_lead
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
-        leg = Transition.plan(0.0, lead, to_lead, off, to_off, yaws, to_yaws, transition["speed_m_s"],
-                              transition["accel_m_s2"], math.radians(transition["yaw_rate_deg_s"]))
-        out.append(_check(c.id, leg, camera, altitude_m))
+        out.append(_with_dip(c.id, lambda dip: Transition.plan(
+            0.0, lead, to_lead, off, to_off, yaws, to_yaws, transition["speed_m_s"], transition["accel_m_s2"],
+            math.radians(transition["yaw_rate_deg_s"]), dip), camera, altitude_m, min_separation_m))
         lead, off, yaws = to_lead, to_off, to_yaws
     return out
+
+
+def _with_dip(cid: int, plan_leg, camera: DownwardCamera, altitude_m: float, min_separation_m: float) -> LegCheck:
+    """The direct blend if it keeps PLANNED_OVERLAP, else the first dip that does
+    with the UAVs apart enough, else the direct blend."""
+    direct = None
+    for dip in DIPS:
+        k = _check(cid, plan_leg(dip), camera, altitude_m)
+        direct = direct or k
+        if k.min_overlap >= PLANNED_OVERLAP and k.min_separation_m >= min_separation_m:
+            return k
+    return direct
 
 
 def _check(cid: int, leg: Transition, camera: DownwardCamera, altitude_m: float) -> LegCheck:
@@ -53,4 +73,4 @@ def _check(cid: int, leg: Transition, camera: DownwardCamera, altitude_m: float)
         b = footprint(camera, np.array([*(pos + off), -altitude_m]), np.array([0.0, 0.0, yf]))
         overlaps.append(polygon_overlap(a, b))
     return LegCheck(cid, round(leg.duration_s, 3), round(float(min(overlaps)), 4),
-                    round(float(np.linalg.norm(r["offset"], axis=1).min()), 3))
+                    round(float(np.linalg.norm(r["offset"], axis=1).min()), 3), leg.baseline_dip)

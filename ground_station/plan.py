@@ -122,9 +122,10 @@ def _leg_checks(scene, consts: list[Constellation], order) -> list[dict]:
     cam = DownwardCamera(scene.downward_camera.width_px, scene.downward_camera.height_px,
                          scene.downward_camera.hfov_deg)
     checks = check_legs(np.asarray(scene.start[:2], float), [consts[i] for i in order], cam,
-                        scene.flight_altitude_m, TRANSITION)
+                        scene.flight_altitude_m, TRANSITION, scene.min_baseline_m)
     return [{"to": c.to_constellation, "duration_s": c.duration_s, "min_overlap": c.min_overlap,
-             "min_separation_m": c.min_separation_m} for c in checks]
+             "min_separation_m": c.min_separation_m, **({"baseline_dip": c.baseline_dip} if c.baseline_dip else {})}
+            for c in checks]
 
 
 def _constellation_doc(c: Constellation) -> dict:
@@ -155,6 +156,21 @@ def parse_plan_text(text: str, where: str = "plan") -> Plan:
         return parse_plan(doc)
     except PlanError as exc:
         raise PlanError(f"{where}: {exc}") from None
+
+
+def _transition_keys(d: dict) -> None:
+    """What the agents read of the smooth legs: their limits and each leg's dip."""
+    if d.get("transitions", "paper") not in ("paper", "smooth"):
+        raise PlanError(f"transitions: {d['transitions']!r} is not paper or smooth")
+    t = _obj(d.get("transition", {}), "transition")
+    for key, hi in (("speed_m_s", 30.0), ("accel_m_s2", 10.0), ("yaw_rate_deg_s", 360.0)):
+        if key in t and not 0 < _num(t[key], f"transition.{key}") <= hi:
+            raise PlanError(f"transition.{key}: {t[key]!r} outside (0, {hi}]")
+    for i, leg in enumerate(_arr(d.get("legs", []), "legs")):
+        leg = _obj(leg, f"legs[{i}]")
+        _num(leg.get("to", -1), f"legs[{i}].to")
+        if not 0 <= _num(leg.get("baseline_dip", 0.0), f"legs[{i}].baseline_dip") <= 0.9:
+            raise PlanError(f"legs[{i}].baseline_dip: {leg['baseline_dip']!r} outside [0, 0.9]")
 
 
 def _is_int(v: Any) -> bool:
@@ -189,6 +205,7 @@ def parse_plan(doc: Any) -> Plan:
     if len(set(ids)) != len(ids):
         raise PlanError("constellations: duplicate ids")
     _uavs(d.get("uavs", [1, 2]))
+    _transition_keys(d)
     order = tuple(_arr(d["order"], "order"))
     if not all(_is_int(i) for i in order) or sorted(order) != sorted(ids):
         raise PlanError("order: must list every constellation id exactly once")

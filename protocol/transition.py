@@ -55,28 +55,39 @@ def _polar(offset_from: np.ndarray, offset_to: np.ndarray):
     return r0, r1, a0, turn
 
 
-def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray) -> np.ndarray:
+def dip_factor(u: np.ndarray, dip: float) -> tuple[np.ndarray, np.ndarray]:
+    """The baseline's length multiplier 1 - dip sin^2(pi u) and its derivative in u:
+    the intermediate formations of a leg, closer together mid-leg, unchanged at its
+    ends."""
+    return 1.0 - dip * np.sin(np.pi * u) ** 2, -dip * np.pi * np.sin(2 * np.pi * u)
+
+
+def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray, dip: float = 0.0) -> np.ndarray:
     """Offsets (n, 2) from ``offset_from`` to ``offset_to`` at fractions ``u``: the
     baseline's length and bearing interpolated, so a formation that swaps sides
-    turns around the leader instead of passing through it."""
+    turns around the leader instead of passing through it; ``dip`` shortens the
+    baseline in between (see :func:`dip_factor`)."""
     u = np.asarray(u, float)[:, None]
     r0, r1, a0, turn = _polar(np.asarray(offset_from, float), np.asarray(offset_to, float))
     if min(r0, r1) < 1e-6:
         return offset_from + u * (offset_to - offset_from)
-    r, a = r0 + u * (r1 - r0), a0 + u * turn
+    r, a = (r0 + u * (r1 - r0)) * dip_factor(u, dip)[0], a0 + u * turn
     return np.hstack([r * np.cos(a), r * np.sin(a)])
 
 
-def path_scale_m(leader_move_ne: np.ndarray, offset_from: np.ndarray, offset_to: np.ndarray) -> np.ndarray:
+def path_scale_m(leader_move_ne: np.ndarray, offset_from: np.ndarray, offset_to: np.ndarray,
+                 dip: float = 0.0) -> np.ndarray:
     """The larger of the two UAVs' path rates over a leg, max over u of |d position /
     du| (the leader's is its straight move), vectorised over leading dimensions: the
     leg is flown as a trapezoid of this length."""
     d, o0, o1 = (np.asarray(x, float) for x in (leader_move_ne, offset_from, offset_to))
     u = np.linspace(0.0, 1.0, PATH_SAMPLES)
     r0, r1, a0, turn = (x[..., None] for x in _polar(o0, o1))
-    r, a = r0 + u * (r1 - r0), a0 + u * turn
-    polar = np.stack([(r1 - r0) * np.cos(a) - r * turn * np.sin(a),
-                      (r1 - r0) * np.sin(a) + r * turn * np.cos(a)], axis=-1)
+    m, dm = dip_factor(u, dip)
+    r_lin, a = r0 + u * (r1 - r0), a0 + u * turn
+    r, dr = r_lin * m, (r1 - r0) * m + r_lin * dm
+    polar = np.stack([dr * np.cos(a) - r * turn * np.sin(a),
+                      dr * np.sin(a) + r * turn * np.cos(a)], axis=-1)
     linear = np.broadcast_to((o1 - o0)[..., None, :], polar.shape)
     rate = np.where((np.minimum(r0, r1) < 1e-6)[..., None], linear, polar) + d[..., None, :]
     return np.maximum(np.linalg.norm(d, axis=-1), np.linalg.norm(rate, axis=-1).max(-1))
@@ -117,15 +128,16 @@ class Transition:
     yaw_from: tuple[float, float]        # leader, follower (rad)
     yaw_to: tuple[float, float]
     yaw_rate_rad_s: float
+    baseline_dip: float = 0.0            # intermediate formations: the baseline shortened mid-leg
 
     @classmethod
     def plan(cls, t0_s: float, start_ne, end_ne, offset_from, offset_to, yaw_from, yaw_to, speed_m_s: float,
-             accel_m_s2: float, yaw_rate_rad_s: float) -> "Transition":
+             accel_m_s2: float, yaw_rate_rad_s: float, baseline_dip: float = 0.0) -> "Transition":
         start_ne, end_ne = np.asarray(start_ne, float), np.asarray(end_ne, float)
         offset_from, offset_to = np.asarray(offset_from, float), np.asarray(offset_to, float)
-        scale = float(path_scale_m(end_ne - start_ne, offset_from, offset_to))
+        scale = float(path_scale_m(end_ne - start_ne, offset_from, offset_to, baseline_dip))
         return cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2), scale, offset_from, offset_to,
-                   tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s)
+                   tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s, baseline_dip)
 
     @property
     def turn_s(self) -> float:
@@ -148,5 +160,5 @@ class Transition:
         turn = smoothstep(tau / self.turn_s) if self.turn_s > 0 else np.ones_like(tau)
         yaws = [a + wrap_rad(b - a) * turn for a, b in zip(self.yaw_from, self.yaw_to)]
         return {"pos": self.start_ne + np.outer(u, d), "vel": np.outer(du, d),
-                "offset": polar_blend(self.offset_from, self.offset_to, u),
+                "offset": polar_blend(self.offset_from, self.offset_to, u, self.baseline_dip),
                 "leader_yaw": wrap_rad(yaws[0]), "follower_yaw": wrap_rad(yaws[1])}

@@ -315,9 +315,16 @@ class MissionExecutor:
         self.leg = Transition.plan(
             ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, off0, self.offset(self.step),
             (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2,
-            math.radians(self.cfg.yaw_rate_deg_s))
+            math.radians(self.cfg.yaw_rate_deg_s), self._baseline_dip())
         self.leg_step, self.hold_reason = self.step, None
         return self.leg
+
+    def _baseline_dip(self) -> float:
+        """The intermediate formations the planner chose for this leg (plan ``legs``)."""
+        legs = self.plan.raw.get("legs", [])
+        if len(legs) == len(self.steps) and legs[self.step].get("to") == self.steps[self.step].id:
+            return float(legs[self.step].get("baseline_dip", 0.0))
+        return 0.0
 
     def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
         """The capture rule on this UAV's estimates, inside the tolerances by the margins."""
