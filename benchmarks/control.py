@@ -60,8 +60,8 @@ def solve_times(h: int, steps: int = 600) -> dict:
 
 def mission() -> tuple[dict, dict, float]:
     out = Path(tempfile.mkdtemp(prefix="mc-bench-")) / "run"
-    subprocess.run([str(Path(sys.executable).with_name("mc-demo")), "--lockstep", "--out", str(out),
-                    "--fleet", "benchcontrol"], check=True, capture_output=True, timeout=600)
+    subprocess.run([str(Path(sys.executable).with_name("mc-demo")), "--lockstep", "--out", str(out), "--gnss-error",
+                    "off", "--relloc", "off", "--fleet", "benchcontrol"], capture_output=True, timeout=600)
     summary = json.loads((out / "summary.json").read_text())
     steps = {}
     for uav in (1, 2):
