@@ -210,9 +210,14 @@ def test_the_autopilot_survives_fuzzed_commands_and_setpoints(autopilot_link, ms
     if airborne:
         ap.armed, ap.mode = True, px4.OFFBOARD if offboard else px4.HOLD
     link.bad_packets = 0
+    link.mav = mavlink2.MAVLink(link, srcSystem=1, srcComponent=1)    # no partial packet left from before
+    link.mav.robust_parsing = True
     for msg, flip in msgs:
         wire.send(msg, flip)
-    for m in _receive(link, len(msgs)):
+    received = _receive(link, len(msgs))
+    if all(flip is None for _, flip in msgs):     # a flipped length byte may keep the parser waiting
+        assert received or link.bad_packets, "the packets reached the autopilot's input"
+    for m in received:
         ap.handle(m, link, view)
         vel, yaw = ap.control(view, 0.01)
         assert np.isfinite(vel).all() and math.isfinite(yaw) and np.linalg.norm(vel) < 100.0
@@ -242,11 +247,11 @@ def test_the_agent_keeps_only_finite_plausible_telemetry(agent_client, msgs):
     for m in msgs:
         autopilot.send(m)
     autopilot.statustext_send(6, b"end of batch")
-    deadline = time.monotonic() + 2.0
-    while time.monotonic() < deadline:
+    deadline, heard = time.monotonic() + 2.0, False
+    while not heard and time.monotonic() < deadline:
         msg = client.poll(0.05)
-        if msg is not None and msg.get_type() == "STATUSTEXT" and msg.text == "end of batch":
-            break
+        heard = msg is not None and msg.get_type() == "STATUSTEXT" and msg.text == "end of batch"
+    assert heard, "the batch went through the agent's input"
     if client.position is not None:
         p = client.position
         assert all(math.isfinite(v) for v in (p.t_s, p.north_m, p.east_m, p.down_m, p.vn_m_s, p.ve_m_s, p.vd_m_s))

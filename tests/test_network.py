@@ -86,7 +86,7 @@ def radio_link(request):
         _run("ip", "netns", "del", ns)
 
 
-@pytest.mark.timeout(400)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("radio_link", [False, True], ids=["plain-link", "delay-100ms-loss-5pct"], indirect=True)
 def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_link):
     ns, router_ip, link = radio_link
@@ -115,7 +115,7 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
         link(False)                                   # the radio link is cut for 15 s
         time.sleep(15.0)
         link(True)
-        finish_after_outage(stack, gs, plan, done, 250.0)
+        finish_after_outage(stack, gs, plan, done, 400.0)   # slow: every lost packet stalls the stream
         summary, _ = summarize(stack.out_dir, gnss_error=False)
         assert summary["captures_within_tolerance"] == summary["constellations"], "judged from ground truth"
     finally:

@@ -281,10 +281,10 @@ class MissionExecutor:
             self._hold_here(ob, d, "announcing the leg")
             d.formation = np.tile([*off0, math.degrees(fyaw0)], (self.cfg.horizon, 1))
             return
-        ref = leg.sample(times)
-        d.ref_pos, d.ref_vel = ref["pos"], ref["vel"]
-        d.yaw_rad = float(leg.sample(np.array([ob.t_s]))["leader_yaw"][0])
-        d.formation = np.column_stack([ref["offset"], np.degrees(ref["follower_yaw"])])
+        ref = leg.sample(np.concatenate([[ob.t_s], times]))    # now, then the horizon
+        d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
+        d.yaw_rad = float(ref["leader_yaw"][0])
+        d.formation = np.column_stack([ref["offset"][1:], np.degrees(ref["follower_yaw"][1:])])
 
     def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, float]:
         """The formation offset and follower heading a leg starts from."""
