@@ -1,8 +1,10 @@
 """Relative localization per fix on rendered frame pairs with known truth: the time
 of feature extraction, matching and pose (median, p99, one core), and the error of
 each pose variant: the default (5-point RANSAC inliers, translation direction with
-the attitude-given rotation, UWB scale) against plain 5-point (cv2.recoverPose, its
-own rotation, UWB scale).
+roll and pitch from the attitudes and the relative heading refined from the images,
+UWB scale), the same with the whole rotation from the attitudes, and plain 5-point
+(cv2.recoverPose, its own rotation, UWB scale). Attitude errors as the simulator's:
+white noise plus a bias per vehicle.
 
 Then over whole missions with the simulator's default noise (GNSS bias about 1 m
 per UAV): the error of the fused relative position the follower flew on (holding,
@@ -25,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from protocol.downward_camera import DownwardCamera, world_from_camera  # noqa: E402
 from simulator.camera import GroundRenderer  # noqa: E402
+from simulator.sensors import NoiseSettings  # noqa: E402
 from uav_agent.relative_pose import extract, match, relative_position  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -45,7 +48,7 @@ def plain_five_point(cam, a, b, el, range_m):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pairs", type=int, default=60)
-    p.add_argument("--attitude-noise-deg", type=float, default=0.1)
+    p.add_argument("--attitude-noise-deg", type=float, default=0.1, help="roll and pitch white noise")
     p.add_argument("--scene", default="paper")
     p.add_argument("--seeds", nargs="*", type=int, default=[1, 2, 3])
     args = p.parse_args()
@@ -74,12 +77,21 @@ def missions(scene: str, seeds: list[int]) -> None:
           f"fused error while holding: target <= 0.10 m rms")
 
 
+VARIANTS = (("default", "heading from the images (default)"), ("attitude", "rotation from attitudes"),
+            ("plain", "plain 5-point (recoverPose)"))
+
+
 def per_fix(args) -> None:
     cv2.setNumThreads(1)
     cam = DownwardCamera()
     r = GroundRenderer(cam)
     rng = np.random.default_rng(11)
-    t_ex, t_match, t_pose, err_default, err_plain, invalid = [], [], [], [], [], 0
+    noise = NoiseSettings()
+    white = np.radians([args.attitude_noise_deg] * 2 + [noise.yaw_white_deg])
+    bias = np.radians([noise.attitude_bias_deg] * 2 + [noise.yaw_bias_deg])
+    conditions = {"white noise": white, "white noise + biases": np.hypot(white, bias)}
+    t_ex, t_match, t_pose = [], [], []
+    errors = {(c, v): [] for c in conditions for v, _ in VARIANTS}
     for _ in range(args.pairs):
         pl = np.array([*rng.uniform(-300, 300, 2), -50.0])
         b, ang = rng.uniform(2.5, 20.0), rng.uniform(0, 2 * np.pi)
@@ -94,31 +106,33 @@ def per_fix(args) -> None:
         t0 = time.perf_counter()
         a, c = match(fl, ff)
         t_match.append(time.perf_counter() - t0)
-        noisy = lambda e: e + np.radians([args.attitude_noise_deg] * 2 + [0.5]) * rng.standard_normal(3)
         rng_m = float(np.linalg.norm(off) + 0.05 * rng.standard_normal())
-        nl, nf = noisy(el), noisy(ef)
-        t0 = time.perf_counter()
-        fix = relative_position(cam, a, c, nl, nf, rng_m)
-        t_pose.append(time.perf_counter() - t0)
-        if fix.valid:
-            err_default.append(np.linalg.norm(fix.rel_ned_m[:2] - off[:2]))
-        else:
-            invalid += 1
-        plain = plain_five_point(cam, a, c, nl, rng_m)
-        if plain is not None:
-            err_plain.append(np.linalg.norm(plain[:2] - off[:2]))
+        for condition, sigma in conditions.items():
+            nl, nf = (e + sigma * rng.standard_normal(3) for e in (el, ef))
+            t0 = time.perf_counter()
+            fix = relative_position(cam, a, c, nl, nf, rng_m)
+            t_pose.append(time.perf_counter() - t0)
+            given = relative_position(cam, a, c, nl, nf, rng_m, refine_yaw=False)
+            for name, rel in (("default", fix.rel_ned_m if fix.valid else None),
+                              ("attitude", given.rel_ned_m if given.valid else None),
+                              ("plain", plain_five_point(cam, a, c, nl, rng_m))):
+                if rel is not None:
+                    errors[condition, name].append(np.linalg.norm(rel[:2] - off[:2]))
     ms = lambda x: f"median {np.median(x) * 1e3:.1f} ms, p99 {np.percentile(x, 99) * 1e3:.1f} ms"
-    total = np.array(t_ex) + np.array(t_match) + np.array(t_pose)
-    print(f"{args.pairs} rendered pairs, baselines 2.5-20 m at 50 m, attitudes within 4 deg, attitude noise "
-          f"{args.attitude_noise_deg} deg roll/pitch and 0.5 deg yaw, UWB 0.05 m")
+    total = np.array(t_ex) + np.array(t_match) + np.array(t_pose[::len(conditions)])
+    print(f"{args.pairs} rendered pairs, baselines 2.5-20 m at 50 m, attitudes within 4 deg, UWB 0.05 m; attitude "
+          f"white noise {args.attitude_noise_deg} deg roll/pitch and {noise.yaw_white_deg} deg yaw, biases (the "
+          f"simulator's) {noise.attitude_bias_deg} / {noise.yaw_bias_deg} deg")
     print(f"  extraction (one frame) {ms(t_ex)}; matching {ms(t_match)}; pose {ms(t_pose)}; "
           f"one fix (extract + match + pose) {ms(total)} (target <= 30 ms median)")
-    ed, ep = np.array(err_default), np.array(err_plain)
-    print(f"  attitude-given direction (default): rms {np.sqrt(np.mean(ed ** 2)):.3f} m, p95 "
-          f"{np.percentile(ed, 95):.3f} m, max {ed.max():.3f} m, {invalid} rejected (target <= 0.15 m rms)")
-    print(f"  plain 5-point (recoverPose):        rms {np.sqrt(np.mean(ep ** 2)):.3f} m, p95 "
-          f"{np.percentile(ep, 95):.3f} m, max {ep.max():.3f} m; ratio plain/default "
-          f"{np.sqrt(np.mean(ep ** 2)) / np.sqrt(np.mean(ed ** 2)):.1f}")
+    for condition in conditions:
+        print(f"  {condition}:")
+        rms = {v: float(np.sqrt(np.mean(np.square(errors[condition, v])))) for v, _ in VARIANTS}
+        for name, label in VARIANTS:
+            e = np.array(errors[condition, name])
+            print(f"    {label:34s} rms {rms[name]:.3f} m, p95 {np.percentile(e, 95):.3f} m, max {e.max():.3f} m, "
+                  f"{args.pairs - len(e)} rejected; {rms[name] / rms['default']:.2f}x the default")
+    print("  target: default <= 0.15 m rms")
 
 
 if __name__ == "__main__":

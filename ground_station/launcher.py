@@ -69,6 +69,7 @@ class Stack:
     config_file: str | None = None            # one settings file for every process
     router_host: str = "127.0.0.1"
     router_netns: str | None = None           # run the router in this network namespace (tests)
+    lockstep: bool = False                    # the simulator runs in lockstep (the agents are told)
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -102,6 +103,7 @@ class Stack:
         self.start("router", "mc-router", ["--listen", self.endpoint, *self._options()], prefix)
 
     def start_sim(self, scene: str, extra: list[str]) -> None:
+        self.lockstep = "--lockstep" in extra
         self.start("sim", "mc-sim", ["--scene", scene, "--vehicles", str(self.vehicles), "--out", str(self.out_dir),
                                      "--port-offset", str(self.port_offset), "--no-gcs-link", *extra,
                                      *self.common()])
@@ -110,7 +112,8 @@ class Stack:
                     out_dir: Path | None = None) -> None:
         self.start(f"agent{uav}", "mc-agent", ["--id", str(uav), "--role", role, "--port-offset",
                                                str(self.port_offset), "--out", str(out_dir or self.out_dir),
-                                               *extra, *self.common(fleet)])
+                                               *extra, *(["--lockstep"] if self.lockstep else []),
+                                               *self.common(fleet)])
 
     def failed(self) -> list[str]:
         """Names of processes that have exited."""

@@ -3,6 +3,7 @@ from the simulator's ground truth (never from what the agents claim)."""
 import csv
 import json
 import math
+import re
 import signal
 import sqlite3
 import subprocess
@@ -83,6 +84,11 @@ def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
     db = sqlite3.connect(run / "record.sqlite")
     assert db.execute("SELECT state FROM missions").fetchone()[0] == "complete"
     assert db.execute("SELECT COUNT(*) FROM captures").fetchone()[0] == 8
+    follower_log = (run / "logs" / "agent2.log").read_text()
+    waited, missed = map(int, re.search(r"lockstep: waited for the leader's prediction (\d+) steps, missed it (\d+)",
+                                        follower_log).groups())
+    assert waited > 1000 and missed <= waited // 50, "in lockstep the follower steps on the leader's prediction"
+    assert re.search(r"followed the leader's prediction \d+ steps, 0 of them on a stale one", follower_log)
 
 
 @pytest.mark.timeout(240)

@@ -39,6 +39,26 @@ def test_relative_position_error_within_bound_across_baselines_and_attitudes(ren
     assert np.sqrt(np.mean(errors ** 2)) < 0.15 and errors.max() < 0.35
 
 
+def test_the_relative_heading_comes_from_the_images(renderer):
+    """At a short baseline a heading error of 2 deg between the two autopilots tilts
+    the direction by tens of degrees; the images show the error and the fix keeps
+    its accuracy, up to 10 deg; beyond, the misfit rejects the fix."""
+    pl, off = np.array([40.0, -30.0, -50.0]), np.array([-1.14, 2.02, -0.63])   # a hold of a mission
+    el, ef = np.radians([0.2, 0.1, -150.0]), np.radians([-0.3, -0.1, -150.0])
+    a, b = match(extract(renderer.render(pl, el)), extract(renderer.render(pl + off, ef)))
+    turn = lambda e, deg: e + np.radians([0.0, 0.0, deg])      # the two headings err either way
+    fix_with = lambda heading_deg, **kw: relative_position(CAM, a, b, turn(el, -heading_deg / 2),
+                                                          turn(ef, heading_deg / 2), float(np.linalg.norm(off)), **kw)
+    error = lambda fix: np.linalg.norm(fix.rel_ned_m[:2] - off[:2])
+    given = fix_with(2.0, refine_yaw=False)
+    assert not given.valid or error(given) > 0.5
+    for heading_deg in (2.0, -8.0):
+        fix = fix_with(heading_deg)
+        assert fix.valid and abs(fix.yaw_correction_deg + heading_deg) < 0.1 and error(fix) < 0.1
+    far_off = fix_with(25.0)
+    assert not far_off.valid and "misfit" in far_off.reason
+
+
 def test_degenerate_cases_are_rejected(renderer):
     rng = np.random.default_rng(4)
     pl, level = np.array([10.0, 20.0, -50.0]), np.zeros(3)

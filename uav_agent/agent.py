@@ -36,6 +36,7 @@ RELATIVE_POSITION_NOISE_M = 0.05
 HOLDING_GNSS_NOISE_M = 5.0     # holding for a capture, a UAV on GNSS leans on its velocity: chasing the
                                # position's drifting bias would move it (by up to 0.05 m/s)
 HISTORY_EVENTS = 5000
+LOCKSTEP_WAIT_S = 0.25         # wall time a follower in lockstep waits for the leader's prediction
 FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 
 
@@ -50,8 +51,11 @@ class Peer:
 
 class Agent:
     def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_id: int, mavlink_url: str,
-                 relloc: bool = True, out_dir: str | None = None) -> None:
+                 relloc: bool = True, out_dir: str | None = None, lockstep: bool = False) -> None:
         self.ctx, self.id, self.role, self.peer_id = ctx, uav_id, role, peer_id
+        self.lockstep, self.predicted = lockstep, threading.Event()
+        self.lockstep_waits = [0, 0]      # control steps that waited for the leader's prediction, of them missed
+        self._missed_at: float | None = None
         self.relloc, self.out_dir = relloc, out_dir
         self.formation_log = (CsvLog(Path(out_dir) / "formation.csv", FORMATION_COLUMNS)
                               if out_dir and role == "leader" else None)
@@ -107,6 +111,7 @@ class Agent:
     def _on_prediction(self, msg: PredictedTrajectory) -> None:
         if msg.uav_id == self.peer_id:
             self.peer.prediction = msg
+            self.predicted.set()
             if isinstance(self.localizer, FollowerLocalizer):
                 self.localizer.note_leader_prediction(msg)
 
@@ -176,6 +181,7 @@ class Agent:
                 self._event("warning", -1, "autopilot link " + ("back" if link_was_ok else "lost"))
             if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
                 c.drain()
+                self._await_leader(c.position.t_s)
                 t0 = time.perf_counter()
                 self.control_step()
                 self.step_times.add(time.perf_counter() - t0)
@@ -252,6 +258,30 @@ class Agent:
                                 transition_accel_m_s2=float(leg.get("accel_m_s2", 1.2)),
                                 yaw_rate_deg_s=float(leg.get("yaw_rate_deg_s", 30.0)))
 
+    def _await_leader(self, t_s: float) -> None:
+        """Lockstep: the messages between the agents are part of the step. A follower
+        in flight waits for the leader's prediction of this instant (bounded in wall
+        time; after a miss, only once the leader is heard again)."""
+        ex = self.executor
+        flying = ex is not None and ex.phase in ("transit", "holding", "capturing") and self.peer.alive
+        if not (self.lockstep and flying and self.role == "follower"):
+            return
+        pred = self.peer.prediction
+        if pred is None or (self._missed_at is not None and pred.t0_s <= self._missed_at):
+            return
+        self.lockstep_waits[0] += 1
+        deadline = time.monotonic() + LOCKSTEP_WAIT_S
+        while self.peer.prediction.t0_s < t_s - 1e-6:
+            self.predicted.clear()
+            left = deadline - time.monotonic()
+            if self.peer.prediction.t0_s >= t_s - 1e-6:
+                break
+            if left <= 0 or not self.predicted.wait(left):
+                self.lockstep_waits[1] += 1
+                self._missed_at = self.peer.prediction.t0_s
+                return
+        self._missed_at = None
+
     def control_step(self) -> None:
         c, tel = self.client, self.client.position
         commands, order = self._drain_inbox()
@@ -280,6 +310,8 @@ class Agent:
         yaw_sp = self._yaw_setpoint(d.yaw_rad, yaw)
         c.send_velocity(tel.t_s, float(u[0]), float(u[1]), vd, yaw_sp)
         self.u_prev = u
+        if d.capture_order is not None:
+            self.pub_capture.put(d.capture_order)        # before the prediction a follower in lockstep awaits
         if self.role == "leader" and states is not None:
             formation = d.formation if d.formation is not None else np.zeros((len(states), 3))
             self.pub_prediction.put(PredictedTrajectory(uav_id=self.id, t0_s=tel.t_s, dt_s=self.period_s,
@@ -288,8 +320,6 @@ class Agent:
                                                         formation=formation))
         if self.formation_log is not None and d.formation is not None:
             self.formation_log.row(f"{tel.t_s + self.period_s:.3f}", d.step, *map(float, d.formation[0]))
-        if d.capture_order is not None:
-            self.pub_capture.put(d.capture_order)
         if d.capture_sequence is not None:
             c.capture(d.capture_sequence)
         for kind, constellation, detail in d.events:

@@ -20,6 +20,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--relloc", choices=("on", "off"), default="off",
                    help="relative localization from the downward cameras and UWB (experimental, default off)")
     p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
+    p.add_argument("--lockstep", action="store_true",
+                   help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
+                        "prediction of the same instant before it commands")
     add_common_options(p)
     return p
 
@@ -32,7 +35,8 @@ def serve(ctx: ProcessContext) -> int:
         return 2
     peer = a.peer or (2 if a.role == "leader" else 1)
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
-    agent = Agent(ctx, a.id, a.role, peer, url, relloc=a.relloc == "on", out_dir=a.out)
+    agent = Agent(ctx, a.id, a.role, peer, url, relloc=a.relloc == "on", out_dir=a.out,
+                  lockstep=a.lockstep)
     bus = ctx.open_bus()
     if bus is None:
         return 0
@@ -49,6 +53,8 @@ def serve(ctx: ProcessContext) -> int:
         if agent.executor is not None and sum(agent.executor.prediction_steps):
             fresh, stale = agent.executor.prediction_steps
             log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)
+        if agent.lockstep_waits[0]:
+            log.info("lockstep: waited for the leader's prediction %d steps, missed it %d", *agent.lockstep_waits)
         agent.client.close()
         if agent.localizer is not None:
             agent.localizer.close()

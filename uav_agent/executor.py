@@ -23,7 +23,8 @@ from protocol.transition import Transition, wrap_rad
 from . import trajectory
 
 AGE_WINDOW_S = 5.0             # the follower state's recent ages, for the capture lead
-FRESH_S = 0.5                  # the follower is holding only on a state younger than this
+FRESH_S = 0.5                  # the follower is holding only on a state younger than this (or
+                               # twice its worst recent age, on a slower link)
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
 
@@ -238,7 +239,7 @@ class MissionExecutor:
         mine = self._still_on_pose(err, speed) and abs(
             wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
         theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
-                  and ob.t_s - fol.t_s < FRESH_S)
+                  and ob.t_s - fol.t_s < self._fresh_s())
         if self.phase == "capturing":
             if ob.t_s + 1e-9 >= self.capture_at:
                 c = self.steps[self.step]
@@ -271,8 +272,15 @@ class MissionExecutor:
         """Agree the capture moment far enough ahead for the order to reach the
         follower in time over a slow or lossy link (twice the follower state's worst
         recent age: a lost packet's retransmission delays the order as much)."""
-        worst = max((age for _, age in self.follower_ages), default=0.0)
-        return max(self.cfg.mission.capture_lead_s, 2.0 * worst)
+        return max(self.cfg.mission.capture_lead_s, 2.0 * self._worst_follower_age_s())
+
+    def _worst_follower_age_s(self) -> float:
+        return max((age for _, age in self.follower_ages), default=0.0)
+
+    def _fresh_s(self) -> float:
+        """How old the follower's state may be and still count: a lost packet on a
+        slow link stalls its stream for a while, which must not restart the hold."""
+        return min(LEAD_MAX_S / 2, max(FRESH_S, 2.0 * self._worst_follower_age_s()))
 
     def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray, times: np.ndarray) -> None:
         leg = self._transition(ob, pos)
@@ -306,7 +314,7 @@ class MissionExecutor:
             self.step_started_s = ob.t_s
         waited = ob.t_s - self.step_started_s
         fol = ob.follower_state
-        heard = fol is not None and fol.step == self.step and ob.t_s - fol.t_s < FRESH_S
+        heard = fol is not None and fol.step == self.step and ob.t_s - fol.t_s < self._fresh_s()
         if not heard and waited < LEG_ACK_TIMEOUT_S:
             return None
         target, yaw = self.pose()

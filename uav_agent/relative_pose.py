@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from protocol.downward_camera import DownwardCamera, world_from_camera
 
@@ -23,6 +24,8 @@ MIN_MATCHES = 40
 MIN_INLIERS = 25
 MIN_INLIER_RATIO = 0.25
 MAX_RESIDUAL_DEG = 0.5
+YAW_SEARCH_DEG = 10.0          # the relative heading error searched for, either way
+MAX_MISFIT_M = 0.3             # rms epipolar residual (unit normals) times the range: a wrong heading or fit
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,7 @@ class RelativeFix:
     inliers: int
     valid: bool
     reason: str = ""
+    yaw_correction_deg: float = 0.0   # the follower's heading error the images showed
 
 
 _ORB = None
@@ -72,9 +76,11 @@ def _rays(cam: DownwardCamera, px: np.ndarray, euler: np.ndarray) -> np.ndarray:
 
 
 def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: np.ndarray,
-                      euler_leader: np.ndarray, euler_follower: np.ndarray, range_m: float) -> RelativeFix:
+                      euler_leader: np.ndarray, euler_follower: np.ndarray, range_m: float,
+                      refine_yaw: bool = True) -> RelativeFix:
     """Follower-minus-leader position (world NED) from matched pixels, both attitude
-    estimates (roll, pitch, yaw in rad) and the UWB range."""
+    estimates (roll, pitch, yaw in rad) and the UWB range; ``refine_yaw=False`` takes
+    the relative heading from the attitudes too."""
     n = len(px_leader)
     zero = np.zeros(3)
     if n < MIN_MATCHES:
@@ -91,7 +97,12 @@ def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: n
         return RelativeFix(zero, n, int(inl.sum()), False, f"{int(inl.sum())} RANSAC inliers of {n}")
     r1 = _rays(cam, px_leader[inl], euler_leader)
     r2 = _rays(cam, px_follower[inl], euler_follower)
+    yaw = _heading_error(r1, r2) if refine_yaw else 0.0
+    r2 = _turned(r2, yaw)
     normals = np.cross(r1, r2)
+    misfit = np.sqrt(_epipolar_cost(normals) / len(normals)) * range_m
+    if misfit > MAX_MISFIT_M:
+        return RelativeFix(zero, n, int(inl.sum()), False, f"epipolar misfit {misfit:.2f} m: heading or matches wrong")
     t = _direction(normals)
     residual = np.abs(normals @ t) / np.maximum(np.linalg.norm(normals, axis=1), 1e-12)
     keep = residual < np.sin(np.radians(MAX_RESIDUAL_DEG)) * 1.0 + np.median(residual) * 3
@@ -102,11 +113,38 @@ def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: n
                     zip(r1[keep][:50], r2[keep][:50])])
     if np.median(np.sign(lam[:, 0])) < 0:
         t = -t
-    return RelativeFix(range_m * t, n, int(keep.sum()), True)
+    # the images fix the relative heading; the absolute one is the mean of both estimates
+    t = _turned(t[None, :], -yaw / 2)[0]
+    return RelativeFix(range_m * t, n, int(keep.sum()), True, yaw_correction_deg=float(np.degrees(yaw)))
+
+
+def _turned(rays: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return rays @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+
+
+def _heading_error(r1: np.ndarray, r2: np.ndarray) -> float:
+    """The turn about the vertical of the follower's rays (rad) that best satisfies
+    the epipolar constraint: a coarse search, then a bounded refinement."""
+    cost = lambda yaw: _epipolar_cost(np.cross(r1, _turned(r2, yaw)))
+    step = np.radians(1.0)
+    grid = np.arange(-YAW_SEARCH_DEG, YAW_SEARCH_DEG + 0.5, 1.0)
+    best = float(np.radians(grid[int(np.argmin([cost(g) for g in np.radians(grid)]))]))
+    return float(minimize_scalar(cost, bounds=(best - step, best + step), method="bounded",
+                                 options={"xatol": 1e-5}).x)
+
+
+def _epipolar_cost(normals: np.ndarray) -> float:
+    """The smallest squared singular value of the unit normals: how well the best
+    direction satisfies every constraint."""
+    return float(np.linalg.svd(_unit_rows(normals), compute_uv=False)[-1] ** 2)
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
 
 
 def _direction(normals: np.ndarray) -> np.ndarray:
     """Unit t minimising sum (n_i . t)^2 over unit normals: the smallest right
     singular vector."""
-    w = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-    return np.linalg.svd(w, full_matrices=False)[2][-1]
+    return np.linalg.svd(_unit_rows(normals), full_matrices=False)[2][-1]
