@@ -41,7 +41,7 @@ class RelativeFix:
     inliers: int
     valid: bool
     reason: str = ""
-    yaw_correction_deg: float = 0.0   # the follower's heading error the images showed
+    yaw_correction_deg: float = 0.0   # the turn of the follower's heading the images asked for
 
 
 _ORB = None
@@ -103,19 +103,24 @@ def relative_position(cam: DownwardCamera, px_leader: np.ndarray, px_follower: n
     misfit = np.sqrt(_epipolar_cost(normals) / len(normals)) * range_m
     if misfit > MAX_MISFIT_M:
         return RelativeFix(zero, n, int(inl.sum()), False, f"epipolar misfit {misfit:.2f} m: heading or matches wrong")
-    t = _direction(normals)
-    residual = np.abs(normals @ t) / np.maximum(np.linalg.norm(normals, axis=1), 1e-12)
-    keep = residual < np.sin(np.radians(MAX_RESIDUAL_DEG)) * 1.0 + np.median(residual) * 3
-    if keep.sum() >= MIN_INLIERS:
-        t = _direction(normals[keep])
-    # the sign: ground points must lie in front of both cameras (positive ray lengths)
-    lam = np.array([np.linalg.lstsq(np.column_stack([a, -b]), t, rcond=None)[0] for a, b in
-                    zip(r1[keep][:50], r2[keep][:50])])
-    if np.median(np.sign(lam[:, 0])) < 0:
-        t = -t
+    t, kept = _signed_direction(r1, r2, normals)
     # the images fix the relative heading; the absolute one is the mean of both estimates
     t = _turned(t[None, :], -yaw / 2)[0]
-    return RelativeFix(range_m * t, n, int(keep.sum()), True, yaw_correction_deg=float(np.degrees(yaw)))
+    return RelativeFix(range_m * t, n, kept, True, yaw_correction_deg=float(np.degrees(yaw)))
+
+
+def _signed_direction(r1: np.ndarray, r2: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, int]:
+    """The unit direction leader -> follower from the epipolar normals, refitted
+    without the matches far off it, signed so that the ground lies in front of both
+    cameras (positive ray lengths); and how many matches it kept."""
+    t = _direction(normals)
+    residual = np.abs(normals @ t) / np.maximum(np.linalg.norm(normals, axis=1), 1e-12)
+    keep = residual < np.sin(np.radians(MAX_RESIDUAL_DEG)) + np.median(residual) * 3
+    if keep.sum() >= MIN_INLIERS:
+        t = _direction(normals[keep])
+    lam = np.array([np.linalg.lstsq(np.column_stack([a, -b]), t, rcond=None)[0] for a, b in
+                    zip(r1[keep][:50], r2[keep][:50])])
+    return (-t if np.median(np.sign(lam[:, 0])) < 0 else t), int(keep.sum())
 
 
 def _turned(rays: np.ndarray, yaw: float) -> np.ndarray:
