@@ -40,7 +40,7 @@ def check_run_by_truth(run, gnss_error_m=0.0):
         mine = {int(c["uav"]): c for c in caps if int(c["constellation"]) == cid}
         assert set(mine) == {1, 2}
         t1, t2 = float(mine[1]["t_s"]), float(mine[2]["t_s"])
-        assert abs(t1 - t2) <= 0.1 + 1e-9
+        assert abs(t1 - t2) < 1e-6, f"constellation {cid}: images {t2 - t1:+.2f} s apart (lockstep: the same instant)"
         lead, fol = truth_at(truth, 1, t1), truth_at(truth, 2, t2)
         p = consts[cid]["poses"]
         planned = np.array([p[1]["x"] - p[0]["x"], p[1]["y"] - p[0]["y"]])

@@ -308,6 +308,8 @@ class Agent:
         vd = float(np.clip(ALTITUDE_GAIN_1_S * ((d.down_m if d.down_m is not None else down) - down),
                            -2.0, 1.0)) if d.ref_pos is not None else 0.0
         yaw_sp = self._yaw_setpoint(d.yaw_rad, yaw)
+        if d.capture_sequence is not None:
+            c.capture(d.capture_sequence)             # before the setpoint that lets a lockstep simulator go on
         c.send_velocity(tel.t_s, float(u[0]), float(u[1]), vd, yaw_sp)
         self.u_prev = u
         if d.capture_order is not None:
@@ -320,8 +322,6 @@ class Agent:
                                                         formation=formation))
         if self.formation_log is not None and d.formation is not None:
             self.formation_log.row(f"{tel.t_s + self.period_s:.3f}", d.step, *map(float, d.formation[0]))
-        if d.capture_sequence is not None:
-            c.capture(d.capture_sequence)
         for kind, constellation, detail in d.events:
             self._event(kind, constellation, detail, step=d.step)
         self._publish_state(tel, x, yaw, d.phase, d.step, d.pose_error_m)
