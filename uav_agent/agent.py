@@ -271,12 +271,12 @@ class Agent:
             return
         self.lockstep_waits[0] += 1
         deadline = time.monotonic() + LOCKSTEP_WAIT_S
-        while self.peer.prediction.t0_s < t_s - 1e-6:
+        arrived = lambda: self.peer.prediction.t0_s >= t_s - 1e-6
+        while not arrived():
             self.predicted.clear()
-            left = deadline - time.monotonic()
-            if self.peer.prediction.t0_s >= t_s - 1e-6:
+            if arrived():                              # between the test and the clear
                 break
-            if left <= 0 or not self.predicted.wait(left):
+            if not self.predicted.wait(max(0.0, deadline - time.monotonic())):
                 self.lockstep_waits[1] += 1
                 self._missed_at = self.peer.prediction.t0_s
                 return
