@@ -18,7 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink", help="MAVLink URL (default udpin:127.0.0.1:(14540 + id - 1))")
     p.add_argument("--port-offset", type=int, default=0, help="shift the default MAVLink port by this much")
     p.add_argument("--relloc", choices=("on", "off"), default="off",
-                   help="relative localization from the downward cameras and UWB (experimental, default off)")
+                   help="relative localization from the downward cameras and UWB (default off; mc-demo turns it on)")
     p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
     p.add_argument("--lockstep", action="store_true",
                    help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
