@@ -52,6 +52,15 @@ class Plan:
         lead, fol = self.by_id[cid].poses
         return np.array([fol.north_m - lead.north_m, fol.east_m - lead.east_m])
 
+    def baseline_dip(self, cid: int) -> float:
+        """The intermediate formations of the leg to constellation ``cid`` (plan ``legs``;
+        0: the direct blend)."""
+        return self._dips.get(cid, 0.0)
+
+    @cached_property
+    def _dips(self) -> dict[int, float]:
+        return {int(leg.get("to", -1)): float(leg.get("baseline_dip", 0.0)) for leg in self.raw.get("legs", [])}
+
     def to_json(self) -> str:
         return json.dumps(self.raw, indent=1)
 

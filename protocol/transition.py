@@ -62,6 +62,13 @@ def dip_factor(u: np.ndarray, dip: float) -> tuple[np.ndarray, np.ndarray]:
     return 1.0 - dip * np.sin(np.pi * u) ** 2, -dip * np.pi * np.sin(2 * np.pi * u)
 
 
+def _radius(r0, r1, u: np.ndarray, dip: float) -> tuple[np.ndarray, np.ndarray]:
+    """The baseline's length at fractions u of a leg and its derivative in u."""
+    m, dm = dip_factor(u, dip)
+    r_lin = r0 + u * (r1 - r0)
+    return r_lin * m, (r1 - r0) * m + r_lin * dm
+
+
 def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray, dip: float = 0.0) -> np.ndarray:
     """Offsets (n, 2) from ``offset_from`` to ``offset_to`` at fractions ``u``: the
     baseline's length and bearing interpolated, so a formation that swaps sides
@@ -71,7 +78,7 @@ def polar_blend(offset_from: np.ndarray, offset_to: np.ndarray, u: np.ndarray, d
     r0, r1, a0, turn = _polar(np.asarray(offset_from, float), np.asarray(offset_to, float))
     if min(r0, r1) < 1e-6:
         return offset_from + u * (offset_to - offset_from)
-    r, a = (r0 + u * (r1 - r0)) * dip_factor(u, dip)[0], a0 + u * turn
+    (r, _), a = _radius(r0, r1, u, dip), a0 + u * turn
     return np.hstack([r * np.cos(a), r * np.sin(a)])
 
 
@@ -83,9 +90,7 @@ def path_scale_m(leader_move_ne: np.ndarray, offset_from: np.ndarray, offset_to:
     d, o0, o1 = (np.asarray(x, float) for x in (leader_move_ne, offset_from, offset_to))
     u = np.linspace(0.0, 1.0, PATH_SAMPLES)
     r0, r1, a0, turn = (x[..., None] for x in _polar(o0, o1))
-    m, dm = dip_factor(u, dip)
-    r_lin, a = r0 + u * (r1 - r0), a0 + u * turn
-    r, dr = r_lin * m, (r1 - r0) * m + r_lin * dm
+    (r, dr), a = _radius(r0, r1, u, dip), a0 + u * turn
     polar = np.stack([dr * np.cos(a) - r * turn * np.sin(a),
                       dr * np.sin(a) + r * turn * np.cos(a)], axis=-1)
     linear = np.broadcast_to((o1 - o0)[..., None, :], polar.shape)

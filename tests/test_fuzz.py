@@ -23,11 +23,9 @@ from ground_station.launcher import free_tcp_port
 from ground_station.plan import make_plan, parse_plan, parse_plan_text
 from ground_station.scene import load_scene, parse_scene
 from protocol import px4
-from protocol.config import MissionSettings
 from protocol.errors import MulticoverError
 from simulator.autopilot import Autopilot, AutopilotSettings, VehicleView
 from simulator.mavlink_link import UdpLink
-from uav_agent.executor import ExecutorSettings, MissionExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCENE = yaml.safe_load((ROOT / "scenes" / "paper.yaml").read_text())
@@ -125,9 +123,7 @@ def test_mutated_plans_load_finite_or_are_refused_with_a_message(doc):
     if plan is not None:
         assert _finite_everywhere(plan.constellations) and _finite_everywhere(plan.start)
         assert all(_finite_everywhere(plan.offset(c)) for c in plan.order)
-        executor = MissionExecutor("leader", plan, "m", ExecutorSettings(40, 0.05, 4.5, MissionSettings()))
-        for executor.step in range(len(plan.order)):        # what the agent reads of each leg
-            assert 0.0 <= executor._baseline_dip() <= 0.9
+        assert all(0.0 <= plan.baseline_dip(c) <= 0.9 for c in plan.order)    # what the agent reads of each leg
 
 
 @settings(max_examples=150, deadline=None)

@@ -44,12 +44,9 @@ def serve(ctx: ProcessContext) -> int:
         agent.attach(bus)
         return agent.run()
     finally:
-        if agent.step_times.count:
-            log.info("control steps: %d, median %.2f ms, p99 %.2f ms", agent.step_times.count,
-                     *agent.step_times.summary_ms())
-        if agent.solve_times.count:
-            log.info("of which MPC solves: %d, median %.2f ms, p99 %.2f ms", agent.solve_times.count,
-                     *agent.solve_times.summary_ms())
+        for what, times in (("control steps", agent.step_times), ("of which MPC solves", agent.solve_times)):
+            if times.count:
+                log.info("%s: %d, median %.2f ms, p99 %.2f ms", what, times.count, *times.summary_ms())
         if agent.executor is not None and sum(agent.executor.prediction_steps):
             fresh, stale = agent.executor.prediction_steps
             log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)

@@ -223,11 +223,10 @@ class MissionExecutor:
             return
         target, yaw = self.pose()
         pos = ob.state[[0, 3]]
-        times = ob.t_s + self.cfg.period_s * np.arange(1, self.cfg.horizon + 1)
-        follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
         if self.cfg.transitions == "smooth":
-            self._smooth_reference(ob, d, pos, times)
+            self._smooth_reference(ob, d, pos)
         else:
+            follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
             d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
                                                             self.cfg.period_s, self.cfg.horizon)
             d.yaw_rad = yaw
@@ -282,14 +281,14 @@ class MissionExecutor:
         slow link stalls its stream for a while, which must not restart the hold."""
         return min(LEAD_MAX_S / 2, max(FRESH_S, 2.0 * self._worst_follower_age_s()))
 
-    def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray, times: np.ndarray) -> None:
+    def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray) -> None:
         leg = self._transition(ob, pos)
         if leg is None:                                # the follower has not heard of the step yet
             off0, fyaw0 = self._leg_start(ob, pos)
             self._hold_here(ob, d, "announcing the leg")
             d.formation = np.tile([*off0, math.degrees(fyaw0)], (self.cfg.horizon, 1))
             return
-        ref = leg.sample(np.concatenate([[ob.t_s], times]))    # now, then the horizon
+        ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))   # now, then the horizon
         d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
         d.yaw_rad = float(ref["leader_yaw"][0])
         d.formation = np.column_stack([ref["offset"][1:], np.degrees(ref["follower_yaw"][1:])])
@@ -323,16 +322,9 @@ class MissionExecutor:
         self.leg = Transition.plan(
             ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, off0, self.offset(self.step),
             (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2,
-            math.radians(self.cfg.yaw_rate_deg_s), self._baseline_dip())
+            math.radians(self.cfg.yaw_rate_deg_s), self.plan.baseline_dip(self.steps[self.step].id))
         self.leg_step, self.hold_reason = self.step, None
         return self.leg
-
-    def _baseline_dip(self) -> float:
-        """The intermediate formations the planner chose for this leg (plan ``legs``)."""
-        legs = self.plan.raw.get("legs", [])
-        if len(legs) == len(self.steps) and legs[self.step].get("to") == self.steps[self.step].id:
-            return float(legs[self.step].get("baseline_dip", 0.0))
-        return 0.0
 
     def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
         """The capture rule on this UAV's estimates, inside the tolerances by the margins."""

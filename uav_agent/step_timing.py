@@ -16,9 +16,6 @@ class StepTimes:
         self._ring[self.count % len(self._ring)] = seconds
         self.count += 1
 
-    def __len__(self) -> int:
-        return self.count
-
     def summary_ms(self) -> tuple[float, float]:
         """Median and 99th percentile of the stored durations (ms)."""
         kept = self._ring[:min(self.count, len(self._ring))] * 1e3
