@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 SCENE ?= scenes/paper.yaml
 OUT ?= runs/demo
 
-.PHONY: test demo bench clean
+.PHONY: test test-fast test-process test-mission test-network demo bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,6 +16,18 @@ $(STAMP): pyproject.toml
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m unit
+
+test-process: $(STAMP)
+	$(PY) -m pytest -q -m process
+
+test-mission: $(STAMP)
+	$(PY) -m pytest -q -m mission
+
+test-network: $(STAMP)
+	$(PY) -m pytest -q -m network
 
 demo: $(STAMP)
 	$(VENV)/bin/mc-demo --scene $(SCENE) --out $(OUT) --lockstep

@@ -32,8 +32,9 @@ sys.path.insert(0, str(ROOT))
 from ground_station.demo import signed_settings  # noqa: E402
 from ground_station.launcher import Stack  # noqa: E402
 from ground_station.operations import GroundStation, new_mission_id  # noqa: E402
-from ground_station.plan import Plan, make_plan  # noqa: E402
-from ground_station.scene import load_scene  # noqa: E402
+from ground_station.planner import make_plan  # noqa: E402
+from protocol.plan import Plan  # noqa: E402
+from protocol.scene import load_scene  # noqa: E402
 from protocol.bus import Bus, ZenohOptions, zenoh_config  # noqa: E402
 from protocol.errors import LinkError  # noqa: E402
 from protocol.keys import Keys  # noqa: E402

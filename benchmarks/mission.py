@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ground_station.plan import load_plan  # noqa: E402
+from protocol.plan import load_plan  # noqa: E402
 from ground_station.run_report import mission_time_lower_bound_s  # noqa: E402
 
 PAPER_MISSION_S = 115.0

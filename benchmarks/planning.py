@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ground_station import tour  # noqa: E402
 from ground_station.constellation import Limits, solve_full, solve_reduced  # noqa: E402
-from ground_station.scene import parse_scene  # noqa: E402
+from protocol.scene import parse_scene  # noqa: E402
 
 SCENE = {"name": "bench", "flight_altitude_m": 50,
          "camera": {"focal_length_mm": 4.7, "aperture_deg": 60, "resolution_px": 1024},
@@ -72,11 +72,11 @@ def tours() -> None:
         he = tour.solve(c, "heuristic", time_budget_s=budget)
         he_time = time.perf_counter() - t0
         ga = tour.solve(c, "genetic", time_budget_s=he_time)
-        best = ex.cost_m if ex else min(he.cost_m, tour.solve(c, "heuristic", time_budget_s=20.0, seed=1).cost_m)
-        g = lambda r: (r.cost_m / best - 1) * 100
-        ex_s = f"{ex.cost_m:8.0f} {ex.time_s:6.2f} s" if ex else f"{'-':>18s}"
-        print(f"    {n:5d} {ex_s:>18s} {he.cost_m:9.0f} ({g(he):5.2f} %) {he_time:5.2f} s "
-              f"{ga.cost_m:10.0f} ({g(ga):6.1f} %) {ga.time_s:5.2f} s {best:11.0f} {he.lower_bound_m:10.0f}")
+        best = ex.cost if ex else min(he.cost, tour.solve(c, "heuristic", time_budget_s=20.0, seed=1).cost)
+        g = lambda r: (r.cost / best - 1) * 100
+        ex_s = f"{ex.cost:8.0f} {ex.time_s:6.2f} s" if ex else f"{'-':>18s}"
+        print(f"    {n:5d} {ex_s:>18s} {he.cost:9.0f} ({g(he):5.2f} %) {he_time:5.2f} s "
+              f"{ga.cost:10.0f} ({g(ga):6.1f} %) {ga.time_s:5.2f} s {best:11.0f} {he.lower_bound:10.0f}")
     print("    targets: exact optimum for 12 in <= 1 s; heuristic within 1 % on 12 and 3 % of best known on 300"
           " in <= 2 s; heuristic better than the GA at equal time")
 

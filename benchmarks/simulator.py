@@ -61,7 +61,7 @@ def render_ms(frames: int = 200) -> tuple[float, float]:
 
 
 def mavlink_round_trip(samples: int = 2000) -> np.ndarray:
-    from uav_agent.autopilot_client import AutopilotClient, mav
+    from uav_agent.autopilot_client import AutopilotClient
     off = free_port_offset(1)
     cfg = SimConfig(start_ne=((0.0, 0.0),), port_offset=off, gcs_link=False, lockstep=True)
     world = World(cfg)

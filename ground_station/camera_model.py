@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .scene import Camera
+from protocol.scene import Camera
 
 MATCH_A = 1.576       # Eq. 6 fit (paper Fig. 4)
 MATCH_B = -0.07507    # per degree

@@ -7,9 +7,10 @@ from pathlib import Path
 
 from protocol.errors import MulticoverError
 
-from .figures import plot_plan, cuboids_of
-from .plan import make_plan
-from .scene import load_scene
+from protocol.scene import load_scene
+
+from .figures import plot_plan
+from .planner import make_plan
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -17,17 +18,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs))
     Path(args.out).write_text(plan.to_json())
     if args.plot:
-        plot_plan(plan, cuboids_of(plan), args.plot)
-    p = plan.raw["planner"]
+        plot_plan(plan, args.plot)
+    p = plan.planner
     print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations, "
-          f"leader path {plan.raw['leader_path_m']:.1f} m, tour cost {plan.raw['cost_m']:.1f} m "
-          f"({p['tour']}{', optimal' if p['optimal'] else ''}, {p['time_s']:.2f} s) -> {args.out}")
-    legs = plan.raw.get("legs", [])
-    if legs:
-        worst = min(legs, key=lambda leg: leg["min_overlap"])
-        print(f"  smooth legs: downward-camera overlap >= {worst['min_overlap']:.0%} (worst on the leg to "
-              f"constellation {worst['to']}), UAVs >= {min(leg['min_separation_m'] for leg in legs):.1f} m apart")
-        if worst["min_overlap"] < MIN_LEG_OVERLAP:
+          f"leader path {plan.leader_path_m:.1f} m, tour cost {plan.cost_m:.1f} m "
+          f"({p.tour}{', optimal' if p.optimal else ''}, {p.time_s:.2f} s) -> {args.out}")
+    if plan.legs:
+        worst = min(plan.legs, key=lambda leg: leg.min_overlap)
+        print(f"  smooth legs: downward-camera overlap >= {worst.min_overlap:.0%} (worst on the leg to "
+              f"constellation {worst.to}), UAVs >= {min(leg.min_separation_m for leg in plan.legs):.1f} m apart")
+        if worst.min_overlap < MIN_LEG_OVERLAP:
             print(f"  warning: under {MIN_LEG_OVERLAP:.0%} overlap, relative localization will lose the leader "
                   "on that leg", file=sys.stderr)
     return 0
@@ -68,8 +68,29 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the --listen host)")
     p.add_argument("--out", required=True, help="folder to write (keep it private)")
     p.set_defaults(func=cmd_secure_fleet)
+    p = sub.add_parser("identify", help="fit the MPC's linear model (paper Eq. 9) to a flight log "
+                                        "(docs/identification.md)")
+    p.add_argument("log", help="flight log CSV: t_s, u_north_m_s, u_east_m_s, north_m, east_m, vn_m_s, ve_m_s")
+    p.add_argument("--out", required=True, help="model file to write (the agents' control.model_file)")
+    p.add_argument("--plot", help="also draw the paper's Fig. 9 comparison to this PNG")
+    p.add_argument("--per-axis", action="store_true", help="fit each axis on its own (default: one model for both)")
+    p.set_defaults(func=cmd_identify)
     add_operation_commands(sub)
     return parser
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from protocol.model_fit import fit_model, plot_fit, read_flight_log
+    log = read_flight_log(args.log)
+    model = fit_model(log, symmetric=not args.per_axis)
+    Path(args.out).write_text(model.to_json())
+    if args.plot:
+        plot_fit(log, model, args.plot)
+    fit = model.meta["fit"]
+    print(f"{len(log.u)} samples at {log.sample_s:.3f} s: north a2={model.north.a2:.3f} a3={model.north.a3:.3f}, "
+          f"east a2={model.east.a2:.3f} a3={model.east.a3:.3f}; velocity NRMSE north "
+          f"{fit['north']['nrmse_velocity']}, east {fit['east']['nrmse_velocity']} -> {args.out}")
+    return 0
 
 
 def cmd_secure_fleet(args: argparse.Namespace) -> int:

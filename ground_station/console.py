@@ -1,7 +1,6 @@
 """The operator's commands of ``mc-gs``: upload, start, pause, resume, abort, status."""
 from __future__ import annotations
 
-import argparse
 import sys
 import threading
 import time
@@ -14,10 +13,10 @@ from rich.table import Table
 
 from protocol.errors import LinkError, MulticoverError
 from protocol.messages import AgentStatus, MissionEvent
+from protocol.plan import load_plan, parse_plan_text
 from protocol.shell import ProcessContext, add_common_options, run_process
 
 from .operations import GroundStation, new_mission_id, plan_agents
-from .plan import load_plan, parse_plan_text
 from .record import MissionRecord, default_data_dir
 
 console = Console(stderr=False)

@@ -20,22 +20,19 @@ import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
 from protocol.errors import PlanningError
+from protocol.plan import Constellation, Pose, Segment
+from protocol.plan import Limits as PlanLimits
+from protocol.scene import Scene
 
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
-from .scene import Scene
-from .surfaces import Segment
 
 SAMPLES = 21   # evenly spread wall points for J_depth
 
 
 @dataclass(frozen=True)
-class Limits:
-    d_max_m: float
-    l_max_m: float
-    b_max_m: float
-    d_min_m: float
-    b_min_m: float
-    tan_half: float
+class Limits(PlanLimits):
+    """The plan's limits and what planning derives from them."""
+    tan_half: float = math.tan(math.radians(30.0))      # tan(alpha / 2) of the capture camera
 
     @classmethod
     def of(cls, scene: Scene) -> "Limits":
@@ -43,6 +40,10 @@ class Limits:
         lm = l_max(scene.camera, scene.min_resolution_px_per_m)
         return cls(dm, lm, lm, scene.min_distance_m, scene.min_baseline_m,
                    math.tan(math.radians(scene.camera.aperture_deg) / 2))
+
+    def for_plan(self) -> PlanLimits:
+        return PlanLimits(round(self.d_max_m, 4), round(self.l_max_m, 4), round(self.b_max_m, 4),
+                          self.d_min_m, self.b_min_m)
 
 
 @dataclass(frozen=True)
@@ -54,25 +55,6 @@ class LocalSolution:
     depth: float
     match: float
     total: float
-
-
-@dataclass(frozen=True)
-class Pose:
-    north_m: float
-    east_m: float
-    yaw_deg: float
-
-
-@dataclass(frozen=True)
-class Constellation:
-    id: int
-    segment: int
-    poses: tuple[Pose, Pose]       # leader, follower
-    baseline_m: float
-    distance_m: float
-    cost_depth: float
-    cost_match: float
-    cost_total: float
 
 
 def cost(scene: Scene, length_m: float, x1: float, y1: float, x2: float) -> tuple[float, float, float]:

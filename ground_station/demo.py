@@ -23,14 +23,14 @@ from protocol.errors import LinkError, MulticoverError
 from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
 from protocol.messages import MissionEvent
+from protocol.scene import load_scene
 
-from .figures import cuboids_of, plot_plan, plot_run
+from .figures import plot_plan, plot_run
 from .launcher import Stack
 from .operations import GroundStation, new_mission_id, plan_agents
-from .plan import make_plan
+from .planner import make_plan
 from .record import MissionRecord
 from .run_report import summarize
-from .scene import load_scene
 
 log = logging.getLogger("mc-demo")
 DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "scenes" / "paper.yaml"
@@ -77,9 +77,9 @@ def run_demo(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
-    plot_plan(plan, cuboids_of(plan), out / "plan.png")
+    plot_plan(plan, out / "plan.png")
     print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
-          f"{plan.raw['leader_path_m']:.0f} m ({plan.raw['planner']['tour']})", flush=True)
+          f"{plan.leader_path_m:.0f} m ({plan.planner.tour})", flush=True)
 
     stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(signed_settings(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
@@ -160,7 +160,7 @@ def report(out: Path, plan, wall_s: float, args) -> int:
     summary["real_time_factor"] = round(summary["flight_time_s"] / wall_s, 2) if wall_s > 0 else None
     summary["transitions"] = args.transitions
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    plot_run(out, plan)
+    plot_run(out, plan, verdicts)
     fe, ft = summary["formation_error_m"], summary["formation_error_holding_m"]
     ok = summary["captures_within_tolerance"] == summary["constellations"]
     print(f"\nmission {'COMPLETE' if ok else 'INCOMPLETE'}: {summary['captures_within_tolerance']}/"

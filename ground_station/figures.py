@@ -11,23 +11,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from .plan import Plan  # noqa: E402
-from .scene import Cuboid  # noqa: E402
+from protocol.plan import Plan  # noqa: E402
+from protocol.scene import Cuboid  # noqa: E402
 
 LEADER, FOLLOWER = "tab:blue", "tab:red"
 
 
-def cuboids_of(plan: Plan) -> list[Cuboid]:
-    return [Cuboid(tuple(c["center"]), tuple(c["size"]), c.get("yaw_deg", 0.0), c["height_m"])
-            for c in plan.raw.get("cuboids", [])]
-
-
-def draw_plan(ax, plan: Plan, cuboids: list[Cuboid], cones: bool = True, paths: bool = True) -> None:
+def draw_plan(ax, plan: Plan, cuboids: tuple[Cuboid, ...], cones: bool = True, paths: bool = True) -> None:
     """Buildings, visible segments, camera poses with view cones, both paths, the start.
 
     Map view: east to the right, north up.
     """
-    aperture = math.radians(plan.raw.get("camera", {}).get("aperture_deg", 60.0))
+    aperture = math.radians(plan.camera.aperture_deg if plan.camera else 60.0)
     for c in cuboids:
         ne = c.corners()
         ax.add_patch(Polygon(ne[:, ::-1], closed=True, facecolor="#f4d0c8", edgecolor="#b22222", lw=1.2))
@@ -60,26 +55,25 @@ def draw_plan(ax, plan: Plan, cuboids: list[Cuboid], cones: bool = True, paths: 
     ax.grid(alpha=0.3)
 
 
-def plot_plan(plan: Plan, cuboids: list[Cuboid], path: str | Path) -> None:
+def plot_plan(plan: Plan, path: str | Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
-    draw_plan(ax, plan, cuboids, cones=len(plan.constellations) <= 60)
+    draw_plan(ax, plan, plan.cuboids, cones=len(plan.constellations) <= 60)
     ax.plot([], [], marker=(3, 0, 0), color=LEADER, ls="none", label="leader pose")
     ax.plot([], [], marker=(3, 0, 0), color=FOLLOWER, ls="none", label="follower pose")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{plan.scene}: {len(plan.constellations)} constellations, leader path "
-                 f"{plan.raw.get('leader_path_m', 0):.0f} m, tour cost {plan.raw.get('cost_m', 0):.0f} m")
+                 f"{plan.leader_path_m or 0:.0f} m, tour cost {plan.cost_m or 0:.0f} m")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
-def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
-    """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12)."""
-    from .run_report import active_offsets, judge_captures, read_csv, recorded_formation, tracks
+def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
+    """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12), from the
+    run's truth and the capture verdicts of :func:`run_report.summarize`."""
+    from .run_report import active_offsets, read_csv, recorded_formation, tracks
     run = Path(run_dir)
     lead, fol = tracks(read_csv(run / "truth.csv"))
-    caps = read_csv(run / "captures.csv")
-    verdicts = judge_captures(plan, caps, lead, fol, 1e9)
     offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run))
     order = [plan.by_id[i] for i in plan.order]
     lead_ref = np.array([[order[s].poses[0].north_m, order[s].poses[0].east_m, order[s].poses[0].yaw_deg]
@@ -134,7 +128,7 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
         ax.grid(alpha=0.3)
         for ct in cap_t:
             ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
-    mode = plan.raw.get("transitions", "paper")
+    mode = plan.transitions
     axes[0].set_title(f"Fig. 11: formation error, {mode} transitions (follower against leader + reference offset; "
                       "ground truth)", fontsize=10)
     fig.tight_layout()
@@ -143,7 +137,7 @@ def plot_run(run_dir: str | Path, plan: Plan) -> list[Path]:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
-    draw_plan(ax, plan, cuboids_of(plan), cones=False, paths=False)
+    draw_plan(ax, plan, plan.cuboids, cones=False, paths=False)
     ax.plot(lead.pos[:, 1], lead.pos[:, 0], color=LEADER, lw=1.4, label="leader")
     ax.plot(fol.pos[:, 1], fol.pos[:, 0], "--", color=FOLLOWER, lw=1.2, label="follower")
     ax.plot(fol_ref[:, 1], fol_ref[:, 0], ":", color=FOLLOWER, lw=1.0, alpha=0.8, label="follower reference")

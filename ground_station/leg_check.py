@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
+from protocol.plan import TransitionLimits
 from protocol.transition import Transition
 
 SAMPLES_PER_LEG = 41
@@ -35,7 +36,7 @@ class LegCheck:
 
 
 def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m: float,
-               transition: dict, min_separation_m: float = 2.0) -> list[LegCheck]:
+               limits: TransitionLimits, min_separation_m: float = 2.0) -> list[LegCheck]:
     """One LegCheck per leg, the first from the start positions (UAVs facing north),
     with the smallest baseline dip that keeps PLANNED_OVERLAP (none if the direct
     blend does; the direct blend if no dip does)."""
@@ -47,8 +48,8 @@ def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitu
         to_off = np.array([c.poses[1].north_m, c.poses[1].east_m]) - to_lead
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
         out.append(_with_dip(c.id, lambda dip: Transition.plan(
-            0.0, lead, to_lead, off, to_off, yaws, to_yaws, transition["speed_m_s"], transition["accel_m_s2"],
-            math.radians(transition["yaw_rate_deg_s"]), dip), camera, altitude_m, min_separation_m))
+            0.0, lead, to_lead, off, to_off, yaws, to_yaws, limits.speed_m_s, limits.accel_m_s2,
+            limits.yaw_rate_rad_s, dip), camera, altitude_m, min_separation_m))
         lead, off, yaws = to_lead, to_off, to_yaws
     return out
 

@@ -12,14 +12,14 @@ from protocol.errors import LinkError, ProtocolError
 from protocol.keys import Keys
 from protocol.messages import AgentStatus, CommandAck, MissionCommand, MissionEvent, MissionPlan, PlanAck
 
-from .plan import Plan
+from protocol.plan import Plan
 
 log = logging.getLogger(__name__)
 
 
 def plan_agents(plan: Plan) -> list[int]:
-    """The UAV ids a plan names: ``uavs`` if present, else 1 (leader) and 2 (follower)."""
-    return [int(u) for u in plan.raw.get("uavs", [1, 2])]
+    """The UAV ids a plan names, leaders first within each team."""
+    return list(plan.uavs)
 
 
 def new_mission_id(plan: Plan) -> str:

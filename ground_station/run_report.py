@@ -3,20 +3,20 @@ summary.json's figures and the per-capture verdicts, never from what agents beli
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
+from protocol.downward_camera import footprint, polygon_overlap
 from protocol.messages import LOCALIZATION
+from protocol.plan import Plan, load_plan
 
-from .plan import Plan, load_plan
 
 SYNC_TOL_S = 0.1
 POS_TOL_M = 0.2
+GNSS_TOL_M = 3.0       # the leader's absolute error with GNSS error on, where captures.csv has no nav_error_m
 SPEED_TOL_M_S = 0.1
 HEADING_TOL_DEG = 5.0
 
@@ -163,8 +163,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     plan = load_plan(run / "plan.json")
     lead, fol = tracks(read_csv(run / "truth.csv"))
     caps = read_csv(run / "captures.csv")
-    sim = json.loads((run / "sim.json").read_text()) if (run / "sim.json").exists() else {}
-    abs_tol = sim.get("gnss_tolerance_m", 3.0 if gnss_error else POS_TOL_M)
+    abs_tol = GNSS_TOL_M if gnss_error else POS_TOL_M
     verdicts = judge_captures(plan, caps, lead, fol, abs_tol)
     alt = plan.flight_altitude_m
     at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + alt) < 1.0)
@@ -179,9 +178,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
                              for s in steps])
     holding = (np.linalg.norm(lead.pos[:, :2] - lead_targets, axis=1) < 1.0 + abs_tol) & (
         np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
-    cam_doc = plan.raw.get("downward_camera", {})
-    cam = DownwardCamera(cam_doc.get("width_px", 640), cam_doc.get("height_px", 480),
-                              cam_doc.get("hfov_deg", 60.0))
+    cam = plan.downward_camera
     overlap = np.array([polygon_overlap(footprint(cam, lead.pos[k], np.radians(lead.att_deg[k])),
                                         footprint(cam, fol.pos[k], np.radians(fol.att_deg[k])))
                         for k in np.flatnonzero(win)])
@@ -202,7 +199,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         "downward_overlap_min": round(float(overlap.min()), 4) if len(overlap) else None,
         "downward_overlap_below_50pct_s": round(float((overlap < 0.5).sum() * np.median(np.diff(lead.t))), 2)
         if len(overlap) > 1 else None,
-        "leader_path_m": plan.raw.get("leader_path_m"),
+        "leader_path_m": plan.leader_path_m,
         "flown_leader_path_m": round(flown, 2),
         "downward_camera": {"hfov_deg": cam.hfov_deg, "vfov_deg": round(cam.vfov_deg, 3), "width_px": cam.width_px,
                             "height_px": cam.height_px},

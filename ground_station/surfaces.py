@@ -2,39 +2,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
-from .scene import Cuboid, Scene
+from protocol.plan import Segment
+from protocol.scene import Cuboid, Scene
 
 TOUCH_TOL_M = 1e-3      # walls closer than this touch
 MIN_SEGMENT_M = 0.05    # shorter visible pieces are dropped as slivers
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A straight visible piece of wall; its normal points away from the building."""
-    id: int
-    start: tuple[float, float]
-    end: tuple[float, float]
-    cuboid: int
-    face: int
-
-    @property
-    def length_m(self) -> float:
-        return math.dist(self.start, self.end)
-
-    @property
-    def direction(self) -> np.ndarray:
-        d = np.subtract(self.end, self.start)
-        return d / np.linalg.norm(d)
-
-    @property
-    def normal(self) -> np.ndarray:
-        """Outward unit normal: footprints run counter-clockwise in (north, east)."""
-        dx, dy = self.direction
-        return np.array([dy, -dx])
 
 
 def _inside_interval(a: np.ndarray, b: np.ndarray, cub: Cuboid, tol: float) -> tuple[float, float] | None:

@@ -19,16 +19,16 @@ EXACT_MAX = 13
 @dataclass(frozen=True)
 class TourResult:
     order: tuple[int, ...]      # constellation indices 0..n-1 in visiting order
-    cost_m: float
+    cost: float                 # in the cost matrix's unit: metres (paper) or seconds (smooth legs)
     method: str                 # exact | heuristic | genetic
     optimal: bool
-    lower_bound_m: float
+    lower_bound: float          # the same unit
     time_s: float
 
     @property
     def gap(self) -> float:
         """Relative gap to the lower bound (0 when proven optimal)."""
-        return 0.0 if self.optimal else (self.cost_m - self.lower_bound_m) / max(self.lower_bound_m, 1e-9)
+        return 0.0 if self.optimal else (self.cost - self.lower_bound) / max(self.lower_bound, 1e-9)
 
 
 def leg_costs(start: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ plus their shape; a field's ``metadata`` may restrict it:
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import typing
 from functools import cache
@@ -48,8 +49,11 @@ def _specs(cls: type) -> tuple[_FieldSpec, ...]:
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
         md = f.metadata
+        choices = md.get("choices")
+        if isinstance(kind, type) and issubclass(kind, enum.StrEnum):
+            choices = tuple(e.value for e in kind)
         specs.append(_FieldSpec(
-            name=f.name, kind=kind, shape=md.get("shape"), choices=md.get("choices"),
+            name=f.name, kind=kind, shape=md.get("shape"), choices=choices,
             lo=md.get("min"), hi=md.get("max"), max_len=md.get("max_len", MAX_STR_LEN)))
     return tuple(specs)
 
@@ -121,6 +125,10 @@ def _check(spec: _FieldSpec, value: Any) -> Any:
         if not isinstance(value, bool):
             raise ProtocolError(spec.name, f"expected a boolean, got {type(value).__name__}")
         return value
+    elif isinstance(kind, type) and issubclass(kind, enum.StrEnum):
+        if not isinstance(value, str) or value not in spec.choices:
+            raise ProtocolError(spec.name, f"{value!r} is not one of {', '.join(spec.choices)}")
+        return kind(value)
     elif kind in (str, bytes):
         if not isinstance(value, kind):
             raise ProtocolError(spec.name, f"expected {kind.__name__}, got {type(value).__name__}")
@@ -164,5 +172,20 @@ def message(type_name: str, version: int = 1):
     def wrap(cls):
         cls.TYPE = type_name
         cls.VERSION = version
+        cls.__post_init__ = _enum_fields_from_strings
         return dataclasses.dataclass(frozen=True, slots=True)(cls)
     return wrap
+
+
+def _enum_fields_from_strings(msg: Any) -> None:
+    """A message built with a plain string for an enum field holds the enum member
+    (ValueError for a string that is none of them)."""
+    for name, kind in _enum_fields(type(msg)):
+        value = getattr(msg, name)
+        if type(value) is not kind:
+            object.__setattr__(msg, name, kind(value))
+
+
+@cache
+def _enum_fields(cls: type) -> tuple[tuple[str, type], ...]:
+    return tuple((s.name, s.kind) for s in _specs(cls) if isinstance(s.kind, type) and issubclass(s.kind, enum.StrEnum))

@@ -21,7 +21,6 @@ class ControlSettings:
     horizon: int = 40                 # MPC prediction horizon h (steps)
     speed_max_m_s: float = 5.0        # paper Fig. 9 limits
     accel_max_m_s2: float = 1.5
-    cruise_speed_m_s: float = 4.5     # the leader's desired speed along its straight line
     yaw_rate_max_deg_s: float = 45.0
     weight_position: float = 3.0
     weight_input: float = 0.05

@@ -6,18 +6,75 @@ frozen, slotted dataclass encoded by :mod:`protocol.codec`.
 from __future__ import annotations
 
 from dataclasses import field
+from enum import StrEnum
 
 import numpy as np
 
 from .codec import message
 
-ROLES = ("leader", "follower")
-COMMANDS = ("start", "pause", "resume", "abort")
-PHASES = ("idle", "planned", "takeoff", "transit", "holding", "capturing", "paused",
-          "done", "aborted", "landing", "failsafe")
-EVENT_KINDS = ("plan_accepted", "started", "paused", "resumed", "aborted", "capture",
-               "leg_started", "mission_complete", "peer_lost", "peer_back", "warning")
-LOCALIZATION = ("gnss", "relative", "relative_degraded")
+
+class Role(StrEnum):
+    LEADER = "leader"
+    FOLLOWER = "follower"
+
+
+class Command(StrEnum):
+    START = "start"
+    PAUSE = "pause"
+    RESUME = "resume"
+    ABORT = "abort"
+
+
+class Phase(StrEnum):
+    """Where an agent is in its mission."""
+    IDLE = "idle"                  # no plan
+    PLANNED = "planned"            # a plan, not started
+    TAKEOFF = "takeoff"
+    TRANSIT = "transit"            # flying a leg
+    HOLDING = "holding"            # on its pose, waiting out the capture rule
+    CAPTURING = "capturing"        # a capture ordered, not yet taken
+    PAUSED = "paused"
+    DONE = "done"
+    ABORTED = "aborted"
+    LANDING = "landing"
+    FAILSAFE = "failsafe"
+
+    @property
+    def flying_mission(self) -> bool:
+        """In the air and working through the plan."""
+        return self in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING)
+
+    @property
+    def on_pose(self) -> bool:
+        return self in (Phase.HOLDING, Phase.CAPTURING)
+
+
+class EventKind(StrEnum):
+    PLAN_ACCEPTED = "plan_accepted"
+    STARTED = "started"
+    PAUSED = "paused"
+    RESUMED = "resumed"
+    ABORTED = "aborted"
+    CAPTURE = "capture"
+    LEG_STARTED = "leg_started"
+    MISSION_COMPLETE = "mission_complete"
+    PEER_LOST = "peer_lost"
+    PEER_BACK = "peer_back"
+    WARNING = "warning"
+
+
+class Localization(StrEnum):
+    """Where a follower's position comes from."""
+    GNSS = "gnss"
+    RELATIVE = "relative"
+    RELATIVE_DEGRADED = "relative_degraded"
+
+
+ROLES = tuple(Role)
+COMMANDS = tuple(Command)
+PHASES = tuple(Phase)
+EVENT_KINDS = tuple(EventKind)
+LOCALIZATION = tuple(Localization)     # localization.csv's ``state`` is the index in this tuple
 
 _ID = {"min": 1, "max": 255}
 
@@ -35,9 +92,9 @@ class UavState:
     vd_m_s: float
     yaw_deg: float
     step: int = field(metadata={"min": -1})
-    phase: str = field(metadata={"choices": PHASES})
+    phase: Phase
     pose_error_m: float = field(metadata={"min": 0.0})
-    localization: str = field(metadata={"choices": LOCALIZATION})
+    localization: Localization
 
 
 @message("prediction")
@@ -72,20 +129,20 @@ class PlanAck:
     mission_id: str = field(metadata={"max_len": 128})
     accepted: bool
     reason: str
-    role: str = field(metadata={"choices": ROLES})
+    role: Role
     software_version: str = field(metadata={"max_len": 64})
 
 
 @message("mission_command")
 class MissionCommand:
     mission_id: str = field(metadata={"max_len": 128})
-    command: str = field(metadata={"choices": COMMANDS})
+    command: Command
 
 
 @message("command_ack")
 class CommandAck:
     uav_id: int = field(metadata=_ID)
-    command: str = field(metadata={"choices": COMMANDS})
+    command: Command
     accepted: bool
     reason: str
 
@@ -102,7 +159,7 @@ class CaptureOrder:
 @message("mission_event")
 class MissionEvent:
     mission_id: str = field(metadata={"max_len": 128})
-    kind: str = field(metadata={"choices": EVENT_KINDS})
+    kind: EventKind
     t_s: float
     uav_id: int = field(metadata=_ID)
     step: int = field(metadata={"min": -1})
@@ -114,10 +171,10 @@ class MissionEvent:
 class AgentStatus:
     """A slower (about 2 Hz) summary of an agent for the ground station."""
     uav_id: int = field(metadata=_ID)
-    role: str = field(metadata={"choices": ROLES})
+    role: Role
     mission_id: str = field(metadata={"max_len": 128})
     t_s: float
-    phase: str = field(metadata={"choices": PHASES})
+    phase: Phase
     autopilot_mode: str = field(metadata={"max_len": 32})
     step: int = field(metadata={"min": -1})
     steps_total: int = field(metadata={"min": 0})
@@ -128,7 +185,7 @@ class AgentStatus:
     formation_error_m: float = field(metadata={"min": 0.0})
     link_ok: bool
     peer_ok: bool
-    localization: str = field(metadata={"choices": LOCALIZATION})
+    localization: Localization
     dropped_messages: int = field(metadata={"min": 0})
 
 

@@ -54,7 +54,7 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     start = [(0.0, 0.0), (0.0, 10.0)]
     cam = None
     if args.scene:
-        from ground_station.scene import load_scene
+        from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
         start = [tuple(s) for scene in scenes for s in scene.start]
         cam = scenes[0].downward_camera

@@ -13,7 +13,8 @@ the system put together.
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass
+from collections import namedtuple
+from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 from numba import njit
@@ -52,8 +53,12 @@ class QuadParams:
     rate_max_rp_rad_s: float = 3.8
     rate_max_yaw_rad_s: float = 1.6
 
-    def packed(self) -> np.ndarray:
-        return np.array(astuple(self), dtype=np.float64)
+    def packed(self) -> "KernelParams":
+        """The parameters as the compiled kernel reads them, by name."""
+        return KernelParams(*(float(v) for v in astuple(self)))
+
+
+KernelParams = namedtuple("KernelParams", [f.name for f in fields(QuadParams)])
 
 
 @dataclass
@@ -119,16 +124,18 @@ class Quadrotors:
 
 @njit(cache=True, fastmath=False)
 def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pos, vel, quat, omega, motor, vel_int, ground):
-    (mass, jx, jy, jz, arm, kt, kq, wmax, tau_m, c_lin, c_quad, kp_xy, ki_xy, kp_z, ki_z,
-     vmax_xy, amax_xy, vmax_up, vmax_down, tilt_max, kp_rp, kp_yaw, kr_rp, kr_yaw,
-     rmax_rp, rmax_yaw) = (prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8],
-                            prm[9], prm[10], prm[11], prm[12], prm[13], prm[14], prm[15], prm[16],
-                            prm[17], prm[18], prm[19], prm[20], prm[21], prm[22], prm[23], prm[24],
-                            prm[25])
+    mass, arm, kt, kq, wmax = prm.mass_kg, prm.arm_m, prm.thrust_coeff_n_s2, prm.torque_ratio_m, prm.motor_speed_max_rad_s
+    jx, jy, jz = prm.inertia_x_kg_m2, prm.inertia_y_kg_m2, prm.inertia_z_kg_m2
+    tau_m, c_lin, c_quad = prm.motor_time_const_s, prm.drag_linear_n_s_m, prm.drag_quadratic_n_s2_m2
+    kp_xy, ki_xy, kp_z, ki_z = prm.vel_p_xy, prm.vel_i_xy, prm.vel_p_z, prm.vel_i_z
+    vmax_xy, amax_xy, vmax_up, vmax_down = (prm.speed_max_xy_m_s, prm.accel_max_xy_m_s2, prm.speed_max_up_m_s,
+                                            prm.speed_max_down_m_s)
+    tilt_max, kp_rp, kp_yaw, kr_rp, kr_yaw = prm.tilt_max_rad, prm.att_p_rp, prm.att_p_yaw, prm.rate_p_rp, prm.rate_p_yaw
+    rmax_rp, rmax_yaw = prm.rate_max_rp_rad_s, prm.rate_max_yaw_rad_s
     a = arm / math.sqrt(2.0)
     tmax = kt * wmax * wmax
     k_motor = min(1.0, dt / tau_m)
-    g = 9.81
+    g = GRAVITY_M_S2
     for _ in range(substeps):
         for n in range(pos.shape[0]):
             qw, qx, qy, qz = quat[n, 0], quat[n, 1], quat[n, 2], quat[n, 3]

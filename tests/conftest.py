@@ -20,6 +20,18 @@ DATA = Path(__file__).resolve().parent / "data"
 BIN = Path(sys.executable).parent
 
 
+TIERS = ("unit", "process", "mission", "network")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test belongs to exactly one tier (pyproject.toml: markers)."""
+    for item in items:
+        tiers = [t for t in TIERS if item.get_closest_marker(t)]
+        if len(tiers) != 1:
+            raise pytest.UsageError(f"{item.nodeid}: needs exactly one tier marker of {', '.join(TIERS)}, "
+                                    f"has {tiers or 'none'}")
+
+
 def exe(name: str) -> str:
     return str(BIN / name)
 

@@ -2,11 +2,13 @@
 import time
 
 import numpy as np
+import pytest
+from conftest import wait_for
 
 from protocol import messages as m
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 
-from conftest import wait_for
+pytestmark = pytest.mark.process
 
 
 def test_typed_messages_flow_and_bad_ones_are_dropped(router, bus):

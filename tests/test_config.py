@@ -4,6 +4,8 @@ from protocol.bus import ZenohOptions, zenoh_config
 from protocol.config import load_settings
 from protocol.errors import ConfigError
 
+pytestmark = pytest.mark.unit
+
 
 def test_defaults_file_and_overrides(tmp_path):
     f = tmp_path / "c.yaml"

@@ -6,16 +6,19 @@ from pathlib import Path
 import pytest
 import yaml
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def parsers():
+    import argparse
+
     from ground_station.cli import build_parser as gs
     from protocol.router import main as _router  # noqa: F401
+    from protocol.shell import add_common_options
     from simulator.cli import build_parser as sim
     from uav_agent.cli import build_parser as agent
-    import argparse
-    from protocol.shell import add_common_options
     router = argparse.ArgumentParser(prog="mc-router")
     add_common_options(router)
     return {"mc-gs": gs(), "mc-sim": sim(), "mc-agent": agent(), "mc-router": router}

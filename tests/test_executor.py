@@ -1,18 +1,22 @@
-"""Unit tests of the mission executor's phases (no processes)."""
+"""uav_agent/executor.py: the mission executor's phases (no processes)."""
 import numpy as np
+import pytest
+from conftest import DATA
 
-from ground_station.plan import make_plan
-from ground_station.scene import load_scene
+from ground_station.planner import make_plan
 from protocol.config import MissionSettings
 from protocol.messages import UavState
-from uav_agent.executor import MissionExecutor, ExecutorSettings, Observation
+from protocol.plan import TransitionLimits
+from protocol.scene import load_scene
+from uav_agent.executor import ExecutorSettings, MissionExecutor, Observation
 
-from conftest import DATA
+pytestmark = pytest.mark.unit
 
 
 def _executor() -> MissionExecutor:
     plan = make_plan(load_scene(DATA / "one_building.yaml"))
-    settings = ExecutorSettings(horizon=10, period_s=0.05, cruise_speed_m_s=4.5, mission=MissionSettings())
+    settings = ExecutorSettings(horizon=10, period_s=0.05, mission=MissionSettings(), transitions=plan.transitions,
+                                transition=plan.transition)
     return MissionExecutor("leader", plan, "m1", settings)
 
 
@@ -36,8 +40,8 @@ def _holding_leader_with_follower_ages(ages_s) -> list:
     """The leader on its first pose, its follower holding too but heard with the given
     ages (one per control step): the capture orders it gives."""
     plan = make_plan(load_scene(DATA / "one_building.yaml"))
-    settings = ExecutorSettings(horizon=10, period_s=0.05, cruise_speed_m_s=4.5, mission=MissionSettings(),
-                                transitions="paper")
+    settings = ExecutorSettings(horizon=10, period_s=0.05, mission=MissionSettings(), transitions="paper",
+                                transition=TransitionLimits())
     ex = MissionExecutor("leader", plan, "m1", settings)
     ex.phase, ex.ready_since = "transit", 0.0
     (north, east), yaw = ex.pose(0)
@@ -58,3 +62,96 @@ def test_a_slow_link_stalling_now_and_then_does_not_restart_the_hold():
     orders = _holding_leader_with_follower_ages(stalling)
     assert len(orders) == 1 and orders[0].capture_t_s < 10.0 + 4.0, "a capture agreed within the 4 s"
     assert not _holding_leader_with_follower_ages([2.0] * 80), "a follower unheard for 2 s is not holding"
+
+
+def test_the_executor_flies_the_planned_dip():
+    from conftest import DATA
+
+    from ground_station.planner import make_plan
+    from protocol.config import MissionSettings
+    from protocol.plan import parse_plan
+    from protocol.scene import load_scene
+    from uav_agent.executor import ExecutorSettings, MissionExecutor, Observation
+    doc = make_plan(load_scene(DATA / "one_building.yaml")).to_doc()
+    doc["legs"][1]["baseline_dip"] = 0.3
+    plan = parse_plan(doc)
+    ex = MissionExecutor("leader", plan, "m", ExecutorSettings(40, 0.05, MissionSettings(), "smooth", plan.transition))
+    ex.step = 1
+    leg = ex._transition(Observation(10.0, np.zeros(6), -30.0, 0.0, True, True, True), np.zeros(2))
+    if leg is None:                                  # waits for the follower's word, then goes without it
+        leg = ex._transition(Observation(13.0, np.zeros(6), -30.0, 0.0, True, True, True), np.zeros(2))
+    assert leg.baseline_dip == 0.3
+
+
+def _state(uav_id, north, east, phase="holding", step=0, t_s=10.0):
+    return UavState(uav_id=uav_id, t_s=t_s, north_m=north, east_m=east, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                    vd_m_s=0.0, yaw_deg=0.0, step=step, phase=phase, pose_error_m=0.0, localization="gnss")
+
+
+def _prediction(t0_s, north, east, step=0, rows=10, offset=(0.0, 6.0)):
+    from protocol.messages import PredictedTrajectory
+    states = np.zeros((rows, 6))
+    states[:, 0], states[:, 1] = north, east
+    formation = np.tile([*offset, 90.0], (rows, 1))
+    return PredictedTrajectory(uav_id=1, t0_s=t0_s, dt_s=0.05, step=step, down_m=-30.0, yaw_deg=0.0, states=states,
+                               formation=formation)
+
+
+def _follower() -> MissionExecutor:
+    ex = MissionExecutor("follower", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                   PLAN.transition))
+    ex.phase = "transit"
+    return ex
+
+
+PLAN = make_plan(load_scene(DATA / "one_building.yaml"))
+
+
+def test_the_follower_flies_the_leaders_prediction_shifted_by_the_formation():
+    ex = _follower()
+    d = ex.decide(Observation(10.0, np.zeros(6), -30.0, 0.0, True, True, True,
+                              leader_prediction=_prediction(10.0, 5.0, 5.0, offset=(1.0, 6.0)),
+                              leader_state=_state(1, 5.0, 5.0)))
+    assert np.allclose(d.ref_pos, [6.0, 11.0]) and np.allclose(d.ref_vel, 0.0)
+    assert abs(d.yaw_rad - np.pi / 2) < 1e-9, "the heading the leader plans for it"
+
+
+def test_a_stale_prediction_holds_the_formation_on_the_leaders_last_state():
+    ex = _follower()
+    d = ex.decide(Observation(20.0, np.zeros(6), -30.0, 0.0, True, True, True,
+                              leader_prediction=_prediction(10.0, 5.0, 5.0, offset=(1.0, 6.0)),
+                              leader_state=_state(1, 7.0, 2.0)))
+    assert np.allclose(d.ref_pos, [8.0, 8.0]) and ex.prediction_steps == [0, 1]
+
+
+def test_the_follower_captures_at_the_ordered_moment_once():
+    from protocol.messages import CaptureOrder
+    ex = _follower()
+    first = PLAN.steps()[0]
+    order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.1)
+    ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
+                                       leader_prediction=_prediction(t, 0.0, 0.0), leader_state=_state(1, 0, 0))
+    assert ex.decide(ob(10.0, order)).capture_sequence is None and ex.phase == "capturing"
+    d = ex.decide(ob(10.1))
+    assert d.capture_sequence == first.id + 1 and ("capture", first.id, "follower") in d.events
+    assert ex.decide(ob(10.2, order)).capture_sequence is None, "an order repeated for a done step is ignored"
+
+
+def test_pause_holds_where_it_was_and_resume_goes_back_to_the_leg():
+    ex = _follower()
+    moving = np.array([3.0, 1.0, 0.0, 4.0, 0.0, 0.0])             # at (3, 4), 1 m/s north
+    d = ex.decide(Observation(10.0, moving, -30.0, 0.0, True, True, True, commands=["pause"]))
+    assert ex.phase == "paused" and ("paused", -1, "") in d.events
+    stop = 3.0 + 1.0 / (2 * ex.cfg.brake_accel_m_s2)             # where it can stop
+    assert np.allclose(d.ref_pos, [stop, 4.0]) and np.allclose(d.ref_vel, 0.0)
+    d = ex.decide(Observation(11.0, moving, -30.0, 0.0, True, True, True, commands=["resume"]))
+    assert ex.phase != "paused" and ("resumed", -1, "") in d.events
+
+
+def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
+    ex = _executor()
+    ids = [c.id for c in ex.steps]
+    ex.resume({ids[0], ids[2]})
+    assert ex.step == 1 and ex.capture_done == {0, 2}
+    ex.resume(set(ids))
+    assert ex.step == len(ids) - 1

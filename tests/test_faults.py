@@ -6,15 +6,16 @@ import time
 
 import numpy as np
 import pytest
+from conftest import DATA, wait_for
 
 from ground_station.operations import GroundStation, new_mission_id
-from ground_station.plan import make_plan
-from ground_station.scene import load_scene
+from ground_station.planner import make_plan
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.keys import Keys
 from protocol.messages import MissionEvent
+from protocol.scene import load_scene
 
-from conftest import DATA, wait_for
+pytestmark = pytest.mark.mission
 
 SCENE = str(DATA / "one_building.yaml")
 

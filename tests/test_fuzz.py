@@ -15,17 +15,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings, strategies as st
+from conftest import agent_side_mavlink
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from conftest import agent_side_mavlink
 from ground_station.launcher import free_tcp_port
-from ground_station.plan import make_plan, parse_plan, parse_plan_text
-from ground_station.scene import load_scene, parse_scene
+from ground_station.planner import make_plan
 from protocol import px4
 from protocol.errors import MulticoverError
+from protocol.plan import parse_plan, parse_plan_text
+from protocol.scene import load_scene, parse_scene
 from simulator.autopilot import Autopilot, AutopilotSettings, VehicleView
 from simulator.mavlink_link import UdpLink
+
+pytestmark = pytest.mark.unit
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCENE = yaml.safe_load((ROOT / "scenes" / "paper.yaml").read_text())
@@ -185,7 +189,7 @@ def autopilot_link():
 
 
 def _receive(link: UdpLink, expected: int) -> list:
-    out, deadline = [], time.monotonic() + 1.0
+    out, deadline = [], time.monotonic() + 0.3
     while time.monotonic() < deadline:
         out += link.receive()
         if len(out) + link.bad_packets >= expected:

@@ -11,8 +11,9 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import DATA, exe, wait_for
+
+pytestmark = pytest.mark.mission
 
 SCENE = str(DATA / "one_building.yaml")
 

@@ -12,17 +12,19 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import DATA, wait_for
+from test_faults import _try, finish_after_outage
+
 from ground_station.launcher import Stack, free_tcp_port
 from ground_station.operations import GroundStation, new_mission_id
-from ground_station.plan import make_plan
+from ground_station.planner import make_plan
 from ground_station.run_report import summarize
-from ground_station.scene import load_scene
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.keys import Keys
 from protocol.messages import MissionEvent
-from test_faults import _try, finish_after_outage
+from protocol.scene import load_scene
+
+pytestmark = pytest.mark.network
 
 SCENE = str(DATA / "one_building.yaml")
 

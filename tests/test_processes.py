@@ -3,12 +3,13 @@ import signal
 import time
 
 import pytest
+from conftest import DATA, exe, wait_for
 
 from protocol import codec
 from protocol.keys import Keys
 from protocol.messages import PlanAck, UavState, UwbRange
 
-from conftest import DATA, exe, wait_for
+pytestmark = pytest.mark.process
 
 SCENE = str(DATA / "one_building.yaml")
 

@@ -1,9 +1,9 @@
-"""The follower's relative filter and the formation's motion over a leg (pure)."""
+"""uav_agent/relative_fusion.py: the follower's relative filter."""
 import math
 
 import numpy as np
+import pytest
 
-from protocol.transition import Transition, polar_blend
 from uav_agent.relative_fusion import FusionSettings, RelativeFilter
 
 
@@ -23,6 +23,9 @@ def fly(filt, truth, t_end, rng, fix_every=4, delay_steps=2, outliers=()):
         if filt.r is not None:
             errs.append(np.linalg.norm(filt.r - truth.pos(t)))
     return np.array(errs)
+
+
+pytestmark = pytest.mark.unit
 
 
 class Swing:
@@ -70,46 +73,6 @@ def test_state_degrades_then_falls_back_to_gnss():
     assert f.state(11.0) == "gnss"
     f.fix(11.0, np.array([5.0, 0.0]))
     assert f.state(11.5) == "relative"
-
-
-def test_polar_blend_turns_a_swapping_formation_around_the_leader():
-    u = np.linspace(0, 1, 101)
-    off = polar_blend(np.array([0.0, 10.0]), np.array([0.0, -4.0]), u)
-    assert np.allclose(off[0], [0, 10]) and np.allclose(off[-1], [0, -4], atol=1e-9)
-    assert np.linalg.norm(off, axis=1).min() >= 4.0 - 1e-9       # never through the leader
-
-
-def test_neither_uav_exceeds_the_limits_on_a_leg():
-    leg = Transition.plan(0.0, [0, 0], [40, 0], [0, 10], [0, -10], (0.0, 0.0), (0.0, 0.0), 4.5, 1.2,
-                          math.radians(30))
-    t = np.linspace(0, leg.duration_s, 4001)
-    r = leg.sample(t)
-    for path in (r["pos"], r["pos"] + r["offset"]):
-        v = np.linalg.norm(np.diff(path, axis=0), axis=1) / np.diff(t)
-        assert v.max() <= 4.5 * 1.01
-    fol_len = np.linalg.norm(np.diff(r["pos"] + r["offset"], axis=0), axis=1).sum()
-    assert fol_len > 40 * 1.1                          # the follower's path is the longer one ...
-    assert leg.duration_s > 40 / 4.5 + 4.5 / 1.2       # ... and sets the pace
-
-
-def test_overlap_of_footprints_with_collinear_edges_is_exact():
-    from protocol.downward_camera import polygon_overlap
-    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
-    for dx in (0.0, 2.0, 5.0, 9.99):
-        assert abs(polygon_overlap(square, square + [dx, 0.0]) - (10.0 - dx) / 10.0) < 1e-9
-    assert polygon_overlap(square, square + [0.0, 10.5]) == 0.0
-    assert abs(polygon_overlap(square, square[::-1] + [3.0, 4.0]) - 0.42) < 1e-9     # either orientation
-
-
-def test_planned_legs_keep_the_downward_cameras_overlapping():
-    from ground_station.plan import make_plan
-    from ground_station.scene import load_scene
-    from conftest import DATA
-    plan = make_plan(load_scene(str(DATA / "one_building.yaml")))
-    legs = plan.raw["legs"]
-    assert [leg["to"] for leg in legs] == list(plan.order)
-    assert min(leg["min_overlap"] for leg in legs) >= 0.5
-    assert min(leg["min_separation_m"] for leg in legs) >= plan.raw["limits"]["b_min_m"] - 1e-6
 
 
 def test_a_fix_keeps_its_range_and_direction_with_the_filtered_height():

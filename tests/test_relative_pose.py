@@ -6,6 +6,8 @@ from protocol.downward_camera import DownwardCamera
 from simulator.camera import GroundRenderer
 from uav_agent.relative_pose import extract, match, relative_position
 
+pytestmark = pytest.mark.unit
+
 CAM = DownwardCamera()
 
 

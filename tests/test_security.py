@@ -7,14 +7,15 @@ import threading
 import time
 
 import pytest
-
 from conftest import exe
+
 from protocol.errors import ConfigError
 from protocol.mavlink_signing import load_signing_key, write_signing_key
 from protocol.zenoh_security import read_password, write_fleet_security
 from uav_agent.autopilot_client import AutopilotClient, mav
 
 
+@pytest.mark.unit
 def test_signing_key_files_are_checked(tmp_path):
     good = tmp_path / "k"
     key = write_signing_key(good)
@@ -44,6 +45,7 @@ def _arm_with(url: str, key: bytes | None, hear: bool = True) -> AutopilotClient
     return c
 
 
+@pytest.mark.process
 @pytest.mark.timeout(60)
 def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, popen):
     from ground_station.launcher import free_port_offset
@@ -69,8 +71,9 @@ def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, po
 
 
 def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
-    from protocol.bus import Bus, ZenohOptions, zenoh_config
     import yaml
+
+    from protocol.bus import Bus, ZenohOptions, zenoh_config
     if user is None:
         return Bus(zenoh_config(ZenohOptions(connect=(endpoint,))))
     bus = yaml.safe_load(paths[user].read_text())["bus"]
@@ -78,13 +81,16 @@ def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
                                          password=read_password(bus["password_file"]))))
 
 
+@pytest.mark.process
 @pytest.mark.timeout(90)
 def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_path, popen):
     """usrpwd authentication and the fleet's access control on the router: a client
     without the password hears nothing; an agent cannot speak for the other agent;
     the simulator cannot upload a plan; the ground station can."""
     import time
+
     from conftest import wait_for
+
     from ground_station.launcher import free_tcp_port
     from protocol.codec import decode, encode
     from protocol.keys import Keys
@@ -122,12 +128,14 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
             bus.close()
 
 
+@pytest.mark.unit
 def test_the_agent_drops_garbage_and_implausible_telemetry_from_its_autopilot():
     """Random bytes, NaN, infinite and absurd LOCAL_POSITION_NED and ATTITUDE from the
     autopilot's port: never in the client's state (so never into the estimator, the
     MPC or a setpoint), counted; valid telemetry after them is taken."""
     import math
     import random
+
     from conftest import agent_side_mavlink
     rng = random.Random(5)
     with agent_side_mavlink() as (client, fake, send_raw):
@@ -147,12 +155,14 @@ def test_the_agent_drops_garbage_and_implausible_telemetry_from_its_autopilot():
         assert all(math.isfinite(a) for a in client.attitude_rad)
 
 
+@pytest.mark.process
 @pytest.mark.timeout(90)
 def test_tls_admits_only_holders_of_a_fleet_certificate(tmp_path, popen):
     """Mutual TLS with the fleet's own CA (mc-gs secure-fleet --listen tls/...): a client
     with its fleet certificate talks; one without a certificate, one with another
     fleet's certificate and a plain-TCP one never get a session."""
     from conftest import wait_for
+
     from ground_station.launcher import free_tcp_port
     from protocol.bus import Bus, ZenohOptions, zenoh_config
     from protocol.messages import UwbRange

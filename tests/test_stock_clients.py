@@ -4,8 +4,9 @@ import subprocess
 import time
 
 import pytest
-
 from conftest import exe
+
+pytestmark = pytest.mark.process
 
 mavsdk = pytest.importorskip("mavsdk")
 

@@ -17,8 +17,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer", type=int, help="the other UAV's id (default: 2 for the leader, 1 for a follower)")
     p.add_argument("--mavlink", help="MAVLink URL (default udpin:127.0.0.1:(14540 + id - 1))")
     p.add_argument("--port-offset", type=int, default=0, help="shift the default MAVLink port by this much")
-    p.add_argument("--relloc", choices=("on", "off"), default="off",
-                   help="relative localization from the downward cameras and UWB (default off; mc-demo turns it on)")
+    p.add_argument("--relloc", choices=("on", "off"), default="on",
+                   help="relative localization from the downward cameras and UWB (default on; off: the follower "
+                        "flies on its own GNSS, and the formation is off by the two GNSS errors' difference)")
     p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
     p.add_argument("--lockstep", action="store_true",
                    help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
@@ -50,8 +51,9 @@ def serve(ctx: ProcessContext) -> int:
         if agent.executor is not None and sum(agent.executor.prediction_steps):
             fresh, stale = agent.executor.prediction_steps
             log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)
-        if agent.lockstep_waits[0]:
-            log.info("lockstep: waited for the leader's prediction %d steps, missed it %d", *agent.lockstep_waits)
+        if agent.lockstep is not None and agent.lockstep.waited:
+            log.info("lockstep: waited for the leader's prediction %d steps, missed it %d", agent.lockstep.waited,
+                     agent.lockstep.missed)
         agent.client.close()
         if agent.localizer is not None:
             agent.localizer.close()

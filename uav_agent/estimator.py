@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import UavModel
+from protocol.model import UavModel
 
 
 @dataclass(frozen=True)

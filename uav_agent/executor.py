@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ground_station.plan import Plan
-from protocol.config import MissionSettings
-from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
+from protocol.config import MissionSettings, Settings
+from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajectory, UavState
+from protocol.plan import Plan, TransitionLimits
 from protocol.transition import Transition, wrap_rad
 
 from . import trajectory
@@ -73,17 +73,22 @@ class Decision:
 class ExecutorSettings:
     horizon: int
     period_s: float
-    cruise_speed_m_s: float
     mission: MissionSettings
+    transitions: str                      # paper: straight line and jumps; smooth: planned transitions
+    transition: TransitionLimits          # the legs' speed, acceleration and turn rate
     stale_prediction_s: float = 0.15
-    transitions: str = "paper"            # paper: straight line and jumps; smooth: planned transitions
-    transition_accel_m_s2: float = 1.2    # below the vehicle's 1.5 m/s^2, a margin for tracking
-    yaw_rate_deg_s: float = 30.0
     leg_announce_s: float = 0.15          # a leg starts at least this long after the leader plans it
     brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
+
+    @classmethod
+    def of(cls, settings: Settings, plan: Plan) -> "ExecutorSettings":
+        """The process settings and what the plan says of its legs."""
+        c = settings.control
+        return cls(horizon=c.horizon, period_s=c.period_s, mission=settings.mission, transitions=plan.transitions,
+                   transition=plan.transition, stale_prediction_s=c.stale_prediction_periods * c.period_s)
 
 
 class MissionExecutor:
@@ -91,8 +96,8 @@ class MissionExecutor:
         self.role, self.plan, self.mission_id, self.cfg = role, plan, mission_id, cfg
         self.index = 0 if role == "leader" else 1
         self.steps = plan.steps()
-        self.phase = "planned"
-        self.after_landing = "done"       # or "aborted": the phase once on the ground, disarmed
+        self.phase = Phase.PLANNED
+        self.after_landing = Phase.DONE       # or ABORTED: the phase once on the ground, disarmed
         self.step = 0
         self.paused_from: str | None = None
         self.hold_since: float | None = None
@@ -110,6 +115,14 @@ class MissionExecutor:
         self.follower_ages: deque[tuple[float, float]] = deque()
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
+
+    @property
+    def phase(self) -> Phase:
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: Phase | str) -> None:
+        self._phase = Phase(value)
 
     def resume(self, captured_constellations: set[int]) -> None:
         """Continue a mission of which these constellations are already captured (an
@@ -139,20 +152,20 @@ class MissionExecutor:
         d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
-        if self.phase in ("planned", "done", "aborted", "landing"):
-            if self.phase == "landing" and ob.offboard and self._once(LAND, ob.t_s):
+        if self.phase in (Phase.PLANNED, Phase.DONE, Phase.ABORTED, Phase.LANDING):
+            if self.phase == Phase.LANDING and ob.offboard and self._once(LAND, ob.t_s):
                 d.actions.append(LAND)
-            if self.phase == "landing" and not ob.armed and not ob.in_air:
+            if self.phase == Phase.LANDING and not ob.armed and not ob.in_air:
                 self.phase = self.after_landing
             d.ref_pos = None
             return self._finish(d)
-        if self.phase != "takeoff" and ob.armed and ob.in_air and not ob.offboard:
+        if self.phase != Phase.TAKEOFF and ob.armed and ob.in_air and not ob.offboard:
             # after a failsafe (a frozen process, a lost link): streaming again, ask again
             if self._once(OFFBOARD, ob.t_s, 1.5):
                 d.actions.append(OFFBOARD)
-        if self.phase == "takeoff":
+        if self.phase == Phase.TAKEOFF:
             self._takeoff(ob, d)
-        elif self.phase == "paused":
+        elif self.phase == Phase.PAUSED:
             self._hold_here(ob, d, "paused")
         elif not ob.peer_alive:
             self._hold_here(ob, d, "peer lost")
@@ -171,20 +184,20 @@ class MissionExecutor:
         return d
 
     def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
-        if cmd == "start" and self.phase == "planned":
-            self.phase = "takeoff"
-            d.events.append(("started", -1, f"{self.role} starting"))
-        elif cmd == "pause" and self.phase in ("transit", "holding", "capturing", "takeoff"):
-            self.paused_from, self.phase = self.phase, "paused"
+        if cmd == "start" and self.phase == Phase.PLANNED:
+            self.phase = Phase.TAKEOFF
+            d.events.append((EventKind.STARTED, -1, f"{self.role} starting"))
+        elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
+            self.paused_from, self.phase = self.phase, Phase.PAUSED
             self.hold_pos = ob.state[[0, 3]].copy()
-            d.events.append(("paused", -1, ""))
-        elif cmd == "resume" and self.phase == "paused":
-            self.phase, self.paused_from = self.paused_from or "transit", None
+            d.events.append((EventKind.PAUSED, -1, ""))
+        elif cmd == "resume" and self.phase == Phase.PAUSED:
+            self.phase, self.paused_from = self.paused_from or Phase.TRANSIT, None
             self.hold_since = None
-            d.events.append(("resumed", -1, ""))
-        elif cmd == "abort" and self.phase not in ("done", "aborted"):
-            self.phase, self.after_landing = "landing", "aborted"
-            d.events.append(("aborted", -1, "abort commanded: landing"))
+            d.events.append((EventKind.RESUMED, -1, ""))
+        elif cmd == "abort" and self.phase not in (Phase.DONE, Phase.ABORTED):
+            self.phase, self.after_landing = Phase.LANDING, Phase.ABORTED
+            d.events.append((EventKind.ABORTED, -1, "abort commanded: landing"))
 
     def _takeoff(self, ob: Observation, d: Decision) -> None:
         self.streaming_since = self.streaming_since if self.streaming_since is not None else ob.t_s
@@ -202,7 +215,7 @@ class MissionExecutor:
             if ob.t_s - self.streaming_since > self.cfg.offboard_after_s and self._once(OFFBOARD, ob.t_s, 1.0):
                 d.actions.append(OFFBOARD)
             return
-        self.phase, self.ready_since, self.hold_since = "transit", ob.t_s, None
+        self.phase, self.ready_since, self.hold_since = Phase.TRANSIT, ob.t_s, None
         self.hold_pos = ob.state[[0, 3]].copy()
 
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting") -> None:
@@ -217,7 +230,7 @@ class MissionExecutor:
     def _leader(self, ob: Observation, d: Decision) -> None:
         fol = ob.follower_state
         self._note_follower_age(ob)
-        follower_up = fol is not None and fol.phase in ("transit", "holding", "capturing")
+        follower_up = fol is not None and fol.phase.flying_mission
         if not follower_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
             self._hold_here(ob, d, "waiting for the follower")
             return
@@ -227,7 +240,7 @@ class MissionExecutor:
             self._smooth_reference(ob, d, pos)
         else:
             follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
-            d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.cruise_speed_m_s,
+            d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.transition.speed_m_s,
                                                             self.cfg.period_s, self.cfg.horizon)
             d.yaw_rad = yaw
             d.formation = np.tile([*self.offset(self.step), math.degrees(follower_yaw)], (self.cfg.horizon, 1))
@@ -237,22 +250,22 @@ class MissionExecutor:
         speed = ob.speed_m_s
         mine = self._still_on_pose(err, speed) and abs(
             wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
-        theirs = (fol is not None and fol.step == self.step and fol.phase in ("holding", "capturing")
+        theirs = (fol is not None and fol.step == self.step and fol.phase.on_pose
                   and ob.t_s - fol.t_s < self._fresh_s())
-        if self.phase == "capturing":
+        if self.phase == Phase.CAPTURING:
             if ob.t_s + 1e-9 >= self.capture_at:
                 c = self.steps[self.step]
                 d.capture_sequence = c.id + 1
-                d.events.append(("capture", c.id, f"step {self.step + 1} of {len(self.steps)}"))
+                d.events.append((EventKind.CAPTURE, c.id, f"step {self.step + 1} of {len(self.steps)}"))
                 self.capture_done.add(self.step)
                 self._advance(d)
             return
-        self.phase = "holding" if err < 2.0 else "transit"
+        self.phase = Phase.HOLDING if err < 2.0 else Phase.TRANSIT
         if mine and theirs:
             self.hold_since = self.hold_since if self.hold_since is not None else ob.t_s
             if ob.t_s - self.hold_since + 1e-9 >= m.capture_hold_s:
                 self.capture_at = ob.t_s + self._capture_lead_s()
-                self.phase = "capturing"
+                self.phase = Phase.CAPTURING
                 c = self.steps[self.step]
                 d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
                                                capture_t_s=self.capture_at)
@@ -321,8 +334,8 @@ class MissionExecutor:
         fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
         self.leg = Transition.plan(
             ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, off0, self.offset(self.step),
-            (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.cruise_speed_m_s, self.cfg.transition_accel_m_s2,
-            math.radians(self.cfg.yaw_rate_deg_s), self.plan.baseline_dip(self.steps[self.step].id))
+            (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.transition.speed_m_s, self.cfg.transition.accel_m_s2,
+            self.cfg.transition.yaw_rate_rad_s, self.plan.baseline_dip(self.steps[self.step].id))
         self.leg_step, self.hold_reason = self.step, None
         return self.leg
 
@@ -335,15 +348,15 @@ class MissionExecutor:
     def _advance(self, d: Decision) -> None:
         self.hold_since, self.capture_at = None, None
         if self.step + 1 >= len(self.steps):
-            self.phase = "done"
-            d.events.append(("mission_complete", -1, f"{len(self.steps)} constellations captured"))
+            self.phase = Phase.DONE
+            d.events.append((EventKind.MISSION_COMPLETE, -1, f"{len(self.steps)} constellations captured"))
             if self.cfg.mission.on_complete == "land":
-                self.phase = "landing"
+                self.phase = Phase.LANDING
             return
         self.step += 1
         self.step_started_s = None
-        self.phase = "transit"
-        d.events.append(("leg_started", self.steps[self.step].id, f"step {self.step + 1}"))
+        self.phase = Phase.TRANSIT
+        d.events.append((EventKind.LEG_STARTED, self.steps[self.step].id, f"step {self.step + 1}"))
 
     # ------------------------------------------------------------ follower
     def _follower(self, ob: Observation, d: Decision) -> None:
@@ -354,7 +367,7 @@ class MissionExecutor:
         if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
             o = self.last_order
             d.capture_sequence = o.constellation + 1
-            d.events.append(("capture", o.constellation, "follower"))
+            d.events.append((EventKind.CAPTURE, o.constellation, "follower"))
             self.capture_done.add(o.step)
             self.last_order = None
         if pred is None:
@@ -386,8 +399,8 @@ class MissionExecutor:
         speed = ob.speed_m_s
         on_pose = (self._still_on_pose(d.pose_error_m, speed)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
-        if lead is not None and lead.phase in ("done", "landing") and pred.step >= len(self.steps) - 1 \
+        if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done:
-            self.phase = "landing" if m.on_complete == "land" else "done"
+            self.phase = Phase.LANDING if m.on_complete == "land" else Phase.DONE
             return
-        self.phase = "capturing" if self.last_order else ("holding" if on_pose else "transit")
+        self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)

@@ -17,32 +17,43 @@ from dataclasses import dataclass
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from osqp import SolverStatus
 
-from .model import UavModel
+from protocol.config import ControlSettings
+from protocol.model import UavModel
 
 NX, NU = 6, 2
 POS, VEL, ACC = (0, 3), (1, 4), (2, 5)
 OCTAGON = np.array([[1.0, 0.0], [0.0, 1.0], [math.sqrt(0.5), math.sqrt(0.5)], [math.sqrt(0.5), -math.sqrt(0.5)]])
 OCTAGON_SCALE = math.cos(math.pi / 8)   # faces of the octagon inscribed in the circle
+SOLVED = (SolverStatus.OSQP_SOLVED, SolverStatus.OSQP_SOLVED_INACCURATE)
+CUT_SHORT = (SolverStatus.OSQP_MAX_ITER_REACHED, SolverStatus.OSQP_TIME_LIMIT_REACHED)   # usable if close enough
 
 
 @dataclass(frozen=True)
 class MpcSettings:
-    horizon: int = 40
-    period_s: float = 0.05
-    speed_max_m_s: float = 5.0
-    accel_max_m_s2: float = 1.5
-    weight_position: float = 3.0
+    horizon: int = ControlSettings.horizon          # the tunables' defaults are the settings file's
+    period_s: float = ControlSettings.period_s
+    speed_max_m_s: float = ControlSettings.speed_max_m_s
+    accel_max_m_s2: float = ControlSettings.accel_max_m_s2
+    weight_position: float = ControlSettings.weight_position
     weight_terminal: float = 50.0
     weight_velocity: float = 1.0
-    weight_input: float = 0.05
-    weight_input_rate: float = 3.0
+    weight_input: float = ControlSettings.weight_input
+    weight_input_rate: float = ControlSettings.weight_input_rate
     weight_slack: float = 1000.0          # soft speed and acceleration bounds
     weight_slack_linear: float = 1000.0
     eps_abs: float = 1e-4
     max_iter: int = 4000
     time_limit_s: float = 0.03           # stay well inside the 50 ms control period
     accept_residual: float = 1e-2        # an iterate cut by max_iter is used if this close
+
+    @classmethod
+    def of(cls, control: ControlSettings) -> "MpcSettings":
+        """The MPC of the process settings' control section (its tunables live there)."""
+        return cls(horizon=control.horizon, period_s=control.period_s, speed_max_m_s=control.speed_max_m_s,
+                   accel_max_m_s2=control.accel_max_m_s2, weight_position=control.weight_position,
+                   weight_input=control.weight_input, weight_input_rate=control.weight_input_rate)
 
 
 @dataclass(frozen=True)
@@ -151,7 +162,7 @@ class FormationMpc:
         elapsed = time.perf_counter() - t0
         status = str(res.info.status)
         ok = res.x is not None and np.isfinite(res.x).all() and (
-            res.info.status_val in (1, 2) or (res.info.status_val in (7, 8) and res.info.prim_res < s.accept_residual))
+            res.info.status_val in SOLVED or (res.info.status_val in CUT_SHORT and res.info.prim_res < s.accept_residual))
         if not ok:
             return self._fallback(x0, origin, ref_vel, status, int(res.info.iter), elapsed)
         z = res.x

@@ -1,14 +1,14 @@
-"""The MPC, the estimator and the reference generation, without processes."""
+"""uav_agent/formation_mpc.py: the MPC against its limits and an exact QP solver."""
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from protocol.model import load_model
 from uav_agent import trajectory
-from uav_agent.estimator import HorizontalKalman
 from uav_agent.formation_mpc import OCTAGON, OCTAGON_SCALE, FormationMpc, MpcSettings
-from uav_agent.model import AxisModel, UavModel, load_model
 
 MODEL = load_model()
+pytestmark = pytest.mark.unit
 
 
 def rollout(mpc, x, target, steps, speed=4.5):
@@ -23,15 +23,6 @@ def rollout(mpc, x, target, steps, speed=4.5):
     return np.array(xs), np.array(us)
 
 
-def test_model_file_and_exact_discretisation():
-    assert MODEL.north.a1 == 0.0 and MODEL.north.a2 < 0 and MODEL.north.b3 > 0
-    Ad, Bd = MODEL.discrete(0.05)
-    A, B = MODEL.continuous()
-    x, u = np.array([0, 1.0, 0.2, 0, -1.0, 0.1]), np.array([2.0, -1.0])
-    fine = x.copy()
-    for _ in range(5000):
-        fine = fine + 1e-5 * (A @ fine + B @ u)
-    assert np.allclose(Ad @ x + Bd @ u, fine, atol=1e-4)
 
 
 def test_reaches_the_target_without_steady_state_error_and_within_limits():
@@ -97,33 +88,3 @@ def test_first_inputs_match_an_exact_solver_along_a_mission():
     assert worst < 1e-3
 
 
-def test_kalman_estimates_velocity_and_acceleration():
-    kf = HorizontalKalman(MODEL, 0.05)
-    Ad, Bd = MODEL.discrete(0.05)
-    x = np.zeros(6)
-    rng = np.random.default_rng(1)
-    u = np.array([3.0, -2.0])
-    est = None
-    for k in range(200):
-        x = Ad @ x + Bd @ u
-        est = kf.update(x[[0, 3]] + 0.1 * rng.standard_normal(2), x[[1, 4]] + 0.03 * rng.standard_normal(2),
-                        (k + 1) * 0.05, u)
-    err = np.abs(est - x)
-    assert err[[0, 1, 3, 4]].max() < 0.05 and err[[2, 5]].max() < 0.2     # acceleration: only from velocity
-
-
-def test_shifted_prediction_aligns_by_time_and_extrapolates():
-    states = np.zeros((10, 6))
-    states[:, 0] = np.arange(1, 11) * 0.5            # moving north at 10 m/s, rows at t0 + k dt
-    states[:, 2] = 10.0
-    pos, vel = trajectory.shifted_prediction(1.0, 0.05, states, 1.1, 0.05, 12, np.array([0.0, 2.0]))
-    assert np.allclose(pos[0], [1.5, 2.0]) and np.allclose(vel[:, 0], 10.0)
-    assert np.allclose(pos[-1], [7.0, 2.0])          # beyond the last row (t = 1.5): its velocity
-
-
-def test_model_file_errors_are_named(tmp_path):
-    from protocol.errors import ConfigError
-    f = tmp_path / "m.json"
-    f.write_text('{"axes": {"north": {"a1": 0}}}')
-    with pytest.raises(ConfigError, match="m.json"):
-        load_model(f)

@@ -4,11 +4,14 @@ import dataclasses
 import msgpack
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from protocol import codec, messages as m
+from protocol import codec
+from protocol import messages as m
 from protocol.errors import ProtocolError
-from protocol.keys import Keys
+
+pytestmark = pytest.mark.unit
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1e9, max_value=1e9)
 
@@ -126,11 +129,3 @@ def test_random_bytes_never_crash(raw):
             pass
 
 
-def test_keys_are_built_in_one_place():
-    k = Keys("alpha")
-    assert k.prediction(1) == "mc/alpha/uav/1/prediction"
-    assert k.camera(2) == "mc/alpha/sim/uav/2/camera/down"
-    assert k.alive("agent", 3) == "mc/alpha/alive/agent/3"
-    assert Keys.alive_id("mc/alpha/alive/agent/3") == ("agent", "3")
-    with pytest.raises(ValueError, match="fleet"):
-        Keys("a/b")

@@ -1,0 +1,245 @@
+"""The scene file (design.md, fixed): buildings, the cameras, the start, and the keys
+added since (origin, views, polygons, geojson, battery).
+
+:func:`load_scene` validates every key and raises :class:`SceneError` naming the key
+and the problem; unknown keys are errors. Every default of the format is stated here
+once.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .document import Reader
+from .downward_camera import DownwardCamera
+from .errors import SceneError
+
+DEFAULT_VIEWS = 2
+MAX_VIEWS = 4
+DEFAULT_WEIGHTS = (1.0, 1.0)
+DEFAULT_MIN_DISTANCE_M = 5.0       # clearance between a camera and its wall
+DEFAULT_MIN_BASELINE_M = 2.0       # clearance between two UAVs of a constellation
+
+_read = Reader(SceneError)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The forward-facing capture camera of paper Fig. 2 (1D model)."""
+    focal_length_mm: float
+    aperture_deg: float
+    resolution_px: int
+
+
+@dataclass(frozen=True)
+class Origin:
+    """The mission frame's origin on the ground, WGS84."""
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    def to_doc(self) -> dict:
+        return {"lat_deg": self.lat_deg, "lon_deg": self.lon_deg, "alt_amsl_m": self.alt_amsl_m}
+
+
+@dataclass(frozen=True)
+class Battery:
+    endurance_s: float        # hover flight time on a full battery
+    reserve: float            # share of it kept in reserve
+    swap_s: float             # time to swap on the ground
+
+
+@dataclass(frozen=True)
+class Cuboid:
+    center: tuple[float, float]
+    size: tuple[float, float]
+    yaw_deg: float
+    height_m: float
+
+    def corners(self) -> np.ndarray:
+        """Footprint corners (north, east), counter-clockwise in the (north, east) plane."""
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        rot = np.array([[c, -s], [s, c]])
+        return local @ rot.T + np.asarray(self.center)
+
+    def contains(self, point: np.ndarray, margin_m: float = 0.0) -> bool:
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        d = np.asarray(point, float) - np.asarray(self.center)
+        lx, ly = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+        return abs(lx) <= self.size[0] / 2 + margin_m and abs(ly) <= self.size[1] / 2 + margin_m
+
+    def to_doc(self) -> dict:
+        return {"center": list(self.center), "size": list(self.size), "yaw_deg": self.yaw_deg,
+                "height_m": self.height_m}
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A building footprint of any shape: its outline (north, east), closed implicitly."""
+    points: tuple[tuple[float, float], ...]
+    height_m: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    flight_altitude_m: float
+    camera: Camera
+    min_resolution_px_per_m: float
+    weights: tuple[float, float]          # (w1 depth, w2 match), Eq. 5
+    start: tuple[tuple[float, float], ...]
+    cuboids: tuple[Cuboid, ...]
+    min_distance_m: float = DEFAULT_MIN_DISTANCE_M
+    min_baseline_m: float = DEFAULT_MIN_BASELINE_M
+    downward_camera: DownwardCamera = field(default_factory=DownwardCamera)
+    views: int = DEFAULT_VIEWS
+    origin: Origin | None = None
+    polygons: tuple[Footprint, ...] = ()
+    geojson: Path | None = None
+    battery: Battery | None = None
+
+    @property
+    def teams(self) -> int:
+        return len(self.start) // self.views
+
+
+_TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
+        "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
+        "polygons", "geojson", "battery"}
+_REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "start"}
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene YAML file."""
+    text = _read.read_text(path)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SceneError(f"{path}: not valid YAML ({exc})") from None
+    return _read.within(str(path), parse_scene, data, Path(path).parent)
+
+
+def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
+    """Validate a scene document; ``base_dir`` resolves a relative ``geojson`` path."""
+    m = _read.mapping(data, "scene", _TOP, _REQUIRED)
+    if not any(k in m for k in ("cuboids", "polygons", "geojson")):
+        _read.fail("cuboids", "missing key (a scene needs cuboids, polygons or geojson)")
+    views = _read.integer(m.get("views", DEFAULT_VIEWS), "views", DEFAULT_VIEWS, MAX_VIEWS)
+    start = _start(m["start"], views)
+    cuboids = tuple(_cuboid(c, f"cuboids[{i}]") for i, c in enumerate(_read.list(m.get("cuboids", []), "cuboids")))
+    polygons = tuple(_footprint(p, f"polygons[{i}]")
+                     for i, p in enumerate(_read.list(m.get("polygons", []), "polygons")))
+    origin = _origin(m["origin"]) if "origin" in m else None
+    geojson = None
+    if "geojson" in m:
+        if origin is None:
+            _read.fail("geojson", "needs `origin` (the mission frame's origin in WGS84)")
+        geojson = (base_dir or Path.cwd()) / _read.string(m["geojson"], "geojson")
+    scene = Scene(
+        name=_read.string(m["name"], "name"),
+        flight_altitude_m=_read.number(m["flight_altitude_m"], "flight_altitude_m", positive=True),
+        camera=_camera(m["camera"]),
+        min_resolution_px_per_m=_read.number(m["min_resolution_px_per_m"], "min_resolution_px_per_m",
+                                             positive=True),
+        weights=_weights(m.get("weights", {})),
+        start=start, cuboids=cuboids,
+        min_distance_m=_read.number(m.get("min_distance_m", DEFAULT_MIN_DISTANCE_M), "min_distance_m",
+                                    positive=True),
+        min_baseline_m=_read.number(m.get("min_baseline_m", DEFAULT_MIN_BASELINE_M), "min_baseline_m",
+                                    positive=True),
+        downward_camera=_downward_camera(m.get("downward_camera", {})),
+        views=views, origin=origin, polygons=polygons, geojson=geojson,
+        battery=_battery(m["battery"]) if "battery" in m else None)
+    for i, p in enumerate(scene.start):
+        for j, c in enumerate(scene.cuboids):
+            if c.contains(np.array(p)):
+                _read.fail(f"start[{i}]", f"{list(p)} lies inside cuboids[{j}]")
+    return scene
+
+
+def _start(value: Any, views: int) -> tuple[tuple[float, float], ...]:
+    starts = _read.list(value, "start")
+    if len(starts) < views:
+        _read.fail("start", f"needs at least {views} UAVs for {views} views (leader first), got {len(starts)}")
+    if len(starts) % views:
+        _read.fail("start", f"{len(starts)} UAVs do not make teams of {views} (views): "
+                            f"give a multiple of {views}")
+    return tuple(_read.pair(p, f"start[{i}]") for i, p in enumerate(starts))
+
+
+def _camera(value: Any) -> Camera:
+    c = _read.mapping(value, "camera", {"focal_length_mm", "aperture_deg", "resolution_px"},
+                      {"focal_length_mm", "aperture_deg", "resolution_px"})
+    aperture = _read.number(c["aperture_deg"], "camera.aperture_deg", positive=True)
+    if aperture >= 180:
+        _read.fail("camera.aperture_deg", f"{aperture} must be below 180")
+    return Camera(_read.number(c["focal_length_mm"], "camera.focal_length_mm", positive=True), aperture,
+                  int(_read.number(c["resolution_px"], "camera.resolution_px", positive=True, integer=True)))
+
+
+def _weights(value: Any) -> tuple[float, float]:
+    w = _read.mapping(value, "weights", {"depth", "match"})
+    return (_read.number(w.get("depth", DEFAULT_WEIGHTS[0]), "weights.depth", lo=0.0),
+            _read.number(w.get("match", DEFAULT_WEIGHTS[1]), "weights.match", lo=0.0))
+
+
+def _downward_camera(value: Any) -> DownwardCamera:
+    d = _read.mapping(value, "downward_camera", {"hfov_deg", "width_px", "height_px"})
+    default = DownwardCamera()
+    return DownwardCamera(
+        int(_read.number(d.get("width_px", default.width_px), "downward_camera.width_px", positive=True,
+                         integer=True)),
+        int(_read.number(d.get("height_px", default.height_px), "downward_camera.height_px", positive=True,
+                         integer=True)),
+        _read.number(d.get("hfov_deg", default.hfov_deg), "downward_camera.hfov_deg", positive=True))
+
+
+def _origin(value: Any) -> Origin:
+    o = _read.mapping(value, "origin", {"lat_deg", "lon_deg", "alt_amsl_m"}, {"lat_deg", "lon_deg"})
+    return Origin(_read.number(o["lat_deg"], "origin.lat_deg", -90.0, 90.0),
+                  _read.number(o["lon_deg"], "origin.lon_deg", -180.0, 180.0),
+                  _read.number(o.get("alt_amsl_m", 0.0), "origin.alt_amsl_m", -500.0, 9000.0))
+
+
+def _battery(value: Any) -> Battery:
+    b = _read.mapping(value, "battery", {"endurance_s", "reserve", "swap_s"}, {"endurance_s"})
+    reserve = _read.number(b.get("reserve", 0.2), "battery.reserve", 0.0, 0.9)
+    return Battery(_read.number(b["endurance_s"], "battery.endurance_s", positive=True), reserve,
+                   _read.number(b.get("swap_s", 60.0), "battery.swap_s", 0.0))
+
+
+def _cuboid(value: Any, key: str) -> Cuboid:
+    c = _read.mapping(value, key, {"center", "size", "yaw_deg", "height_m"}, {"center", "size", "height_m"})
+    return Cuboid(center=_read.pair(c["center"], f"{key}.center"),
+                  size=_read.pair(c["size"], f"{key}.size", positive=True),
+                  yaw_deg=_read.number(c.get("yaw_deg", 0.0), f"{key}.yaw_deg"),
+                  height_m=_read.number(c["height_m"], f"{key}.height_m", positive=True))
+
+
+def _footprint(value: Any, key: str) -> Footprint:
+    p = _read.mapping(value, key, {"points", "height_m"}, {"points", "height_m"})
+    pts = tuple(_read.pair(q, f"{key}.points[{i}]") for i, q in enumerate(_read.list(p["points"], f"{key}.points", 3)))
+    if pts[0] == pts[-1]:
+        pts = pts[:-1]                      # a closed ring as GeoJSON writes it
+    check_outline(pts, f"{key}.points", _read)
+    return Footprint(pts, _read.number(p["height_m"], f"{key}.height_m", positive=True))
+
+
+def check_outline(points: tuple[tuple[float, float], ...], key: str, reader: Reader) -> None:
+    """A footprint must be a simple polygon of some area: no crossing or touching edges."""
+    from shapely.geometry import Polygon
+    from shapely.validation import explain_validity
+    if len(points) < 3:
+        reader.fail(key, f"a footprint needs at least 3 distinct points, got {len(points)}")
+    poly = Polygon(points)
+    if not poly.is_valid:
+        reader.fail(key, f"not a simple polygon: {explain_validity(poly)}")
+    if poly.area < 1e-6:
+        reader.fail(key, "the footprint has no area")

@@ -1,0 +1,45 @@
+"""ground_station/cli.py: `mc-gs plan` and `mc-gs identify` as a user runs them."""
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from protocol.model import AxisModel, load_model
+from protocol.model_fit import write_flight_log
+
+from test_model import _synthetic_log
+from test_scene import BASE
+
+pytestmark = pytest.mark.process
+
+
+def test_mc_gs_identify_fits_a_log_and_names_a_bad_one(tmp_path):
+    import subprocess
+    import sys
+    log = tmp_path / "flight.csv"
+    write_flight_log(log, _synthetic_log(AxisModel(0.0, -9.0, -6.0, 9.0)))
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", "identify", *a], capture_output=True,
+                                    text=True, timeout=60)
+    r = run(str(log), "--out", str(tmp_path / "m.json"), "--plot", str(tmp_path / "fig9.png"))
+    assert r.returncode == 0, r.stderr
+    assert load_model(tmp_path / "m.json").north.a2 == pytest.approx(-9.0, rel=0.02)
+    assert (tmp_path / "fig9.png").stat().st_size > 10_000
+    (tmp_path / "bad.csv").write_text("t_s,x\n1,2\n")
+    r = run(str(tmp_path / "bad.csv"), "--out", str(tmp_path / "n.json"))
+    assert r.returncode == 2 and "missing columns" in r.stderr and not (tmp_path / "n.json").exists()
+
+
+def test_mc_gs_plan_cli(tmp_path):
+    out, png = tmp_path / "p.json", tmp_path / "p.png"
+    r = subprocess.run([sys.executable, "-m", "ground_station.cli", "plan", "scenes/paper.yaml",
+                        "--out", str(out), "--plot", str(png)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["version"] == 1 and png.stat().st_size > 10_000
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**BASE, "cuboids": "none"}))
+    r = subprocess.run([sys.executable, "-m", "ground_station.cli", "plan", str(bad), "--out",
+                        str(tmp_path / "x.json")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "cuboids: expected a list" in r.stderr
+    assert not (tmp_path / "x.json").exists()

@@ -1,0 +1,84 @@
+"""uav_agent/plan_handover.py: which plans an agent takes, and the hand-over to a peer."""
+import threading
+
+import pytest
+
+from ground_station.planner import make_plan
+from protocol import codec
+from protocol.keys import Keys
+from protocol.messages import CommandAck, MissionCommand, MissionEvent, MissionPlan, PlanAck
+from protocol.scene import load_scene
+from uav_agent.plan_handover import PlanDesk
+
+from conftest import DATA
+
+pytestmark = pytest.mark.unit
+KEYS = Keys("t")
+PLAN = make_plan(load_scene(DATA / "one_building.yaml"))
+
+
+class Peer:
+    """The peer agent's side of the queries: its history and its plan and command answers."""
+    def __init__(self, captured=(), accepts=True):
+        self.captured, self.accepts, self.asked = captured, accepts, []
+
+    def request(self, key, payload, timeout_s):
+        self.asked.append(key)
+        if key == KEYS.history(2):
+            return [codec.encode(MissionEvent(mission_id="m1", kind="capture", t_s=1.0, uav_id=2, step=0,
+                                              constellation=c, detail="")) for c in self.captured] + [b"garbage"]
+        if key == KEYS.plan(2):
+            return [codec.encode(PlanAck(uav_id=2, mission_id="m1", accepted=self.accepts, reason="",
+                                         role="follower", software_version="x"))]
+        if key == KEYS.command(2):
+            assert codec.decode(MissionCommand, payload).command == "start"
+            return [codec.encode(CommandAck(uav_id=2, command="start", accepted=True, reason=""))]
+        return []
+
+
+def upload(mission_id="m1", plan=PLAN):
+    return codec.encode(MissionPlan(mission_id=mission_id, fleet="t", plan_json=plan.to_json()))
+
+
+def test_a_new_mission_is_taken_once_with_what_the_peer_captured():
+    desk = PlanDesk(1, "leader", 2, KEYS, Peer(captured=(3, 1)).request)
+    ack, taken = desk.take(upload(), None)
+    assert codec.decode(PlanAck, ack).accepted and taken.plan == PLAN and taken.captured == {1, 3}
+    ack, again = desk.take(upload(), "transit")
+    assert codec.decode(PlanAck, ack).accepted and again is None, "the same mission again: acknowledged, not restarted"
+
+
+def test_another_mission_is_refused_while_one_is_flying():
+    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    desk.take(upload("m1"), None)
+    ack = codec.decode(PlanAck, desk.take(upload("m2"), "holding")[0])
+    assert not ack.accepted and "is flying (holding)" in ack.reason
+    assert codec.decode(PlanAck, desk.take(upload("m2"), "done")[0]).accepted
+
+
+@pytest.mark.parametrize("desk, needle", [
+    (PlanDesk(2, "leader", 1, KEYS, Peer().request), "uavs: the plan has 1 as the leader with 2"),
+    (PlanDesk(1, "follower", 2, KEYS, Peer().request), "uavs: the plan has 2 as the follower with 1"),
+])
+def test_a_plan_for_other_uavs_is_refused_by_name(desk, needle):
+    ack = codec.decode(PlanAck, desk.take(upload(), None)[0])
+    assert not ack.accepted and needle in ack.reason and desk.accepted_mission is None
+
+
+def test_garbage_and_bad_plans_are_refused_with_the_reason():
+    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    assert "payload" in codec.decode(PlanAck, desk.take(b"\x00\x01", None)[0]).reason
+    bad = codec.encode(MissionPlan(mission_id="m", fleet="t", plan_json='{"version": 9}'))
+    assert "uploaded plan: version" in codec.decode(PlanAck, desk.take(bad, None)[0]).reason
+
+
+def test_the_plan_is_handed_to_a_returning_peer_and_started():
+    peer = Peer()
+    assert PlanDesk(1, "leader", 2, KEYS, peer.request).hand_over("m1", PLAN, threading.Event())
+    assert peer.asked[-2:] == [KEYS.plan(2), KEYS.command(2)]
+
+
+def test_a_peer_that_keeps_refusing_is_given_up_on():
+    peer = Peer(accepts=False)
+    assert not PlanDesk(1, "leader", 2, KEYS, peer.request).hand_over("m1", PLAN, threading.Event(), retry_s=0.0)
+    assert peer.asked.count(KEYS.plan(2)) == 10 and KEYS.command(2) not in peer.asked

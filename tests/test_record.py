@@ -1,0 +1,52 @@
+"""ground_station/record.py: the SQLite mission record, in process."""
+import sqlite3
+
+import pytest
+
+from ground_station.record import MissionRecord
+from protocol.messages import MissionEvent
+
+pytestmark = pytest.mark.unit
+
+
+def _event(kind, t_s, uav=1, constellation=-1, step=-1):
+    return MissionEvent(mission_id="m1", kind=kind, t_s=t_s, uav_id=uav, step=step, constellation=constellation,
+                        detail="")
+
+
+def test_events_move_the_state_and_captures_are_counted_once(tmp_path):
+    rec = MissionRecord(tmp_path / "r.sqlite")
+    rec.new_mission("m1", "paper", 3, "{}")
+    assert rec.mission("m1").state == "uploaded"
+    rec.add_event(_event("started", 1.0))
+    for uav in (1, 2):
+        rec.add_event(_event("capture", 10.0, uav, constellation=4, step=0))
+    rec.add_event(_event("capture", 10.0, 1, constellation=4, step=0))      # again, from an agent's history
+    rec.add_event(_event("paused", 11.0))
+    assert rec.mission("m1").state == "paused" and rec.mission("m1").captured == 1
+    assert rec.captures("m1") == [(4, 1, 10.0), (4, 2, 10.0)]
+    assert [e[2] for e in rec.events("m1")] == ["started", "capture", "capture", "paused"]
+    rec.add_event(_event("mission_complete", 30.0))
+    assert rec.latest_mission().state == "complete" and rec.integrity() == "ok"
+    rec.close()
+
+
+def test_a_reopened_record_finds_the_mission_where_it_was(tmp_path):
+    rec = MissionRecord(tmp_path / "r.sqlite")
+    rec.new_mission("m1", "paper", 3, '{"plan": 1}')
+    rec.add_event(_event("capture", 5.0, constellation=2, step=0))
+    rec.close()
+    again = MissionRecord(tmp_path / "r.sqlite")
+    assert again.mission("m1").captured == 1 and again.plan_json("m1") == '{"plan": 1}'
+    again.close()
+
+
+def test_a_failed_transaction_leaves_nothing_half_written(tmp_path):
+    rec = MissionRecord(tmp_path / "r.sqlite")
+    rec.new_mission("m1", "paper", 3, "{}")
+    with pytest.raises(sqlite3.Error):
+        with rec._tx() as db:
+            db.execute("INSERT INTO captures VALUES ('m1', 7, 1, 1.0, 0)")
+            db.execute("INSERT INTO no_such_table VALUES (1)")
+    assert rec.captures("m1") == [] and rec.integrity() == "ok"
+    rec.close()

@@ -1,0 +1,94 @@
+"""uav_agent/relative_localization.py: leader features and follower fixes, in process on a
+stand-in bus (rendered frames, a UWB range, the leader's state)."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from protocol.downward_camera import DownwardCamera
+from protocol.keys import Keys
+from protocol.messages import DownwardFrame, UavState, UwbRange
+from simulator.camera import GroundRenderer
+from uav_agent.relative_localization import FollowerLocalizer, LeaderFeatures
+
+from conftest import wait_for
+
+pytestmark = pytest.mark.unit
+KEYS, CAM = Keys("rl"), DownwardCamera()
+
+
+class StandInBus:
+    """Subscriptions and publishers by key, delivered at once."""
+    def __init__(self):
+        self.handlers, self.published = {}, {}
+
+    def subscribe(self, key, cls, handler, inline=False):
+        self.handlers.setdefault(key, []).append(handler)
+
+    def publisher(self, key, cls):
+        bus = self
+
+        class Pub:
+            def put(self, msg):
+                bus.published.setdefault(key, []).append(msg)
+                for h in bus.handlers.get(key, []):
+                    h(msg)
+        return Pub()
+
+    def deliver(self, key, msg):
+        for h in self.handlers.get(key, []):
+            h(msg)
+
+
+def _frame(renderer, uav_id, t_s, pos, euler):
+    img = renderer.render(pos, euler)
+    return DownwardFrame(uav_id=uav_id, t_s=t_s, width_px=CAM.width_px, height_px=CAM.height_px,
+                         hfov_deg=CAM.hfov_deg, roll_deg=math.degrees(euler[0]), pitch_deg=math.degrees(euler[1]),
+                         yaw_deg=math.degrees(euler[2]), image=img.tobytes())
+
+
+@pytest.fixture
+def pair(tmp_path):
+    bus = StandInBus()
+    leader = LeaderFeatures(bus, KEYS, 1)
+    follower = FollowerLocalizer(bus, KEYS, 2, 1, str(tmp_path))
+    yield bus, leader, follower
+    leader.close()
+    follower.close()
+
+
+def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
+    bus, leader, follower = pair
+    renderer = GroundRenderer(CAM)
+    lead_pos, offset = np.array([30.0, -20.0, -50.0]), np.array([1.5, 6.0, 0.1])
+    att = np.radians([1.0, -0.5, 90.0])
+    for k in range(3):
+        t = 10.0 + 0.2 * k
+        bus.deliver(KEYS.uwb(2), UwbRange(t_s=t, uav_a=1, uav_b=2, range_m=float(np.linalg.norm(offset))))
+        bus.deliver(KEYS.camera(2), _frame(renderer, 2, t, lead_pos + offset, att))
+        bus.deliver(KEYS.camera(1), _frame(renderer, 1, t, lead_pos, att))
+        time.sleep(0.3)
+    assert wait_for(lambda: len(follower.fixes) >= 2, 5.0), "a fix from each pair of frames"
+    assert KEYS.features(1) in bus.published, "the leader published its features"
+    follower.note_leader_state(UavState(uav_id=1, t_s=10.4, north_m=lead_pos[0], east_m=lead_pos[1], down_m=-50.0,
+                                        vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, yaw_deg=90.0, step=0, phase="holding",
+                                        pose_error_m=0.0, localization="gnss"))
+    state = follower.update(10.4, np.zeros(2))
+    assert state == "relative"
+    assert np.linalg.norm(follower.position(10.4) - (lead_pos[:2] + offset[:2])) < 0.3
+    follower.record_fused(10.4, lead_pos[:2] + offset[:2], state)
+    follower.close()
+    rows = (tmp_path / "relloc.csv").read_text().splitlines()
+    assert rows[0].startswith("t_s,rel_north_m") and len(rows) >= 3
+    assert (tmp_path / "localization.csv").read_text().splitlines()[1].endswith(",1"), "state index of relative"
+
+
+def test_without_a_range_there_is_no_fix_and_without_the_leader_no_position(pair):
+    bus, leader, follower = pair
+    renderer = GroundRenderer(CAM)
+    bus.deliver(KEYS.camera(2), _frame(renderer, 2, 5.0, np.array([0.0, 6.0, -50.0]), np.zeros(3)))
+    bus.deliver(KEYS.camera(1), _frame(renderer, 1, 5.0, np.array([0.0, 0.0, -50.0]), np.zeros(3)))
+    time.sleep(0.5)
+    assert not follower.fixes
+    assert follower.update(5.0, np.zeros(2)) == "gnss" and follower.position(5.0) is None

@@ -1,0 +1,44 @@
+"""ground_station/tour.py: the fixed-start open TSP (paper IV-B)."""
+import numpy as np
+import pytest
+
+from ground_station import tour
+
+pytestmark = pytest.mark.unit
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 9])
+def test_exact_matches_brute_force(n):
+    import itertools
+    c = _instance(n, n)
+    best = min(tour.path_cost(c, np.array(p)) for p in itertools.permutations(range(n)))
+    order, value = tour.exact(c)
+    assert abs(value - best) < 1e-9 and abs(tour.path_cost(c, order) - best) < 1e-9
+
+
+@pytest.mark.parametrize("method", ["heuristic", "genetic"])
+def test_tours_are_permutations_and_above_lower_bound(method):
+    c = _instance(40, 3)
+    r = tour.solve(c, method, time_budget_s=0.2)
+    assert sorted(r.order) == list(range(40))
+    assert abs(tour.path_cost(c, np.array(r.order)) - r.cost) < 1e-6
+    assert r.cost >= r.lower_bound - 1e-9
+
+
+def test_heuristic_is_near_optimal_on_12():
+    for seed in range(5):
+        c = _instance(12, 100 + seed)
+        _, opt = tour.exact(c)
+        assert tour.solve(c, "heuristic", time_budget_s=0.1).cost <= opt * 1.01
+
+
+def test_leg_cost_is_the_longer_uav_leg():
+    c = tour.leg_costs(np.array([[0.0, 0.0], [0.0, 10.0]]), np.array([[[3.0, 4.0], [0.0, 30.0]]]))
+    assert c[0, 1] == 20.0
+
+
+def _instance(n, seed):
+    rng = np.random.default_rng(seed)
+    lead = rng.uniform(0, 300, (n, 2))
+    poses = np.stack([lead, lead + rng.uniform(-8, 8, (n, 2))], 1)
+    return tour.leg_costs(np.array([[0.0, 0.0], [0.0, 10.0]]), poses)

@@ -1,0 +1,107 @@
+"""One control step, free of the bus and of MAVLink: the estimate from the telemetry
+and the position measurement, the executor's decision, the MPC's velocity and the
+setpoint (horizontal velocity from the MPC, vertical from the altitude hold, the
+heading rate-limited)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.config import ControlSettings
+from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
+from protocol.model import UavModel
+
+from .autopilot_client import Telemetry
+from .estimator import HorizontalKalman, VerticalFilter
+from .executor import Decision, MissionExecutor, Observation
+from .formation_mpc import FormationMpc, MpcSettings
+from .position_source import Measurement
+from .step_timing import StepTimes
+
+ALTITUDE_GAIN_1_S = 0.5
+CLIMB_MAX_M_S, SINK_MAX_M_S = 2.0, 1.0
+
+
+@dataclass(frozen=True)
+class VehicleFlags:
+    armed: bool
+    offboard: bool
+    in_air: bool
+
+
+@dataclass(frozen=True)
+class PeerInputs:
+    """What the agent knows of its peer at this step."""
+    alive: bool = True
+    prediction: PredictedTrajectory | None = None
+    state: UavState | None = None
+    capture_order: CaptureOrder | None = None
+    commands: tuple[str, ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class StepResult:
+    state: np.ndarray                       # the estimate: p, v, a north; p, v, a east
+    decision: Decision | None = None        # None: no mission
+    setpoint: Setpoint | None = None
+    predicted: np.ndarray | None = None     # (h, 6) north, east, vn, ve, an, ae (the MPC's prediction)
+
+
+class ControlStep:
+    def __init__(self, model: UavModel, control: ControlSettings) -> None:
+        self.control = control
+        self.mpc = FormationMpc(model, MpcSettings.of(control))
+        self.kf = HorizontalKalman(model, control.period_s)
+        self.vertical = VerticalFilter()
+        self.u_prev = np.zeros(2)
+        self.yaw_cmd: float | None = None
+        self.solve_times = StepTimes()
+
+    def estimate(self, tel: Telemetry, meas: Measurement) -> np.ndarray:
+        return self.kf.update(meas.position_ne_m, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev,
+                              meas.noise_m)
+
+    def step(self, tel: Telemetry, meas: Measurement, yaw_rad: float, vehicle: VehicleFlags, peer: PeerInputs,
+             executor: MissionExecutor | None) -> StepResult:
+        x = self.estimate(tel, meas)
+        if executor is None:
+            return StepResult(x)
+        down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s)
+        ob = Observation(tel.t_s, x, down, yaw_rad, vehicle.armed, vehicle.offboard, vehicle.in_air,
+                         peer_alive=peer.alive, vd_m_s=self.vertical.vd_m_s, leader_prediction=peer.prediction,
+                         leader_state=peer.state, follower_state=peer.state, capture_order=peer.capture_order,
+                         commands=list(peer.commands))
+        d = executor.decide(ob)
+        u, predicted = self._solve(x, d)
+        vd = 0.0
+        if d.ref_pos is not None:
+            target = d.down_m if d.down_m is not None else down
+            vd = float(np.clip(ALTITUDE_GAIN_1_S * (target - down), -CLIMB_MAX_M_S, SINK_MAX_M_S))
+        self.u_prev = u
+        return StepResult(x, d, Setpoint(float(u[0]), float(u[1]), vd, self._yaw_setpoint(d.yaw_rad, yaw_rad)),
+                          predicted)
+
+    def _solve(self, x: np.ndarray, d: Decision) -> tuple[np.ndarray, np.ndarray | None]:
+        if d.ref_pos is None:
+            return np.zeros(2), None
+        res = self.mpc.solve(x, d.ref_pos, d.ref_vel)
+        self.solve_times.add(res.solve_time_s)
+        return res.input_m_s, res.states[:, [0, 3, 1, 4, 2, 5]]
+
+    def _yaw_setpoint(self, target: float, current: float) -> float:
+        if self.yaw_cmd is None:
+            self.yaw_cmd = current
+        step = math.radians(self.control.yaw_rate_max_deg_s) * self.control.period_s
+        err = (target - self.yaw_cmd + math.pi) % (2 * math.pi) - math.pi
+        self.yaw_cmd = (self.yaw_cmd + float(np.clip(err, -step, step)) + math.pi) % (2 * math.pi) - math.pi
+        return self.yaw_cmd

@@ -1,0 +1,114 @@
+"""Plans arriving at an agent and handed between peers.
+
+The ground station uploads a plan to every agent; an agent takes it only if it names
+this UAV in this role beside this peer, and takes the same mission id once (an
+upload after an outage is acknowledged, not restarted). An agent that restarts
+mid-mission learns from its peer's event history what is already captured; an agent
+whose peer comes back mid-mission hands it the plan and the start.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+from protocol import codec
+from protocol.errors import PlanError, ProtocolError
+from protocol.keys import Keys
+from protocol.messages import (Command, EventKind, MissionCommand, MissionEvent, MissionPlan, PlanAck, Phase,
+                               Role)
+from protocol.plan import Plan, parse_plan_text
+from protocol.shell import VERSION
+
+log = logging.getLogger(__name__)
+Request = Callable[[str, bytes, float], list[bytes]]     # zenoh query: key, payload, timeout -> replies
+HANDOVER_TRIES = 10
+
+
+@dataclass(frozen=True)
+class AcceptedPlan:
+    mission_id: str
+    plan: Plan
+    captured: frozenset[int]        # constellations the peer already captured in this mission
+
+
+def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int) -> None:
+    """PlanError unless this agent can fly ``plan`` as ``role`` of ``uav_id`` beside ``peer_id``."""
+    if plan.views != 2 or len(plan.teams) != 1:
+        raise PlanError(f"views/teams: this agent flies one stereo pair; the plan has {len(plan.teams)} "
+                        f"team(s) of {plan.views} views")
+    leader, follower = plan.teams[0].uavs
+    mine, peer = (leader, follower) if role == Role.LEADER else (follower, leader)
+    if (mine, peer) != (uav_id, peer_id):
+        raise PlanError(f"uavs: the plan has {mine} as the {role} with {peer}, "
+                        f"this is agent {uav_id} with {peer_id}")
+
+
+class PlanDesk:
+    """Takes plans for one agent and hands them over to its peer."""
+
+    def __init__(self, uav_id: int, role: Role, peer_id: int, keys: Keys, request: Request) -> None:
+        self.uav_id, self.role, self.peer_id = uav_id, Role(role), peer_id
+        self.keys, self.request = keys, request
+        self.accepted_mission: str | None = None
+
+    def take(self, payload: bytes, phase: Phase | None) -> tuple[bytes, AcceptedPlan | None]:
+        """The acknowledgement to an upload and, for a new mission, the plan to fly.
+        ``phase``: the current mission's phase (None: none)."""
+        try:
+            msg = codec.decode(MissionPlan, payload)
+            plan = parse_plan_text(msg.plan_json, "uploaded plan")
+            check_flyable(plan, self.uav_id, self.role, self.peer_id)
+            accepted = None
+            if msg.mission_id != self.accepted_mission:
+                if phase is not None and phase not in (Phase.PLANNED, Phase.DONE, Phase.ABORTED):
+                    raise PlanError(f"mission {self.accepted_mission} is flying ({phase})")
+                self.accepted_mission = msg.mission_id
+                accepted = AcceptedPlan(msg.mission_id, plan, frozenset(self.peer_captures(msg.mission_id)))
+            return self._ack(msg.mission_id, True, ""), accepted
+        except (ProtocolError, PlanError) as exc:
+            log.warning("refused a plan: %s", exc)
+            return self._ack("", False, str(exc)[:500]), None
+
+    def _ack(self, mission_id: str, accepted: bool, reason: str) -> bytes:
+        return codec.encode(PlanAck(uav_id=self.uav_id, mission_id=mission_id, accepted=accepted, reason=reason,
+                                    role=self.role, software_version=VERSION))
+
+    def peer_captures(self, mission_id: str) -> set[int]:
+        """Constellations the peer has captured in this mission (its event history):
+        non-empty when this agent restarts mid-mission."""
+        done = set()
+        for payload in self.request(self.keys.history(self.peer_id), b"", 1.0):
+            try:
+                e = codec.decode(MissionEvent, payload)
+            except ProtocolError:
+                continue
+            if e.kind == EventKind.CAPTURE and e.mission_id == mission_id:
+                done.add(e.constellation)
+        if done:
+            log.info("agent %d has captured %s of mission %s", self.peer_id, sorted(done), mission_id)
+        return done
+
+    def hand_over(self, mission_id: str, plan: Plan, stop: threading.Event, retry_s: float = 0.5) -> bool:
+        """The peer came (back) during the mission: hand it the plan and start it; it
+        learns from this agent's history what is captured and joins in."""
+        payload = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+        for _ in range(HANDOVER_TRIES):
+            if stop.is_set():
+                return False
+            acks = []
+            for reply in self.request(self.keys.plan(self.peer_id), payload, 2.0):
+                try:
+                    acks.append(codec.decode(PlanAck, reply))
+                except ProtocolError as exc:
+                    log.warning("bad plan acknowledgement from agent %d: %s", self.peer_id, exc)
+            if acks and acks[0].accepted:
+                start = codec.encode(MissionCommand(mission_id=mission_id, command=Command.START))
+                self.request(self.keys.command(self.peer_id), start, 2.0)
+                log.info("agent %d rejoined mission %s", self.peer_id, mission_id)
+                return True
+            time.sleep(retry_s)
+        log.warning("agent %d did not take the plan back", self.peer_id)
+        return False

@@ -1,0 +1,45 @@
+"""Where a UAV's horizontal position measurement comes from, step by step: its own
+navigation solution (GNSS), or, for a follower on relative localization, the
+leader's estimate plus the filtered relative position while fixes come in."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from protocol.messages import Localization
+
+RELATIVE_POSITION_NOISE_M = 0.05
+HOLDING_GNSS_NOISE_M = 5.0     # holding for a capture, a UAV on GNSS leans on its velocity: chasing the
+                               # position's drifting bias would move it (by up to 0.05 m/s)
+
+
+class RelativeSource(Protocol):
+    """What the follower's relative localization offers (uav_agent.relative_localization)."""
+    def update(self, t_s: float, own_velocity: np.ndarray) -> str: ...
+    def position(self, t_s: float) -> np.ndarray | None: ...
+
+
+@dataclass(frozen=True)
+class Measurement:
+    position_ne_m: np.ndarray
+    noise_m: float | None            # None: the estimator's default for GNSS
+    localization: Localization
+
+
+class PositionSource:
+    def __init__(self, relative: RelativeSource | None = None) -> None:
+        self.relative = relative
+        self.localization = Localization.GNSS
+
+    def measure(self, gnss_ne_m: np.ndarray, velocity_ne_m_s: np.ndarray, t_s: float,
+                holding: bool) -> Measurement:
+        gnss_noise = HOLDING_GNSS_NOISE_M if holding else None
+        if self.relative is None:
+            return Measurement(gnss_ne_m, gnss_noise, Localization.GNSS)
+        self.localization = Localization(self.relative.update(t_s, velocity_ne_m_s))
+        fused = self.relative.position(t_s)
+        if self.localization == Localization.GNSS or fused is None:
+            return Measurement(gnss_ne_m, gnss_noise, self.localization)
+        return Measurement(fused, RELATIVE_POSITION_NOISE_M, self.localization)
