@@ -68,6 +68,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the --listen host)")
     p.add_argument("--out", required=True, help="folder to write (keep it private)")
     p.set_defaults(func=cmd_secure_fleet)
+    p = sub.add_parser("export", help="write a plan in another tool's format, to look at it there")
+    p.add_argument("plan", help="plan JSON file (mc-gs plan)")
+    p.add_argument("--qgc-plan", metavar="OUT.plan", required=True,
+                   help="QGroundControl's plan file: a UAV's poses as waypoints at the flight altitude")
+    p.add_argument("--uav", default="leader", metavar="ID|leader|all",
+                   help="whose mission (default: the first team's leader); all: one file per UAV, OUT_uav<N>.plan")
+    p.add_argument("--origin", metavar="LAT,LON,ALT_AMSL",
+                   help="the mission frame's origin, for a plan without one (default: PX4 SITL's home, as mc-sim)")
+    p.set_defaults(func=cmd_export)
     p = sub.add_parser("identify", help="fit the MPC's linear model (paper Eq. 9) to a flight log "
                                         "(docs/identification.md)")
     p.add_argument("log", help="flight log CSV: t_s, u_north_m_s, u_east_m_s, north_m, east_m, vn_m_s, ve_m_s")
@@ -77,6 +86,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_identify)
     add_operation_commands(sub)
     return parser
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    import json
+
+    from protocol.geodesy import PX4_SITL_HOME
+    from protocol.plan import load_plan
+
+    from .qgc_plan import qgc_plan
+    plan = load_plan(args.plan)
+    origin = plan.origin or (_origin_option(args.origin) if args.origin else PX4_SITL_HOME)
+    if args.uav == "all":
+        out = Path(args.qgc_plan)
+        targets = [(u, out.with_name(f"{out.stem}_uav{u}{out.suffix or '.plan'}")) for u in plan.uavs]
+    else:
+        uav = plan.teams[0].uavs[0] if args.uav == "leader" else _uav_option(args.uav, plan)
+        targets = [(uav, Path(args.qgc_plan))]
+    for uav, path in targets:
+        doc = qgc_plan(plan, uav, origin)
+        path.write_text(json.dumps(doc, indent=1))
+        print(f"uav {uav}: {len(doc['mission']['items'])} mission items -> {path}")
+    if plan.origin is None:
+        print(f"  (the plan has no origin: positions are around {origin.lat_deg}, {origin.lon_deg}, "
+              f"{origin.alt_amsl_m} m)")
+    return 0
+
+
+def _origin_option(text: str):
+    from protocol.errors import ConfigError
+    from protocol.scene import Origin
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--origin {text!r}: expected LAT,LON,ALT_AMSL in degrees and metres") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise ConfigError(f"--origin {text!r}: latitude or longitude out of range")
+    return Origin(lat, lon, alt)
+
+
+def _uav_option(text: str, plan) -> int:
+    from protocol.errors import ConfigError
+    if not text.isdigit() or int(text) not in plan.uavs:
+        raise ConfigError(f"--uav {text!r}: the plan's UAVs are {', '.join(map(str, plan.uavs))}")
+    return int(text)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:

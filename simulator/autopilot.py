@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -18,12 +18,17 @@ from pymavlink.dialects.v20 import common as mav
 from protocol import px4
 
 from .mavlink_link import UdpLink
+from .mission_store import MissionStore
+from .parameters import (BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNING, OBL_LAND, OBL_RETURN,
+                         ParamError, Parameters, from_wire, wire_value)
 
 log = logging.getLogger(__name__)
 EARTH_RADIUS_M = 6378137.0
 SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK)
+GEOFENCE = mav.MAV_SYS_STATUS_GEOFENCE
+FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10     # MAVLink FTP: no files here (parameters come by PARAM_*)
 DEFAULT_INTERVALS_S = {
     "offboard": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0},
     "gcs": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0},
@@ -32,14 +37,12 @@ DEFAULT_INTERVALS_S = {
 
 @dataclass(frozen=True)
 class AutopilotSettings:
-    offboard_loss_timeout_s: float = 1.0     # PX4 COM_OF_LOSS_T
+    """What is not a PX4 parameter (those are :mod:`parameters`, set with ``params``)."""
+    params: tuple[tuple[str, float], ...] = ()     # (name, value): the parameters' values at boot
     offboard_min_stream_s: float = 1.0       # setpoints must stream this long before OFFBOARD
     offboard_max_gap_s: float = 0.5          # the stream must stay above 2 Hz
-    takeoff_default_m: float = 2.5           # PX4 MIS_TAKEOFF_ALT, when param7 is NaN
-    takeoff_speed_m_s: float = 3.0
-    land_speed_m_s: float = 1.0
     hold_gain_1_s: float = 1.0
-    yaw_rate_max_deg_s: float = 45.0         # PX4 MPC_YAWRAUTO_MAX
+    home_reached_m: float = 1.0              # a return is over its home within this
     speed_absurd_m_s: float = 30.0           # setpoints above this are rejected
     position_absurd_m: float = 1e5
     home_lat_deg: float = 47.397742          # PX4 SITL's default home
@@ -84,8 +87,12 @@ class Autopilot:
         self.on_capture = on_capture or (lambda c: None)
         self.armed = False
         self.mode = px4.HOLD
+        self.params = Parameters({**dict(cfg.params), "MAV_SYS_ID": sysid})
+        self.missions = MissionStore()
         self.hold_pos: np.ndarray | None = None
-        self.takeoff_alt_m = cfg.takeoff_default_m
+        self.home_pos: np.ndarray | None = None      # where it armed (PX4 sets home at arming)
+        self.fence_breached = False
+        self.takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
         self.setpoint: Setpoint | None = None
         self.stream_start_s: float | None = None
         self.setpoints_received = 0
@@ -111,8 +118,49 @@ class Autopilot:
                 self._set_mode(msg.custom_mode, view)
         elif kind == "TIMESYNC" and msg.tc1 == 0:
             link.send(link.mav.timesync_encode(int(view.t_s * 1e9), msg.ts1))
-        elif kind == "HEARTBEAT":
-            pass
+        elif kind.startswith("PARAM_") and getattr(msg, "target_system", -1) in (self.sysid, 0):
+            self._on_param(kind, msg, link)
+        elif kind.startswith("MISSION_") and getattr(msg, "target_system", -1) in (self.sysid, 0):
+            for reply in self.missions.handle(msg, link, view.t_s):
+                link.send(reply)
+        elif kind == "FILE_TRANSFER_PROTOCOL" and msg.target_system in (self.sysid, 0):
+            link.send(_ftp_refusal(link, msg))
+
+    # ---------------------------------------------------------------- parameters
+    def _on_param(self, kind: str, msg, link: UdpLink) -> None:
+        if kind == "PARAM_REQUEST_LIST":
+            for i in range(len(self.params)):
+                self._send_param(link, i)
+        elif kind == "PARAM_REQUEST_READ":
+            name = _param_name(msg.param_id)
+            index = msg.param_index if msg.param_index >= 0 else (
+                self.params.index(name) if name in BY_NAME else -1)
+            if index < 0 or self.params.spec_at(index) is None:
+                return self._param_refused(link, f"unknown param: {name or msg.param_index}")
+            self._send_param(link, index)
+        elif kind == "PARAM_SET":
+            self._param_set(_param_name(msg.param_id), msg, link)
+
+    def _param_set(self, name: str, msg, link: UdpLink) -> None:
+        spec = BY_NAME.get(name)
+        if spec is None:                              # PX4: logged, nothing answered
+            return self._param_refused(link, f"unknown param: {name}")
+        if msg.param_type != spec.kind:
+            return self._param_refused(link, f"invalid param type: {name} type: {msg.param_type}")
+        try:
+            self.params.set(name, from_wire(spec.kind, msg.param_value))
+        except ParamError as exc:
+            self._param_refused(link, str(exc))
+        self._send_param(link, self.params.index(name))     # the value now held, set or not
+
+    def _send_param(self, link: UdpLink, index: int) -> None:
+        spec = self.params.spec_at(index)
+        link.send(link.mav.param_value_encode(spec.name.encode(), wire_value(spec, self.params[spec.name]),
+                                              spec.kind, len(self.params), index))
+
+    def _param_refused(self, link: UdpLink, text: str) -> None:
+        self._reject("parameter request: " + text.split(":")[0])
+        link.send(link.mav.statustext_encode(mav.MAV_SEVERITY_ERROR, text.encode()[:50]))
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1
@@ -179,6 +227,7 @@ class Autopilot:
                 return mav.MAV_RESULT_DENIED
             if not self.armed:
                 self.armed, self.mode, self.hold_pos = True, px4.HOLD, view.pos.copy()
+                self.home_pos, self.fence_breached = view.pos.copy(), False
                 self.landed_since_s = view.t_s
             return mav.MAV_RESULT_ACCEPTED
         if p[0] == 0.0:
@@ -203,15 +252,17 @@ class Autopilot:
             return self._cmd_takeoff([math.nan] * 7, None, view)
         elif custom not in (px4.HOLD, px4.POSCTL, px4.LAND, px4.RTL):
             return mav.MAV_RESULT_UNSUPPORTED
-        if custom in (px4.HOLD, px4.POSCTL):
+        if custom in (px4.HOLD, px4.POSCTL, px4.RTL):
             self.hold_pos = self._stopping_point(view)
+        if custom == px4.LAND:
+            self.hold_pos = view.pos.copy()
         self.mode = custom
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_takeoff(self, p, link, view) -> int:
         if not self.armed:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        alt = p[6] - self.cfg.home_alt_m if math.isfinite(p[6]) else self.cfg.takeoff_default_m
+        alt = p[6] - self.cfg.home_alt_m if math.isfinite(p[6]) else self.params["MIS_TAKEOFF_ALT"]
         if not 0.5 <= alt <= 500.0:
             return mav.MAV_RESULT_DENIED
         self.takeoff_alt_m = alt
@@ -276,31 +327,89 @@ class Autopilot:
             self.yaw_sp = float(view.att[2])
             return np.zeros(3), self.yaw_sp
         if self.mode == px4.OFFBOARD and (self.setpoint is None
-                                          or view.t_s - self.setpoint.t_s > cfg.offboard_loss_timeout_s):
-            log.warning("vehicle %d: offboard setpoints lost, failsafe to Hold", self.sysid)
-            self._statustext("Failsafe: offboard signal lost, holding")
-            self.mode, self.hold_pos = px4.HOLD, self._stopping_point(view)
+                                          or view.t_s - self.setpoint.t_s > self.params["COM_OF_LOSS_T"]):
+            self._offboard_lost(view)
+        self._check_fence(view)
         if self.mode == px4.OFFBOARD:
-            return self._offboard(view, dt)
+            return self._limited(*self._offboard(view, dt))
         if self.hold_pos is None:
             self.hold_pos = view.pos.copy()
         vel = cfg.hold_gain_1_s * (self.hold_pos - view.pos)
+        p = self.params
         if self.mode == px4.TAKEOFF:
-            vel[2] = np.clip(vel[2], -cfg.takeoff_speed_m_s, cfg.takeoff_speed_m_s)
+            vel[2] = np.clip(vel[2], -p["MPC_TKO_SPEED"], p["MPC_TKO_SPEED"])
             if abs(view.pos[2] - self.hold_pos[2]) < 0.3:
                 self.mode = px4.HOLD
-        elif self.mode == px4.LAND:
-            vel[2] = cfg.land_speed_m_s
+        elif self.mode == px4.RTL:
+            vel = self._return(view)
+        if self.mode == px4.LAND:
+            vel[2] = p["MPC_LAND_SPEED"]
             if view.on_ground:
                 self.landed_since_s = self.landed_since_s or view.t_s
-                if view.t_s - self.landed_since_s > 1.0:
+                if 0 <= p["COM_DISARM_LAND"] < view.t_s - self.landed_since_s:
                     self.armed, self.mode = False, px4.HOLD
                     self._statustext("Landing detected, disarmed")
             else:
                 self.landed_since_s = None
         if not view.on_ground:
             self.landed_since_s = None
-        return vel, self.yaw_sp
+        return self._limited(vel, self.yaw_sp)
+
+    def _limited(self, vel: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        """The commanded velocity within MPC_XY_VEL_MAX and the vertical limits."""
+        p = self.params
+        xy = math.hypot(vel[0], vel[1])
+        if xy > p["MPC_XY_VEL_MAX"]:
+            vel = vel.copy()
+            vel[:2] *= p["MPC_XY_VEL_MAX"] / xy
+        vel[2] = min(max(vel[2], -p["MPC_Z_VEL_MAX_UP"]), p["MPC_Z_VEL_MAX_DN"])
+        return vel, yaw
+
+    def _offboard_lost(self, view: VehicleView) -> None:
+        action = int(self.params["COM_OBL_RC_ACT"])
+        name = {OBL_RETURN: "returning", OBL_LAND: "landing"}.get(action, "holding")
+        log.warning("vehicle %d: offboard setpoints lost, failsafe: %s", self.sysid, name)
+        self._statustext(f"Failsafe: offboard signal lost, {name}")
+        self._failsafe({OBL_RETURN: px4.RTL, OBL_LAND: px4.LAND}.get(action, px4.HOLD), view)
+
+    def _failsafe(self, mode: int, view: VehicleView) -> None:
+        self.mode = mode
+        self.hold_pos = self._stopping_point(view) if mode in (px4.HOLD, px4.RTL) else view.pos.copy()
+
+    def _check_fence(self, view: VehicleView) -> None:
+        """PX4's geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it,
+        GF_ACTION once per breach (again only after coming back inside)."""
+        p = self.params
+        if self.home_pos is None or view.on_ground:
+            return
+        rel = view.pos - self.home_pos
+        out = (0 < p["GF_MAX_HOR_DIST"] < math.hypot(rel[0], rel[1])) or (0 < p["GF_MAX_VER_DIST"] < -rel[2])
+        if out and not self.fence_breached:
+            action = int(p["GF_ACTION"])
+            if action != GF_NONE:
+                self._statustext("Geofence violated" + {GF_WARNING: "", GF_HOLD: ": holding",
+                                                        GF_RETURN: ": returning", GF_LAND: ": landing"}[action])
+                log.warning("vehicle %d: geofence breached (action %d)", self.sysid, action)
+            if action in (GF_HOLD, GF_RETURN, GF_LAND):
+                self._failsafe({GF_HOLD: px4.HOLD, GF_RETURN: px4.RTL, GF_LAND: px4.LAND}[action], view)
+        self.fence_breached = out
+
+    def _return(self, view: VehicleView) -> np.ndarray:
+        """RTL: climb to RTL_RETURN_ALT above home (or stay higher), fly over home at
+        MPC_XY_CRUISE, then land."""
+        p, home = self.params, self.home_pos if self.home_pos is not None else view.pos
+        safe_down = min(self.hold_pos[2], home[2] - p["RTL_RETURN_ALT"])
+        vel = np.zeros(3)
+        vel[2] = self.cfg.hold_gain_1_s * (safe_down - view.pos[2])
+        if view.pos[2] > safe_down + 1.0:
+            return vel                                       # climb first
+        to_home = home[:2] - view.pos[:2]
+        dist = float(np.linalg.norm(to_home))
+        if dist < self.cfg.home_reached_m and np.linalg.norm(view.vel[:2]) < 0.5:
+            self.mode, self.hold_pos = px4.LAND, np.array([home[0], home[1], view.pos[2]])
+            return vel
+        vel[:2] = to_home / max(dist, 1e-9) * min(p["MPC_XY_CRUISE"], self.cfg.hold_gain_1_s * dist)
+        return vel
 
     def _stopping_point(self, view: VehicleView) -> np.ndarray:
         """Where the vehicle comes to rest braking at 1.5 m/s^2: Hold brakes, then holds."""
@@ -315,7 +424,7 @@ class Autopilot:
             vel += sp.velocity
         if sp.position is not None:
             vel += self.cfg.hold_gain_1_s * (sp.position - view.pos)
-        step = math.radians(self.cfg.yaw_rate_max_deg_s) * dt
+        step = math.radians(self.params["MPC_YAWRAUTO_MAX"]) * dt
         if sp.yaw is not None:
             err = (sp.yaw - self.yaw_sp + math.pi) % (2 * math.pi) - math.pi
             self.yaw_sp += float(np.clip(err, -step, step))
@@ -327,6 +436,8 @@ class Autopilot:
     # ---------------------------------------------------------------- output
     def telemetry(self, view: VehicleView) -> None:
         """Send every message that is due on every link."""
+        for link, msg in self.missions.retries({link.name: link for link in self.links}, view.t_s):
+            link.send(msg)
         for link in self.links:
             for msg_id, interval in self._intervals[link.name].items():
                 key = (link.name, msg_id)
@@ -380,7 +491,10 @@ class Autopilot:
             cog = int(math.degrees(math.atan2(v.vel[1], v.vel[0])) % 360 * 100)
             return m.gps_raw_int_encode(int(v.t_s * 1e6), 3, lat, lon, alt, 80, 120, speed, cog, 12)
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
-            return m.sys_status_encode(SENSORS, SENSORS, SENSORS, 200, 16000, 1000, 90, 0, 0, 0, 0, 0, 0)
+            fence = GEOFENCE if self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0 else 0
+            healthy = SENSORS | (0 if self.fence_breached else GEOFENCE)
+            return m.sys_status_encode(SENSORS | GEOFENCE, SENSORS | fence, healthy, 200, 16000, 1000, 90,
+                                       0, 0, 0, 0, 0, 0)
         if msg_id == mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state(v))
         if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
@@ -389,6 +503,7 @@ class Autopilot:
                                           int(v.t_s * 1e6))
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                    | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                     | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                     | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
             return m.autopilot_version_encode(caps, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
@@ -400,6 +515,24 @@ def _whole(param: float, invalid: int = 0) -> int:
     """A COMMAND_LONG parameter that stands for an integer; ``invalid`` if it is not a
     finite number within int32."""
     return int(param) if math.isfinite(param) and abs(param) < 2**31 else invalid
+
+
+def _ftp_refusal(link: UdpLink, msg):
+    """MAVLink FTP's NAK, FileNotFound: a client that tries FTP first (MAVProxy's parameter
+    download) goes on to the parameter protocol at once instead of waiting for a timeout."""
+    req = bytes(msg.payload)
+    seq = int.from_bytes(req[0:2], "little")
+    reply = bytearray(251)
+    reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+    reply[2], reply[3], reply[4], reply[5] = req[2], FTP_NAK, 1, req[3]
+    reply[12] = FTP_ERR_FILE_NOT_FOUND
+    return link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply))
+
+
+def _param_name(raw) -> str:
+    """PARAM_*'s param_id: up to 16 characters, NUL-padded (bytes or str, as pymavlink gives it)."""
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\x00", 1)[0]
 
 
 def msg_src(m) -> tuple[int, int]:

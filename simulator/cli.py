@@ -14,6 +14,7 @@ from protocol.keys import Keys
 from protocol.mavlink_signing import load_signing_key
 from protocol.shell import ProcessContext, add_common_options, run_process
 
+from .parameters import ParamError, Parameters, parse_assignments
 from .sensors import NoiseSettings
 from .world import SimConfig, World
 
@@ -42,8 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-gnss-error", action="store_true", help="no GNSS noise or bias (other noise stays)")
     p.add_argument("--wind", type=float, metavar="M_S", help="steady wind speed (from north)")
     p.add_argument("--gusts", type=float, metavar="M_S", help="gust standard deviation")
-    p.add_argument("--offboard-loss-timeout", type=float, default=1.0, metavar="S",
-                   help="offboard-loss failsafe to Hold after this long without setpoints (COM_OF_LOSS_T)")
+    p.add_argument("--offboard-loss-timeout", type=float, metavar="S",
+                   help="offboard-loss failsafe after this long without setpoints: the default of COM_OF_LOSS_T "
+                        "(1 s)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a PX4 parameter's value at boot, on every vehicle (repeatable; docs/mavlink.md lists them)")
     p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ", help="downward-camera frame rate")
     p.add_argument("--sim-duration", type=float, metavar="S", help="stop after S simulated seconds")
     add_common_options(p)
@@ -71,7 +75,14 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out)
-    cfg = replace(cfg, autopilot=replace(cfg.autopilot, offboard_loss_timeout_s=args.offboard_loss_timeout))
+    try:
+        params = parse_assignments(args.param)
+        if args.offboard_loss_timeout is not None:
+            params.setdefault("COM_OF_LOSS_T", args.offboard_loss_timeout)
+        Parameters(params)                            # every value checked before any vehicle boots
+    except ParamError as exc:
+        raise ConfigError(str(exc)) from None
+    cfg = replace(cfg, autopilot=replace(cfg.autopilot, params=tuple(params.items())))
     if signing_key_file:
         cfg = replace(cfg, signing_key=load_signing_key(signing_key_file))
     return replace(cfg, camera=cam) if cam else cfg

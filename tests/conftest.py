@@ -72,7 +72,7 @@ def popen():
 
     def start(args, **kw):
         p = subprocess.Popen(args, start_new_session=True, stdout=kw.pop("stdout", subprocess.PIPE),
-                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, **kw)
+                             stderr=subprocess.STDOUT, stdin=kw.pop("stdin", subprocess.DEVNULL), **kw)
         procs.append(p)
         return p
     yield start

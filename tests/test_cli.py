@@ -43,3 +43,19 @@ def test_mc_gs_plan_cli(tmp_path):
                         str(tmp_path / "x.json")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "cuboids: expected a list" in r.stderr
     assert not (tmp_path / "x.json").exists()
+
+
+def test_mc_gs_export_writes_qgroundcontrol_plans(tmp_path):
+    plan = tmp_path / "p.json"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+                                    timeout=60)
+    assert run("plan", "scenes/paper.yaml", "--out", str(plan)).returncode == 0
+    r = run("export", str(plan), "--qgc-plan", str(tmp_path / "m.plan"), "--uav", "all")
+    assert r.returncode == 0, r.stderr
+    for uav in (1, 2):
+        doc = json.loads((tmp_path / f"m_uav{uav}.plan").read_text())
+        assert doc["fileType"] == "Plan" and doc["mission"]["items"][0]["command"] == 22
+    r = run("export", str(plan), "--qgc-plan", str(tmp_path / "x.plan"), "--uav", "7")
+    assert r.returncode == 2 and "--uav '7': the plan's UAVs are 1, 2" in r.stderr
+    r = run("export", str(plan), "--qgc-plan", str(tmp_path / "x.plan"), "--origin", "95,8,0")
+    assert r.returncode == 2 and "out of range" in r.stderr and not (tmp_path / "x.plan").exists()
