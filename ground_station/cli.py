@@ -15,7 +15,8 @@ from .planner import make_plan
 
 def cmd_plan(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
-    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs))
+    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs),
+                     max_extent_m=args.max_extent)
     Path(args.out).write_text(plan.to_json())
     if args.plot:
         plot_plan(plan, args.plot)
@@ -52,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time for the heuristic tour search (default 1 s)")
     p.add_argument("--uavs", type=int, nargs=2, default=[1, 2], metavar=("LEADER", "FOLLOWER"),
                    help="the MAVLink ids of the UAVs that fly it (default 1 2)")
+    p.add_argument("--max-extent", type=float, default=5000.0, metavar="M",
+                   help="refuse a scene wider than this, before any work (default 5000 m)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("keygen", help="write a new MAVLink 2 signing key (64 hex digits, owner-only)")
     p.add_argument("file", help="key file to create; give it to the agents and autopilots as "
@@ -70,8 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_secure_fleet)
     p = sub.add_parser("export", help="write a plan in another tool's format, to look at it there")
     p.add_argument("plan", help="plan JSON file (mc-gs plan)")
-    p.add_argument("--qgc-plan", metavar="OUT.plan", required=True,
+    p.add_argument("--qgc-plan", metavar="OUT.plan",
                    help="QGroundControl's plan file: a UAV's poses as waypoints at the flight altitude")
+    p.add_argument("--geojson", metavar="OUT.geojson",
+                   help="the walls, every UAV's poses and path and the fence in WGS84, for any map viewer")
     p.add_argument("--uav", default="leader", metavar="ID|leader|all",
                    help="whose mission (default: the first team's leader); all: one file per UAV, OUT_uav<N>.plan")
     p.add_argument("--origin", metavar="LAT,LON,ALT_AMSL",
@@ -91,12 +96,30 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_export(args: argparse.Namespace) -> int:
     import json
 
+    from protocol.errors import ConfigError
     from protocol.geodesy import PX4_SITL_HOME
     from protocol.plan import load_plan
-
-    from .qgc_plan import qgc_plan
     plan = load_plan(args.plan)
     origin = plan.origin or (_origin_option(args.origin) if args.origin else PX4_SITL_HOME)
+    if not (args.qgc_plan or args.geojson):
+        raise ConfigError("export: give --qgc-plan OUT.plan, --geojson OUT.geojson or both")
+    if args.geojson:
+        from .map_export import plan_geojson
+        doc = plan_geojson(plan, origin)
+        Path(args.geojson).write_text(json.dumps(doc, indent=1))
+        print(f"{len(doc['features'])} features (walls, poses, paths, fence) -> {args.geojson}")
+    if args.qgc_plan:
+        _export_qgc(args, plan, origin)
+    if plan.origin is None:
+        print(f"  (the plan has no origin: positions are around {origin.lat_deg}, {origin.lon_deg}, "
+              f"{origin.alt_amsl_m} m)")
+    return 0
+
+
+def _export_qgc(args: argparse.Namespace, plan, origin) -> None:
+    import json
+
+    from .qgc_plan import qgc_plan
     if args.uav == "all":
         out = Path(args.qgc_plan)
         targets = [(u, out.with_name(f"{out.stem}_uav{u}{out.suffix or '.plan'}")) for u in plan.uavs]
@@ -107,10 +130,6 @@ def cmd_export(args: argparse.Namespace) -> int:
         doc = qgc_plan(plan, uav, origin)
         path.write_text(json.dumps(doc, indent=1))
         print(f"uav {uav}: {len(doc['mission']['items'])} mission items -> {path}")
-    if plan.origin is None:
-        print(f"  (the plan has no origin: positions are around {origin.lat_deg}, {origin.lon_deg}, "
-              f"{origin.alt_amsl_m} m)")
-    return 0
 
 
 def _origin_option(text: str):

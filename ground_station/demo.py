@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the follower's relative localization: downward cameras + UWB (default on; off: the "
                         "follower flies on its own GNSS and the formation is off by the bias difference)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
+    p.add_argument("--boot-stagger", type=float, metavar="S",
+                   help="the simulated vehicles boot S apart (mc-sim --boot-stagger; default 3 s)")
+    p.add_argument("--pad-heights", metavar="M,M,...",
+                   help="each vehicle's take-off pad above the ground (mc-sim --pad-heights)")
     p.add_argument("--fleet", default="demo")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--log-level", default="WARNING")
@@ -84,6 +88,8 @@ def run_demo(args: argparse.Namespace) -> int:
     stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(signed_settings(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
+    sim_args += (["--boot-stagger", str(args.boot_stagger)] if args.boot_stagger is not None else []) + (
+        ["--pad-heights", args.pad_heights] if args.pad_heights else [])
     done = threading.Event()
     record = MissionRecord(out / "record.sqlite")
     stop = threading.Event()

@@ -23,8 +23,8 @@ def draw_plan(ax, plan: Plan, cuboids: tuple[Cuboid, ...], cones: bool = True, p
     Map view: east to the right, north up.
     """
     aperture = math.radians(plan.camera.aperture_deg if plan.camera else 60.0)
-    for c in cuboids:
-        ne = c.corners()
+    outlines = [c.corners() for c in cuboids] + [np.asarray(f.points) for f in plan.polygons]
+    for ne in outlines:
         ax.add_patch(Polygon(ne[:, ::-1], closed=True, facecolor="#f4d0c8", edgecolor="#b22222", lw=1.2))
     for s in plan.segments:
         ax.plot([s.start[1], s.end[1]], [s.start[0], s.end[0]], color="#8b0000", lw=2.5,

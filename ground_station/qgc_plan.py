@@ -2,7 +2,8 @@
 mission in QGroundControl before it is flown: a takeoff at the UAV's start, its pose
 of every constellation in its team's order as a waypoint at the flight altitude with
 its heading and the 2 s hold of a capture, an image capture there, and the landing
-at its last pose. Positions are geodetic around the plan's origin (or a given one).
+at its last pose, and the plan's fence as a circle around its start. Positions are
+geodetic around the plan's origin (or a given one).
 """
 from __future__ import annotations
 
@@ -49,7 +50,8 @@ def qgc_plan(plan: Plan, uav_id: int, origin: Origin) -> dict:
                     "cruiseSpeed": plan.transition.speed_m_s, "hoverSpeed": plan.transition.speed_m_s,
                     "globalPlanAltitudeMode": ALTITUDE_RELATIVE,
                     "plannedHomePosition": [float(lat0), float(lon0), origin.alt_amsl_m], "items": items},
-        "geoFence": {"version": 2, "circles": [], "polygons": []},
+        "geoFence": {"version": 2, "polygons": [], "circles": [] if plan.fence_m is None else [
+            {"version": 1, "inclusion": True, "circle": {"center": [float(lat0), float(lon0)], "radius": plan.fence_m}}]},
         "rallyPoints": {"version": 2, "points": []},
     }
 

@@ -9,6 +9,7 @@ from protocol.scene import Cuboid, Scene
 
 TOUCH_TOL_M = 1e-3      # walls closer than this touch
 MIN_SEGMENT_M = 0.05    # shorter visible pieces are dropped as slivers
+STRAIGHT_TOL_M = 0.01   # corners that bend a wall by less than this are not corners
 
 
 def _inside_interval(a: np.ndarray, b: np.ndarray, cub: Cuboid, tol: float) -> tuple[float, float] | None:
@@ -44,7 +45,35 @@ def _subtract(intervals: list[tuple[float, float]]) -> list[tuple[float, float]]
 
 
 def visible_segments(scene: Scene) -> list[Segment]:
-    """Every footprint edge less the parts touching or inside another footprint."""
+    """The visible walls: for cuboids alone, every footprint edge less the parts touching
+    or inside another footprint; with footprints of any shape, the boundary of the union
+    of all footprints (:func:`union_walls`)."""
+    return union_walls(scene) if scene.polygons else cuboid_walls(scene)
+
+
+def union_walls(scene: Scene) -> list[Segment]:
+    """The outer boundary of the union of every footprint, concave corners included, one
+    segment per straight wall, counter-clockwise (outward normals). A segment's
+    ``cuboid`` is the index of its block (a connected part of the union), ``face`` the
+    wall's index around it. Holes (courtyards) are not walls: the formation flies outside."""
+    from shapely.geometry import Polygon
+    from shapely.geometry.polygon import orient
+    from shapely.ops import unary_union
+    shapes = [Polygon(c.corners()) for c in scene.cuboids] + [Polygon(f.points) for f in scene.polygons]
+    union = unary_union(shapes)
+    blocks = sorted(getattr(union, "geoms", [union]), key=lambda g: (g.bounds[0], g.bounds[1]))
+    out: list[Segment] = []
+    for bi, block in enumerate(blocks):
+        ring = np.asarray(orient(Polygon(block.exterior).simplify(STRAIGHT_TOL_M), sign=1.0).exterior.coords)[:-1]
+        for face in range(len(ring)):
+            a, b = ring[face], ring[(face + 1) % len(ring)]
+            if np.linalg.norm(b - a) >= MIN_SEGMENT_M:
+                out.append(Segment(len(out), (float(a[0]), float(a[1])), (float(b[0]), float(b[1])), bi, face))
+    return out
+
+
+def cuboid_walls(scene: Scene) -> list[Segment]:
+    """Every cuboid's footprint edge less the parts touching or inside another footprint."""
     out: list[Segment] = []
     for ci, cub in enumerate(scene.cuboids):
         ring = cub.corners()

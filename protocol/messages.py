@@ -61,6 +61,7 @@ class EventKind(StrEnum):
     PEER_LOST = "peer_lost"
     PEER_BACK = "peer_back"
     WARNING = "warning"
+    GEOFENCE_HOLD = "geofence_hold"            # a reference beyond the plan's fence: holding instead
 
 
 class Localization(StrEnum):

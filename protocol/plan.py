@@ -19,7 +19,7 @@ import numpy as np
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import PlanError
-from .scene import Camera, Cuboid, Origin
+from .scene import Camera, Cuboid, Footprint, Origin
 
 VERSIONS = (1, 2)
 DEFAULT_UAVS = (1, 2)
@@ -151,6 +151,7 @@ class Plan:
     transition: TransitionLimits = field(default_factory=TransitionLimits)
     legs: tuple[Leg, ...] = ()
     cuboids: tuple[Cuboid, ...] = ()
+    polygons: tuple[Footprint, ...] = ()           # footprints of any shape (map data)
     downward_camera: DownwardCamera = field(default_factory=DownwardCamera)
     leader_path_m: float | None = None
     cost_m: float | None = None
@@ -158,6 +159,7 @@ class Plan:
     origin: Origin | None = None
     makespan_s: float | None = None
     min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M
+    fence_m: float | None = None        # no UAV may be farther than this from its home (horizontally)
 
     # ------------------------------------------------------------ the whole fleet
     @property
@@ -203,6 +205,14 @@ class Plan:
 
     def altitude_m(self, pose: Pose) -> float:
         return self.flight_altitude_m if pose.altitude_m is None else pose.altitude_m
+
+    def farthest_from_start(self, uav_id: int, home_ne: np.ndarray | None = None) -> tuple[float, int]:
+        """(distance, constellation) of the UAV's pose farthest from ``home_ne`` (default:
+        its start in the plan)."""
+        team, member = self.team_of(uav_id)
+        home = np.asarray(team.start[member] if home_ne is None else home_ne, float)
+        return max(((float(np.linalg.norm(self.constellation(c).poses[member].ne - home)), c) for c in team.order),
+                   default=(0.0, -1))
 
     def baseline_dip(self, cid: int) -> float:
         """The intermediate formation of the leg to constellation ``cid`` (0: the direct blend)."""
@@ -267,6 +277,8 @@ def parse_plan(doc: Any) -> Plan:
         legs=tuple(_leg(leg, f"legs[{i}]") for i, leg in enumerate(_read.list(d.get("legs", []), "legs"))),
         cuboids=tuple(_cuboid(c, f"cuboids[{i}]") for i, c in enumerate(_read.list(d.get("cuboids", []),
                                                                                      "cuboids"))),
+        polygons=tuple(_polygon(p, f"polygons[{i}]") for i, p in enumerate(_read.list(d.get("polygons", []),
+                                                                                        "polygons"))),
         downward_camera=_downward_camera(d.get("downward_camera", {})),
         leader_path_m=_optional_number(d, "leader_path_m"),
         cost_m=_optional_number(d, "cost_m"),
@@ -274,7 +286,8 @@ def parse_plan(doc: Any) -> Plan:
         origin=_origin(d["origin"]) if "origin" in d else None,
         makespan_s=_optional_number(d, "makespan_s"),
         min_team_separation_m=_read.number(d.get("min_team_separation_m", DEFAULT_MIN_TEAM_SEPARATION_M),
-                                           "min_team_separation_m", lo=0.0))
+                                           "min_team_separation_m", lo=0.0),
+        fence_m=_fence(d["fence"]) if "fence" in d else None)
 
 
 def _is_int(v: Any) -> bool:
@@ -412,6 +425,12 @@ def _cuboid(v: Any, key: str) -> Cuboid:
                   _read.number(c.get("height_m", 1.0), f"{key}.height_m", positive=True))
 
 
+def _polygon(v: Any, key: str) -> Footprint:
+    p = _read.obj(v, key)
+    pts = tuple(_read.pair(q, f"{key}.points[{i}]") for i, q in enumerate(_read.list(p.get("points"), f"{key}.points", 3)))
+    return Footprint(pts, _read.number(p.get("height_m", 1.0), f"{key}.height_m", positive=True))
+
+
 def _downward_camera(v: Any) -> DownwardCamera:
     c = _read.obj(v, "downward_camera")
     d = DownwardCamera()
@@ -432,6 +451,11 @@ def _origin(v: Any) -> Origin:
     return Origin(_read.number(o.get("lat_deg"), "origin.lat_deg", -90.0, 90.0),
                   _read.number(o.get("lon_deg"), "origin.lon_deg", -180.0, 180.0),
                   _read.number(o.get("alt_amsl_m", 0.0), "origin.alt_amsl_m", -500.0, 9000.0))
+
+
+def _fence(v: Any) -> float:
+    f = _read.obj(v, "fence")
+    return _read.number(f.get("max_distance_from_home_m"), "fence.max_distance_from_home_m", positive=True)
 
 
 def _optional_number(d: dict, key: str, prefix: str = "") -> float | None:
@@ -486,13 +510,15 @@ def _plan_doc(p: Plan) -> dict:
         doc["makespan_s"] = p.makespan_s
         doc["min_team_separation_m"] = p.min_team_separation_m
     doc["cuboids"] = [c.to_doc() for c in p.cuboids]
+    if p.polygons:
+        doc["polygons"] = [{"points": [list(q) for q in f.points], "height_m": f.height_m} for f in p.polygons]
     doc["downward_camera"] = {"hfov_deg": p.downward_camera.hfov_deg, "width_px": p.downward_camera.width_px,
                               "height_px": p.downward_camera.height_px}
     doc["segments"] = [{"id": s.id, "start": list(s.start), "end": list(s.end), "cuboid": s.cuboid,
                         "face": s.face} for s in p.segments]
     doc["constellations"] = [_constellation_doc(c) for c in p.constellations]
-    if p.version == 1:
-        doc["order"] = list(p.order)
+    if len(p.teams) == 1:
+        doc["order"] = list(p.order)          # the one team's, as in version 1
     doc["leader_path_m"] = p.leader_path_m
     doc["cost_m"] = p.cost_m
     doc["transitions"] = p.transitions
@@ -500,5 +526,7 @@ def _plan_doc(p: Plan) -> dict:
     doc["legs"] = [_drop_none({"to": leg.to, "duration_s": leg.duration_s, "min_overlap": leg.min_overlap,
                                "min_separation_m": leg.min_separation_m,
                                "baseline_dip": leg.baseline_dip or None}) for leg in p.legs]
+    if p.fence_m is not None:
+        doc["fence"] = {"max_distance_from_home_m": p.fence_m}
     doc["planner"] = _drop_none(vars(p.planner).copy())
     return _drop_none(doc)

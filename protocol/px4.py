@@ -59,3 +59,7 @@ def gcs_port(offset: int = 0) -> int:
 
 def autopilot_gcs_port(instance: int, offset: int = 0) -> int:
     return 18570 + instance + offset
+
+# The common clock (SYSTEM_TIME, GNSS time on a vehicle): processes carry seconds since this epoch,
+# 2026-01-01T00:00:00Z. The simulator's SYSTEM_TIME is this epoch plus its world time.
+COMMON_EPOCH_UNIX_S = 1_767_225_600

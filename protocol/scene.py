@@ -117,7 +117,10 @@ _REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene YAML file."""
+    """Read and validate a scene YAML file, or a GeoJSON file of buildings alone
+    (``*.geojson``: :func:`scene_of_geojson`)."""
+    if str(path).lower().endswith(".geojson"):
+        return scene_of_geojson(path)
     text = _read.read_text(path)
     try:
         data = yaml.safe_load(text)
@@ -141,7 +144,9 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
     if "geojson" in m:
         if origin is None:
             _read.fail("geojson", "needs `origin` (the mission frame's origin in WGS84)")
+        from .geojson import buildings
         geojson = (base_dir or Path.cwd()) / _read.string(m["geojson"], "geojson")
+        polygons += buildings(geojson, origin)
     scene = Scene(
         name=_read.string(m["name"], "name"),
         flight_altitude_m=_read.number(m["flight_altitude_m"], "flight_altitude_m", positive=True),
@@ -157,11 +162,41 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
         downward_camera=_downward_camera(m.get("downward_camera", {})),
         views=views, origin=origin, polygons=polygons, geojson=geojson,
         battery=_battery(m["battery"]) if "battery" in m else None)
+    _check_starts(scene)
+    return scene
+
+
+def _check_starts(scene: Scene) -> None:
+    from shapely.geometry import Point, Polygon
     for i, p in enumerate(scene.start):
         for j, c in enumerate(scene.cuboids):
             if c.contains(np.array(p)):
                 _read.fail(f"start[{i}]", f"{list(p)} lies inside cuboids[{j}]")
-    return scene
+        for j, f in enumerate(scene.polygons):
+            if Polygon(f.points).buffer(1e-6).contains(Point(p)):
+                _read.fail(f"start[{i}]", f"{list(p)} lies inside building footprint {j}")
+
+
+def scene_of_geojson(path: str | Path) -> Scene:
+    """A scene from buildings alone: the origin is their centroid on the ground (at 0 m
+    above sea level: GeoJSON does not say the ground's altitude; a scene YAML with
+    ``origin`` does), the UAVs start 20 m south of the southernmost wall, 10 m apart,
+    and the rest are the scene file's defaults."""
+    from .geojson import centroid, footprints, load_features
+    features = load_features(path)
+    lat, lon = _read.within(str(path), centroid, features)
+    origin = Origin(round(lat, 7), round(lon, 7), 0.0)
+    polygons = _read.within(str(path), footprints, features, origin)
+    pts = np.array([p for f in polygons for p in f.points])
+    south, mid_east = float(pts[:, 0].min()) - 20.0, float(np.median(pts[:, 1]))
+    return parse_scene({"name": Path(path).stem, "flight_altitude_m": 50.0, "camera": dict(PAPER_CAMERA),
+                        "min_resolution_px_per_m": 25.0,
+                        "start": [[round(south, 2), round(mid_east, 2)], [round(south, 2), round(mid_east + 10, 2)]],
+                        "origin": origin.to_doc(), "polygons": [{"points": [list(p) for p in f.points],
+                                                                 "height_m": f.height_m} for f in polygons]})
+
+
+PAPER_CAMERA = {"focal_length_mm": 4.7, "aperture_deg": 60.0, "resolution_px": 1024}
 
 
 def _start(value: Any, views: int) -> tuple[tuple[float, float], ...]:

@@ -4,11 +4,15 @@ Every process authenticates to the router with a user name and password (zenoh's
 usrpwd authentication; the router keeps the dictionary). The router's access
 control then enforces the fleet's roles:
 
+an allow-list, everything not on it denied (:func:`acl`):
+
 - only the ground station (user ``gs``) and the fleet's agents may query an agent's
-  ``plan`` and ``command`` (the agents hand a mission over to a restarted peer);
+  ``plan``, ``command`` and ``history`` (the agents hand a mission over to a restarted
+  peer);
 - agent ``uav<i>`` publishes, declares queryables and liveliness only under its own
-  ``uav/<i>/`` key space (and the mission's events and capture orders);
-- the simulator (user ``sim``) publishes only under ``sim/``.
+  ``uav/<i>/`` key space (and the mission's events and capture orders), and hears only
+  its own sensors under ``sim/uav/<i>/``;
+- the simulator (user ``sim``) publishes only under ``sim/``, and hears nothing.
 
 With a ``tls/`` listen endpoint the links are TLS, and mutual: the fleet's own CA
 (:mod:`protocol.tls_certificates`) signs the router's certificate and one per process.
@@ -24,27 +28,62 @@ from pathlib import Path
 
 import yaml
 
-PUBLISHING = ["put", "delete", "declare_queryable", "liveliness_token"]
+DECLARATIONS = ["declare_subscriber", "declare_queryable"]     # what a client learns of others (matching)
+LIVELINESS = ["declare_liveliness_subscriber", "liveliness_query"]
+
+
+def _allow(rule_id: str, flow: str, messages: list[str], keys: list[str]) -> dict:
+    return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": keys}
 
 
 def acl(fleet: str, agents: list[int]) -> dict:
-    root = f"mc/{fleet}"
-    rules = [{"id": "commands", "permission": "deny", "flows": ["ingress"], "messages": ["query"],
-              "key_exprs": [f"{root}/uav/*/plan", f"{root}/uav/*/command"]},
-             {"id": "sim-space", "permission": "deny", "flows": ["ingress"], "messages": PUBLISHING,
-              "key_exprs": [f"{root}/uav/**", f"{root}/mission/**", f"{root}/alive/agent/**"]}]
-    subjects = [{"id": "sim", "usernames": ["sim"]}]
-    policies = [{"rules": ["commands", "sim-space"], "subjects": ["sim"]}]
+    """An allow-list: each role may send and receive only what it needs; everything else,
+    any other fleet's keys included, is denied."""
+    r = f"mc/{fleet}"
+    agent_queries = [f"{r}/uav/*/plan", f"{r}/uav/*/command", f"{r}/uav/*/history"]
+    every = [f"{r}/**"]
+    rules = [
+        _allow("see-declarations", "egress", DECLARATIONS, every),
+        _allow("watch-liveliness", "ingress", LIVELINESS, [f"{r}/alive/**"]),
+        _allow("hear-liveliness", "egress", ["liveliness_token"], [f"{r}/alive/**"]),
+        # the ground station: follows the agents and the mission, queries plans, commands, histories
+        _allow("gs-listens", "ingress", ["declare_subscriber"],
+               [f"{r}/uav/*/state", f"{r}/uav/*/status", f"{r}/mission/events"]),
+        _allow("gs-hears", "egress", ["put"], [f"{r}/uav/*/state", f"{r}/uav/*/status", f"{r}/mission/events"]),
+        _allow("gs-asks", "ingress", ["query"], agent_queries),
+        _allow("gs-answered", "egress", ["reply"], agent_queries),
+        _allow("gs-alive", "ingress", ["liveliness_token"], [f"{r}/alive/gs/**"]),
+        # the simulator: speaks only for the sensors it simulates
+        _allow("sim-speaks", "ingress", ["put"], [f"{r}/sim/**"]),
+        _allow("sim-alive", "ingress", ["liveliness_token"], [f"{r}/alive/sim/**"]),
+    ]
+    subjects = [{"id": "gs", "usernames": ["gs"]}, {"id": "sim", "usernames": ["sim"]}]
+    shared = ["see-declarations", "watch-liveliness", "hear-liveliness"]
+    policies = [{"rules": shared + [x["id"] for x in rules if x["id"].startswith("gs-")], "subjects": ["gs"]},
+                {"rules": shared + ["sim-speaks", "sim-alive"], "subjects": ["sim"]}]
     for i in agents:
-        others = [j for j in agents if j != i]
-        if not others:
-            continue
-        rules.append({"id": f"not-uav{i}", "permission": "deny", "flows": ["ingress"], "messages": PUBLISHING,
-                      "key_exprs": [f"{root}/uav/{j}/**" for j in others]
-                      + [f"{root}/alive/agent/{j}" for j in others]})
+        own = f"{r}/uav/{i}"
+        mine = [
+            _allow(f"uav{i}-speaks", "ingress", ["put"], [f"{own}/state", f"{own}/status", f"{own}/prediction",
+                                                         f"{own}/features", f"{r}/mission/events",
+                                                         f"{r}/mission/capture"]),
+            _allow(f"uav{i}-serves", "ingress", ["declare_queryable", "reply"],
+                   [f"{own}/plan", f"{own}/command", f"{own}/history"]),
+            _allow(f"uav{i}-asked", "egress", ["query"], [f"{own}/plan", f"{own}/command", f"{own}/history"]),
+            _allow(f"uav{i}-listens", "ingress", ["declare_subscriber"],
+                   [f"{r}/uav/*/state", f"{r}/uav/*/prediction", f"{r}/uav/*/features", f"{r}/mission/capture",
+                    f"{r}/sim/uav/{i}/**"]),
+            _allow(f"uav{i}-hears", "egress", ["put"],
+                   [f"{r}/uav/*/state", f"{r}/uav/*/prediction", f"{r}/uav/*/features", f"{r}/mission/capture",
+                    f"{r}/sim/uav/{i}/**"]),
+            _allow(f"uav{i}-asks", "ingress", ["query"], agent_queries),      # a mission handed to a peer
+            _allow(f"uav{i}-answered", "egress", ["reply"], agent_queries),
+            _allow(f"uav{i}-alive", "ingress", ["liveliness_token"], [f"{r}/alive/agent/{i}"]),
+        ]
+        rules += mine
         subjects.append({"id": f"uav{i}", "usernames": [f"uav{i}"]})
-        policies.append({"rules": [f"not-uav{i}"], "subjects": [f"uav{i}"]})
-    return {"enabled": True, "default_permission": "allow", "rules": rules, "subjects": subjects,
+        policies.append({"rules": shared + [x["id"] for x in mine], "subjects": [f"uav{i}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 
 

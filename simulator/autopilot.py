@@ -16,6 +16,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import px4
+from protocol.geodesy import PX4_SITL_HOME, to_geodetic
+from protocol.scene import Origin
 
 from .mavlink_link import UdpLink
 from .mission_store import MissionStore
@@ -23,15 +25,14 @@ from .parameters import (BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNI
                          ParamError, Parameters, from_wire, wire_value)
 
 log = logging.getLogger(__name__)
-EARTH_RADIUS_M = 6378137.0
 SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK)
 GEOFENCE = mav.MAV_SYS_STATUS_GEOFENCE
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10     # MAVLink FTP: no files here (parameters come by PARAM_*)
 DEFAULT_INTERVALS_S = {
-    "offboard": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0},
-    "gcs": {0: 1.0, 1: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0},
+    "offboard": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0},
+    "gcs": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0, 49: 10.0},
 }
 
 
@@ -45,9 +46,6 @@ class AutopilotSettings:
     home_reached_m: float = 1.0              # a return is over its home within this
     speed_absurd_m_s: float = 30.0           # setpoints above this are rejected
     position_absurd_m: float = 1e5
-    home_lat_deg: float = 47.397742          # PX4 SITL's default home
-    home_lon_deg: float = 8.545594
-    home_alt_m: float = 488.0
 
 
 @dataclass
@@ -80,8 +78,12 @@ class Autopilot:
     """One vehicle's autopilot: modes, arming, setpoints, failsafes and telemetry."""
 
     def __init__(self, sysid: int, links: list[UdpLink], cfg: AutopilotSettings,
-                 on_capture: Callable[[Capture], None] | None = None) -> None:
+                 on_capture: Callable[[Capture], None] | None = None, origin: Origin = PX4_SITL_HOME,
+                 boot_s: float = 0.0) -> None:
+        """``origin``: its EKF origin, where it stood at boot (LOCAL_POSITION_NED is relative
+        to it); ``boot_s``: the world time it booted at (``time_boot_ms`` counts from it)."""
         self.sysid = sysid
+        self.origin, self.boot_s = origin, boot_s
         self.links = links
         self.cfg = cfg
         self.on_capture = on_capture or (lambda c: None)
@@ -90,7 +92,7 @@ class Autopilot:
         self.params = Parameters({**dict(cfg.params), "MAV_SYS_ID": sysid})
         self.missions = MissionStore()
         self.hold_pos: np.ndarray | None = None
-        self.home_pos: np.ndarray | None = None      # where it armed (PX4 sets home at arming)
+        self.home_pos = np.zeros(3)              # where it booted, then where it armed (as PX4 sets it)
         self.fence_breached = False
         self.takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
         self.setpoint: Setpoint | None = None
@@ -116,8 +118,8 @@ class Autopilot:
         elif kind == "SET_MODE":
             if msg.target_system == self.sysid:
                 self._set_mode(msg.custom_mode, view)
-        elif kind == "TIMESYNC" and msg.tc1 == 0:
-            link.send(link.mav.timesync_encode(int(view.t_s * 1e9), msg.ts1))
+        elif kind == "TIMESYNC" and msg.tc1 == 0:                 # PX4: tc1 = its own boot time (ns)
+            link.send(link.mav.timesync_encode(self._boot_ns(view.t_s), msg.ts1))
         elif kind.startswith("PARAM_") and getattr(msg, "target_system", -1) in (self.sysid, 0):
             self._on_param(kind, msg, link)
         elif kind.startswith("MISSION_") and getattr(msg, "target_system", -1) in (self.sysid, 0):
@@ -262,11 +264,11 @@ class Autopilot:
     def _cmd_takeoff(self, p, link, view) -> int:
         if not self.armed:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        alt = p[6] - self.cfg.home_alt_m if math.isfinite(p[6]) else self.params["MIS_TAKEOFF_ALT"]
+        alt = p[6] - self.home_amsl_m if math.isfinite(p[6]) else self.params["MIS_TAKEOFF_ALT"]
         if not 0.5 <= alt <= 500.0:
             return mav.MAV_RESULT_DENIED
         self.takeoff_alt_m = alt
-        self.hold_pos = np.array([view.pos[0], view.pos[1], -alt])
+        self.hold_pos = np.array([view.pos[0], view.pos[1], self.home_pos[2] - alt])
         self.mode = px4.TAKEOFF
         return mav.MAV_RESULT_ACCEPTED
 
@@ -307,8 +309,8 @@ class Autopilot:
         yaw = view.att[2]
         q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
         self._pending.append((link, link.mav.camera_image_captured_encode(
-            int(view.t_s * 1000), 0, 1, lat, lon, alt, int(-view.pos[2] * 1000), q,
-            self.capture_index, 1, b"")))
+            self._boot_ms(view.t_s), self._unix_us(view.t_s), 1, lat, lon, alt,
+            int((self.home_pos[2] - view.pos[2]) * 1000), q, self.capture_index, 1, b"")))
         return mav.MAV_RESULT_ACCEPTED
 
     # ---------------------------------------------------------------- control
@@ -367,9 +369,9 @@ class Autopilot:
 
     def _offboard_lost(self, view: VehicleView) -> None:
         action = int(self.params["COM_OBL_RC_ACT"])
-        name = {OBL_RETURN: "returning", OBL_LAND: "landing"}.get(action, "holding")
-        log.warning("vehicle %d: offboard setpoints lost, failsafe: %s", self.sysid, name)
-        self._statustext(f"Failsafe: offboard signal lost, {name}")
+        name = {OBL_RETURN: "Return", OBL_LAND: "Land"}.get(action, "Hold")
+        log.warning("vehicle %d: offboard setpoints lost, failsafe to %s", self.sysid, name)
+        self._statustext(f"Failsafe: offboard signal lost, {name.lower()}")
         self._failsafe({OBL_RETURN: px4.RTL, OBL_LAND: px4.LAND}.get(action, px4.HOLD), view)
 
     def _failsafe(self, mode: int, view: VehicleView) -> None:
@@ -380,7 +382,7 @@ class Autopilot:
         """PX4's geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it,
         GF_ACTION once per breach (again only after coming back inside)."""
         p = self.params
-        if self.home_pos is None or view.on_ground:
+        if view.on_ground:
             return
         rel = view.pos - self.home_pos
         out = (0 < p["GF_MAX_HOR_DIST"] < math.hypot(rel[0], rel[1])) or (0 < p["GF_MAX_VER_DIST"] < -rel[2])
@@ -397,7 +399,7 @@ class Autopilot:
     def _return(self, view: VehicleView) -> np.ndarray:
         """RTL: climb to RTL_RETURN_ALT above home (or stay higher), fly over home at
         MPC_XY_CRUISE, then land."""
-        p, home = self.params, self.home_pos if self.home_pos is not None else view.pos
+        p, home = self.params, self.home_pos
         safe_down = min(self.hold_pos[2], home[2] - p["RTL_RETURN_ALT"])
         vel = np.zeros(3)
         vel[2] = self.cfg.hold_gain_1_s * (safe_down - view.pos[2])
@@ -453,10 +455,23 @@ class Autopilot:
             link.send(link.mav.statustext_encode(mav.MAV_SEVERITY_WARNING, text.encode()[:50]))
 
     def _geodetic(self, pos: np.ndarray) -> tuple[int, int, int]:
-        lat0 = math.radians(self.cfg.home_lat_deg)
-        lat = self.cfg.home_lat_deg + math.degrees(pos[0] / EARTH_RADIUS_M)
-        lon = self.cfg.home_lon_deg + math.degrees(pos[1] / (EARTH_RADIUS_M * math.cos(lat0)))
-        return int(lat * 1e7), int(lon * 1e7), int((self.cfg.home_alt_m - pos[2]) * 1000)
+        """A local position as MAVLink's (lat 1e-7 deg, lon 1e-7 deg, alt mm AMSL)."""
+        lat, lon, alt = to_geodetic(self.origin, *pos)
+        return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), int(round(float(alt) * 1000))
+
+    @property
+    def home_amsl_m(self) -> float:
+        return self.origin.alt_amsl_m - float(self.home_pos[2])
+
+    def _boot_ms(self, t_s: float) -> int:
+        return int(round((t_s - self.boot_s) * 1000))
+
+    def _boot_ns(self, t_s: float) -> int:
+        return int(round((t_s - self.boot_s) * 1e9))
+
+    @staticmethod
+    def _unix_us(t_s: float) -> int:
+        return int(round((px4.COMMON_EPOCH_UNIX_S + t_s) * 1e6))
 
     @property
     def base_mode(self) -> int:
@@ -472,7 +487,7 @@ class Autopilot:
         return mav.MAV_LANDED_STATE_IN_AIR
 
     def _message(self, msg_id: int, link: UdpLink, v: VehicleView):
-        m, t_ms = link.mav, int(v.t_s * 1000)
+        m, t_ms = link.mav, self._boot_ms(v.t_s)
         if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
             return m.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, self.base_mode, self.mode,
                                       mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY, 3)
@@ -483,13 +498,13 @@ class Autopilot:
         if msg_id == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             lat, lon, alt = self._geodetic(v.pos)
             hdg = int(math.degrees(v.att[2]) % 360 * 100)
-            return m.global_position_int_encode(t_ms, lat, lon, alt, int(-v.pos[2] * 1000),
+            return m.global_position_int_encode(t_ms, lat, lon, alt, int(round((self.home_pos[2] - v.pos[2]) * 1000)),
                                                 *(int(x * 100) for x in v.vel), hdg)
         if msg_id == mav.MAVLINK_MSG_ID_GPS_RAW_INT:
             lat, lon, alt = self._geodetic(v.pos)
             speed = int(math.hypot(v.vel[0], v.vel[1]) * 100)
             cog = int(math.degrees(math.atan2(v.vel[1], v.vel[0])) % 360 * 100)
-            return m.gps_raw_int_encode(int(v.t_s * 1e6), 3, lat, lon, alt, 80, 120, speed, cog, 12)
+            return m.gps_raw_int_encode(self._unix_us(v.t_s), 3, lat, lon, alt, 80, 120, speed, cog, 12)
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
             fence = GEOFENCE if self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0 else 0
             healthy = SENSORS | (0 if self.fence_breached else GEOFENCE)
@@ -498,9 +513,12 @@ class Autopilot:
         if msg_id == mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state(v))
         if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
-            return m.home_position_encode(int(self.cfg.home_lat_deg * 1e7), int(self.cfg.home_lon_deg * 1e7),
-                                          int(self.cfg.home_alt_m * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0,
-                                          int(v.t_s * 1e6))
+            return m.home_position_encode(*self._geodetic(self.home_pos), *map(float, self.home_pos), [1, 0, 0, 0],
+                                          0, 0, 0, self._unix_us(v.t_s))
+        if msg_id == mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            return m.gps_global_origin_encode(*self._geodetic(np.zeros(3)), self._unix_us(v.t_s))
+        if msg_id == mav.MAVLINK_MSG_ID_SYSTEM_TIME:
+            return m.system_time_encode(self._unix_us(v.t_s), t_ms)
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT

@@ -10,6 +10,7 @@ import time
 from dataclasses import replace
 
 from protocol.errors import ConfigError
+from protocol.geodesy import PX4_SITL_HOME
 from protocol.keys import Keys
 from protocol.mavlink_signing import load_signing_key
 from protocol.shell import ProcessContext, add_common_options, run_process
@@ -49,6 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a PX4 parameter's value at boot, on every vehicle (repeatable; docs/mavlink.md lists them)")
     p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ", help="downward-camera frame rate")
+    p.add_argument("--boot-stagger", type=float, default=3.0, metavar="S",
+                   help="vehicle N booted (N - 1) x S before the simulation started: each has its own time_boot_ms "
+                        "(default 3 s; 0: all at once)")
+    p.add_argument("--pad-heights", metavar="M,M,...",
+                   help="each vehicle's take-off pad above the ground (metres, in vehicle order; default 0): "
+                        "homes at different elevations")
     p.add_argument("--sim-duration", type=float, metavar="S", help="stop after S simulated seconds")
     add_common_options(p)
     return p
@@ -56,12 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
-    cam = None
+    cam, origin = None, PX4_SITL_HOME
     if args.scene:
         from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
         start = [tuple(s) for scene in scenes for s in scene.start]
-        cam = scenes[0].downward_camera
+        cam, origin = scenes[0].downward_camera, scenes[0].origin or PX4_SITL_HOME
     n = args.vehicles or len(start)
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))
@@ -74,7 +81,8 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
         noise = replace(noise, wind_gust_m_s=args.gusts)
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
-                    camera_rate_hz=args.camera_rate, out_dir=args.out)
+                    camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,
+                    boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights))
     try:
         params = parse_assignments(args.param)
         if args.offboard_loss_timeout is not None:
@@ -86,6 +94,18 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     if signing_key_file:
         cfg = replace(cfg, signing_key=load_signing_key(signing_key_file))
     return replace(cfg, camera=cam) if cam else cfg
+
+
+def _pad_heights(text: str | None) -> tuple[float, ...]:
+    if not text:
+        return ()
+    try:
+        heights = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--pad-heights {text!r}: expected metres separated by commas") from None
+    if not all(0.0 <= h <= 200.0 for h in heights):
+        raise ConfigError(f"--pad-heights {text!r}: each within 0-200 m")
+    return heights
 
 
 def fleet_keys(ctx: ProcessContext, vehicles: int) -> list[Keys]:

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 GRAVITY_M_S2 = 9.81
+PAD_RADIUS_M = 3.0               # a raised take-off pad's extent around a vehicle's start
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,8 @@ class Quadrotors:
         self.params = params
         self.state = state
         self.wind_m_s = np.zeros((len(state.pos), 3))
+        self.pad_ne = state.pos[:, :2].copy()         # each vehicle's take-off pad: its start
+        self.pad_down = np.zeros(len(state.pos))       # the pad's height, as down (0: the ground)
         self._packed = params.packed()
 
     def step(self, dt: float, vel_sp: np.ndarray, yaw_sp: np.ndarray, armed: np.ndarray,
@@ -119,11 +122,13 @@ class Quadrotors:
         s = self.state
         _step(self._packed, dt, int(substeps), np.ascontiguousarray(vel_sp, np.float64),
               np.ascontiguousarray(yaw_sp, np.float64), np.ascontiguousarray(armed, np.bool_),
-              self.wind_m_s, s.pos, s.vel, s.quat, s.omega, s.motor, s.vel_int, s.on_ground)
+              self.wind_m_s, self.pad_ne, self.pad_down, s.pos, s.vel, s.quat, s.omega, s.motor, s.vel_int,
+              s.on_ground)
 
 
 @njit(cache=True, fastmath=False)
-def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pos, vel, quat, omega, motor, vel_int, ground):
+def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos, vel, quat, omega, motor, vel_int,
+          ground):
     mass, arm, kt, kq, wmax = prm.mass_kg, prm.arm_m, prm.thrust_coeff_n_s2, prm.torque_ratio_m, prm.motor_speed_max_rad_s
     jx, jy, jz = prm.inertia_x_kg_m2, prm.inertia_y_kg_m2, prm.inertia_z_kg_m2
     tau_m, c_lin, c_quad = prm.motor_time_const_s, prm.drag_linear_n_s_m, prm.drag_quadratic_n_s2_m2
@@ -230,10 +235,12 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pos, vel, quat, omega,
             qw += dt * dqw; qx += dt * dqx; qy += dt * dqy; qz += dt * dqz
             qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
             quat[n, 0], quat[n, 1], quat[n, 2], quat[n, 3] = qw / qn, qx / qn, qy / qn, qz / qn
-            # ---- ground contact: the ground is z = 0
-            ground[n] = pos[n, 2] >= 0.0
+            # ---- ground contact: the ground is z = 0, its pad z = pad_down within PAD_RADIUS_M of it
+            dn, de = pos[n, 0] - pad_ne[n, 0], pos[n, 1] - pad_ne[n, 1]
+            floor = pad_down[n] if dn * dn + de * de <= PAD_RADIUS_M * PAD_RADIUS_M else 0.0
+            ground[n] = pos[n, 2] >= floor
             if ground[n] and vel[n, 2] >= 0.0:
-                pos[n, 2] = 0.0
+                pos[n, 2] = floor
                 vel[n, 0] = 0.0; vel[n, 1] = 0.0; vel[n, 2] = 0.0
                 omega[n, 0] = 0.0; omega[n, 1] = 0.0; omega[n, 2] = 0.0
                 yaw = math.atan2(2 * (quat[n, 0] * quat[n, 3] + quat[n, 1] * quat[n, 2]),

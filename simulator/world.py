@@ -14,6 +14,8 @@ import numpy as np
 
 from protocol import px4
 from protocol.downward_camera import DownwardCamera
+from protocol.geodesy import PX4_SITL_HOME, LocalFrame, origin_at
+from protocol.scene import Origin
 from protocol.messages import DownwardFrame, UwbRange
 
 from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
@@ -49,6 +51,12 @@ class SimConfig:
     truth_rate_hz: float = 20.0
     out_dir: str | None = None
     signing_key: bytes | None = None     # MAVLink 2 signing on every link
+    origin: Origin = PX4_SITL_HOME       # the mission frame's origin on the ground (the scene's origin)
+    boot_stagger_s: float = 3.0          # vehicle N booted (N - 1) x this before the world's clock started
+    pad_heights_m: tuple[float, ...] = ()   # each vehicle's take-off pad above the ground (default 0)
+
+    def pad_height_m(self, i: int) -> float:
+        return self.pad_heights_m[i] if i < len(self.pad_heights_m) else 0.0
 
 
 class World:
@@ -57,6 +65,11 @@ class World:
         n = len(cfg.start_ne)
         self.rng = np.random.default_rng(cfg.seed)
         self.quads = Quadrotors(cfg.quad, QuadState.at_rest(np.asarray(cfg.start_ne, float)))
+        self.quads.pad_down[:] = [-cfg.pad_height_m(i) for i in range(n)]
+        self.quads.state.pos[:, 2] = self.quads.pad_down
+        # each vehicle's EKF origin is where it stands at boot: its own local frame, as PX4's
+        self.origins = [origin_at(cfg.origin, *cfg.start_ne[i], -cfg.pad_height_m(i)) for i in range(n)]
+        self.frames = [LocalFrame.of(o, cfg.origin) for o in self.origins]
         self.nav = NavigationNoise(n, cfg.noise, self.rng)
         self.wind = Wind(n, cfg.noise, self.rng)
         self.t_s = 0.0
@@ -86,7 +99,8 @@ class World:
         if c.gcs_link:
             links.append(UdpLink("gcs", (host, px4.autopilot_gcs_port(i, c.port_offset)),
                                  (host, px4.gcs_port(c.port_offset)), i + 1, signing_key=c.signing_key))
-        return Autopilot(i + 1, links, c.autopilot, on_capture=lambda cap, i=i: self._on_capture(i, cap))
+        return Autopilot(i + 1, links, c.autopilot, on_capture=lambda cap, i=i: self._on_capture(i, cap),
+                         origin=self.origins[i], boot_s=-i * c.boot_stagger_s)
 
     # ------------------------------------------------------------ the loop
     def run(self, stop: Event, sim_duration_s: float | None = None) -> None:
@@ -110,15 +124,16 @@ class World:
         """One tick: autopilots decide, physics advances, sensors and links report."""
         vel_sp = np.zeros((len(self.autopilots), 3))
         yaw_sp = np.zeros(len(self.autopilots))
-        for i, (ap, view) in enumerate(zip(self.autopilots, self._views)):
-            vel_sp[i], yaw_sp[i] = ap.control(view, self.cfg.tick_s)
+        for i, (ap, view) in enumerate(zip(self.autopilots, self._local_views)):
+            vel, yaw = ap.control(view, self.cfg.tick_s)
+            vel_sp[i], yaw_sp[i] = self.frames[i].vector_to_mission(vel), yaw + self.frames[i].yaw_offset_rad
         armed = np.array([ap.armed for ap in self.autopilots])
         self.quads.wind_m_s[:] = self.wind.step(self.cfg.tick_s)
         self.quads.step(dt, vel_sp, yaw_sp, armed, substeps)
         self.t_s = round(self.t_s + self.cfg.tick_s, 9)
         self.nav.step(self.cfg.tick_s)
         self._update_views()
-        for ap, view in zip(self.autopilots, self._views):
+        for ap, view in zip(self.autopilots, self._local_views):
             ap.telemetry(view)
         self._periodic()
 
@@ -129,6 +144,9 @@ class World:
         self._euler = euler
         self._views = [VehicleView(self.t_s, pos[i], vel[i], att[i], s.omega[i].copy(), bool(s.on_ground[i]))
                        for i in range(len(s.pos))]
+        self._local_views = [VehicleView(v.t_s, f.to_local(v.pos), f.vector_to_local(v.vel),
+                                         v.att - np.array([0.0, 0.0, f.yaw_offset_rad]), v.rates, v.on_ground)
+                             for v, f in zip(self._views, self.frames)]
 
     def _due(self, name: str, rate_hz: float) -> bool:
         if rate_hz <= 0 or self.t_s + 1e-9 < self._next[name]:
@@ -185,7 +203,7 @@ class World:
         """Handle every packet waiting (or arriving within ``timeout_s``)."""
         if timeout_s > 0:
             select.select([link for ap in self.autopilots for link in ap.links], [], [], timeout_s)
-        for ap, view in zip(self.autopilots, self._views):
+        for ap, view in zip(self.autopilots, self._local_views):
             for link in ap.links:
                 for msg in link.receive():
                     ap.handle(msg, link, view)

@@ -59,3 +59,18 @@ def test_mc_gs_export_writes_qgroundcontrol_plans(tmp_path):
     assert r.returncode == 2 and "--uav '7': the plan's UAVs are 1, 2" in r.stderr
     r = run("export", str(plan), "--qgc-plan", str(tmp_path / "x.plan"), "--origin", "95,8,0")
     assert r.returncode == 2 and "out of range" in r.stderr and not (tmp_path / "x.plan").exists()
+
+
+def test_mc_gs_export_writes_map_data_and_refuses_a_too_large_scene(tmp_path):
+    plan, out = tmp_path / "p.json", tmp_path / "m.geojson"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+                                    timeout=60)
+    assert run("plan", "scenes/geo_block.yaml", "--out", str(plan)).returncode == 0
+    r = run("export", str(plan), "--geojson", str(out))
+    assert r.returncode == 0, r.stderr
+    kinds = [f["properties"]["kind"] for f in json.loads(out.read_text())["features"]]
+    assert {"wall", "pose", "path", "fence"} == set(kinds) and kinds.count("path") == 2
+    huge = tmp_path / "huge.yaml"
+    huge.write_text(yaml.safe_dump({**BASE, "cuboids": [{"center": [100000, 0], "size": [20, 12], "height_m": 10}]}))
+    r = run("plan", str(huge), "--out", str(tmp_path / "x.json"))
+    assert r.returncode == 2 and "more than the 5 km" in r.stderr and not (tmp_path / "x.json").exists()

@@ -155,3 +155,21 @@ def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
     assert ex.step == 1 and ex.capture_done == {0, 2}
     ex.resume(set(ids))
     assert ex.step == len(ids) - 1
+
+
+def test_a_reference_beyond_the_fence_holds_and_is_reported_once():
+    from dataclasses import replace
+    plan = replace(PLAN, fence_m=2.0)          # the next half second of the leg leaves it
+    ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
+                                                                 TransitionLimits()))
+    ex.phase, ex.ready_since = "transit", 0.0
+    ob = lambda t: Observation(t, np.array([1.0, 0, 0, 1.0, 0, 0]), -30.0, 0.0, True, True, True,
+                               follower_state=_state(2, 0, 6, phase="transit"), home_ne=np.zeros(2))
+    first, second = ex.decide(ob(10.0)), ex.decide(ob(10.05))
+    assert [e[0] for e in first.events] == ["geofence_hold"] and not second.events, "reported once"
+    assert np.allclose(second.ref_pos, [1.0, 1.0]) and np.allclose(second.ref_vel, 0.0), "holding where it is"
+    far = replace(PLAN, fence_m=1e4)
+    ex = MissionExecutor("leader", far, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
+                                                                TransitionLimits()))
+    ex.phase, ex.ready_since = "transit", 0.0
+    assert not ex.decide(ob(10.0)).events and ex.fence_hold is None

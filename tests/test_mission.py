@@ -157,3 +157,32 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     fused = summary["relloc_fused_error_m"]
     assert fused["on_relative_fraction"] > 0.9
     assert fused["holding"]["rms"] < 0.15
+
+
+@pytest.mark.timeout(240)
+def test_a_fleet_of_own_frames_clocks_and_homes_flies_the_mission_by_truth(tmp_path):
+    """As PX4 multi-vehicle SITL: the vehicles boot 7 s apart, each reports its position
+    around its own EKF origin, the follower stands on a 2.5 m pad, and the field lies
+    300 m above sea level; the mission is judged from truth in the mission frame."""
+    import yaml
+    scene = yaml.safe_load(open(SCENE))
+    scene["origin"] = {"lat_deg": 46.95, "lon_deg": 7.45, "alt_amsl_m": 300.0}
+    path = tmp_path / "field.yaml"
+    path.write_text(yaml.safe_dump(scene))
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", str(path), "--out", str(run), "--lockstep", "--gnss-error", "off",
+                        "--relloc", "off", "--boot-stagger", "7", "--pad-heights", "0,2.5",
+                        "--fleet", f"field{time.monotonic_ns() % 100000}", "--timeout", "200"],
+                       capture_output=True, text=True, timeout=230, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    plan, _ = check_run_by_truth(run)
+    assert plan["version"] == 2 and plan["origin"]["alt_amsl_m"] == 300.0
+    assert all("lat_deg" in p for c in plan["constellations"] for p in c["poses"]), "poses carry WGS84"
+    truth, caps = rows(run / "truth.csv"), rows(run / "captures.csv")
+    for c in caps:
+        assert abs(float(truth_at(truth, int(c["uav"]), float(c["t_s"]))["down_m"]) + plan["flight_altitude_m"]) < 0.5, \
+            "at the flight altitude above the ground (not above a constant home altitude)"
+    assert float(truth_at(truth, 2, 0.0)["down_m"]) == pytest.approx(-2.5, abs=0.01), "the follower's pad"
+    logs = {u: (run / "logs" / f"agent{u}.log").read_text() for u in (1, 2)}
+    origins = {u: re.search(r"EKF origin ([\d.]+), ([\d.]+), ([\d.]+) m", logs[u]).groups() for u in (1, 2)}
+    assert origins[1] != origins[2] and origins[1][2] == "300.00" and origins[2][2] == "302.50"

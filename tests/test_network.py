@@ -100,8 +100,10 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
     try:
         stack.start_router()
         stack.start_sim(SCENE, ["--speed", "1", "--no-gnss-error"])
-        stack.start_agent(1, "leader")
-        stack.start_agent(2, "follower")
+        # the link's resilience, on exact navigation: relative localization off (over this link its
+        # fixes pair late and the formation holds to about 0.2 m, docs/reliability.md)
+        stack.start_agent(1, "leader", ["--relloc", "off"])
+        stack.start_agent(2, "follower", ["--relloc", "off"])
         bus = Bus(zenoh_config(ZenohOptions(preset="multi-host", connect=(stack.endpoint,))))
         plan = make_plan(load_scene(SCENE))
         (stack.out_dir / "plan.json").write_text(plan.to_json())

@@ -1,6 +1,8 @@
 """uav_agent/plan_handover.py: which plans an agent takes, and the hand-over to a peer."""
 import threading
 
+import numpy as np
+
 import pytest
 
 from ground_station.planner import make_plan
@@ -82,3 +84,15 @@ def test_a_peer_that_keeps_refusing_is_given_up_on():
     peer = Peer(accepts=False)
     assert not PlanDesk(1, "leader", 2, KEYS, peer.request).hand_over("m1", PLAN, threading.Event(), retry_s=0.0)
     assert peer.asked.count(KEYS.plan(2)) == 10 and KEYS.command(2) not in peer.asked
+
+
+def test_a_plan_that_leaves_the_fence_is_refused_by_the_agent():
+    from dataclasses import replace
+    fenced = replace(PLAN, fence_m=10.0)
+    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    ack = codec.decode(PlanAck, desk.take(upload(plan=fenced), None)[0])
+    assert not ack.accepted and "fence: constellation" in ack.reason and "beyond the plan's fence of 10 m" in ack.reason
+    far_home = PlanDesk(1, "leader", 2, KEYS, Peer().request, home_ne=lambda origin: np.array([500.0, 0.0]))
+    ack = codec.decode(PlanAck, far_home.take(upload(plan=PLAN), None)[0])
+    assert not ack.accepted and "from this UAV's home" in ack.reason, "measured from where the UAV really is"
+    assert codec.decode(PlanAck, PlanDesk(1, "leader", 2, KEYS, Peer().request).take(upload(), None)[0]).accepted

@@ -37,3 +37,8 @@ def test_each_uav_gets_its_poses_as_waypoints_with_heading_and_capture(member):
         assert it["params"][6] == PLAN.flight_altitude_m and it["frame"] == 3, "at the flight altitude above home"
     captures = [it["params"][3] for it in items if it["command"] == 2000]
     assert captures == [cid + 1 for cid in PLAN.order]
+
+
+def test_the_fence_is_a_circle_around_the_start():
+    circle = qgc_plan(PLAN, 1, PX4_SITL_HOME)["geoFence"]["circles"][0]
+    assert circle["inclusion"] and circle["circle"]["radius"] == PLAN.fence_m

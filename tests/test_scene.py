@@ -51,9 +51,13 @@ def test_the_new_keys_read_with_their_defaults():
 
 
 def test_a_geojson_scene_resolves_its_path_and_needs_an_origin(tmp_path):
+    ring = [[8.001, 47.001], [8.0013, 47.001], [8.0013, 47.0012], [8.001, 47.0012], [8.001, 47.001]]
+    (tmp_path / "blocks.geojson").write_text(json.dumps({"type": "Feature", "properties": {"height": 9},
+                                                         "geometry": {"type": "Polygon", "coordinates": [ring]}}))
     s = parse_scene({**json.loads(json.dumps(BASE)), "geojson": "blocks.geojson",
                      "origin": {"lat_deg": 47.0, "lon_deg": 8.0}}, tmp_path)
     assert s.geojson == tmp_path / "blocks.geojson" and s.origin.alt_amsl_m == 0.0
+    assert len(s.polygons) == 1 and s.polygons[0].height_m == 9.0
 
 
 @pytest.mark.parametrize("change, needle", [

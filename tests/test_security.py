@@ -70,6 +70,12 @@ def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, po
 
 
 
+def _state(uav_id):
+    from protocol.messages import UavState
+    return UavState(uav_id=uav_id, t_s=1.0, north_m=0.0, east_m=0.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                    vd_m_s=0.0, yaw_deg=0.0, step=0, phase="idle", pose_error_m=0.0, localization="gnss")
+
+
 def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
     import yaml
 
@@ -94,7 +100,7 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
     from ground_station.launcher import free_tcp_port
     from protocol.codec import decode, encode
     from protocol.keys import Keys
-    from protocol.messages import MissionCommand, UavState
+    from protocol.messages import MissionCommand, UavState, UwbRange
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     paths = write_fleet_security(tmp_path, "sec", [1, 2], endpoint)
     popen([exe("mc-router"), "--zenoh-config", str(paths["router"]), "--listen", endpoint], stdout=subprocess.DEVNULL)
@@ -111,9 +117,7 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
         uav1.queryable(keys.command(1), lambda p: commands.append(p) or b"ok")
         time.sleep(1.0)
 
-        def state(uav_id):
-            return UavState(uav_id=uav_id, t_s=1.0, north_m=0.0, east_m=0.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
-                            vd_m_s=0.0, yaw_deg=0.0, step=0, phase="idle", pose_error_m=0.0, localization="gnss")
+        state = _state
         for bus, key, uav_id in ((uav2, keys.state(1), 1), (sim, keys.state(2), 2), (uav2, keys.state(2), 2)):
             bus.publisher(key, UavState).put(state(uav_id))
         assert wait_for(lambda: len(heard) >= 1, 5.0, 0.05)
@@ -123,6 +127,30 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
         assert sim.request(keys.command(1), start, 1.5) == [], "the simulator may not command an agent"
         assert gs.request(keys.command(1), start, 3.0) == [b"ok"], "the ground station may"
         assert len(commands) == 1 and decode(MissionCommand, commands[0]).command == "start"
+        # sensors: only the simulator speaks for them, and only their own UAV hears them
+        ranges: dict[int, list] = {1: [], 2: []}
+        uav1.subscribe(keys.uwb(1), UwbRange, ranges[1].append)
+        uav2.subscribe(keys.uwb(1), UwbRange, ranges[2].append)
+        time.sleep(1.0)
+        forged = UwbRange(t_s=1.0, uav_a=1, uav_b=2, range_m=99.0)
+        uav2.publisher(keys.uwb(1), UwbRange).put(forged)
+        sim.publisher(keys.uwb(1), UwbRange).put(UwbRange(t_s=2.0, uav_a=1, uav_b=2, range_m=10.0))
+        assert wait_for(lambda: ranges[1], 5.0, 0.05)
+        time.sleep(1.0)
+        assert [r.range_m for r in ranges[1]] == [10.0], "uav2's forged range for uav 1 is not delivered"
+        assert 10.0 not in [r.range_m for r in ranges[2]], "uav2 does not hear uav 1's sensors (only, within its own " \
+            "session, what it sent itself)"
+        sim_hears: list = []
+        sim.subscribe(keys.state("*"), UavState, sim_hears.append)
+        time.sleep(1.0)
+        uav1.publisher(keys.state(1), UavState).put(state(1))
+        time.sleep(1.0)
+        assert sim_hears == [], "the simulator hears nothing of the agents"
+        other_fleet: list = []
+        gs.subscribe("mc/other/uav/*/state", UavState, other_fleet.append)
+        uav1.publisher("mc/other/uav/1/state", UavState).put(state(1))
+        time.sleep(1.0)
+        assert other_fleet == [], "nothing under another fleet's keys"
     finally:
         for bus in (gs, uav1, uav2, sim, *opened):
             bus.close()
@@ -165,7 +193,7 @@ def test_tls_admits_only_holders_of_a_fleet_certificate(tmp_path, popen):
 
     from ground_station.launcher import free_tcp_port
     from protocol.bus import Bus, ZenohOptions, zenoh_config
-    from protocol.messages import UwbRange
+    from protocol.messages import UavState
     from protocol.tls_certificates import write_fleet_certificates
     port = free_tcp_port()
     endpoint = f"tls/127.0.0.1:{port}"
@@ -189,12 +217,53 @@ def test_tls_admits_only_holders_of_a_fleet_certificate(tmp_path, popen):
     gs, uav1 = client("gs"), client("uav1")
     try:
         heard: list = []
-        gs.subscribe("mc/tls/sim/uav/1/uwb", UwbRange, heard.append)
+        gs.subscribe("mc/tls/uav/*/state", UavState, heard.append)
         time.sleep(1.0)
-        uav1.publisher("mc/tls/sim/uav/1/uwb", UwbRange).put(UwbRange(t_s=1.0, uav_a=1, uav_b=2, range_m=10.0))
+        uav1.publisher("mc/tls/uav/1/state", UavState).put(_state(1))
         assert wait_for(lambda: heard, 5.0, 0.05), "fleet members talk over TLS"
         time.sleep(2.0)
         assert opened == [], "no certificate of this fleet, no session"
     finally:
         for bus in (gs, uav1, *opened):
             bus.close()
+
+
+@pytest.mark.mission
+@pytest.mark.timeout(240)
+def test_a_whole_mission_flies_on_the_fleets_allow_list(stack):
+    """The router's allow-list (mc-gs secure-fleet) leaves every flow a mission needs:
+    plans, commands, states, predictions, features, sensors, events and histories."""
+    from conftest import DATA, wait_for
+
+    from ground_station.operations import GroundStation, new_mission_id
+    from ground_station.planner import make_plan
+    from protocol.keys import Keys
+    from protocol.scene import load_scene
+    paths = write_fleet_security(stack.out_dir / "fleet", stack.fleet, [1, 2], stack.endpoint)
+    stack.start("router", "mc-router", ["--zenoh-config", str(paths["router"]), "--listen", stack.endpoint])
+    scene = str(DATA / "one_building.yaml")
+    stack.start_sim(scene, ["--lockstep", "--config", str(paths["sim"])])
+    for uav, role in ((1, "leader"), (2, "follower")):
+        stack.start_agent(uav, role, ["--config", str(paths[f"uav{uav}"])])
+    gs_bus = _bus(stack.endpoint, paths, "gs")
+    try:
+        gs, plan, events = GroundStation(gs_bus, Keys(stack.fleet)), make_plan(load_scene(scene)), []
+        gs.follow(events.append)
+        mission = new_mission_id(plan)
+
+        def upload():
+            try:
+                gs.upload(plan, mission, timeout_s=2.0)
+                return True
+            except Exception:
+                return False
+        assert wait_for(upload, 60.0, 0.5), "the ground station uploads to both agents"
+        gs.command("start", mission, [1, 2])
+        assert wait_for(lambda: any(e.kind == "mission_complete" for e in events), 200.0, 0.2), \
+            [(e.uav_id, e.kind) for e in events]
+        captures = [e for e in events if e.kind == "capture"]
+        assert sorted(e.constellation for e in captures if e.uav_id == 1) == sorted(plan.order)
+        assert any("localization relative" in e.detail for e in events if e.uav_id == 2), \
+            "the follower's features, frames and ranges flowed: it flew on relative localization"
+    finally:
+        gs_bus.close()

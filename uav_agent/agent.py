@@ -21,6 +21,7 @@ import numpy as np
 
 from protocol import codec, px4
 from protocol.errors import ProtocolError
+from protocol.geodesy import PX4_SITL_HOME
 from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, EventKind, Localization, MissionCommand,
                                MissionEvent, Phase, PredictedTrajectory, Role, UavState)
 from protocol.mavlink_signing import load_signing_key
@@ -37,10 +38,13 @@ from .plan_handover import AcceptedPlan, PlanDesk
 from .position_source import PositionSource
 from .relative_localization import FollowerLocalizer, LeaderFeatures
 from .step_timing import StepTimes
+from .vehicle_frame import VehicleClock, VehicleFrame
 
 log = logging.getLogger(__name__)
 HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
+AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
+ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
 IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LANDED_STATE_LANDING)
 
 
@@ -80,6 +84,11 @@ class Agent:
         self.bus = None
         self.pubs: Publishers | None = None
         self.history: deque[MissionEvent] = deque(maxlen=HISTORY_EVENTS)
+        self.mission_origin = PX4_SITL_HOME      # the plan's origin, once a plan has one
+        self.frame: VehicleFrame | None = None
+        self.clock: VehicleClock | None = None
+        self.tel = None                          # the latest telemetry in the mission frame, common clock
+        self._asked_wall = -1e9
 
     @property
     def solve_times(self) -> StepTimes:
@@ -89,13 +98,17 @@ class Agent:
     def attach(self, bus) -> None:
         k = self.ctx.keys
         self.bus = bus
-        self.plan_desk = PlanDesk(self.id, self.role, self.peer_id, k, bus.request)
+        self.plan_desk = PlanDesk(self.id, self.role, self.peer_id, k, bus.request, self._home_ne)
         self.pubs = wire(bus, k, self.id, self.role, self.peer_id, self)
         if self.relloc and self.role == Role.LEADER:
             self.localizer = LeaderFeatures(bus, k, self.id)
         elif self.relloc:
             self.localizer = FollowerLocalizer(bus, k, self.id, self.peer_id, self.out_dir)
             self.position_source = PositionSource(self.localizer)
+
+    def _home_ne(self, origin) -> np.ndarray | None:
+        frame = self.frame
+        return None if frame is None else frame.for_mission(origin or PX4_SITL_HOME).home_ned_m[:2]
 
     def on_prediction(self, msg: PredictedTrajectory) -> None:
         self.peer.prediction = msg
@@ -146,6 +159,7 @@ class Agent:
         for msg_id in (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_ATTITUDE):
             c.set_interval(msg_id, self.period_s)
         c.set_interval(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.5)
+        c.set_interval(mav.MAVLINK_MSG_ID_SYSTEM_TIME, 1.0)
         log.info("agent %d (%s) connected to its autopilot", self.id, self.role)
         link_was_ok = True
         while not self.ctx.stop.is_set():
@@ -154,14 +168,42 @@ class Agent:
                 link_was_ok = c.link_ok
                 log.warning("autopilot link %s", "back" if link_was_ok else "lost: not commanding")
                 self._event(EventKind.WARNING, -1, "autopilot link " + ("back" if link_was_ok else "lost"))
+            if not self._know_the_vehicle():
+                continue
             if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
                 c.drain()
+                self.tel = self.frame.telemetry(c.position, self.clock)
                 if self.lockstep is not None and self._flying_with_peer():
-                    self.lockstep.wait_for(c.position.t_s)
+                    self.lockstep.wait_for(self.tel.t_s)
                 t0 = time.perf_counter()
                 self.control_step()
                 self.step_times.add(time.perf_counter() - t0)
         return 0
+
+    def _know_the_vehicle(self) -> bool:
+        """The vehicle's EKF origin, home and clock are known (asked for until they are);
+        nothing flies before. The frame follows the mission's origin."""
+        c = self.client
+        if c.system_time is not None:
+            self.clock = VehicleClock.from_system_time(*c.system_time)
+        if c.ekf_origin is not None and c.home_local_ned_m is not None:
+            if self.frame is None or self.frame.ekf_origin != c.ekf_origin or \
+                    tuple(self.frame.home_local_ned_m) != tuple(c.home_local_ned_m):
+                self.frame = VehicleFrame.of(c.ekf_origin, c.home_local_ned_m, self.mission_origin)
+                log.info("vehicle %d: EKF origin %.7f, %.7f, %.2f m; home %.2f m AMSL, at %s m in the mission frame",
+                         self.id, c.ekf_origin.lat_deg, c.ekf_origin.lon_deg, c.ekf_origin.alt_amsl_m,
+                         c.home.alt_amsl_m, np.round(self.frame.home_ned_m, 2).tolist())
+            self.frame = self.frame.for_mission(self.mission_origin)
+        known = self.frame is not None and self.clock is not None
+        if time.monotonic() - self._asked_wall > ASK_EVERY_S:
+            self._asked_wall = time.monotonic()
+            c.timesync()
+            missing = [m for m, have in ((mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, c.ekf_origin),
+                                         (mav.MAVLINK_MSG_ID_HOME_POSITION, c.home),
+                                         (mav.MAVLINK_MSG_ID_SYSTEM_TIME, c.system_time)) if have is None]
+            if missing:
+                c.request_message(missing[0])
+        return known
 
     def _flying_with_peer(self) -> bool:
         return self.executor is not None and self.executor.phase.flying_mission and self.peer.alive
@@ -186,8 +228,16 @@ class Agent:
 
     def _take_plan(self, accepted: AcceptedPlan) -> None:
         self.mission_id, plan = accepted.mission_id, accepted.plan
+        if (plan.origin or PX4_SITL_HOME) != self.mission_origin:
+            self.mission_origin = plan.origin or PX4_SITL_HOME
+            self.frame = self.frame.for_mission(self.mission_origin)
+            self.tel = self.frame.telemetry(self.client.position, self.clock)     # this step's, in the new frame
+            self.control.restart_estimate()
+            log.info("mission origin %s", self.mission_origin)
         self.executor = MissionExecutor(self.role, plan, self.mission_id, ExecutorSettings.of(self.ctx.settings, plan))
         self._event(EventKind.PLAN_ACCEPTED, -1, f"{len(plan.constellations)} constellations")
+        if plan.fence_m is not None:           # the autopilot's fence behind the agent's (PX4 holds at it)
+            self.client.set_param("GF_MAX_HOR_DIST", plan.fence_m + AUTOPILOT_FENCE_MARGIN_M)
         if accepted.captured:
             self.executor.resume(set(accepted.captured))
             self._event(EventKind.WARNING, -1, f"resuming: {len(accepted.captured)} constellations already captured")
@@ -197,8 +247,8 @@ class Agent:
             self._event(EventKind.WARNING, -1, f"agent {self.peer_id} rejoined")
 
     def control_step(self) -> None:
-        c, tel = self.client, self.client.position
-        commands, order = self._drain_inbox()
+        commands, order = self._drain_inbox()              # a plan may move the frame: telemetry after it
+        c, tel = self.client, self.tel
         holding = self.executor is not None and self.executor.phase.on_pose
         meas = self.position_source.measure(np.array([tel.north_m, tel.east_m]), np.array([tel.vn_m_s, tel.ve_m_s]),
                                             tel.t_s, holding)
@@ -206,8 +256,10 @@ class Agent:
             log.info("localization: %s -> %s", self.localization, meas.localization)
             self._event(EventKind.WARNING, -1, f"localization {meas.localization}")
         self.localization = meas.localization
-        yaw = c.attitude_rad[2]
-        vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or tel.down_m < -1.0)
+        yaw = self.frame.heading_to_mission(c.attitude_rad[2])
+        above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
+        vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
+                               above_home_m, self.frame.home_ned_m[:2])
         peer = PeerInputs(self.peer.alive or not self.peer.seen, self.peer.prediction, self.peer.state, order,
                           tuple(commands))
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)
@@ -223,7 +275,8 @@ class Agent:
         self._act(d.actions)
         if d.capture_sequence is not None:
             c.capture(d.capture_sequence)             # before the setpoint that lets a lockstep simulator go on
-        c.send_velocity(tel.t_s, sp.vn_m_s, sp.ve_m_s, sp.vd_m_s, sp.yaw_rad)
+        c.send_velocity(self.clock.boot_s(tel.t_s), *self.frame.setpoint_to_local(sp.vn_m_s, sp.ve_m_s, sp.vd_m_s,
+                                                                                 sp.yaw_rad))
         if d.capture_order is not None:
             self.pubs.capture.put(d.capture_order)        # before the prediction a follower in lockstep awaits
         if self.role == Role.LEADER and r.predicted is not None:
@@ -245,7 +298,7 @@ class Agent:
             if action == ARM:
                 c.arm()
             elif action == TAKEOFF:
-                c.takeoff(488.0 + self.executor.altitude_m)
+                c.takeoff(self.frame.takeoff_amsl_m(self.executor.altitude_m))
             elif action == OFFBOARD:
                 c.set_mode(px4.OFFBOARD)
             elif action == LAND:
@@ -272,7 +325,7 @@ class Agent:
     def _event(self, kind: EventKind, constellation: int, detail: str, step: int | None = None) -> None:
         if self.pubs is None:
             return
-        t = self.client.position.t_s if self.client.position else 0.0
+        t = self.tel.t_s if self.tel is not None else 0.0
         event = MissionEvent(mission_id=self.mission_id, kind=kind, t_s=t, uav_id=self.id,
                              step=-1 if step is None else step, constellation=constellation, detail=detail)
         if kind == EventKind.PLAN_ACCEPTED:

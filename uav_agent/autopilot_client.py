@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import common as mav  # noqa: E402
 from protocol import px4  # noqa: E402
 from protocol.errors import LinkError  # noqa: E402
 from protocol.mavlink_signing import enable_signing  # noqa: E402
+from protocol.scene import Origin  # noqa: E402
 
 log = logging.getLogger(__name__)
 MAX_POSITION_M = 1e5
@@ -28,6 +29,10 @@ MAX_SPEED_M_S = 100.0
 
 def _plausible(values, bound: float) -> bool:
     return all(math.isfinite(v) and abs(v) <= bound for v in values)
+
+
+def _plausible_geodetic(lat_e7: int, lon_e7: int, alt_mm: int) -> bool:
+    return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000 and -1_000_000 < alt_mm < 20_000_000
 ONBOARD_COMPUTER = 191
 RETRY_S, RETRIES = 0.5, 4
 
@@ -73,6 +78,12 @@ class AutopilotClient:
         self.pending: dict[int, PendingCommand] = {}
         self.captured: deque = deque(maxlen=100)
         self.statustext: deque[str] = deque(maxlen=100)
+        self.ekf_origin: Origin | None = None               # GPS_GLOBAL_ORIGIN
+        self.home: Origin | None = None                     # HOME_POSITION, geodetic
+        self.home_local_ned_m: tuple[float, float, float] | None = None   # and in the local frame
+        self.system_time: tuple[int, int] | None = None     # SYSTEM_TIME: (time_unix_usec, time_boot_ms)
+        self.timesync_rtt_s: float | None = None            # TIMESYNC: round trip to the autopilot
+        self.timesync_boot_minus_mono_ns: int | None = None  # its boot clock minus this host's monotonic one
 
     # ------------------------------------------------------------ link
     @property
@@ -118,6 +129,22 @@ class AutopilotClient:
             self.attitude_t_s = msg.time_boot_ms / 1000.0
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            if _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude):
+                self.ekf_origin = Origin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif kind == "HOME_POSITION":
+            if _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude) and _plausible(
+                    (msg.x, msg.y, msg.z), MAX_POSITION_M):
+                self.home = Origin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+                self.home_local_ned_m = (msg.x, msg.y, msg.z)
+        elif kind == "SYSTEM_TIME":
+            if msg.time_unix_usec > 0:
+                self.system_time = (msg.time_unix_usec, msg.time_boot_ms)
+        elif kind == "TIMESYNC" and msg.tc1 != 0:
+            now = time.monotonic_ns()
+            if 0 < now - msg.ts1 < 10 ** 10:                  # an answer to one of ours, within 10 s
+                self.timesync_rtt_s = (now - msg.ts1) * 1e-9
+                self.timesync_boot_minus_mono_ns = msg.tc1 - (msg.ts1 + now) // 2
         elif kind == "COMMAND_ACK":
             if msg.result != mav.MAV_RESULT_IN_PROGRESS:
                 self.pending.pop(msg.command, None)
@@ -195,6 +222,18 @@ class AutopilotClient:
     def capture(self, sequence: int) -> None:
         """MAV_CMD_IMAGE_START_CAPTURE, one image with the given sequence number."""
         self.send_command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, sequence)
+
+    def set_param(self, name: str, value: float) -> None:
+        """PARAM_SET of a REAL32 parameter (the answer, PARAM_VALUE, is not awaited)."""
+        self.conn.mav.param_set_send(self.target, px4.COMPONENT_AUTOPILOT, name.encode(), float(value),
+                                     mav.MAV_PARAM_TYPE_REAL32)
+
+    def request_message(self, msg_id: int) -> None:
+        self.send_command(mav.MAV_CMD_REQUEST_MESSAGE, msg_id)
+
+    def timesync(self) -> None:
+        """TIMESYNC request (tc1 = 0): the answer gives the round trip and the autopilot's boot clock."""
+        self.conn.mav.timesync_send(0, time.monotonic_ns())
 
     def set_interval(self, msg_id: int, period_s: float) -> None:
         self.send_command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, period_s * 1e6)

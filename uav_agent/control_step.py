@@ -29,6 +29,8 @@ class VehicleFlags:
     armed: bool
     offboard: bool
     in_air: bool
+    above_home_m: float = 0.0
+    home_ne: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,10 @@ class ControlStep:
         self.yaw_cmd: float | None = None
         self.solve_times = StepTimes()
 
+    def restart_estimate(self) -> None:
+        """The frame moved (the mission's origin came with a plan): start the filters anew."""
+        self.kf.x, self.vertical = None, VerticalFilter()
+
     def estimate(self, tel: Telemetry, meas: Measurement) -> np.ndarray:
         return self.kf.update(meas.position_ne_m, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev,
                               meas.noise_m)
@@ -80,7 +86,8 @@ class ControlStep:
         ob = Observation(tel.t_s, x, down, yaw_rad, vehicle.armed, vehicle.offboard, vehicle.in_air,
                          peer_alive=peer.alive, vd_m_s=self.vertical.vd_m_s, leader_prediction=peer.prediction,
                          leader_state=peer.state, follower_state=peer.state, capture_order=peer.capture_order,
-                         commands=list(peer.commands))
+                         commands=list(peer.commands), above_home_m=vehicle.above_home_m,
+                         home_ne=vehicle.home_ne)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

@@ -47,6 +47,8 @@ class Observation:
     capture_order: CaptureOrder | None = None                # follower
     commands: list[str] = field(default_factory=list)
     vd_m_s: float = 0.0                                      # filtered vertical speed
+    above_home_m: float = 0.0                                # height above its own home (its take-off spot)
+    home_ne: np.ndarray | None = None                        # its home in the mission frame (the fence's centre)
 
     @property
     def speed_m_s(self) -> float:
@@ -110,6 +112,7 @@ class MissionExecutor:
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
         self.hold_reason: str | None = None
+        self.fence_hold: np.ndarray | None = None   # where it holds at the fence
         self.leg: Transition | None = None
         self.leg_step = -1
         self.follower_ages: deque[tuple[float, float]] = deque()
@@ -177,7 +180,25 @@ class MissionExecutor:
                 self._leader(ob, d)
             else:
                 self._follower(ob, d)
+            self._keep_inside_the_fence(ob, d)
         return self._finish(d)
+
+    def _keep_inside_the_fence(self, ob: Observation, d: Decision) -> None:
+        """A reference that would take the UAV beyond the plan's fence from its home (a bad
+        estimate, a bad plan): hold where it is instead, and say so once per hold."""
+        fence = self.plan.fence_m
+        if fence is None or ob.home_ne is None or d.ref_pos is None:
+            return
+        if float(np.linalg.norm(d.ref_pos - ob.home_ne, axis=1).max()) <= fence:
+            self.fence_hold = None
+            return
+        if self.fence_hold is None:
+            vel = ob.state[[1, 4]]
+            self.fence_hold = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
+            d.events.append((EventKind.GEOFENCE_HOLD, self.steps[self.step].id,
+                             f"a reference beyond the fence of {fence:.0f} m from home: holding"))
+        d.ref_pos, d.ref_vel = trajectory.hold_reference(self.fence_hold, self.cfg.horizon)
+        self.hold_since = None                             # no capture while fenced
 
     def _finish(self, d: Decision) -> Decision:
         d.phase, d.step = self.phase, self.step
@@ -208,7 +229,7 @@ class MissionExecutor:
                 d.actions.append(ARM)
             return
         if not ob.in_air or ob.down_m > -self.altitude_m + self.cfg.takeoff_tol_m:
-            if not ob.offboard and ob.down_m > -1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
+            if not ob.offboard and ob.above_home_m < 1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
             return
         if not ob.offboard:

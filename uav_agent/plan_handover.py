@@ -14,12 +14,15 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from protocol import codec
 from protocol.errors import PlanError, ProtocolError
 from protocol.keys import Keys
 from protocol.messages import (Command, EventKind, MissionCommand, MissionEvent, MissionPlan, PlanAck, Phase,
                                Role)
 from protocol.plan import Plan, parse_plan_text
+from protocol.scene import Origin
 from protocol.shell import VERSION
 
 log = logging.getLogger(__name__)
@@ -34,8 +37,10 @@ class AcceptedPlan:
     captured: frozenset[int]        # constellations the peer already captured in this mission
 
 
-def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int) -> None:
-    """PlanError unless this agent can fly ``plan`` as ``role`` of ``uav_id`` beside ``peer_id``."""
+def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int, home_ne=None) -> None:
+    """PlanError unless this agent can fly ``plan`` as ``role`` of ``uav_id`` beside ``peer_id``,
+    and no pose of it is beyond the plan's fence from ``home_ne`` (its home; default the
+    plan's start for it)."""
     if plan.views != 2 or len(plan.teams) != 1:
         raise PlanError(f"views/teams: this agent flies one stereo pair; the plan has {len(plan.teams)} "
                         f"team(s) of {plan.views} views")
@@ -44,14 +49,22 @@ def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int) -> None:
     if (mine, peer) != (uav_id, peer_id):
         raise PlanError(f"uavs: the plan has {mine} as the {role} with {peer}, "
                         f"this is agent {uav_id} with {peer_id}")
+    if plan.fence_m is not None:
+        farthest, cid = plan.farthest_from_start(uav_id, home_ne)
+        if farthest > plan.fence_m:
+            raise PlanError(f"fence: constellation {cid} is {farthest:.0f} m from this UAV's home, beyond the "
+                            f"plan's fence of {plan.fence_m:.0f} m")
 
 
 class PlanDesk:
     """Takes plans for one agent and hands them over to its peer."""
 
-    def __init__(self, uav_id: int, role: Role, peer_id: int, keys: Keys, request: Request) -> None:
+    def __init__(self, uav_id: int, role: Role, peer_id: int, keys: Keys, request: Request,
+                 home_ne: Callable[[Origin | None], np.ndarray | None] = lambda origin: None) -> None:
+        """``home_ne(origin)``: this UAV's home in the mission frame around ``origin`` (None:
+        not known yet, the plan's start for it is taken)."""
         self.uav_id, self.role, self.peer_id = uav_id, Role(role), peer_id
-        self.keys, self.request = keys, request
+        self.keys, self.request, self.home_ne = keys, request, home_ne
         self.accepted_mission: str | None = None
 
     def take(self, payload: bytes, phase: Phase | None) -> tuple[bytes, AcceptedPlan | None]:
@@ -60,7 +73,7 @@ class PlanDesk:
         try:
             msg = codec.decode(MissionPlan, payload)
             plan = parse_plan_text(msg.plan_json, "uploaded plan")
-            check_flyable(plan, self.uav_id, self.role, self.peer_id)
+            check_flyable(plan, self.uav_id, self.role, self.peer_id, self.home_ne(plan.origin))
             accepted = None
             if msg.mission_id != self.accepted_mission:
                 if phase is not None and phase not in (Phase.PLANNED, Phase.DONE, Phase.ABORTED):
