@@ -7,7 +7,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pymap3d
+
+from protocol.geodesy import to_geodetic
+from protocol.scene import Origin
 
 ORIGIN = (47.37690, 8.54170, 408.0)      # lat, lon, ground AMSL (the block's scene file says the same)
 # (name, height m, outline in local metres north, east; counter-clockwise or not, as maps have them)
@@ -23,8 +25,9 @@ COURTYARD_BLOCK = ("courtyard block", 16.0, [(45, 10), (70, 10), (70, 40), (45, 
 
 
 def lonlat(points):
-    ring = [list(reversed(pymap3d.ned2geodetic(n, e, 0.0, *ORIGIN)[:2])) for n, e in points]
-    return [[round(lon, 8), round(lat, 8)] for lon, lat in ring + ring[:1]]
+    lat, lon, _ = to_geodetic(Origin(*ORIGIN), [n for n, _ in points], [e for _, e in points])
+    ring = [[round(float(o), 8), round(float(a), 8)] for a, o in zip(lat, lon)]
+    return ring + ring[:1]
 
 
 def main() -> None:

@@ -438,8 +438,9 @@ class Autopilot:
     # ---------------------------------------------------------------- output
     def telemetry(self, view: VehicleView) -> None:
         """Send every message that is due on every link."""
-        for link, msg in self.missions.retries({link.name: link for link in self.links}, view.t_s):
-            link.send(msg)
+        if self.missions.uploads:
+            for link, msg in self.missions.retries({link.name: link for link in self.links}, view.t_s):
+                link.send(msg)
         for link in self.links:
             for msg_id, interval in self._intervals[link.name].items():
                 key = (link.name, msg_id)

@@ -13,7 +13,6 @@ the system put together.
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 from dataclasses import astuple, dataclass, fields
 
 import numpy as np
@@ -54,12 +53,20 @@ class QuadParams:
     rate_max_rp_rad_s: float = 3.8
     rate_max_yaw_rad_s: float = 1.6
 
-    def packed(self) -> "KernelParams":
-        """The parameters as the compiled kernel reads them, by name."""
-        return KernelParams(*(float(v) for v in astuple(self)))
+    def packed(self) -> np.ndarray:
+        """The parameters as the compiled kernel reads them (by the P_* indices, by name)."""
+        return np.array(astuple(self), dtype=np.float64)
 
 
-KernelParams = namedtuple("KernelParams", [f.name for f in fields(QuadParams)])
+_INDEX = {f.name: i for i, f in enumerate(fields(QuadParams))}
+(P_MASS, P_JX, P_JY, P_JZ, P_ARM, P_KT, P_KQ, P_WMAX, P_TAU, P_CLIN, P_CQUAD, P_KP_XY, P_KI_XY, P_KP_Z, P_KI_Z,
+ P_VMAX_XY, P_AMAX_XY, P_VMAX_UP, P_VMAX_DOWN, P_TILT, P_KP_RP, P_KP_YAW, P_KR_RP, P_KR_YAW, P_RMAX_RP,
+ P_RMAX_YAW) = (_INDEX[n] for n in (
+    "mass_kg", "inertia_x_kg_m2", "inertia_y_kg_m2", "inertia_z_kg_m2", "arm_m", "thrust_coeff_n_s2",
+    "torque_ratio_m", "motor_speed_max_rad_s", "motor_time_const_s", "drag_linear_n_s_m", "drag_quadratic_n_s2_m2",
+    "vel_p_xy", "vel_i_xy", "vel_p_z", "vel_i_z", "speed_max_xy_m_s", "accel_max_xy_m_s2", "speed_max_up_m_s",
+    "speed_max_down_m_s", "tilt_max_rad", "att_p_rp", "att_p_yaw", "rate_p_rp", "rate_p_yaw", "rate_max_rp_rad_s",
+    "rate_max_yaw_rad_s"))
 
 
 @dataclass
@@ -129,14 +136,12 @@ class Quadrotors:
 @njit(cache=True, fastmath=False)
 def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos, vel, quat, omega, motor, vel_int,
           ground):
-    mass, arm, kt, kq, wmax = prm.mass_kg, prm.arm_m, prm.thrust_coeff_n_s2, prm.torque_ratio_m, prm.motor_speed_max_rad_s
-    jx, jy, jz = prm.inertia_x_kg_m2, prm.inertia_y_kg_m2, prm.inertia_z_kg_m2
-    tau_m, c_lin, c_quad = prm.motor_time_const_s, prm.drag_linear_n_s_m, prm.drag_quadratic_n_s2_m2
-    kp_xy, ki_xy, kp_z, ki_z = prm.vel_p_xy, prm.vel_i_xy, prm.vel_p_z, prm.vel_i_z
-    vmax_xy, amax_xy, vmax_up, vmax_down = (prm.speed_max_xy_m_s, prm.accel_max_xy_m_s2, prm.speed_max_up_m_s,
-                                            prm.speed_max_down_m_s)
-    tilt_max, kp_rp, kp_yaw, kr_rp, kr_yaw = prm.tilt_max_rad, prm.att_p_rp, prm.att_p_yaw, prm.rate_p_rp, prm.rate_p_yaw
-    rmax_rp, rmax_yaw = prm.rate_max_rp_rad_s, prm.rate_max_yaw_rad_s
+    mass, arm, kt, kq, wmax = prm[P_MASS], prm[P_ARM], prm[P_KT], prm[P_KQ], prm[P_WMAX]
+    jx, jy, jz, tau_m, c_lin, c_quad = prm[P_JX], prm[P_JY], prm[P_JZ], prm[P_TAU], prm[P_CLIN], prm[P_CQUAD]
+    kp_xy, ki_xy, kp_z, ki_z = prm[P_KP_XY], prm[P_KI_XY], prm[P_KP_Z], prm[P_KI_Z]
+    vmax_xy, amax_xy, vmax_up, vmax_down = prm[P_VMAX_XY], prm[P_AMAX_XY], prm[P_VMAX_UP], prm[P_VMAX_DOWN]
+    tilt_max, kp_rp, kp_yaw, kr_rp, kr_yaw = prm[P_TILT], prm[P_KP_RP], prm[P_KP_YAW], prm[P_KR_RP], prm[P_KR_YAW]
+    rmax_rp, rmax_yaw = prm[P_RMAX_RP], prm[P_RMAX_YAW]
     a = arm / math.sqrt(2.0)
     tmax = kt * wmax * wmax
     k_motor = min(1.0, dt / tau_m)

@@ -70,6 +70,9 @@ class World:
         # each vehicle's EKF origin is where it stands at boot: its own local frame, as PX4's
         self.origins = [origin_at(cfg.origin, *cfg.start_ne[i], -cfg.pad_height_m(i)) for i in range(n)]
         self.frames = [LocalFrame.of(o, cfg.origin) for o in self.origins]
+        self._rot = np.stack([f.rotation for f in self.frames])          # local -> mission, per vehicle
+        self._off = np.stack([f.offset_m for f in self.frames])
+        self._yaw_off = np.array([f.yaw_offset_rad for f in self.frames])
         self.nav = NavigationNoise(n, cfg.noise, self.rng)
         self.wind = Wind(n, cfg.noise, self.rng)
         self.t_s = 0.0
@@ -77,7 +80,7 @@ class World:
         self.log = TruthLog(cfg.out_dir) if cfg.out_dir else None
         self.lockstep_misses = 0
         self.lockstep_waits = 0
-        self._views: list[VehicleView] = []
+        self._local_views: list[VehicleView] = []
         self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0}
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
@@ -125,8 +128,9 @@ class World:
         vel_sp = np.zeros((len(self.autopilots), 3))
         yaw_sp = np.zeros(len(self.autopilots))
         for i, (ap, view) in enumerate(zip(self.autopilots, self._local_views)):
-            vel, yaw = ap.control(view, self.cfg.tick_s)
-            vel_sp[i], yaw_sp[i] = self.frames[i].vector_to_mission(vel), yaw + self.frames[i].yaw_offset_rad
+            vel_sp[i], yaw_sp[i] = ap.control(view, self.cfg.tick_s)
+        vel_sp = np.einsum("nij,nj->ni", self._rot, vel_sp)               # into the mission frame
+        yaw_sp = yaw_sp + self._yaw_off
         armed = np.array([ap.armed for ap in self.autopilots])
         self.quads.wind_m_s[:] = self.wind.step(self.cfg.tick_s)
         self.quads.step(dt, vel_sp, yaw_sp, armed, substeps)
@@ -142,11 +146,14 @@ class World:
         euler = euler_from_quat(s.quat)
         pos, vel, att = self.nav.position(s.pos), self.nav.velocity(s.vel), self.nav.attitude(euler)
         self._euler = euler
-        self._views = [VehicleView(self.t_s, pos[i], vel[i], att[i], s.omega[i].copy(), bool(s.on_ground[i]))
-                       for i in range(len(s.pos))]
-        self._local_views = [VehicleView(v.t_s, f.to_local(v.pos), f.vector_to_local(v.vel),
-                                         v.att - np.array([0.0, 0.0, f.yaw_offset_rad]), v.rates, v.on_ground)
-                             for v, f in zip(self._views, self.frames)]
+        self._nav_att = att
+        # what each autopilot sees: its navigation solution in its own frame (PX4's local position)
+        local = np.einsum("nji,nkj->nki", self._rot, np.stack([pos - self._off, vel], axis=1))
+        att = att.copy()
+        att[:, 2] -= self._yaw_off
+        omega, ground = s.omega.copy(), s.on_ground.tolist()
+        self._local_views = [VehicleView(self.t_s, local[i, 0], local[i, 1], att[i], omega[i], ground[i])
+                             for i in range(len(s.pos))]
 
     def _due(self, name: str, rate_hz: float) -> bool:
         if rate_hz <= 0 or self.t_s + 1e-9 < self._next[name]:
@@ -180,7 +187,7 @@ class World:
             if self._renderer is None:
                 self._renderer = GroundRenderer(self.cfg.camera, seed=self.cfg.seed)
             image = self._renderer.render(s.pos[i], self._euler[i])
-            est = np.degrees(self._views[i].att)
+            est = np.degrees(self._nav_att[i])
             pub.put(DownwardFrame(uav_id=i + 1, t_s=self.t_s, width_px=self.cfg.camera.width_px,
                                   height_px=self.cfg.camera.height_px, hfov_deg=self.cfg.camera.hfov_deg,
                                   roll_deg=float(est[0]), pitch_deg=float(est[1]), yaw_deg=float(est[2]),
