@@ -94,7 +94,6 @@ class Autopilot:
         self.hold_pos: np.ndarray | None = None
         self.home_pos = np.zeros(3)              # where it booted, then where it armed (as PX4 sets it)
         self.fence_breached = False
-        self.takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
         self.setpoint: Setpoint | None = None
         self.stream_start_s: float | None = None
         self.setpoints_received = 0
@@ -267,7 +266,6 @@ class Autopilot:
         alt = p[6] - self.home_amsl_m if math.isfinite(p[6]) else self.params["MIS_TAKEOFF_ALT"]
         if not 0.5 <= alt <= 500.0:
             return mav.MAV_RESULT_DENIED
-        self.takeoff_alt_m = alt
         self.hold_pos = np.array([view.pos[0], view.pos[1], self.home_pos[2] - alt])
         self.mode = px4.TAKEOFF
         return mav.MAV_RESULT_ACCEPTED

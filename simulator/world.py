@@ -69,10 +69,10 @@ class World:
         self.quads.state.pos[:, 2] = self.quads.pad_down
         # each vehicle's EKF origin is where it stands at boot: its own local frame, as PX4's
         self.origins = [origin_at(cfg.origin, *cfg.start_ne[i], -cfg.pad_height_m(i)) for i in range(n)]
-        self.frames = [LocalFrame.of(o, cfg.origin) for o in self.origins]
-        self._rot = np.stack([f.rotation for f in self.frames])          # local -> mission, per vehicle
-        self._off = np.stack([f.offset_m for f in self.frames])
-        self._yaw_off = np.array([f.yaw_offset_rad for f in self.frames])
+        frames = [LocalFrame.of(o, cfg.origin) for o in self.origins]
+        self._rot = np.stack([f.rotation for f in frames])               # local -> mission, per vehicle
+        self._off = np.stack([f.offset_m for f in frames])
+        self._yaw_off = np.array([f.yaw_offset_rad for f in frames])
         self.nav = NavigationNoise(n, cfg.noise, self.rng)
         self.wind = Wind(n, cfg.noise, self.rng)
         self.t_s = 0.0

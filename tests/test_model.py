@@ -49,11 +49,14 @@ def test_a_model_round_trips_through_its_file(tmp_path):
     ('{"axes"', "model file"),
 ])
 def test_model_file_errors_are_named(tmp_path, doc, needle):
-    f = tmp_path / "m.json"
-    f.write_text(doc)
+    _refused_naming_the_file(tmp_path / "m.json", doc, load_model, needle)
+
+
+def _refused_naming_the_file(path, text, load, needle):
+    path.write_text(text)
     with pytest.raises(ConfigError) as err:
-        load_model(f)
-    assert "m.json" in str(err.value) and needle in str(err.value)
+        load(path)
+    assert path.name in str(err.value) and needle in str(err.value)
 
 
 def _synthetic_log(truth: AxisModel, n: int = 2400, dt: float = 0.05, seed: int = 0) -> FlightLog:
@@ -94,10 +97,6 @@ def test_an_unevenly_sampled_log_is_resampled(tmp_path):
     (",".join(LOG_COLUMNS) + "\n" + "0,1,2,3,4,5,6\n" * 200, "increasing time"),
 ])
 def test_bad_flight_logs_are_named(tmp_path, text, needle):
-    f = tmp_path / "bad.csv"
-    f.write_text(text)
-    with pytest.raises(ConfigError) as err:
-        read_flight_log(f)
-    assert "bad.csv" in str(err.value) and needle in str(err.value)
+    _refused_naming_the_file(tmp_path / "bad.csv", text, read_flight_log, needle)
 
 

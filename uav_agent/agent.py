@@ -45,6 +45,7 @@ HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
 ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
+VEHICLE_FACTS = ("SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
 IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LANDED_STATE_LANDING)
 
 
@@ -168,10 +169,14 @@ class Agent:
                 link_was_ok = c.link_ok
                 log.warning("autopilot link %s", "back" if link_was_ok else "lost: not commanding")
                 self._event(EventKind.WARNING, -1, "autopilot link " + ("back" if link_was_ok else "lost"))
-            if not self._know_the_vehicle():
-                continue
+            self._ask_the_vehicle()
+            if msg is not None and msg.get_type() in VEHICLE_FACTS:
+                self._learn_the_vehicle()
+            if self.frame is None or self.clock is None:
+                continue                                # nothing flies before its frame and clock are known
             if msg is not None and msg.get_type() == "LOCAL_POSITION_NED" and c.link_ok:
-                c.drain()
+                if c.drain():
+                    self._learn_the_vehicle()           # what the backlog held
                 self.tel = self.frame.telemetry(c.position, self.clock)
                 if self.lockstep is not None and self._flying_with_peer():
                     self.lockstep.wait_for(self.tel.t_s)
@@ -180,30 +185,32 @@ class Agent:
                 self.step_times.add(time.perf_counter() - t0)
         return 0
 
-    def _know_the_vehicle(self) -> bool:
-        """The vehicle's EKF origin, home and clock are known (asked for until they are);
-        nothing flies before. The frame follows the mission's origin."""
+    def _learn_the_vehicle(self) -> None:
+        """The vehicle's clock (SYSTEM_TIME), EKF origin and home, as they arrive."""
         c = self.client
         if c.system_time is not None:
             self.clock = VehicleClock.from_system_time(*c.system_time)
-        if c.ekf_origin is not None and c.home_local_ned_m is not None:
-            if self.frame is None or self.frame.ekf_origin != c.ekf_origin or \
-                    tuple(self.frame.home_local_ned_m) != tuple(c.home_local_ned_m):
-                self.frame = VehicleFrame.of(c.ekf_origin, c.home_local_ned_m, self.mission_origin)
-                log.info("vehicle %d: EKF origin %.7f, %.7f, %.2f m; home %.2f m AMSL, at %s m in the mission frame",
-                         self.id, c.ekf_origin.lat_deg, c.ekf_origin.lon_deg, c.ekf_origin.alt_amsl_m,
-                         c.home.alt_amsl_m, np.round(self.frame.home_ned_m, 2).tolist())
-            self.frame = self.frame.for_mission(self.mission_origin)
-        known = self.frame is not None and self.clock is not None
-        if time.monotonic() - self._asked_wall > ASK_EVERY_S:
-            self._asked_wall = time.monotonic()
-            c.timesync()
-            missing = [m for m, have in ((mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, c.ekf_origin),
-                                         (mav.MAVLINK_MSG_ID_HOME_POSITION, c.home),
-                                         (mav.MAVLINK_MSG_ID_SYSTEM_TIME, c.system_time)) if have is None]
-            if missing:
-                c.request_message(missing[0])
-        return known
+        if c.ekf_origin is None or c.home_local_ned_m is None:
+            return
+        if self.frame is None or self.frame.ekf_origin != c.ekf_origin or \
+                tuple(self.frame.home_local_ned_m) != tuple(c.home_local_ned_m):
+            self.frame = VehicleFrame.of(c.ekf_origin, c.home_local_ned_m, self.mission_origin)
+            log.info("vehicle %d: EKF origin %.7f, %.7f, %.2f m; home %.2f m AMSL, at %s m in the mission frame",
+                     self.id, c.ekf_origin.lat_deg, c.ekf_origin.lon_deg, c.ekf_origin.alt_amsl_m,
+                     c.home.alt_amsl_m, np.round(self.frame.home_ned_m, 2).tolist())
+
+    def _ask_the_vehicle(self) -> None:
+        """Once a second: TIMESYNC (the link's round trip), and a request for what is not known yet."""
+        c = self.client
+        if time.monotonic() - self._asked_wall <= ASK_EVERY_S:
+            return
+        self._asked_wall = time.monotonic()
+        c.timesync()
+        missing = [m for m, have in ((mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, c.ekf_origin),
+                                     (mav.MAVLINK_MSG_ID_HOME_POSITION, c.home),
+                                     (mav.MAVLINK_MSG_ID_SYSTEM_TIME, c.system_time)) if have is None]
+        if missing:
+            c.request_message(missing[0])
 
     def _flying_with_peer(self) -> bool:
         return self.executor is not None and self.executor.phase.flying_mission and self.peer.alive

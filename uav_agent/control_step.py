@@ -71,7 +71,8 @@ class ControlStep:
 
     def restart_estimate(self) -> None:
         """The frame moved (the mission's origin came with a plan): start the filters anew."""
-        self.kf.x, self.vertical = None, VerticalFilter()
+        self.kf.forget()
+        self.vertical = VerticalFilter()
 
     def estimate(self, tel: Telemetry, meas: Measurement) -> np.ndarray:
         return self.kf.update(meas.position_ne_m, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev,

@@ -35,6 +35,10 @@ class HorizontalKalman:
         self.P = np.eye(6)
         self.t_s: float | None = None
 
+    def forget(self) -> None:
+        """Start again from the next measurement (its frame moved)."""
+        self.x = None
+
     def reset(self, pos_ne: np.ndarray, vel_ne: np.ndarray, t_s: float) -> None:
         self.x = np.array([pos_ne[0], vel_ne[0], 0.0, pos_ne[1], vel_ne[1], 0.0])
         self.P = np.diag([1.0, 0.25, 1.0] * 2)

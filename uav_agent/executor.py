@@ -193,8 +193,7 @@ class MissionExecutor:
             self.fence_hold = None
             return
         if self.fence_hold is None:
-            vel = ob.state[[1, 4]]
-            self.fence_hold = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
+            self.fence_hold = self._stopping_point(ob)
             d.events.append((EventKind.GEOFENCE_HOLD, self.steps[self.step].id,
                              f"a reference beyond the fence of {fence:.0f} m from home: holding"))
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.fence_hold, self.cfg.horizon)
@@ -242,10 +241,13 @@ class MissionExecutor:
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting") -> None:
         """Hold still where the UAV was when the reason to hold began."""
         if self.hold_pos is None or self.hold_reason != reason:
-            vel = ob.state[[1, 4]]
-            self.hold_pos = ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
-            self.hold_reason = reason
+            self.hold_pos, self.hold_reason = self._stopping_point(ob), reason
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
+
+    def _stopping_point(self, ob: Observation) -> np.ndarray:
+        """Where the UAV comes to rest braking at the vehicle's limit."""
+        vel = ob.state[[1, 4]]
+        return ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
 
     # ------------------------------------------------------------ leader
     def _leader(self, ob: Observation, d: Decision) -> None:

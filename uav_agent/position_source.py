@@ -31,15 +31,14 @@ class Measurement:
 class PositionSource:
     def __init__(self, relative: RelativeSource | None = None) -> None:
         self.relative = relative
-        self.localization = Localization.GNSS
 
     def measure(self, gnss_ne_m: np.ndarray, velocity_ne_m_s: np.ndarray, t_s: float,
                 holding: bool) -> Measurement:
         gnss_noise = HOLDING_GNSS_NOISE_M if holding else None
         if self.relative is None:
             return Measurement(gnss_ne_m, gnss_noise, Localization.GNSS)
-        self.localization = Localization(self.relative.update(t_s, velocity_ne_m_s))
+        state = Localization(self.relative.update(t_s, velocity_ne_m_s))
         fused = self.relative.position(t_s)
-        if self.localization == Localization.GNSS or fused is None:
-            return Measurement(gnss_ne_m, gnss_noise, self.localization)
-        return Measurement(fused, RELATIVE_POSITION_NOISE_M, self.localization)
+        if state == Localization.GNSS or fused is None:
+            return Measurement(gnss_ne_m, gnss_noise, state)
+        return Measurement(fused, RELATIVE_POSITION_NOISE_M, state)

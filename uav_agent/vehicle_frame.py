@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class VehicleFrame:
         return self if mission_origin == self.mission_origin else VehicleFrame.of(
             self.ekf_origin, self.home_local_ned_m, mission_origin)
 
-    @property
+    @cached_property
     def home_ned_m(self) -> np.ndarray:
         """Home in the mission frame."""
         return self.local.to_mission(self.home_local_ned_m)
