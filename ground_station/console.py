@@ -92,10 +92,13 @@ def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None)
     for col in ("uav", "role", "phase", "mode", "step", "north m", "east m", "alt m", "speed m/s",
                 "formation err m", "link", "peer", "localization"):
         table.add_column(col)
-    rows = live.values() if live else [s for u in (1, 2) if (s := rec.last_status(u))]
+    plan = _recorded_plan(rec, mission)
+    uavs = plan.uavs if plan is not None else (1, 2)
+    leaders = {t.uavs[0] for t in plan.teams} if plan is not None else {1}
+    rows = live.values() if live else [s for u in uavs if (s := rec.last_status(u))]
     for s in rows:
         g = (lambda k: getattr(s, k)) if isinstance(s, AgentStatus) else (lambda k: s[_COL.get(k, k)])
-        table.add_row(str(g("uav_id")), g("role") if isinstance(s, AgentStatus) else ("leader" if g("uav_id") == 1
+        table.add_row(str(g("uav_id")), g("role") if isinstance(s, AgentStatus) else ("leader" if g("uav_id") in leaders
                                                                                        else "follower"),
                       g("phase"), g("autopilot_mode"), f"{g('step') + 1}/{g('steps_total')}",
                       f"{g('north_m'):.1f}", f"{g('east_m'):.1f}", f"{-g('down_m'):.1f}", f"{g('speed_m_s'):.2f}",
@@ -107,6 +110,24 @@ def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None)
 _COL = {"uav_id": "uav", "autopilot_mode": "mode"}
 
 
+def _recorded_plan(rec: MissionRecord, mission):
+    from protocol.errors import PlanError
+    from protocol.plan import parse_plan_text
+    try:
+        return parse_plan_text(rec.plan_json(mission.id), "recorded plan") if mission else None
+    except PlanError:
+        return None
+
+
+def team_lines(rec: MissionRecord, mission) -> list[str]:
+    """Each team's progress, when the mission has several."""
+    progress = rec.team_progress(mission.id)
+    if len(progress) < 2:
+        return []
+    return [f"team {p.team} (UAVs {', '.join(map(str, p.uavs))}): captured {p.captured} of {p.constellations}"
+            for p in progress]
+
+
 def cmd_status(args) -> int:
     rec = _record(args)
     if not args.follow:
@@ -116,6 +137,8 @@ def cmd_status(args) -> int:
             return 0
         console.print(status_table(rec))
         console.print(f"captured {mission.captured} of {mission.steps_total} constellations")
+        for line in team_lines(rec, mission):
+            console.print("  " + line)
         for t, uav, kind, step, const, detail in rec.events(mission.id)[-args.events:]:
             console.print(f"  t={t:8.2f}  uav {uav}  {kind:16s} {detail}")
         return 0

@@ -1,8 +1,20 @@
-"""Stereo constellation planning for one segment (paper IV-A, Eq. 5, Fig. 5).
+"""Constellation planning for one segment (paper IV-A, Eq. 5, Fig. 5), for k views.
 
 In the segment's frame (start at the origin, the wall along +x, its visible side
-toward +y) a constellation is (x1, y1, x2): both cameras at distance y1, the leader
-at x1, the follower at x2, both looking at the wall.
+toward +y) a stereo constellation is (x1, y1, x2): both cameras at distance y1, the
+leader at x1, the follower at x2, both looking at the wall. With k views the k
+cameras stand on one line parallel to the wall, at one distance, equally spaced and
+centred on the segment (:func:`solve_views`); k = 2 is the stereo case exactly.
+
+k views, the two costs (docs/planning.md):
+- J_depth at a wall point is the worst-case error E_max (Eqs. 3-4) of the
+  best-conditioned pair of cameras for that point, averaged over the wall. The k views'
+  triangulation is at least as good as its best pair (each pair's depth interval
+  contains the true depth, so does their intersection), so this is an upper bound that
+  the camera geometry of any pair can be checked against.
+- J_match is over the pairs that localise against each other: every follower against
+  its leader (a star), the worst of them. The leader is the middle camera, so that no
+  follower is farther from it than half the line (rounded up).
 
 The problem separates: the matching cost depends on the baseline b = x2 - x1 only;
 for a given b the depth error falls as the cameras come closer to the wall and is
@@ -15,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -59,11 +72,7 @@ class LocalSolution:
 
 def cost(scene: Scene, length_m: float, x1: float, y1: float, x2: float) -> tuple[float, float, float]:
     """Eq. 5 terms (depth, match, total) of constellation (x1, y1, x2) on a wall of ``length_m``."""
-    s = np.linspace(0.0, length_m, SAMPLES)
-    j_depth = float(np.mean(depth_error(scene.camera, x1, x2, y1, s)))
-    j_match = float(match_cost(view_angle_deg(x2 - x1, scene.flight_altitude_m)))
-    w1, w2 = scene.weights
-    return j_depth, j_match, w1 * j_depth + w2 * j_match
+    return views_cost(scene, length_m, (x1, x2), y1)
 
 
 def feasible(lim: Limits, length_m: float, x1: float, y1: float, x2: float, tol: float = 1e-6) -> bool:
@@ -78,32 +87,9 @@ def _distance_for(lim: Limits, length_m: float, b: float) -> float:
 
 
 def solve_reduced(scene: Scene, length_m: float, lim: Limits | None = None) -> LocalSolution:
-    """Optimal constellation by the one-dimensional reduction (module docstring)."""
-    lim = lim or Limits.of(scene)
-    b_hi = min(lim.b_max_m, 2 * lim.d_max_m * lim.tan_half - length_m)
-    if lim.d_min_m > lim.d_max_m:
-        raise PlanningError(f"the minimum distance {lim.d_min_m} m exceeds d_max = {lim.d_max_m:.2f} m")
-    if b_hi < lim.b_min_m - 1e-9:
-        raise PlanningError(f"a {length_m:.2f} m wall cannot be seen whole by a pair with "
-                            f"baseline >= {lim.b_min_m} m within d_max = {lim.d_max_m:.2f} m")
-    b_hi = max(b_hi, lim.b_min_m)
-
-    def total(b: float) -> float:
-        y = _distance_for(lim, length_m, b)
-        return cost(scene, length_m, (length_m - b) / 2, y, (length_m + b) / 2)[2]
-
-    if b_hi - lim.b_min_m < 1e-6:
-        b = lim.b_min_m
-    else:
-        res = minimize_scalar(total, bounds=(lim.b_min_m, b_hi), method="bounded",
-                              options={"xatol": 1e-3})
-        b = float(res.x)
-        for edge in (lim.b_min_m, b_hi):   # the optimum may sit on a bound
-            if total(edge) < total(b):
-                b = edge
-    y = _distance_for(lim, length_m, b)
-    x1, x2 = (length_m - b) / 2, (length_m + b) / 2
-    return LocalSolution(x1, y, x2, *cost(scene, length_m, x1, y, x2))
+    """Optimal stereo constellation by the one-dimensional reduction (module docstring)."""
+    v = solve_views(scene, length_m, 2, lim)
+    return LocalSolution(v.xs[0], v.y, v.xs[1], v.depth, v.match, v.total)
 
 
 def solve_full(scene: Scene, length_m: float, lim: Limits | None = None,
@@ -128,23 +114,109 @@ def solve_full(scene: Scene, length_m: float, lim: Limits | None = None,
     return LocalSolution(x1, y1, x2, *cost(scene, length_m, x1, y1, x2))
 
 
-def to_world(segment: Segment, sol: LocalSolution, cid: int) -> Constellation:
-    """Fig. 5 step 3: the inverse transform; each yaw faces the wall."""
+@dataclass(frozen=True)
+class ViewSolution:
+    """A constellation of k views in the segment's frame: positions along the wall
+    (in order along it), their common distance, and the cost terms."""
+    xs: tuple[float, ...]
+    y: float
+    depth: float
+    match: float
+    total: float
+
+    @property
+    def leader(self) -> int:
+        return leader_index(len(self.xs))
+
+    @property
+    def spacing_m(self) -> float:
+        return self.xs[1] - self.xs[0]
+
+
+def leader_index(views: int) -> int:
+    """The leader's place on the line of k cameras: the middle (the first of two middles)."""
+    return (views - 1) // 2
+
+
+def _reach(views: int) -> int:
+    """How many spacings the farthest follower is from the leader."""
+    m = leader_index(views)
+    return max(m, views - 1 - m)
+
+
+def views_cost(scene: Scene, length_m: float, xs, y: float) -> tuple[float, float, float]:
+    """Eq. 5 terms (depth, match, total) of k cameras at ``xs`` along the wall, distance ``y``
+    (module docstring: best pair per wall point; worst leader-follower match)."""
+    s = np.linspace(0.0, length_m, SAMPLES)
+    e = np.min([depth_error(scene.camera, xs[i], xs[j], y, s) for i, j in combinations(range(len(xs)), 2)], axis=0)
+    lead = xs[leader_index(len(xs))]
+    j_match = max(float(match_cost(view_angle_deg(abs(x - lead), scene.flight_altitude_m)))
+                  for j, x in enumerate(xs) if j != leader_index(len(xs)))
+    w1, w2 = scene.weights
+    return float(np.mean(e)), j_match, w1 * float(np.mean(e)) + w2 * j_match
+
+
+def _line(length_m: float, spacing_m: float, views: int) -> tuple[float, ...]:
+    return tuple(length_m / 2 + (j - (views - 1) / 2) * spacing_m for j in range(views))
+
+
+def solve_views(scene: Scene, length_m: float, views: int, lim: Limits | None = None) -> ViewSolution:
+    """Optimal equally spaced line of ``views`` cameras: a one-dimensional bounded
+    minimisation over the spacing, each at the closest distance that keeps the whole wall
+    in the outer views. Constraints: adjacent cameras (so every pair) at least b_min
+    apart, every follower within b_max of the leader, the distance within d_max."""
+    lim = lim or Limits.of(scene)
+    gaps = views - 1
+    s_hi = min(lim.b_max_m / _reach(views), (2 * lim.d_max_m * lim.tan_half - length_m) / gaps)
+    if lim.d_min_m > lim.d_max_m:
+        raise PlanningError(f"the minimum distance {lim.d_min_m} m exceeds d_max = {lim.d_max_m:.2f} m")
+    if s_hi < lim.b_min_m - 1e-9:
+        raise PlanningError(f"a {length_m:.2f} m wall cannot be seen whole by {views} cameras "
+                            f"{lim.b_min_m} m apart or more within d_max = {lim.d_max_m:.2f} m")
+    s_hi = max(s_hi, lim.b_min_m)
+
+    def total(spacing: float) -> float:
+        return views_cost(scene, length_m, _line(length_m, spacing, views),
+                          _distance_for(lim, length_m, gaps * spacing))[2]
+
+    if s_hi - lim.b_min_m < 1e-6:
+        spacing = lim.b_min_m
+    else:
+        res = minimize_scalar(total, bounds=(lim.b_min_m, s_hi), method="bounded", options={"xatol": 1e-3})
+        spacing = float(res.x)
+        for edge in (lim.b_min_m, s_hi):   # the optimum may sit on a bound
+            if total(edge) < total(spacing):
+                spacing = edge
+    xs, y = _line(length_m, spacing, views), _distance_for(lim, length_m, gaps * spacing)
+    return ViewSolution(xs, y, *views_cost(scene, length_m, xs, y))
+
+
+def views_feasible(lim: Limits, length_m: float, sol: ViewSolution, tol: float = 1e-6) -> bool:
+    xs, lead = np.asarray(sol.xs), sol.xs[sol.leader]
+    return (lim.d_min_m - tol <= sol.y <= lim.d_max_m + tol and bool(np.all(np.diff(xs) >= lim.b_min_m - tol))
+            and float(np.abs(xs - lead).max()) <= lim.b_max_m + tol
+            and xs[-1] - sol.y * lim.tan_half <= tol and xs[0] + sol.y * lim.tan_half >= length_m - tol)
+
+
+def to_world(segment: Segment, sol: ViewSolution, cid: int) -> Constellation:
+    """Fig. 5 step 3: the inverse transform; each yaw faces the wall. The leader's pose
+    first, then the followers' in order along the wall."""
     a, d, n = np.asarray(segment.start), segment.direction, segment.normal
-    p1 = a + sol.x1 * d + sol.y1 * n
-    p2 = a + sol.x2 * d + sol.y1 * n
     yaw = math.degrees(math.atan2(-n[1], -n[0])) % 360.0
-    poses = (Pose(float(p1[0]), float(p1[1]), yaw), Pose(float(p2[0]), float(p2[1]), yaw))
-    return Constellation(cid, segment.id, poses, sol.x2 - sol.x1, sol.y1, sol.depth, sol.match, sol.total)
+    pts = [a + x * d + sol.y * n for x in sol.xs]
+    order = [sol.leader] + [j for j in range(len(pts)) if j != sol.leader]
+    poses = tuple(Pose(float(pts[j][0]), float(pts[j][1]), yaw) for j in order)
+    return Constellation(cid, segment.id, poses, sol.xs[-1] - sol.xs[0], sol.y, sol.depth, sol.match, sol.total)
 
 
 def plan_constellations(scene: Scene, segments: list[Segment]) -> list[Constellation]:
-    """One constellation per segment; infeasible segments are named in one error."""
+    """One constellation of ``scene.views`` cameras per segment; infeasible segments
+    are named in one error."""
     lim = Limits.of(scene)
     out, failed = [], []
     for seg in segments:
         try:
-            out.append(to_world(seg, solve_reduced(scene, seg.length_m, lim), len(out)))
+            out.append(to_world(seg, solve_views(scene, seg.length_m, scene.views, lim), len(out)))
         except PlanningError as exc:
             failed.append(f"segment {seg.id}: {exc}")
     if failed:

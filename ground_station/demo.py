@@ -1,9 +1,9 @@
 """``mc-demo``: fly one whole mission locally and leave its run folder.
 
-Starts mc-router, mc-sim and two mc-agent processes, plans the scene and uploads
-the plan through the ground station's own code, starts the mission, records it,
-stops every process, judges the run from the simulator's ground truth and draws
-the paper's figures.
+Starts mc-router, mc-sim and one mc-agent per UAV of the scene (a team of k per k
+views, as many teams as the starts make), plans the scene and uploads the plan through
+the ground station's own code, starts the mission, records it, stops every process,
+judges the run from the simulator's ground truth and draws the paper's figures.
 """
 from __future__ import annotations
 
@@ -75,17 +75,19 @@ def signed_settings(out: Path) -> Path:
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("truth.csv", "captures.csv", "relloc.csv", "localization.csv", "formation.csv", "summary.json",
-                  "camera.csv"):
-        (out / stale).unlink(missing_ok=True)
+    for pattern in ("truth.csv", "captures.csv", "relloc*.csv", "localization*.csv", "formation*.csv",
+                    "summary.json", "camera.csv", "team_distance.png"):
+        for stale in out.glob(pattern):
+            stale.unlink()
     scene = load_scene(args.scene)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
     plot_plan(plan, out / "plan.png")
-    print(f"planned {len(plan.constellations)} constellations of '{scene.name}', leader path "
-          f"{plan.leader_path_m:.0f} m ({plan.planner.tour})", flush=True)
+    print(f"planned {len(plan.constellations)} constellations of {plan.views} views of '{scene.name}', "
+          + (f"leader path {plan.leader_path_m:.0f} m" if len(plan.teams) == 1 else
+             f"{len(plan.teams)} teams, makespan {plan.makespan_s:.0f} s") + f" ({plan.planner.tour})", flush=True)
 
-    stack = Stack(out, fleet=args.fleet, vehicles=2, config_file=str(signed_settings(out)))
+    stack = Stack(out, fleet=args.fleet, vehicles=len(plan.uavs), config_file=str(signed_settings(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
     sim_args += (["--boot-stagger", str(args.boot_stagger)] if args.boot_stagger is not None else []) + (
@@ -100,25 +102,28 @@ def run_demo(args: argparse.Namespace) -> int:
     try:
         stack.start_router()
         stack.start_sim(str(args.scene), sim_args)
-        stack.start_agent(1, "leader", ["--relloc", args.relloc])
-        stack.start_agent(2, "follower", ["--relloc", args.relloc])
+        stack.start_agents(plan, ["--relloc", args.relloc])
         bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)
         captured: list[MissionEvent] = []
+        leaders, complete = {t.uavs[0] for t in plan.teams}, set()
 
         def on_event(e: MissionEvent) -> None:
             if e.mission_id not in (mission_id, ""):
                 return
             record.add_event(e)
-            if e.kind == "capture" and e.uav_id == 1:
+            if e.kind == "capture" and e.uav_id in leaders:
                 captured.append(e)
-                print(f"  t={e.t_s:7.2f} s  captured constellation {e.constellation:3d}  "
-                      f"({len(captured)}/{len(plan.order)})", flush=True)
+                team = f"team {plan.teams[plan.team_index_of(e.constellation)].id}  " if len(plan.teams) > 1 else ""
+                print(f"  t={e.t_s:7.2f} s  {team}captured constellation {e.constellation:3d}  "
+                      f"({len(captured)}/{len(plan.constellations)})", flush=True)
             if e.kind == "mission_complete":
-                done.set()
+                complete.add(e.uav_id)
+                if complete >= leaders:
+                    done.set()
         gs.follow(on_event, record.add_status)
-        record.new_mission(mission_id, plan.scene, len(plan.order), plan.to_json())
+        record.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
         _upload(gs, plan, mission_id, stack, stop)
         gs.command("start", mission_id, plan_agents(plan))
         print(f"mission {mission_id} started", flush=True)
@@ -177,11 +182,21 @@ def report(out: Path, plan, wall_s: float, args) -> int:
     print(f"  worst capture: formation {max(v.formation_error_m for v in verdicts):.3f} m, "
           f"sync {max(v.sync_s for v in verdicts):.2f} s")
     print(f"  downward-camera overlap min {summary['downward_overlap_min']}")
-    print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
+    for team, c in summary.get("captures_by_team", {}).items():
+        print(f"  team {team}: {c['within_tolerance']}/{c['constellations']} within tolerance")
+    for uav, fe_u in summary.get("formation_error_by_uav_m", {}).items():
+        print(f"  follower {uav}: formation error rms {fe_u['rms']} m, max {fe_u['max']} m")
+    if "min_team_distance_m" in summary:
+        print(f"  teams never closer than {summary['min_team_distance_m']:.1f} m (planned separation "
+              f"{plan.min_team_separation_m:g} m){'' if summary['teams_apart'] else ': TOO CLOSE'}")
+        ok = ok and summary["teams_apart"]
+    if len(plan.teams) == 1:
+        print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
     for v in verdicts:
         if not v.ok:
-            print(f"  step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
-    print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png summary.json)")
+            print(f"  team {v.team} step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
+    extra = " team_distance.png" if len(plan.teams) > 1 else ""
+    print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png{extra} summary.json)")
     return 0 if ok else 1
 
 

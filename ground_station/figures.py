@@ -29,9 +29,10 @@ def draw_plan(ax, plan: Plan, cuboids: tuple[Cuboid, ...], cones: bool = True, p
     for s in plan.segments:
         ax.plot([s.start[1], s.end[1]], [s.start[0], s.end[0]], color="#8b0000", lw=2.5,
                 solid_capstyle="butt")
-    steps = plan.steps()
+    steps = [c for ti in range(len(plan.teams)) for c in plan.steps(ti)]
     for k, c in enumerate(steps):
-        for p, colour in zip(c.poses, (LEADER, FOLLOWER)):
+        for j, p in enumerate(c.poses):
+            colour = LEADER if j == 0 else FOLLOWER
             if cones:
                 reach = c.distance_m / math.cos(aperture / 2)
                 yaw = math.radians(p.yaw_deg)
@@ -41,12 +42,15 @@ def draw_plan(ax, plan: Plan, cuboids: tuple[Cuboid, ...], cones: bool = True, p
                 ax.add_patch(Polygon(pts, closed=True, facecolor=colour, alpha=0.07, edgecolor="none"))
             ax.plot(p.east_m, p.north_m, marker=(3, 0, -p.yaw_deg), color=colour, ms=8, ls="none")
         lead = c.poses[0]
-        ax.annotate(str(k + 1), (lead.east_m, lead.north_m), textcoords="offset points", xytext=(-9, 4),
+        ax.annotate(str(plan.teams[plan.team_index_of(c.id)].order.index(c.id) + 1), (lead.east_m, lead.north_m), textcoords="offset points", xytext=(-9, 4),
                     fontsize=8, color="black")
-    for idx, (colour, name) in enumerate(((LEADER, "leader"), (FOLLOWER, "follower")) if paths else ()):
-        pts = np.array([plan.start[idx]] + [[c.poses[idx].north_m, c.poses[idx].east_m] for c in steps])
-        ax.plot(pts[:, 1], pts[:, 0], color="c" if idx == 0 else colour, lw=1.4 if idx == 0 else 0.9,
-                ls="-" if idx == 0 else "--", label=f"{name} path", zorder=1)
+    for ti, team in enumerate(plan.teams if paths else ()):
+        for idx, u in enumerate(team.uavs):
+            colour = ("c" if idx == 0 else FOLLOWER) if len(plan.teams) == 1 else TEAM_COLOURS[ti % len(TEAM_COLOURS)]
+            pts = np.array([team.start[idx]] + [c.poses[idx].ne for c in plan.steps(ti)])
+            name = ("leader" if idx == 0 else "follower") if len(plan.uavs) == 2 else f"team {team.id} UAV {u}"
+            ax.plot(pts[:, 1], pts[:, 0], color=colour, lw=1.4 if idx == 0 else 0.9,
+                    ls="-" if idx == 0 else "--", label=f"{name} path", zorder=1)
     st = np.array(plan.start)
     ax.plot(st[:, 1], st[:, 0], "kx", ms=10, mew=2, label="start")
     ax.set_aspect("equal")
@@ -61,90 +65,136 @@ def plot_plan(plan: Plan, path: str | Path) -> None:
     ax.plot([], [], marker=(3, 0, 0), color=LEADER, ls="none", label="leader pose")
     ax.plot([], [], marker=(3, 0, 0), color=FOLLOWER, ls="none", label="follower pose")
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{plan.scene}: {len(plan.constellations)} constellations, leader path "
-                 f"{plan.leader_path_m or 0:.0f} m, tour cost {plan.cost_m or 0:.0f} m")
+    if len(plan.teams) == 1:
+        ax.set_title(f"{plan.scene}: {len(plan.constellations)} constellations of {plan.views} views, leader path "
+                     f"{plan.leader_path_m or 0:.0f} m, tour cost {plan.cost_m or 0:.0f} m")
+    else:
+        ax.set_title(f"{plan.scene}: {len(plan.constellations)} constellations, {len(plan.teams)} teams of "
+                     f"{plan.views}, makespan {plan.makespan_s or 0:.0f} s")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
-def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
-    """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12), from the
-    run's truth and the capture verdicts of :func:`run_report.summarize`."""
-    from .run_report import active_offsets, read_csv, recorded_formation, tracks
-    run = Path(run_dir)
-    lead, fol = tracks(read_csv(run / "truth.csv"))
-    offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run))
-    order = [plan.by_id[i] for i in plan.order]
-    lead_ref = np.array([[order[s].poses[0].north_m, order[s].poses[0].east_m, order[s].poses[0].yaw_deg]
-                         for s in steps])
-    fol_ref = lead.pos[:, :2] + offsets
-    cap_t = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
-    t = lead.t
-    out = []
+TEAM_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
+MEMBER_COLOURS = (LEADER, FOLLOWER, "tab:green", "tab:purple")
 
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, dpi=110)
-    for ax, k, name in ((axes[0], 0, "north [m]"), (axes[1], 1, "east [m]")):
-        ax.plot(t, lead.pos[:, k], color=LEADER, lw=1.4, label="leader")
-        ax.plot(t, fol.pos[:, k], "--", color=FOLLOWER, lw=1.3, label="follower")
-        ax.plot(t, lead_ref[:, k], ":", color=LEADER, lw=1.2, label="leader target (its constellation pose)")
-        ax.plot(t, fol_ref[:, k], ":", color=FOLLOWER, lw=1.2, label="follower reference")
-        ax.set_ylabel(name)
-    axes[2].plot(t, -lead.pos[:, 2], color=LEADER, lw=1.4)
-    axes[2].plot(t, -fol.pos[:, 2], "--", color=FOLLOWER, lw=1.3)
-    axes[2].axhline(plan.flight_altitude_m, color="0.5", ls=":", lw=1)
-    axes[2].set_ylabel("height [m]")
-    unwrap = lambda deg: np.degrees(np.unwrap(np.radians(deg)))
-    axes[3].plot(t, unwrap(lead.att_deg[:, 2]), color=LEADER, lw=1.4)
-    axes[3].plot(t, unwrap(fol.att_deg[:, 2]), "--", color=FOLLOWER, lw=1.3)
-    axes[3].plot(t, unwrap(lead_ref[:, 2]), ":", color="0.3", lw=1.0, label="reference yaw")
-    axes[3].set_ylabel("yaw [deg]")
-    axes[3].set_xlabel("time [s]")
-    axes[0].legend(loc="upper left", fontsize=8, ncol=4)
+
+def _styles(plan: Plan) -> dict[int, dict]:
+    """Each UAV's line style: one pair keeps the paper's leader and follower colours;
+    teams get one colour each, the leader solid, the followers dashed."""
+    out = {}
+    for ti, team in enumerate(plan.teams):
+        for j, u in enumerate(team.uavs):
+            if len(plan.uavs) == 2:
+                colour, name = (LEADER, "leader") if j == 0 else (FOLLOWER, "follower")
+            elif len(plan.teams) == 1:
+                colour, name = MEMBER_COLOURS[j % len(MEMBER_COLOURS)], ("leader" if j == 0 else "follower") + f" {u}"
+            else:
+                colour, name = TEAM_COLOURS[ti % len(TEAM_COLOURS)], f"team {team.id} UAV {u}"
+            out[u] = {"color": colour, "ls": "-" if j == 0 else ("--", ":", "-.")[(j - 1) % 3],
+                      "lw": 1.4 if j == 0 else 1.2, "label": name}
+    return out
+
+
+def _mark_captures(axes, cap_t) -> None:
     for ax in axes:
         ax.grid(alpha=0.3)
         for ct in cap_t:
             ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
-    axes[0].set_title("Fig. 10: positions, height and heading (green: synchronized captures)")
-    fig.tight_layout()
-    out.append(run / "positions.png")
-    fig.savefig(out[-1])
-    plt.close(fig)
 
-    at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
+
+def _save(fig, path: Path, out: list[Path]) -> None:
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    out.append(path)
+
+
+def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
+    """positions.png (Fig. 10), formation_error.png (Fig. 11), xy.png (Fig. 12) and, for
+    several teams, team_distance.png, from the run's truth and the capture verdicts of
+    :func:`run_report.summarize`."""
+    from .run_report import GNSS_TOL_M, fleet_tracks, read_csv, team_distance, team_runs
+    run = Path(run_dir)
+    every = fleet_tracks(read_csv(run / "truth.csv"))
+    teams = team_runs(run, plan, every, read_csv(run / "captures.csv"), GNSS_TOL_M)
+    style = _styles(plan)
+    cap_t = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
+    t = every[plan.uavs[0]].t
+    out: list[Path] = []
+    unwrap = lambda deg: np.degrees(np.unwrap(np.radians(deg)))
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, dpi=110)
+    for tr in teams:
+        lead = every[tr.uavs[0]]
+        order = [plan.by_id[i] for i in plan.teams[tr.team].order]
+        lead_ref = np.array([[*order[s].poses[0].ne, order[s].poses[0].yaw_deg] for s in tr.steps])
+        for j, u in enumerate(tr.uavs):
+            st = style[u]
+            for ax, k in zip(axes[:2], (0, 1)):
+                ax.plot(t, every[u].pos[:, k], **st)
+                ref = lead_ref[:, k] if j == 0 else lead.pos[:, k] + tr.offsets[:, j - 1, k]
+                ax.plot(t, ref, ":", color=st["color"], lw=1.0, alpha=0.8)
+            axes[2].plot(t, -every[u].pos[:, 2], **{**st, "label": None})
+            axes[3].plot(t, unwrap(every[u].att_deg[:, 2]), **{**st, "label": None})
+        axes[3].plot(t, unwrap(lead_ref[:, 2]), ":", color="0.3", lw=1.0)
+    axes[0].plot([], [], ":", color="0.3", label="references (leader: its pose; followers: leader + offset)")
+    for ax, name in zip(axes, ("north [m]", "east [m]", "height [m]", "yaw [deg]")):
+        ax.set_ylabel(name)
+    axes[2].axhline(plan.flight_altitude_m, color="0.5", ls=":", lw=1)
+    axes[3].set_xlabel("time [s]")
+    axes[0].legend(loc="upper left", fontsize=7, ncol=3)
+    _mark_captures(axes, cap_t)
+    axes[0].set_title("Fig. 10: positions, height and heading (green: synchronized captures)")
+    _save(fig, run / "positions.png", out)
+
+    lead0 = every[plan.uavs[0]]
+    at_alt = np.flatnonzero(np.abs(lead0.pos[:, 2] + plan.flight_altitude_m) < 1.0)
     w = slice(at_alt[0] if len(at_alt) else 0, None)          # from the leader at altitude on
-    err = fol.pos[:, :2] - fol_ref
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, dpi=110)
-    axes[0].plot(t[w], err[w, 0], color="tab:purple", lw=1.2)
+    for tr in teams:
+        for j, u in enumerate(tr.uavs[1:]):
+            st = {**style[u], "lw": 1.1}
+            if len(plan.uavs) == 2:
+                st["color"] = "tab:purple"
+            axes[0].plot(t[w], tr.error_vec[w, j, 0], **{**st, "label": None})
+            axes[1].plot(t[w], tr.error_vec[w, j, 1], **{**st, "label": None})
+            axes[2].plot(t[w], tr.errors[w, j], **{**st, "color": "black" if len(plan.uavs) == 2 else st["color"]})
     axes[0].set_ylabel("north error [m]")
-    axes[1].plot(t[w], err[w, 1], color="tab:purple", lw=1.2)
     axes[1].set_ylabel("east error [m]")
-    axes[2].plot(t[w], np.linalg.norm(err[w], axis=1), color="black", lw=1.2)
     axes[2].axhline(0.2, color="green", ls="--", lw=1, label="capture tolerance 0.2 m")
     axes[2].set_ylabel("|formation error| [m]")
     axes[2].set_xlabel("time [s]")
     axes[2].legend(loc="upper right", fontsize=8)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        for ct in cap_t:
-            ax.axvline(ct, color="green", lw=0.6, alpha=0.5)
-    mode = plan.transitions
-    axes[0].set_title(f"Fig. 11: formation error, {mode} transitions (follower against leader + reference offset; "
-                      "ground truth)", fontsize=10)
-    fig.tight_layout()
-    out.append(run / "formation_error.png")
-    fig.savefig(out[-1])
-    plt.close(fig)
+    _mark_captures(axes, cap_t)
+    axes[0].set_title(f"Fig. 11: formation error per follower, {plan.transitions} transitions (follower against "
+                      "its leader + reference offset; ground truth)", fontsize=10)
+    _save(fig, run / "formation_error.png", out)
 
     fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
     draw_plan(ax, plan, plan.cuboids, cones=False, paths=False)
-    ax.plot(lead.pos[:, 1], lead.pos[:, 0], color=LEADER, lw=1.4, label="leader")
-    ax.plot(fol.pos[:, 1], fol.pos[:, 0], "--", color=FOLLOWER, lw=1.2, label="follower")
-    ax.plot(fol_ref[:, 1], fol_ref[:, 0], ":", color=FOLLOWER, lw=1.0, alpha=0.8, label="follower reference")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("Fig. 12: flown paths in the horizontal plane")
-    fig.tight_layout()
-    out.append(run / "xy.png")
-    fig.savefig(out[-1])
-    plt.close(fig)
+    for ti, team in enumerate(plan.teams):
+        for j, u in enumerate(team.uavs):
+            planned = np.array([team.start[j]] + [c.poses[j].ne for c in plan.steps(ti)])
+            ax.plot(planned[:, 1], planned[:, 0], ":", color=style[u]["color"], lw=0.9, alpha=0.7)
+            ax.plot(every[u].pos[:, 1], every[u].pos[:, 0], **style[u])
+    ax.plot([], [], ":", color="0.3", label="planned (pose to pose)")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title("Fig. 12: planned and flown paths in the horizontal plane")
+    _save(fig, run / "xy.png", out)
+
+    if len(plan.teams) > 1:
+        _, gap = team_distance(plan, every)
+        fig, ax = plt.subplots(figsize=(10, 3.5), dpi=110)
+        ax.plot(t, gap, color="black", lw=1.2, label="least distance between UAVs of different teams")
+        ax.axhline(plan.min_team_separation_m, color="tab:red", ls="--", lw=1,
+                   label=f"planned separation {plan.min_team_separation_m:g} m")
+        ax.set_ylim(0, min(float(np.nanmax(gap)), 10 * plan.min_team_separation_m) * 1.05)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("distance [m]")
+        ax.legend(loc="upper right", fontsize=8)
+        _mark_captures([ax], cap_t)
+        ax.set_title("The teams apart (ground truth)")
+        _save(fig, run / "team_distance.png", out)
     return out

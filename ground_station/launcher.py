@@ -115,6 +115,16 @@ class Stack:
                                                *extra, *(["--lockstep"] if self.lockstep else []),
                                                *self.common(fleet)])
 
+    def start_agents(self, plan, extra: list[str] = (), fleet: str | None = None) -> None:
+        """One agent per UAV of ``plan``: each team's leader with its followers, each
+        follower with its leader."""
+        per_uav = ["--per-uav-files"] if len(plan.uavs) > 2 else []
+        for team in plan.teams:
+            lead, followers = team.uavs[0], team.uavs[1:]
+            self.start_agent(lead, "leader", ["--peer", ",".join(map(str, followers)), *per_uav, *extra], fleet)
+            for f in followers:
+                self.start_agent(f, "follower", ["--peer", str(lead), *per_uav, *extra], fleet)
+
     def failed(self) -> list[str]:
         """Names of processes that have exited."""
         return [n for n, p in self.procs.items() if p.poll() is not None]

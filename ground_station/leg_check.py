@@ -38,14 +38,15 @@ class LegCheck:
 def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m: float,
                limits: TransitionLimits, min_separation_m: float = 2.0) -> list[LegCheck]:
     """One LegCheck per leg, the first from the start positions (UAVs facing north),
-    with the smallest baseline dip that keeps PLANNED_OVERLAP (none if the direct
-    blend does; the direct blend if no dip does)."""
+    with the smallest baseline dip that keeps PLANNED_OVERLAP between every follower and
+    its leader (none if the direct blend does; the direct blend if no dip does)."""
     out = []
-    lead, off = np.asarray(start_ne[0], float), np.asarray(start_ne[1], float) - np.asarray(start_ne[0], float)
-    yaws = (0.0, 0.0)
+    start_ne = np.asarray(start_ne, float)
+    lead, off = start_ne[0], start_ne[1:] - start_ne[0]
+    yaws = (0.0,) * len(start_ne)
     for c in steps:
-        to_lead = np.array([c.poses[0].north_m, c.poses[0].east_m])
-        to_off = np.array([c.poses[1].north_m, c.poses[1].east_m]) - to_lead
+        pts = np.array([[p.north_m, p.east_m] for p in c.poses])
+        to_lead, to_off = pts[0], pts[1:] - pts[0]
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
         out.append(_with_dip(c.id, lambda dip: Transition.plan(
             0.0, lead, to_lead, off, to_off, yaws, to_yaws, limits.speed_m_s, limits.accel_m_s2,
@@ -67,11 +68,16 @@ def _with_dip(cid: int, plan_leg, camera: DownwardCamera, altitude_m: float, min
 
 
 def _check(cid: int, leg: Transition, camera: DownwardCamera, altitude_m: float) -> LegCheck:
+    """The least overlap of any follower's footprint with its leader's, and the least
+    distance between any two UAVs of the team, along the leg."""
     r = leg.sample(np.linspace(0.0, leg.duration_s, SAMPLES_PER_LEG))
-    overlaps = []
-    for pos, off, yl, yf in zip(r["pos"], r["offset"], r["leader_yaw"], r["follower_yaw"]):
+    overlaps, gaps = [], []
+    for pos, offs, yl, yfs in zip(r["pos"], r["offsets"], r["leader_yaw"], r["follower_yaws"]):
         a = footprint(camera, np.array([*pos, -altitude_m]), np.array([0.0, 0.0, yl]))
-        b = footprint(camera, np.array([*(pos + off), -altitude_m]), np.array([0.0, 0.0, yf]))
-        overlaps.append(polygon_overlap(a, b))
-    return LegCheck(cid, round(leg.duration_s, 3), round(float(min(overlaps)), 4),
-                    round(float(np.linalg.norm(r["offset"], axis=1).min()), 3), leg.baseline_dip)
+        for off, yf in zip(offs, yfs):
+            b = footprint(camera, np.array([*(pos + off), -altitude_m]), np.array([0.0, 0.0, yf]))
+            overlaps.append(polygon_overlap(a, b))
+        members = np.vstack([np.zeros(2), offs])
+        gaps.append(min(np.linalg.norm(p - q) for i, p in enumerate(members) for q in members[i + 1:]))
+    return LegCheck(cid, round(leg.duration_s, 3), round(float(min(overlaps)), 4), round(float(min(gaps)), 3),
+                    leg.baseline_dip)

@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 
 from protocol.errors import PlanError, PlanningError
-from protocol.plan import (DEFAULT_TRANSITIONS, DEFAULT_UAVS, TRANSITION_MODES, Constellation, Leg, Plan,
-                           PlannerInfo, Team, TransitionLimits, parse_plan)
+from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DEFAULT_TRANSITIONS, TRANSITION_MODES, Constellation,
+                           Leg, Plan, PlannerInfo, Team, TransitionLimits, parse_plan)
 from protocol.geodesy import to_geodetic
 from protocol.scene import Origin, Scene
 
-from . import tour
+from . import team_routes, team_timeline, tour
 from .constellation import Limits, plan_constellations
 from .leg_check import check_legs
 from .surfaces import partition, visible_segments
@@ -24,50 +24,79 @@ FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start
 
 
 def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0,
-              transitions: str = DEFAULT_TRANSITIONS, uavs: tuple[int, ...] = DEFAULT_UAVS,
-              limits: TransitionLimits = TransitionLimits(), max_extent_m: float = MAX_EXTENT_M) -> Plan:
-    """Plan the constellations of every visible segment and their visiting order.
+              transitions: str = DEFAULT_TRANSITIONS, uavs: tuple[int, ...] | None = None,
+              limits: TransitionLimits = TransitionLimits(), max_extent_m: float = MAX_EXTENT_M,
+              min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M) -> Plan:
+    """Plan the constellations of every visible segment (k views each) and each team's
+    visiting order.
 
-    ``paper``: the tour minimises distance (the longer UAV leg, paper IV-B);
-    ``smooth``: it minimises the flight time of the planned transitions, turns included.
+    One team: ``paper``, the tour minimises distance (the longest UAV leg, paper IV-B);
+    ``smooth``, the flight time of the planned transitions, turns included. Several
+    teams: the split and the orders minimise the makespan by the flight times, and
+    waits before legs keep the teams ``min_team_separation_m`` apart.
     """
     if transitions not in TRANSITION_MODES:
         raise PlanError(f"transitions: {transitions!r} is not one of {', '.join(TRANSITION_MODES)}")
     _check_supported(scene)
     _check_extent(scene, max_extent_m)
+    uavs = tuple(uavs) if uavs is not None else tuple(range(1, len(scene.start) + 1))
+    if len(uavs) != len(scene.start):
+        raise PlanError(f"uavs: {len(uavs)} ids for the scene's {len(scene.start)} starts")
     t0 = time.perf_counter()
     lim = Limits.of(scene)
     segments = partition(visible_segments(scene), lim.l_max_m)
     consts = plan_constellations(scene, segments)
-    start = np.asarray(scene.start[:2], float)
-    poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), 2, 2)
-    dist = tour.leg_costs(start, poses)
-    if transitions == "smooth":
-        yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), 2)
-        cost = tour.leg_times(start, poses, np.zeros(2), yaws,   # the UAVs start facing north
-                              limits.speed_m_s, limits.accel_m_s2, limits.yaw_rate_rad_s)
-    else:
-        cost = dist
-    result = tour.solve(cost, tour_method, time_budget_s)
-    leader_pts = np.concatenate([start[:1], poses[list(result.order), 0]])
-    smooth = transitions == "smooth"
+    k, smooth = scene.views, transitions == "smooth"
+    starts = [np.asarray(scene.start[t * k:(t + 1) * k], float) for t in range(scene.teams)]
+    poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), k, 2)
+    yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), k)
+    times = [tour.leg_times(s, poses, np.zeros(k), yaws, limits.speed_m_s, limits.accel_m_s2,   # facing north
+                            limits.yaw_rate_rad_s) for s in starts] if smooth or scene.teams > 1 else []
+    dist = [tour.leg_costs(s, poses) for s in starts]
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
+    if scene.teams == 1:
+        result = tour.solve(times[0] if smooth else dist[0], tour_method, time_budget_s)
+        teams = (Team(0, uavs, scene.start, tuple(result.order), round(result.cost, 3) if smooth else None),)
+        info = PlannerInfo(result.method, result.optimal, "flight time (s)" if smooth else "distance (m)",
+                           round(result.cost, 3), round(result.lower_bound, 3))
+        legs = _leg_checks(scene, starts[0], consts, result.order, limits) if smooth else ()
+        makespan = None
+    else:
+        teams, legs, makespan, info = _plan_teams(scene, starts, consts, times, uavs, limits, time_budget_s,
+                                                  min_team_separation_m)
+    first = teams[0]
+    leader_pts = np.concatenate([starts[0][:1], poses[list(first.order), 0]])
     draft = Plan(
         scene=scene.name, flight_altitude_m=scene.flight_altitude_m, constellations=tuple(consts), origin=scene.origin,
-        teams=(Team(0, tuple(uavs), scene.start[:2], tuple(result.order),
-                    round(result.cost, 3) if smooth else None),),
-        segments=tuple(segments), camera=scene.camera, min_resolution_px_per_m=scene.min_resolution_px_per_m,
-        limits=lim.for_plan(), transitions=transitions, transition=limits,
-        legs=_leg_checks(scene, consts, result.order, limits) if smooth else (),
-        cuboids=scene.cuboids, polygons=scene.polygons, downward_camera=scene.downward_camera,
+        teams=teams, views=k, segments=tuple(segments), camera=scene.camera,
+        min_resolution_px_per_m=scene.min_resolution_px_per_m, limits=lim.for_plan(), transitions=transitions,
+        transition=limits, legs=legs, cuboids=scene.cuboids, polygons=scene.polygons,
+        downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
-        cost_m=round(tour.path_cost(dist, np.array(result.order, int)), 3),
-        planner=PlannerInfo(result.method, result.optimal, "flight time (s)" if smooth else "distance (m)",
-                            round(result.cost, 3), round(result.lower_bound, 3),
-                            round(time.perf_counter() - t0, 4)))
+        cost_m=round(sum(tour.path_cost(d, np.array(t.order, int)) for d, t in zip(dist, teams)), 3),
+        planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
     fence = max(draft.farthest_from_start(u)[0] for u in draft.uavs) + FENCE_MARGIN_M
     return parse_plan(replace(draft, fence_m=round(fence, 1)).to_doc())
+
+
+def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],
+                uavs: tuple[int, ...], limits: TransitionLimits, time_budget_s: float, separation_m: float):
+    """Several teams: the split and orders (:mod:`team_routes`), every leg checked, and
+    the waits that keep the teams apart (:mod:`team_timeline`)."""
+    k = scene.views
+    routes = team_routes.route_teams(times, team_timeline.CAPTURE_S, time_budget_s)
+    steps = [[consts[i] for i in order] for order in routes.orders]
+    waits, tracks = team_timeline.separate(starts, steps, limits, separation_m)
+    legs = []
+    for start, order, wait in zip(starts, routes.orders, waits):
+        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3))
+                 for leg in _leg_checks(scene, start, consts, order, limits)]
+    teams = tuple(Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order),
+                       round(tracks[t].end_s, 3)) for t, order in enumerate(routes.orders))
+    makespan = round(max(tr.end_s for tr in tracks), 3)
+    info = PlannerInfo(routes.method, False, "makespan (s)", makespan, None)
+    return teams, tuple(legs), makespan, info
 
 
 def _check_extent(scene: Scene, max_extent_m: float) -> None:
@@ -90,17 +119,15 @@ def _geodetic(c: Constellation, origin: Origin, altitude_m: float) -> Constellat
 
 def _check_supported(scene: Scene) -> None:
     """What the scene format holds but this planner does not plan yet: a clear error."""
-    unsupported = [(scene.views != 2, f"views: {scene.views} (only stereo pairs, views: 2, are planned)"),
-                   (scene.teams > 1, f"start: {len(scene.start)} UAVs make {scene.teams} teams "
-                                     f"(one team is planned; give {scene.views} starts)"),
-                   (scene.battery is not None, "battery: sorties are not planned yet")]
+    unsupported = [(scene.battery is not None, "battery: sorties are not planned yet")]
     problems = [text for bad, text in unsupported if bad]
     if problems:
         raise PlanningError("this scene needs what the planner does not do yet: " + "; ".join(problems))
 
 
-def _leg_checks(scene: Scene, consts: list[Constellation], order, limits: TransitionLimits) -> tuple[Leg, ...]:
-    checks = check_legs(np.asarray(scene.start[:2], float), [consts[i] for i in order], scene.downward_camera,
-                        scene.flight_altitude_m, limits, scene.min_baseline_m)
+def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], order,
+                limits: TransitionLimits) -> tuple[Leg, ...]:
+    checks = check_legs(start, [consts[i] for i in order], scene.downward_camera, scene.flight_altitude_m, limits,
+                        scene.min_baseline_m)
     return tuple(Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip)
                  for c in checks)

@@ -10,7 +10,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from protocol.errors import PlanError
 from protocol.messages import AgentStatus, MissionEvent
+from protocol.plan import Plan, parse_plan_text
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS missions (
@@ -42,6 +44,14 @@ class MissionSummary:
     steps_total: int
     captured: int
     created_wall: float
+
+
+@dataclass(frozen=True)
+class TeamProgress:
+    team: int
+    uavs: tuple[int, ...]
+    captured: int
+    constellations: int
 
 
 class MissionRecord:
@@ -84,6 +94,8 @@ class MissionRecord:
                 db.execute("INSERT OR IGNORE INTO captures VALUES (?, ?, ?, ?, ?)",
                            (e.mission_id, e.constellation, e.uav_id, e.t_s, e.step))
             state = STATE_OF_EVENT.get(e.kind)
+            if e.kind == "mission_complete" and not self._every_team_done(db, e.mission_id):
+                state = None
             if state and (e.kind != "started" or self._state(db, e.mission_id) in ("uploaded", "paused")):
                 db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?",
                            (state, time.time(), e.mission_id))
@@ -91,6 +103,32 @@ class MissionRecord:
     def set_state(self, mission_id: str, state: str) -> None:
         with self._tx() as db:
             db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?", (state, time.time(), mission_id))
+
+    def _every_team_done(self, db, mission_id: str) -> bool:
+        """Each team's leader has said its part of the mission is complete."""
+        plan = self._plan(db, mission_id)
+        if plan is None:
+            return True
+        done = {r[0] for r in db.execute("SELECT DISTINCT uav FROM events WHERE mission_id = ? AND "
+                                         "kind = 'mission_complete'", (mission_id,))}
+        return {t.uavs[0] for t in plan.teams} <= done
+
+    @staticmethod
+    def _plan(db, mission_id: str) -> Plan | None:
+        row = db.execute("SELECT plan_json FROM missions WHERE id = ?", (mission_id,)).fetchone()
+        try:
+            return parse_plan_text(row[0], "recorded plan") if row else None
+        except PlanError:
+            return None
+
+    def team_progress(self, mission_id: str) -> list[TeamProgress]:
+        """Each team's captured constellations of its own, in the plan's teams."""
+        plan = self._plan(self._db, mission_id)
+        if plan is None:
+            return []
+        done = {r[0] for r in self._db.execute("SELECT DISTINCT constellation FROM captures WHERE mission_id = ?",
+                                               (mission_id,))}
+        return [TeamProgress(t.id, t.uavs, sum(1 for c in t.order if c in done), len(t.order)) for t in plan.teams]
 
     @staticmethod
     def _state(db, mission_id: str) -> str | None:

@@ -42,30 +42,37 @@ class Track:
 
 @dataclass
 class CaptureVerdict:
-    step: int
+    step: int                      # within its team's order
     constellation: int
     t_s: float
     sync_s: float
-    formation_error_m: float
+    formation_error_m: float       # the worst follower's
     leader_error_m: float
-    follower_error_m: float
-    speeds_m_s: tuple[float, float]
-    heading_errors_deg: tuple[float, float]
+    follower_error_m: float        # the worst follower's
+    speeds_m_s: tuple[float, ...]  # the team's, leader first
+    heading_errors_deg: tuple[float, ...]
     ok: bool
     problems: list[str] = field(default_factory=list)
+    team: int = 0
+    formation_errors_m: tuple[float, ...] = ()     # per follower
+
+
+def fleet_tracks(truth: dict[str, np.ndarray]) -> dict[int, Track]:
+    """Every UAV's truth, cut to the common length."""
+    out = {}
+    for uav in sorted({int(u) for u in truth["uav"]}):
+        sel = truth["uav"] == uav
+        g = lambda *k: np.column_stack([truth[c][sel] for c in k])
+        out[uav] = Track(truth["t_s"][sel], g("north_m", "east_m", "down_m"), g("vn_m_s", "ve_m_s", "vd_m_s"),
+                         g("roll_deg", "pitch_deg", "yaw_deg"))
+    n = min(len(tr.t) for tr in out.values())
+    return {u: Track(tr.t[:n], tr.pos[:n], tr.vel[:n], tr.att_deg[:n]) for u, tr in out.items()}
 
 
 def tracks(truth: dict[str, np.ndarray]) -> tuple[Track, Track]:
-    out = []
-    for uav in (1, 2):
-        sel = truth["uav"] == uav
-        g = lambda *k: np.column_stack([truth[c][sel] for c in k])
-        out.append(Track(truth["t_s"][sel], g("north_m", "east_m", "down_m"), g("vn_m_s", "ve_m_s", "vd_m_s"),
-                         g("roll_deg", "pitch_deg", "yaw_deg")))
-    lead, fol = out
-    n = min(len(lead.t), len(fol.t))
-    return (Track(lead.t[:n], lead.pos[:n], lead.vel[:n], lead.att_deg[:n]),
-            Track(fol.t[:n], fol.pos[:n], fol.vel[:n], fol.att_deg[:n]))
+    """The pair's truth: UAVs 1 and 2."""
+    every = fleet_tracks(truth)
+    return every[1], every[2]
 
 
 def angle_diff_deg(a: float, b: float) -> float:
@@ -75,43 +82,28 @@ def angle_diff_deg(a: float, b: float) -> float:
 NAV_SMOOTHING_TOL_M = 0.5     # beyond the GNSS bias: the agent's estimator lags its drift
 
 
-def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Track,
-                   abs_tol_m: float) -> list[CaptureVerdict]:
+def judge_captures(plan: Plan, caps: dict[str, np.ndarray], every: dict[int, Track], abs_tol_m: float,
+                   team: int = 0) -> list[CaptureVerdict]:
+    """One verdict per constellation of team ``team``, in its order (design.md: each
+    follower judged against its team's leader)."""
+    uavs = plan.teams[team].uavs
     verdicts = []
-    order = list(plan.order)
-    for step, cid in enumerate(order):
+    for step, cid in enumerate(plan.teams[team].order):
         rows = [(caps["t_s"][i], int(caps["uav"][i]), i) for i in range(len(caps.get("t_s", [])))
                 if int(caps["constellation"][i]) == cid]
-        c = plan.by_id[cid]
         times = {u: t for t, u, _ in rows}
-        if 1 not in times or 2 not in times:
-            verdicts.append(CaptureVerdict(step, cid, math.nan, math.nan, math.nan, math.nan, math.nan,
-                                           (math.nan, math.nan), (math.nan, math.nan), False, ["not captured"]))
+        if not all(u in times for u in uavs):
+            nan = (math.nan,) * len(uavs)
+            verdicts.append(CaptureVerdict(step, cid, math.nan, math.nan, math.nan, math.nan, math.nan, nan, nan,
+                                           False, ["not captured"], team))
             continue
-        k1, k2 = (int(np.argmin(np.abs(tr.t - times[u]))) for tr, u in ((lead, 1), (fol, 2)))
-        offset = plan.offset(cid)
-        rel = fol.pos[k2, :2] - lead.pos[k1, :2]
-        lp = np.array([c.poses[0].north_m, c.poses[0].east_m])
-        fp = np.array([c.poses[1].north_m, c.poses[1].east_m])
-        v = CaptureVerdict(
-            step, cid, float(times[1]), abs(times[1] - times[2]), float(np.linalg.norm(rel - offset)),
-            float(np.linalg.norm(lead.pos[k1, :2] - lp)), float(np.linalg.norm(fol.pos[k2, :2] - fp)),
-            (float(np.linalg.norm(lead.vel[k1])), float(np.linalg.norm(fol.vel[k2]))),
-            (angle_diff_deg(lead.att_deg[k1, 2], c.poses[0].yaw_deg),
-             angle_diff_deg(fol.att_deg[k2, 2], c.poses[1].yaw_deg)), True)
-        if len([r for r in rows if r[1] == 1]) > 1 or len([r for r in rows if r[1] == 2]) > 1:
+        v = _verdict(plan, cid, step, team, times, every)
+        if any(sum(1 for r in rows if r[1] == u) > 1 for u in uavs):
             v.problems.append("captured more than once")
-        if v.sync_s > SYNC_TOL_S:
-            v.problems.append(f"captures {v.sync_s:.2f} s apart")
-        if v.formation_error_m > POS_TOL_M:
-            v.problems.append(f"formation error {v.formation_error_m:.2f} m")
-        if max(v.speeds_m_s) > SPEED_TOL_M_S:
-            v.problems.append(f"moving at {max(v.speeds_m_s):.2f} m/s")
-        if max(v.heading_errors_deg) > HEADING_TOL_DEG:
-            v.problems.append(f"heading off by {max(v.heading_errors_deg):.1f} deg")
+        v.problems += _tolerance_problems(v)
         tol = abs_tol_m
         if "nav_error_m" in caps and abs_tol_m > POS_TOL_M:      # its GNSS error at that moment, as simulated
-            tol = float(caps["nav_error_m"][[i for _, u, i in rows if u == 1][0]]) + NAV_SMOOTHING_TOL_M
+            tol = float(caps["nav_error_m"][[i for _, u, i in rows if u == uavs[0]][0]]) + NAV_SMOOTHING_TOL_M
         if v.leader_error_m > tol:
             v.problems.append(f"leader {v.leader_error_m:.2f} m from its pose (tolerance {tol:.2f} m)")
         v.ok = not v.problems
@@ -124,30 +116,72 @@ def judge_captures(plan: Plan, caps: dict[str, np.ndarray], lead: Track, fol: Tr
     return verdicts
 
 
-def recorded_formation(run: Path) -> dict[str, np.ndarray] | None:
-    """The leader's planned formation offsets (formation.csv), if it wrote them."""
-    path = run / "formation.csv"
-    return read_csv(path) if path.exists() else None
+def _verdict(plan: Plan, cid: int, step: int, team: int, times: dict[int, float],
+             every: dict[int, Track]) -> CaptureVerdict:
+    uavs, c = plan.teams[team].uavs, plan.by_id[cid]
+    at = {u: int(np.argmin(np.abs(every[u].t - times[u]))) for u in uavs}
+    pos = {u: every[u].pos[at[u], :2] for u in uavs}
+    lead = uavs[0]
+    formation = tuple(float(np.linalg.norm(pos[u] - pos[lead] - plan.offset(cid, j)))
+                      for j, u in enumerate(uavs) if j)
+    pose_err = [float(np.linalg.norm(pos[u] - c.poses[j].ne)) for j, u in enumerate(uavs)]
+    return CaptureVerdict(
+        step, cid, float(times[lead]), max(times.values()) - min(times.values()), max(formation), pose_err[0],
+        max(pose_err[1:]), tuple(float(np.linalg.norm(every[u].vel[at[u]])) for u in uavs),
+        tuple(angle_diff_deg(every[u].att_deg[at[u], 2], c.poses[j].yaw_deg) for j, u in enumerate(uavs)), True,
+        team=team, formation_errors_m=formation)
+
+
+def _tolerance_problems(v: CaptureVerdict) -> list[str]:
+    problems = []
+    if v.sync_s > SYNC_TOL_S:
+        problems.append(f"captures {v.sync_s:.2f} s apart")
+    if v.formation_error_m > POS_TOL_M:
+        problems.append(f"formation error {v.formation_error_m:.2f} m")
+    if max(v.speeds_m_s) > SPEED_TOL_M_S:
+        problems.append(f"moving at {max(v.speeds_m_s):.2f} m/s")
+    if max(v.heading_errors_deg) > HEADING_TOL_DEG:
+        problems.append(f"heading off by {max(v.heading_errors_deg):.1f} deg")
+    return problems
+
+
+def run_file(run: Path, plan: Plan, base: str, uav: int) -> Path:
+    """A per-UAV run file: ``base.csv`` for one pair, ``base_uav<N>.csv`` otherwise (design.md)."""
+    return run / (f"{base}.csv" if len(plan.uavs) == 2 else f"{base}_uav{uav}.csv")
+
+
+def recorded_formation(run: Path, plan: Plan | None = None, team: int = 0) -> dict[int, dict] | None:
+    """The leader's planned formation offsets per follower (formation.csv), if it wrote them."""
+    path = run / "formation.csv" if plan is None else run_file(run, plan, "formation", plan.teams[team].uavs[0])
+    if not path.exists():
+        return None
+    rows = read_csv(path)
+    if "follower" not in rows:
+        return {2: rows}
+    return {int(f): {k: v[rows["follower"] == f] for k, v in rows.items()} for f in np.unique(rows["follower"])}
 
 
 def active_offsets(plan: Plan, t: np.ndarray, verdicts: list[CaptureVerdict],
-                   formation: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The reference formation offset and step index at every time: step i from the
-    capture of step i-1 to its own capture, with constellation i's offset; where the
-    leader recorded the offset it planned (formation.csv: smooth transitions blend
-    it along each leg), that one."""
+                   formation: dict[int, dict] | None = None, team: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Every follower's reference offset (len(t), m, 2) and the team's step index at
+    every time: step i from the capture of step i-1 to its own capture, with
+    constellation i's offsets; where the leader recorded the offsets it planned
+    (formation.csv: smooth transitions blend them along each leg), those."""
+    order, uavs = plan.teams[team].order, plan.teams[team].uavs
     steps = np.zeros(len(t), int)
     for v in verdicts:
         if not math.isnan(v.t_s):
             steps[t > v.t_s + 1e-6] = v.step + 1
-    steps = np.minimum(steps, len(plan.order) - 1)
-    offsets = np.array([plan.offset(plan.order[s]) for s in range(len(plan.order))])
+    steps = np.minimum(steps, len(order) - 1)
+    offsets = np.array([[plan.offset(cid, j) for j in range(1, len(uavs))] for cid in order])
     out = offsets[steps]
-    if formation and len(formation.get("t_s", [])) > 1:
-        ft = formation["t_s"]
-        inside = t <= ft[-1]                       # before the first row: its offset
-        for c, name in enumerate(("offset_north_m", "offset_east_m")):
-            out[inside, c] = np.interp(t[inside], ft, formation[name])
+    for j, follower in enumerate(uavs[1:]):
+        rows = (formation or {}).get(follower)
+        if rows and len(rows.get("t_s", [])) > 1:
+            ft = rows["t_s"]
+            inside = t <= ft[-1]                       # before the first row: its offset
+            for c, name in enumerate(("offset_north_m", "offset_east_m")):
+                out[inside, j, c] = np.interp(t[inside], ft, rows[name])
     return out, steps
 
 
@@ -158,94 +192,180 @@ def stats(x: np.ndarray) -> dict:
             "max": round(float(np.max(x)), 4)}
 
 
+@dataclass
+class TeamRun:
+    """One team's flight against its plan, from truth."""
+    team: int
+    uavs: tuple[int, ...]
+    verdicts: list[CaptureVerdict]
+    offsets: np.ndarray            # (T, m, 2) each follower's reference offset
+    steps: np.ndarray              # (T,) the team's step
+    holding: np.ndarray            # (T,) the leader on its pose, slow
+    error_vec: np.ndarray          # (T, m, 2) each follower's formation error
+
+    @property
+    def errors(self) -> np.ndarray:
+        return np.linalg.norm(self.error_vec, axis=-1)
+
+
+def team_runs(run: Path, plan: Plan, every: dict[int, Track], caps: dict, abs_tol_m: float) -> list[TeamRun]:
+    out = []
+    for ti, team in enumerate(plan.teams):
+        verdicts = judge_captures(plan, caps, every, abs_tol_m, ti)
+        lead = every[team.uavs[0]]
+        offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run, plan, ti), ti)
+        targets = np.array([plan.by_id[team.order[s]].poses[0].ne for s in steps])
+        holding = (np.linalg.norm(lead.pos[:, :2] - targets, axis=1) < 1.0 + abs_tol_m) & (
+            np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
+        err = np.stack([every[u].pos[:, :2] - lead.pos[:, :2] - offsets[:, j] for j, u in enumerate(team.uavs[1:])],
+                       axis=1)
+        out.append(TeamRun(ti, team.uavs, verdicts, offsets, steps, holding, err))
+    return out
+
+
 def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[CaptureVerdict]]:
     run = Path(run_dir)
     plan = load_plan(run / "plan.json")
-    lead, fol = tracks(read_csv(run / "truth.csv"))
+    every = fleet_tracks(read_csv(run / "truth.csv"))
     caps = read_csv(run / "captures.csv")
     abs_tol = GNSS_TOL_M if gnss_error else POS_TOL_M
-    verdicts = judge_captures(plan, caps, lead, fol, abs_tol)
-    alt = plan.flight_altitude_m
-    at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + alt) < 1.0)
-    t_start = float(lead.t[at_alt[0]]) if len(at_alt) else float(lead.t[0])
-    cap_times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
-    t_end = max(cap_times) if cap_times else float(lead.t[-1])
-    win = (lead.t >= t_start) & (lead.t <= t_end)
-    offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run))
-    err_vec = fol.pos[:, :2] - lead.pos[:, :2] - offsets
-    err = np.linalg.norm(err_vec, axis=1)
-    lead_targets = np.array([[plan.by_id[plan.order[s]].poses[0].north_m, plan.by_id[plan.order[s]].poses[0].east_m]
-                             for s in steps])
-    holding = (np.linalg.norm(lead.pos[:, :2] - lead_targets, axis=1) < 1.0 + abs_tol) & (
-        np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
+    teams = team_runs(run, plan, every, caps, abs_tol)
+    verdicts = [v for tr in teams for v in tr.verdicts]
+    t = every[plan.uavs[0]].t
+    window = _mission_window(plan, every, verdicts)
+    win = (t >= window[0]) & (t <= window[1])
+    pooled = lambda f: np.concatenate([f(tr) for tr in teams]) if teams else np.zeros(0)
+    err = pooled(lambda tr: tr.errors[win].ravel())
+    err_hold = pooled(lambda tr: tr.errors[win & tr.holding].ravel())
+    err_transit = pooled(lambda tr: tr.errors[win & ~tr.holding].ravel())
+    overlap = _least_overlap(plan, every, win)
+    lead0 = every[plan.uavs[0]]
+    flown = float(np.linalg.norm(np.diff(lead0.pos[win, :2], axis=0), axis=1).sum()) if win.sum() > 1 else 0.0
+    followers = [(tr, j, u) for tr in teams for j, u in enumerate(tr.uavs[1:])]
     cam = plan.downward_camera
-    overlap = np.array([polygon_overlap(footprint(cam, lead.pos[k], np.radians(lead.att_deg[k])),
-                                        footprint(cam, fol.pos[k], np.radians(fol.att_deg[k])))
-                        for k in np.flatnonzero(win)])
-    flown = float(np.linalg.norm(np.diff(lead.pos[win, :2], axis=0), axis=1).sum()) if win.sum() > 1 else 0.0
-    relloc = _relloc_error(run, lead, fol)
-    fused = _fused_error(run, lead, fol, holding, (t_start, t_end))
     summary = {
-        "mission_time_s": round(t_end - t_start, 2),
-        "flight_time_s": round(t_end, 2),
-        "constellations": len(plan.order),
+        "mission_time_s": round(window[1] - window[0], 2),
+        "flight_time_s": round(window[1], 2),
+        "constellations": len(plan.constellations),
         "captured": sum(1 for v in verdicts if not math.isnan(v.t_s)),
         "captures_within_tolerance": sum(1 for v in verdicts if v.ok),
-        "formation_error_m": stats(err[win]),
-        "formation_error_transit_m": stats(err[win & ~holding]),
-        "formation_error_holding_m": stats(err[win & holding]),
-        "relloc_error_m": relloc,
-        "relloc_fused_error_m": fused,
+        "formation_error_m": stats(err),
+        "formation_error_transit_m": stats(err_transit),
+        "formation_error_holding_m": stats(err_hold),
+        "relloc_error_m": _relloc_error([run_file(run, plan, "relloc", u) for _, _, u in followers],
+                                        [(every[tr.uavs[0]], every[u]) for tr, _, u in followers]),
+        "relloc_fused_error_m": _fused_error(run, plan, every, teams, window),
         "downward_overlap_min": round(float(overlap.min()), 4) if len(overlap) else None,
-        "downward_overlap_below_50pct_s": round(float((overlap < 0.5).sum() * np.median(np.diff(lead.t))), 2)
+        "downward_overlap_below_50pct_s": round(float((overlap < 0.5).sum() * np.median(np.diff(t))), 2)
         if len(overlap) > 1 else None,
         "leader_path_m": plan.leader_path_m,
         "flown_leader_path_m": round(flown, 2),
         "downward_camera": {"hfov_deg": cam.hfov_deg, "vfov_deg": round(cam.vfov_deg, 3), "width_px": cam.width_px,
                             "height_px": cam.height_px},
-        "capture_verdicts": [{"step": v.step, "constellation": v.constellation, "t_s": v.t_s,
+        "capture_verdicts": [{"team": v.team, "step": v.step, "constellation": v.constellation, "t_s": v.t_s,
                               "sync_s": _r(v.sync_s), "formation_error_m": _r(v.formation_error_m),
                               "leader_error_m": _r(v.leader_error_m), "follower_error_m": _r(v.follower_error_m),
                               "speeds_m_s": [_r(s) for s in v.speeds_m_s], "ok": v.ok, "problems": v.problems}
                              for v in verdicts],
         "judged_from": "simulator ground truth (truth.csv, captures.csv)",
     }
+    if len(plan.uavs) > 2:
+        summary["views"] = plan.views
+        summary["formation_error_by_uav_m"] = {str(u): stats(tr.errors[win, j]) for tr, j, u in followers}
+        summary["captures_by_team"] = {str(plan.teams[tr.team].id): {
+            "constellations": len(tr.verdicts), "captured": sum(1 for v in tr.verdicts if not math.isnan(v.t_s)),
+            "within_tolerance": sum(1 for v in tr.verdicts if v.ok)} for tr in teams}
+    if len(plan.teams) > 1:
+        _, gap = team_distance(plan, every)
+        least = float(gap[win].min()) if win.any() else float(gap.min())
+        summary["min_team_distance_m"] = round(least, 3)
+        summary["teams_apart"] = bool(least >= plan.min_team_separation_m - TEAM_SEPARATION_SLACK_M)
     return summary, verdicts
+
+
+TEAM_SEPARATION_SLACK_M = 1.0      # design.md: never closer than the plan's separation less 1 m
+
+
+def team_distance(plan: Plan, every: dict[int, Track]) -> tuple[np.ndarray, np.ndarray]:
+    """The least true distance between UAVs of different teams at every time (3D)."""
+    t = every[plan.uavs[0]].t
+    gap = np.full(len(t), np.inf)
+    for a, ta in enumerate(plan.teams):
+        for tb in plan.teams[a + 1:]:
+            for u in ta.uavs:
+                for w in tb.uavs:
+                    gap = np.minimum(gap, np.linalg.norm(every[u].pos - every[w].pos, axis=1))
+    return t, gap
+
+
+def _mission_window(plan: Plan, every: dict[int, Track], verdicts: list[CaptureVerdict]) -> tuple[float, float]:
+    """From the first leader at the flight altitude to the last capture."""
+    starts = []
+    for team in plan.teams:
+        lead = every[team.uavs[0]]
+        at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
+        starts.append(float(lead.t[at_alt[0]]) if len(at_alt) else float(lead.t[0]))
+    cap_times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
+    return min(starts), max(cap_times) if cap_times else float(every[plan.uavs[0]].t[-1])
+
+
+def _least_overlap(plan: Plan, every: dict[int, Track], win: np.ndarray) -> np.ndarray:
+    """At each time of the window, the least downward-camera overlap of any follower with its leader."""
+    cam = plan.downward_camera
+    fp = lambda tr, k: footprint(cam, tr.pos[k], np.radians(tr.att_deg[k]))
+    ks = np.flatnonzero(win)
+    if not len(ks):
+        return np.zeros(0)
+    return np.min([[polygon_overlap(fp(every[team.uavs[0]], k), fp(every[u], k)) for k in ks]
+                   for team in plan.teams for u in team.uavs[1:]], axis=0)
 
 
 def _r(x: float) -> float | None:
     return None if math.isnan(x) else round(float(x), 4)
 
 
-def _relloc_error(run: Path, lead: Track, fol: Track) -> dict:
-    path = run / "relloc.csv"
-    if not path.exists():
+def _relloc_error(paths: list[Path], pairs: list[tuple[Track, Track]]) -> dict:
+    """Every follower's relative fixes (relloc.csv) against truth, pooled."""
+    errors = []
+    for path, (lead, fol) in zip(paths, pairs):
+        r = read_csv(path) if path.exists() else {}
+        if len(r.get("t_s", [])) == 0:
+            continue
+        valid = r["valid"] > 0.5
+        true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(3)])
+        est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
+        errors.append(np.linalg.norm((est - true_rel)[valid, :2], axis=1))
+    if not errors:
         return {"rms": None, "p95": None, "max": None, "fixes": 0}
-    r = read_csv(path)
-    if not r or len(r.get("t_s", [])) == 0:
-        return {"rms": None, "p95": None, "max": None, "fixes": 0}
-    valid = r["valid"] > 0.5
-    true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(3)])
-    est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
-    e = np.linalg.norm((est - true_rel)[valid, :2], axis=1)
-    return {**stats(e), "fixes": int(valid.sum())}
+    e = np.concatenate(errors)
+    return {**stats(e), "fixes": int(len(e))}
 
 
-def _fused_error(run: Path, lead: Track, fol: Track, holding: np.ndarray, window: tuple[float, float]) -> dict:
-    """The relative position the follower flew on (localization.csv) against truth,
+def _fused_error(run: Path, plan: Plan, every: dict[int, Track], teams: list[TeamRun],
+                 window: tuple[float, float]) -> dict:
+    """The relative position each follower flew on (localization.csv) against truth,
     while holding and in transit, over the mission's ``window`` (leader at altitude to
-    the last capture) where it was on relative localization."""
-    path = run / "localization.csv"
-    r = read_csv(path) if path.exists() else {}
-    if len(r.get("t_s", [])) == 0:
-        return {"holding": stats(np.zeros(0)), "transit": stats(np.zeros(0)), "on_relative_fraction": 0.0}
-    on = (r["state"] == LOCALIZATION.index("relative")) & (r["t_s"] >= window[0]) & (r["t_s"] <= window[1])
-    true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(2)])
-    e = np.linalg.norm(np.column_stack([r["rel_north_m"], r["rel_east_m"]]) - true_rel, axis=1)
-    hold = np.interp(r["t_s"], lead.t, holding.astype(float)) > 0.5
-    inside = (r["t_s"] >= window[0]) & (r["t_s"] <= window[1])
-    return {"holding": stats(e[on & hold]), "transit": stats(e[on & ~hold]),
-            "on_relative_fraction": round(float(on.sum() / max(inside.sum(), 1)), 4)}
+    the last capture) where it was on relative localization; pooled over followers."""
+    hold_e, transit_e, on_n, inside_n = [], [], 0, 0
+    for tr in teams:
+        lead = every[tr.uavs[0]]
+        for u in tr.uavs[1:]:
+            path = run_file(run, plan, "localization", u)
+            r = read_csv(path) if path.exists() else {}
+            if len(r.get("t_s", [])) == 0:
+                continue
+            fol = every[u]
+            inside = (r["t_s"] >= window[0]) & (r["t_s"] <= window[1])
+            on = (r["state"] == LOCALIZATION.index("relative")) & inside
+            true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(2)])
+            e = np.linalg.norm(np.column_stack([r["rel_north_m"], r["rel_east_m"]]) - true_rel, axis=1)
+            hold = np.interp(r["t_s"], lead.t, tr.holding.astype(float)) > 0.5
+            hold_e.append(e[on & hold])
+            transit_e.append(e[on & ~hold])
+            on_n, inside_n = on_n + int(on.sum()), inside_n + int(inside.sum())
+    cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
+    return {"holding": stats(cat(hold_e)), "transit": stats(cat(transit_e)),
+            "on_relative_fraction": round(float(on_n / max(inside_n, 1)), 4)}
 
 
 def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2: float = 1.5) -> float:
@@ -259,7 +379,7 @@ def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2
 def mission_time_lower_bound_s(plan: Plan, hold_s: float = 2.0) -> float:
     """The plan's legs (each the longer UAV leg) flown at 5 m/s and 1.5 m/s^2, plus
     the hold before every capture; the first leg starts where the UAVs reached altitude."""
-    pts = [np.array(plan.start[:2], float)]
+    pts = [np.array(plan.teams[0].start, float)]
     for c in plan.steps():
         pts.append(np.array([[p.north_m, p.east_m] for p in c.poses]))
     legs = [float(np.linalg.norm(b - a, axis=1).max()) for a, b in zip(pts[:-1], pts[1:])]

@@ -44,15 +44,16 @@ def leg_costs(start: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 def leg_times(start: np.ndarray, poses: np.ndarray, start_yaw: np.ndarray, yaws: np.ndarray,
               speed_m_s: float, accel_m_s2: float, yaw_rate_rad_s: float) -> np.ndarray:
-    """(n+1)x(n+1) flight times of smooth transitions (:mod:`protocol.transition`, k = 2:
-    leader and follower): the longer UAV path flown rest to rest under the speed and
+    """(n+1)x(n+1) flight times of smooth transitions (:mod:`protocol.transition`) of k
+    UAVs, the leader first: the longest UAV path flown rest to rest under the speed and
     acceleration limits, or the heading turn, whichever takes longer."""
-    pts = np.concatenate([start[None], poses], axis=0)            # (n+1, 2, 2)
-    y = np.concatenate([start_yaw[None], yaws], axis=0)            # (n+1, 2) rad
-    leader, offset = pts[:, 0], pts[:, 1] - pts[:, 0]
+    pts = np.concatenate([start[None], poses], axis=0)            # (n+1, k, 2)
+    y = np.concatenate([start_yaw[None], yaws], axis=0)            # (n+1, k) rad
+    leader, offsets = pts[:, 0], pts[:, 1:] - pts[:, :1]           # (n+1, 2), (n+1, k-1, 2)
     out = np.zeros((len(pts), len(pts)))
     for i in range(len(pts)):                                     # one row at a time: memory stays small
-        scale = path_scale_m(leader - leader[i], np.broadcast_to(offset[i], offset.shape), offset)
+        scale = np.max([path_scale_m(leader - leader[i], np.broadcast_to(offsets[i, m], offsets[:, m].shape),
+                                     offsets[:, m]) for m in range(offsets.shape[1])], axis=0)
         out[i] = np.maximum(trapezoid_duration_s(scale, speed_m_s, accel_m_s2),
                             turn_duration_s(np.broadcast_to(y[i], y.shape), y, yaw_rate_rad_s))
     return out

@@ -6,6 +6,7 @@ class variables. Fields may be ``float`` (finite), ``int``, ``bool``, ``str``,
 plus their shape; a field's ``metadata`` may restrict it:
 
 - ``shape``: a tuple with ``None`` for a free dimension, e.g. ``(None, 6)``;
+- ``columns_multiple_of``: the last dimension a positive multiple of this;
 - ``choices``: the allowed strings;
 - ``min`` / ``max``: bounds for numbers;
 - ``max_len``: the longest string or bytes value.
@@ -40,6 +41,7 @@ class _FieldSpec:
     lo: float | None
     hi: float | None
     max_len: int
+    columns_multiple_of: int | None = None
 
 
 @cache
@@ -54,7 +56,8 @@ def _specs(cls: type) -> tuple[_FieldSpec, ...]:
             choices = tuple(e.value for e in kind)
         specs.append(_FieldSpec(
             name=f.name, kind=kind, shape=md.get("shape"), choices=choices,
-            lo=md.get("min"), hi=md.get("max"), max_len=md.get("max_len", MAX_STR_LEN)))
+            lo=md.get("min"), hi=md.get("max"), max_len=md.get("max_len", MAX_STR_LEN),
+            columns_multiple_of=md.get("columns_multiple_of")))
     return tuple(specs)
 
 
@@ -157,6 +160,9 @@ def _check_array(spec: _FieldSpec, value: Any) -> np.ndarray:
         if len(shape) != len(spec.shape) or any(
                 want is not None and want != got for want, got in zip(spec.shape, shape)):
             raise ProtocolError(spec.name, f"shape {tuple(shape)} does not match {spec.shape}")
+    m = spec.columns_multiple_of
+    if m and (not shape or shape[-1] == 0 or shape[-1] % m):
+        raise ProtocolError(spec.name, f"shape {tuple(shape)}: its columns are not a positive multiple of {m}")
     if len(raw) != 8 * math.prod(shape):
         raise ProtocolError(spec.name, f"{len(raw)} bytes do not hold shape {tuple(shape)}")
     arr = np.frombuffer(raw, dtype=_F8).reshape(shape)

@@ -62,6 +62,7 @@ class EventKind(StrEnum):
     PEER_BACK = "peer_back"
     WARNING = "warning"
     GEOFENCE_HOLD = "geofence_hold"            # a reference beyond the plan's fence: holding instead
+    SEPARATION_HOLD = "separation_hold"        # a UAV of another team too close: holding instead
 
 
 class Localization(StrEnum):
@@ -103,8 +104,9 @@ class PredictedTrajectory:
     """The leader's predicted trajectory: row k is the state at ``t0_s + k * dt_s``.
 
     Columns of ``states``: north_m, east_m, vn_m_s, ve_m_s, an_m_s2, ae_m_s2. Row k of
-    ``formation`` is what the leader wants of the follower at the same time: the
-    offset north_m, east_m (follower minus leader) and the follower's yaw_deg.
+    ``formation`` is what the leader wants of its followers at the same time: for
+    each follower in the team's order, three columns: the offset north_m, east_m
+    (follower minus leader) and the follower's yaw_deg.
     """
     uav_id: int = field(metadata=_ID)
     t0_s: float
@@ -113,7 +115,7 @@ class PredictedTrajectory:
     down_m: float
     yaw_deg: float
     states: np.ndarray = field(metadata={"shape": (None, 6)})
-    formation: np.ndarray = field(metadata={"shape": (None, 3)})
+    formation: np.ndarray = field(metadata={"shape": (None, None), "columns_multiple_of": 3})
 
 
 @message("mission_plan")

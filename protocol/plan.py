@@ -115,6 +115,7 @@ class Leg:
     min_overlap: float
     min_separation_m: float
     baseline_dip: float = 0.0      # the intermediate formation's shortening (0: the direct blend)
+    wait_s: float = 0.0            # the team waits this long before the leg (keeps teams apart)
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,14 @@ class Plan:
                 return t, t.uavs.index(uav_id)
         raise PlanError(f"uavs: the plan has no UAV {uav_id} (it has {list(self.uavs)})")
 
+    def team_index_of(self, cid: int) -> int:
+        """The index in ``teams`` of the team that flies constellation ``cid``."""
+        return self._team_of_constellation[cid]
+
+    @cached_property
+    def _team_of_constellation(self) -> dict[int, int]:
+        return {c: i for i, t in enumerate(self.teams) for c in t.order}
+
     # ------------------------------------------------------------ constellations
     @cached_property
     def by_id(self) -> dict[int, Constellation]:
@@ -214,13 +223,17 @@ class Plan:
         return max(((float(np.linalg.norm(self.constellation(c).poses[member].ne - home)), c) for c in team.order),
                    default=(0.0, -1))
 
+    def leg_to(self, cid: int) -> Leg:
+        """The planner's leg to constellation ``cid`` (a direct one without a wait if it has none)."""
+        return self._legs.get(cid) or Leg(cid, 0.0, 0.0, 0.0)
+
     def baseline_dip(self, cid: int) -> float:
         """The intermediate formation of the leg to constellation ``cid`` (0: the direct blend)."""
-        return self._dips.get(cid, 0.0)
+        return self.leg_to(cid).baseline_dip
 
     @cached_property
-    def _dips(self) -> dict[int, float]:
-        return {leg.to: leg.baseline_dip for leg in self.legs}
+    def _legs(self) -> dict[int, Leg]:
+        return {leg.to: leg for leg in self.legs}
 
     # ------------------------------------------------------------ the document
     def to_doc(self) -> dict:
@@ -415,7 +428,8 @@ def _leg(v: Any, key: str) -> Leg:
                _read.number(leg.get("duration_s", 0.0), f"{key}.duration_s", lo=0.0),
                _read.number(leg.get("min_overlap", 0.0), f"{key}.min_overlap", lo=0.0, hi=1.0),
                _read.number(leg.get("min_separation_m", 0.0), f"{key}.min_separation_m", lo=0.0),
-               _read.number(leg.get("baseline_dip", 0.0), f"{key}.baseline_dip", lo=0.0, hi=MAX_BASELINE_DIP))
+               _read.number(leg.get("baseline_dip", 0.0), f"{key}.baseline_dip", lo=0.0, hi=MAX_BASELINE_DIP),
+               _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0))
 
 
 def _cuboid(v: Any, key: str) -> Cuboid:
@@ -525,7 +539,8 @@ def _plan_doc(p: Plan) -> dict:
     doc["transition"] = vars(p.transition).copy()
     doc["legs"] = [_drop_none({"to": leg.to, "duration_s": leg.duration_s, "min_overlap": leg.min_overlap,
                                "min_separation_m": leg.min_separation_m,
-                               "baseline_dip": leg.baseline_dip or None}) for leg in p.legs]
+                               "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None})
+                   for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}
     doc["planner"] = _drop_none(vars(p.planner).copy())

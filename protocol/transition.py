@@ -116,31 +116,36 @@ def turn_duration_s(yaw_from: np.ndarray, yaw_to: np.ndarray, yaw_rate_rad_s: fl
 class Transition:
     """One leg flown as one planned motion of the formation (smooth transitions).
 
-    One path parameter u in [0, 1] moves both UAVs: the leader along the straight
-    line, the follower along leader + offset(u) with the offset blended in polar
-    form. u follows a trapezoidal profile scaled by the longer of the two paths'
-    rates, so neither UAV exceeds the speed and acceleration limits (the leg takes
-    as long as its longer UAV path, as in the paper's tour cost). Both headings turn
-    smoothly, no faster than ``yaw_rate_rad_s``, taking at least as long.
+    One path parameter u in [0, 1] moves every UAV: the leader along the straight
+    line, each follower along leader + its offset(u), blended in polar form. u follows
+    a trapezoidal profile scaled by the longest of the UAVs' path rates, so no UAV
+    exceeds the speed and acceleration limits (the leg takes as long as its longest
+    UAV path, as in the paper's tour cost). Every heading turns smoothly, no faster
+    than ``yaw_rate_rad_s``, taking at least as long.
+
+    Offsets are (m, 2), one row per follower (a (2,) offset is one follower); yaws are
+    the leader's, then each follower's.
     """
     t0_s: float
     start_ne: np.ndarray
     end_ne: np.ndarray
-    profile: Trapezoid                   # over u, in path units of the longer path
-    path_scale_m: float                  # max over u of the longer path's |d position / du|
-    offset_from: np.ndarray
+    profile: Trapezoid                   # over u, in path units of the longest path
+    path_scale_m: float                  # max over u and UAVs of |d position / du|
+    offset_from: np.ndarray              # (m, 2)
     offset_to: np.ndarray
-    yaw_from: tuple[float, float]        # leader, follower (rad)
-    yaw_to: tuple[float, float]
+    yaw_from: tuple[float, ...]          # leader, followers (rad)
+    yaw_to: tuple[float, ...]
     yaw_rate_rad_s: float
-    baseline_dip: float = 0.0            # intermediate formations: the baseline shortened mid-leg
+    baseline_dip: float = 0.0            # intermediate formations: the baselines shortened mid-leg
 
     @classmethod
     def plan(cls, t0_s: float, start_ne, end_ne, offset_from, offset_to, yaw_from, yaw_to, speed_m_s: float,
              accel_m_s2: float, yaw_rate_rad_s: float, baseline_dip: float = 0.0) -> "Transition":
         start_ne, end_ne = np.asarray(start_ne, float), np.asarray(end_ne, float)
-        offset_from, offset_to = np.asarray(offset_from, float), np.asarray(offset_to, float)
-        scale = float(path_scale_m(end_ne - start_ne, offset_from, offset_to, baseline_dip))
+        offset_from = np.asarray(offset_from, float).reshape(-1, 2)
+        offset_to = np.asarray(offset_to, float).reshape(-1, 2)
+        move = np.broadcast_to(end_ne - start_ne, offset_from.shape)
+        scale = float(np.max(path_scale_m(move, offset_from, offset_to, baseline_dip)))
         return cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2), scale, offset_from, offset_to,
                    tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s, baseline_dip)
 
@@ -153,8 +158,9 @@ class Transition:
         return max(self.profile.duration_s, self.turn_s)
 
     def sample(self, t: np.ndarray) -> dict[str, np.ndarray]:
-        """Leader position and velocity (n, 2), formation offset (n, 2), leader and
-        follower yaw (n,) at absolute times ``t``."""
+        """At absolute times ``t``: leader position and velocity (n, 2), every follower's
+        offset ``offsets`` (n, m, 2) and heading ``follower_yaws`` (n, m), the leader's
+        ``leader_yaw`` (n,); ``offset`` and ``follower_yaw`` are the first follower's."""
         tau = np.asarray(t, float) - self.t0_s
         s, v = self.profile.at(tau)
         if self.path_scale_m > 1e-9:
@@ -163,7 +169,9 @@ class Transition:
             u, du = np.ones_like(s), np.zeros_like(v)
         d = self.end_ne - self.start_ne
         turn = smoothstep(tau / self.turn_s) if self.turn_s > 0 else np.ones_like(tau)
-        yaws = [a + wrap_rad(b - a) * turn for a, b in zip(self.yaw_from, self.yaw_to)]
-        return {"pos": self.start_ne + np.outer(u, d), "vel": np.outer(du, d),
-                "offset": polar_blend(self.offset_from, self.offset_to, u, self.baseline_dip),
-                "leader_yaw": wrap_rad(yaws[0]), "follower_yaw": wrap_rad(yaws[1])}
+        yaws = np.column_stack([wrap_rad(a + wrap_rad(b - a) * turn) for a, b in zip(self.yaw_from, self.yaw_to)])
+        offsets = np.stack([polar_blend(a, b, u, self.baseline_dip) for a, b in zip(self.offset_from, self.offset_to)],
+                           axis=1)
+        return {"pos": self.start_ne + np.outer(u, d), "vel": np.outer(du, d), "offsets": offsets,
+                "offset": offsets[:, 0], "leader_yaw": yaws[:, 0], "follower_yaws": yaws[:, 1:],
+                "follower_yaw": yaws[:, 1]}

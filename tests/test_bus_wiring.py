@@ -21,7 +21,7 @@ class Recorder:
     def on_prediction(self, msg):
         self.got.append(("prediction", msg.uav_id))
 
-    def on_peer_state(self, msg):
+    def on_state(self, msg):
         self.got.append(("state", msg.uav_id))
 
     def on_peer_alive(self, key, alive):
@@ -54,7 +54,7 @@ def test_a_follower_hears_its_leader_only_and_answers_its_queries(router, bus):
     leader_side = Bus(zenoh_config(ZenohOptions(connect=(router.endpoint,))))
     try:
         rec = Recorder()
-        pubs = wire(bus, KEYS, 2, "follower", 1, rec)
+        pubs = wire(bus, KEYS, 2, "follower", (1,), rec)
         assert pubs.prediction is None and pubs.capture is None, "a follower predicts nothing for others"
         lead = leader_side.publisher(KEYS.prediction(1), PredictedTrajectory)
         state = leader_side.publisher(KEYS.state(1), UavState)
@@ -76,7 +76,7 @@ def test_a_follower_hears_its_leader_only_and_answers_its_queries(router, bus):
 
 def test_a_leader_publishes_its_prediction_and_capture_orders(router, bus):
     rec = Recorder()
-    pubs = wire(bus, KEYS, 1, "leader", 2, rec)
+    pubs = wire(bus, KEYS, 1, "leader", (2,), rec)
     listener = Bus(zenoh_config(ZenohOptions(connect=(router.endpoint,))))
     try:
         got = []

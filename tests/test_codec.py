@@ -22,7 +22,8 @@ def _strategy_for(cls):
     for name, f in hints.items():
         spec = next(s for s in codec._specs(cls) if s.name == name)
         if spec.kind is np.ndarray:
-            cols = spec.shape[1] if spec.shape and len(spec.shape) == 2 else 3
+            cols = spec.shape[1] if spec.shape and len(spec.shape) == 2 and spec.shape[1] else 3
+            cols *= 1 if spec.columns_multiple_of is None else 2     # e.g. two followers' formation
             parts[name] = st.integers(0, 60).flatmap(
                 lambda n, c=cols: st.lists(finite, min_size=n * c, max_size=n * c).map(
                     lambda v, c=c: np.array(v, float).reshape(-1, c)))
@@ -39,6 +40,13 @@ def _strategy_for(cls):
         elif spec.kind is bytes:
             parts[name] = st.binary(max_size=200)
     return st.builds(cls, **parts)
+
+
+def test_a_formation_whose_columns_are_not_per_follower_is_refused():
+    bad = m.PredictedTrajectory(uav_id=1, t0_s=0.0, dt_s=0.05, step=0, down_m=-50.0, yaw_deg=0.0,
+                                states=np.zeros((5, 6)), formation=np.zeros((5, 4)))
+    with pytest.raises(ProtocolError, match="formation.*not a positive multiple of 3"):
+        codec.decode(m.PredictedTrajectory, codec.encode(bad))
 
 
 def _same(a, b):

@@ -51,7 +51,7 @@ def _holding_leader_with_follower_ages(ages_s) -> list:
         fol = UavState(uav_id=2, t_s=t - age, north_m=0.0, east_m=0.0, down_m=-50.0, vn_m_s=0.0, ve_m_s=0.0,
                        vd_m_s=0.0, yaw_deg=0.0, step=0, phase="holding", pose_error_m=0.0, localization="gnss")
         ob = Observation(t, np.array([north, 0, 0, east, 0, 0]), -plan.flight_altitude_m, yaw, True, True, True,
-                         follower_state=fol)
+                         follower_states={2: fol})
         d = ex.decide(ob)
         orders += [d.capture_order] if d.capture_order else []
     return orders
@@ -164,7 +164,7 @@ def test_a_reference_beyond_the_fence_holds_and_is_reported_once():
                                                                  TransitionLimits()))
     ex.phase, ex.ready_since = "transit", 0.0
     ob = lambda t: Observation(t, np.array([1.0, 0, 0, 1.0, 0, 0]), -30.0, 0.0, True, True, True,
-                               follower_state=_state(2, 0, 6, phase="transit"), home_ne=np.zeros(2))
+                               follower_states={2: _state(2, 0, 6, phase="transit")}, home_ne=np.zeros(2))
     first, second = ex.decide(ob(10.0)), ex.decide(ob(10.05))
     assert [e[0] for e in first.events] == ["geofence_hold"] and not second.events, "reported once"
     assert np.allclose(second.ref_pos, [1.0, 1.0]) and np.allclose(second.ref_vel, 0.0), "holding where it is"

@@ -43,7 +43,7 @@ def upload(mission_id="m1", plan=PLAN):
 
 
 def test_a_new_mission_is_taken_once_with_what_the_peer_captured():
-    desk = PlanDesk(1, "leader", 2, KEYS, Peer(captured=(3, 1)).request)
+    desk = PlanDesk(1, "leader", (2,), KEYS, Peer(captured=(3, 1)).request)
     ack, taken = desk.take(upload(), None)
     assert codec.decode(PlanAck, ack).accepted and taken.plan == PLAN and taken.captured == {1, 3}
     ack, again = desk.take(upload(), "transit")
@@ -51,7 +51,7 @@ def test_a_new_mission_is_taken_once_with_what_the_peer_captured():
 
 
 def test_another_mission_is_refused_while_one_is_flying():
-    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    desk = PlanDesk(1, "leader", (2,), KEYS, Peer().request)
     desk.take(upload("m1"), None)
     ack = codec.decode(PlanAck, desk.take(upload("m2"), "holding")[0])
     assert not ack.accepted and "is flying (holding)" in ack.reason
@@ -59,8 +59,8 @@ def test_another_mission_is_refused_while_one_is_flying():
 
 
 @pytest.mark.parametrize("desk, needle", [
-    (PlanDesk(2, "leader", 1, KEYS, Peer().request), "uavs: the plan has 1 as the leader with 2"),
-    (PlanDesk(1, "follower", 2, KEYS, Peer().request), "uavs: the plan has 2 as the follower with 1"),
+    (PlanDesk(2, "leader", (1,), KEYS, Peer().request), "uavs: the plan has 2 as a follower in team 0 [1, 2]"),
+    (PlanDesk(1, "follower", (2,), KEYS, Peer().request), "uavs: the plan has 1 as a leader in team 0 [1, 2]"),
 ])
 def test_a_plan_for_other_uavs_is_refused_by_name(desk, needle):
     ack = codec.decode(PlanAck, desk.take(upload(), None)[0])
@@ -68,7 +68,7 @@ def test_a_plan_for_other_uavs_is_refused_by_name(desk, needle):
 
 
 def test_garbage_and_bad_plans_are_refused_with_the_reason():
-    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    desk = PlanDesk(1, "leader", (2,), KEYS, Peer().request)
     assert "payload" in codec.decode(PlanAck, desk.take(b"\x00\x01", None)[0]).reason
     bad = codec.encode(MissionPlan(mission_id="m", fleet="t", plan_json='{"version": 9}'))
     assert "uploaded plan: version" in codec.decode(PlanAck, desk.take(bad, None)[0]).reason
@@ -76,23 +76,23 @@ def test_garbage_and_bad_plans_are_refused_with_the_reason():
 
 def test_the_plan_is_handed_to_a_returning_peer_and_started():
     peer = Peer()
-    assert PlanDesk(1, "leader", 2, KEYS, peer.request).hand_over("m1", PLAN, threading.Event())
+    assert PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, threading.Event())
     assert peer.asked[-2:] == [KEYS.plan(2), KEYS.command(2)]
 
 
 def test_a_peer_that_keeps_refusing_is_given_up_on():
     peer = Peer(accepts=False)
-    assert not PlanDesk(1, "leader", 2, KEYS, peer.request).hand_over("m1", PLAN, threading.Event(), retry_s=0.0)
+    assert not PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, threading.Event(), retry_s=0.0)
     assert peer.asked.count(KEYS.plan(2)) == 10 and KEYS.command(2) not in peer.asked
 
 
 def test_a_plan_that_leaves_the_fence_is_refused_by_the_agent():
     from dataclasses import replace
     fenced = replace(PLAN, fence_m=10.0)
-    desk = PlanDesk(1, "leader", 2, KEYS, Peer().request)
+    desk = PlanDesk(1, "leader", (2,), KEYS, Peer().request)
     ack = codec.decode(PlanAck, desk.take(upload(plan=fenced), None)[0])
     assert not ack.accepted and "fence: constellation" in ack.reason and "beyond the plan's fence of 10 m" in ack.reason
-    far_home = PlanDesk(1, "leader", 2, KEYS, Peer().request, home_ne=lambda origin: np.array([500.0, 0.0]))
+    far_home = PlanDesk(1, "leader", (2,), KEYS, Peer().request, home_ne=lambda origin: np.array([500.0, 0.0]))
     ack = codec.decode(PlanAck, far_home.take(upload(plan=PLAN), None)[0])
     assert not ack.accepted and "from this UAV's home" in ack.reason, "measured from where the UAV really is"
-    assert codec.decode(PlanAck, PlanDesk(1, "leader", 2, KEYS, Peer().request).take(upload(), None)[0]).accepted
+    assert codec.decode(PlanAck, PlanDesk(1, "leader", (2,), KEYS, Peer().request).take(upload(), None)[0]).accepted

@@ -1,10 +1,12 @@
 """ground_station/planner.py: a scene in, a plan out; and `mc-gs plan`."""
 import json
 
+import numpy as np
 import pytest
+from conftest import DATA
 
 from ground_station.planner import make_plan
-from protocol.errors import PlanningError
+from protocol.errors import MulticoverError, PlanningError
 from protocol.plan import parse_plan
 from protocol.scene import load_scene, parse_scene
 
@@ -26,12 +28,68 @@ def test_shipped_scenes_plan(name):
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("change, needle", [
-    ({"views": 3, "start": [[0, 0], [0, 5], [0, 10]]}, "views: 3"),
-    ({"start": [[0, 0], [0, 5], [5, 0], [5, 5]]}, "start: 4 UAVs make 2 teams"),
-    ({"battery": {"endurance_s": 600}}, "battery: sorties are not planned yet"),
-])
-def test_what_the_planner_does_not_do_yet_is_a_clear_error(change, needle):
+def test_what_the_planner_does_not_do_yet_is_a_clear_error():
     with pytest.raises(PlanningError, match="the planner does not do yet") as err:
+        make_plan(parse_scene({**BASE, "battery": {"endurance_s": 600}}))
+    assert "battery: sorties are not planned yet" in str(err.value)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("name", ["paper", "city_block"])
+def test_the_stereo_plans_are_what_they_were_before_k_views(name):
+    """The k = 2 output of the planner, before k views and teams existed (tests/data)."""
+    doc = make_plan(load_scene(f"scenes/{name}.yaml")).to_doc()
+    before = json.loads((DATA / f"plan_k2_{name}.json").read_text())
+    assert doc["constellations"] == before["constellations"] and doc["segments"] == before["segments"]
+    assert doc["version"] == 1 and doc["limits"] == before["limits"]
+    if name == "paper":                 # the exact tour; a heuristic's depends on the machine's speed
+        doc["planner"].pop("time_s")
+        assert doc == before
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("change, needle", [
+    ({"views": 3, "start": [[0, 0], [0, 5]]}, "start: needs at least 3 UAVs for 3 views"),
+    ({"start": [[0, 0], [0, 5], [5, 0]]}, "start: 3 UAVs do not make teams of 2"),
+    ({"start": [[0, 0], [0, 5], [5, 0], [5, 5]]}, "teams 0 and 1 start 5.0 m apart"),
+])
+def test_teams_that_cannot_be_made_or_kept_apart_are_clear_errors(change, needle):
+    with pytest.raises(MulticoverError) as err:
         make_plan(parse_scene({**BASE, **change}))
     assert needle in str(err.value)
+
+
+@pytest.mark.unit
+def test_a_trinocular_plan_has_three_views_with_the_leader_in_the_middle():
+    p = make_plan(load_scene("scenes/trinocular.yaml"))
+    assert p.version == 2 and p.views == 3 and p.teams[0].uavs == (1, 2, 3)
+    again = parse_plan(json.loads(p.to_json()))
+    assert again == p
+    lim = p.limits
+    for c in p.constellations:
+        pts = np.array([q.ne for q in c.poses])
+        along = (pts - pts[0]) @ (pts[2] - pts[1]) / np.linalg.norm(pts[2] - pts[1])
+        assert along[1] < 0 < along[2], "the followers on either side of the leader"
+        assert min(np.linalg.norm(a - b) for i, a in enumerate(pts) for b in pts[i + 1:]) >= lim.b_min_m - 1e-6
+        assert np.linalg.norm(pts[1:] - pts[0], axis=1).max() <= lim.b_max_m + 1e-6
+    assert all(leg.min_overlap >= 0.55 for leg in p.legs)
+
+
+@pytest.mark.unit
+def test_two_teams_split_the_work_and_keep_apart_on_the_planned_timeline():
+    from ground_station.team_timeline import closest_approach, team_track
+    p = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.5)
+    assert [t.uavs for t in p.teams] == [(1, 2), (3, 4)] and all(t.order for t in p.teams)
+    assert sorted(c for t in p.teams for c in t.order) == [c.id for c in p.constellations]
+    assert p.makespan_s == max(t.cost_s for t in p.teams)
+    waits = [{leg.to: leg.wait_s for leg in p.legs if leg.to in t.order} for t in p.teams]
+    tracks = [team_track(t.start, p.steps(i), p.transition, w) for i, (t, w) in enumerate(zip(p.teams, waits))]
+    assert closest_approach(tracks).distance_m >= p.min_team_separation_m
+    one = make_plan(parse_scene({**load_scene_doc("scenes/two_teams.yaml"), "start": [[0, 0], [0, 10]]}))
+    one_team_s = one.planner.objective_value + 3.0 * len(one.constellations)
+    assert p.makespan_s < 0.75 * one_team_s, "two teams take well under one team's time"
+
+
+def load_scene_doc(path):
+    import yaml
+    return yaml.safe_load(open(path))

@@ -22,6 +22,7 @@ import numpy as np
 from protocol import codec, px4
 from protocol.errors import ProtocolError
 from protocol.geodesy import PX4_SITL_HOME
+from protocol.keys import Keys
 from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, EventKind, Localization, MissionCommand,
                                MissionEvent, Phase, PredictedTrajectory, Role, UavState)
 from protocol.mavlink_signing import load_signing_key
@@ -42,7 +43,8 @@ from .vehicle_frame import VehicleClock, VehicleFrame
 
 log = logging.getLogger(__name__)
 HISTORY_EVENTS = 5000
-FORMATION_COLUMNS = ["t_s", "step", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
+FORMATION_COLUMNS = ["t_s", "step", "follower", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
+FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
 ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
 VEHICLE_FACTS = ("SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
@@ -51,7 +53,7 @@ IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LAN
 
 @dataclass
 class Peer:
-    """What this agent knows of the other UAV (written by the bus thread)."""
+    """What this agent knows of a team mate (written by the bus thread)."""
     prediction: PredictedTrajectory | None = None
     state: UavState | None = None
     alive: bool = False
@@ -59,12 +61,16 @@ class Peer:
 
 
 class Agent:
-    def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_id: int, mavlink_url: str,
-                 relloc: bool = True, out_dir: str | None = None, lockstep: bool = False) -> None:
-        self.ctx, self.id, self.role, self.peer_id = ctx, uav_id, Role(role), peer_id
+    def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_ids: tuple[int, ...], mavlink_url: str,
+                 relloc: bool = True, out_dir: str | None = None, lockstep: bool = False,
+                 per_uav_files: bool = False) -> None:
+        """``peer_ids``: a leader's followers, or a follower's leader. ``per_uav_files``: run
+        files named per UAV (``relloc_uav<N>.csv``), for teams other than one pair."""
+        self.ctx, self.id, self.role, self.peer_ids = ctx, uav_id, Role(role), tuple(peer_ids)
         self.lockstep = LockstepGate() if lockstep and self.role == Role.FOLLOWER else None
         self.relloc, self.out_dir = relloc, out_dir
-        self.formation_log = (CsvLog(Path(out_dir) / "formation.csv", FORMATION_COLUMNS)
+        self.file_suffix = f"_uav{uav_id}" if per_uav_files else ""
+        self.formation_log = (CsvLog(Path(out_dir) / f"formation{self.file_suffix}.csv", FORMATION_COLUMNS)
                               if out_dir and self.role == Role.LEADER else None)
         self.localizer = None
         self.position_source = PositionSource()
@@ -75,7 +81,8 @@ class Agent:
         key_file = ctx.settings.mavlink.signing_key_file
         self.client = AutopilotClient(mavlink_url, uav_id, link_timeout_s=ctx.settings.mission.link_timeout_s,
                                       signing_key=load_signing_key(key_file) if key_file else None)
-        self.peer = Peer()
+        self.peers = {p: Peer() for p in self.peer_ids}
+        self.others: dict[int, UavState] = {}    # every other UAV's latest state (the separation)
         self.inbox: queue.Queue = queue.Queue()
         self.executor: MissionExecutor | None = None
         self.mission_id = ""
@@ -99,12 +106,12 @@ class Agent:
     def attach(self, bus) -> None:
         k = self.ctx.keys
         self.bus = bus
-        self.plan_desk = PlanDesk(self.id, self.role, self.peer_id, k, bus.request, self._home_ne)
-        self.pubs = wire(bus, k, self.id, self.role, self.peer_id, self)
+        self.plan_desk = PlanDesk(self.id, self.role, self.peer_ids, k, bus.request, self._home_ne)
+        self.pubs = wire(bus, k, self.id, self.role, self.peer_ids, self)
         if self.relloc and self.role == Role.LEADER:
             self.localizer = LeaderFeatures(bus, k, self.id)
         elif self.relloc:
-            self.localizer = FollowerLocalizer(bus, k, self.id, self.peer_id, self.out_dir)
+            self.localizer = FollowerLocalizer(bus, k, self.id, self.peer_ids[0], self.out_dir, self.file_suffix)
             self.position_source = PositionSource(self.localizer)
 
     def _home_ne(self, origin) -> np.ndarray | None:
@@ -112,22 +119,27 @@ class Agent:
         return None if frame is None else frame.for_mission(origin or PX4_SITL_HOME).home_ned_m[:2]
 
     def on_prediction(self, msg: PredictedTrajectory) -> None:
-        self.peer.prediction = msg
+        self.peers[msg.uav_id].prediction = msg
         if self.lockstep is not None:
             self.lockstep.note_prediction(msg.t0_s)
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.note_leader_prediction(msg)
 
-    def on_peer_state(self, msg: UavState) -> None:
-        self.peer.state = msg
+    def on_state(self, msg: UavState) -> None:
+        self.others[msg.uav_id] = msg
+        peer = self.peers.get(msg.uav_id)
+        if peer is None:
+            return
+        peer.state = msg
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.note_leader_state(msg)
 
     def on_peer_alive(self, key: str, alive: bool) -> None:
-        self.peer.alive = alive
-        self.peer.seen = self.peer.seen or alive
-        log.info("peer agent %d %s", self.peer_id, "is alive" if alive else "is gone")
-        self.inbox.put(("peer", alive))
+        uav = int(Keys.alive_id(key)[1])
+        peer = self.peers[uav]
+        peer.alive, peer.seen = alive, peer.seen or alive
+        log.info("team mate %d %s", uav, "is alive" if alive else "is gone")
+        self.inbox.put(("peer", (uav, alive)))
 
     def on_capture_order(self, msg: CaptureOrder) -> None:
         self.inbox.put(("capture", msg))
@@ -213,7 +225,7 @@ class Agent:
             c.request_message(missing[0])
 
     def _flying_with_peer(self) -> bool:
-        return self.executor is not None and self.executor.phase.flying_mission and self.peer.alive
+        return self.executor is not None and self.executor.phase.flying_mission and self.peers[self.peer_ids[0]].alive
 
     def _drain_inbox(self) -> tuple[list[str], CaptureOrder | None]:
         commands, order = [], None
@@ -229,9 +241,10 @@ class Agent:
             elif kind == "capture":
                 order = value
             elif kind == "peer":
-                self._event(EventKind.PEER_BACK if value else EventKind.PEER_LOST, -1, f"agent {self.peer_id}")
-                if value and self.executor is not None and self.executor.phase.flying_mission:
-                    threading.Thread(target=self._hand_over, name="rejoin", daemon=True).start()
+                uav, alive = value
+                self._event(EventKind.PEER_BACK if alive else EventKind.PEER_LOST, -1, f"agent {uav}")
+                if alive and self.executor is not None and self.executor.phase.flying_mission:
+                    threading.Thread(target=self._hand_over, args=(uav,), name="rejoin", daemon=True).start()
 
     def _take_plan(self, accepted: AcceptedPlan) -> None:
         self.mission_id, plan = accepted.mission_id, accepted.plan
@@ -241,7 +254,8 @@ class Agent:
             self.tel = self.frame.telemetry(self.client.position, self.clock)     # this step's, in the new frame
             self.control.restart_estimate()
             log.info("mission origin %s", self.mission_origin)
-        self.executor = MissionExecutor(self.role, plan, self.mission_id, ExecutorSettings.of(self.ctx.settings, plan))
+        self.executor = MissionExecutor(self.role, plan, self.mission_id, ExecutorSettings.of(self.ctx.settings, plan),
+                                        self.id)
         self._event(EventKind.PLAN_ACCEPTED, -1, f"{len(plan.constellations)} constellations")
         if plan.fence_m is not None:           # the autopilot's fence behind the agent's (PX4 holds at it)
             self.client.set_param("GF_MAX_HOR_DIST", plan.fence_m + AUTOPILOT_FENCE_MARGIN_M)
@@ -249,9 +263,9 @@ class Agent:
             self.executor.resume(set(accepted.captured))
             self._event(EventKind.WARNING, -1, f"resuming: {len(accepted.captured)} constellations already captured")
 
-    def _hand_over(self) -> None:
-        if self.plan_desk.hand_over(self.mission_id, self.executor.plan, self.ctx.stop):
-            self._event(EventKind.WARNING, -1, f"agent {self.peer_id} rejoined")
+    def _hand_over(self, peer: int) -> None:
+        if self.plan_desk.hand_over(peer, self.mission_id, self.executor.plan, self.ctx.stop):
+            self._event(EventKind.WARNING, -1, f"agent {peer} rejoined")
 
     def control_step(self) -> None:
         commands, order = self._drain_inbox()              # a plan may move the frame: telemetry after it
@@ -267,8 +281,11 @@ class Agent:
         above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
         vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
                                above_home_m, self.frame.home_ned_m[:2])
-        peer = PeerInputs(self.peer.alive or not self.peer.seen, self.peer.prediction, self.peer.state, order,
-                          tuple(commands))
+        leader = self.peers[self.peer_ids[0]]
+        peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
+                          leader.prediction if self.role == Role.FOLLOWER else None,
+                          {u: p.state for u, p in self.peers.items() if p.state is not None}, order, tuple(commands),
+                          self._other_teams(tel.t_s))
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
@@ -276,6 +293,11 @@ class Agent:
             self._publish_state(tel, r.state, yaw, Phase.IDLE, -1, 0.0)
             return
         self._carry_out(r, tel, yaw)
+
+    def _other_teams(self, t_s: float) -> tuple[UavState, ...]:
+        """Fresh states of the UAVs of other teams (none before a plan names them)."""
+        others = self.executor.other_team_uavs if self.executor is not None else frozenset()
+        return tuple(s for u, s in list(self.others.items()) if u in others and t_s - s.t_s < FRESH_OTHER_S)
 
     def _carry_out(self, r: StepResult, tel, yaw: float) -> None:
         d, sp, c = r.decision, r.setpoint, self.client
@@ -287,13 +309,16 @@ class Agent:
         if d.capture_order is not None:
             self.pubs.capture.put(d.capture_order)        # before the prediction a follower in lockstep awaits
         if self.role == Role.LEADER and r.predicted is not None:
-            formation = d.formation if d.formation is not None else np.zeros((len(r.predicted), 3))
+            formation = d.formation if d.formation is not None else \
+                np.zeros((len(r.predicted), 3 * len(self.peer_ids)))
             self.pubs.prediction.put(PredictedTrajectory(uav_id=self.id, t0_s=tel.t_s, dt_s=self.period_s,
                                                          step=d.step, down_m=tel.down_m,
                                                          yaw_deg=math.degrees(sp.yaw_rad), states=r.predicted,
                                                          formation=formation))
         if self.formation_log is not None and d.formation is not None:
-            self.formation_log.row(f"{tel.t_s + self.period_s:.3f}", d.step, *map(float, d.formation[0]))
+            for j, follower in enumerate(self.peer_ids):
+                self.formation_log.row(f"{tel.t_s + self.period_s:.3f}", d.step, follower,
+                                       *map(float, d.formation[0, 3 * j:3 * j + 3]))
         for kind, constellation, detail in d.events:
             self._event(kind, constellation, detail, step=d.step)
         self._publish_state(tel, r.state, yaw, d.phase, d.step, d.pose_error_m)
@@ -326,7 +351,8 @@ class Agent:
                 autopilot_mode=px4.mode_name(self.client.mode), step=step,
                 steps_total=len(ex.steps) if ex else 0, north_m=float(x[0]), east_m=float(x[3]),
                 down_m=tel.down_m, speed_m_s=float(math.hypot(x[1], x[4])), formation_error_m=float(err),
-                link_ok=self.client.link_ok, peer_ok=self.peer.alive, localization=self.localization,
+                link_ok=self.client.link_ok, peer_ok=all(p.alive for p in self.peers.values()),
+                localization=self.localization,
                 dropped_messages=self.bus.dropped_total))
 
     def _event(self, kind: EventKind, constellation: int, detail: str, step: int | None = None) -> None:

@@ -10,17 +10,31 @@ from protocol.shell import ProcessContext, add_common_options, run_process
 log = logging.getLogger(__name__)
 
 
+def _ids(text: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected UAV ids separated by commas, e.g. 2,3") from None
+    if not all(1 <= i <= 255 for i in ids) or len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected different UAV ids 1..255")
+    return ids
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mc-agent", description=__doc__.splitlines()[0])
     p.add_argument("--id", type=int, required=True, help="this UAV's MAVLink system id (1 = leader)")
     p.add_argument("--role", choices=("leader", "follower"), required=True)
-    p.add_argument("--peer", type=int, help="the other UAV's id (default: 2 for the leader, 1 for a follower)")
+    p.add_argument("--peer", type=_ids, help="a leader's followers (comma-separated, in the team's order) or a "
+                                            "follower's leader (default: 2 for the leader, 1 for a follower)")
     p.add_argument("--mavlink", help="MAVLink URL (default udpin:127.0.0.1:(14540 + id - 1))")
     p.add_argument("--port-offset", type=int, default=0, help="shift the default MAVLink port by this much")
     p.add_argument("--relloc", choices=("on", "off"), default="on",
                    help="relative localization from the downward cameras and UWB (default on; off: the follower "
                         "flies on its own GNSS, and the formation is off by the two GNSS errors' difference)")
     p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
+    p.add_argument("--per-uav-files", action="store_true",
+                   help="name run files per UAV (relloc_uav<N>.csv, localization_uav<N>.csv, formation_uav<N>.csv), "
+                        "for teams other than one pair")
     p.add_argument("--lockstep", action="store_true",
                    help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
                         "prediction of the same instant before it commands")
@@ -34,10 +48,13 @@ def serve(ctx: ProcessContext) -> int:
     if not 1 <= a.id <= 255:
         log.error("--id must be 1..255")
         return 2
-    peer = a.peer or (2 if a.role == "leader" else 1)
+    peers = a.peer or ((2,) if a.role == "leader" else (1,))
+    if a.role == "follower" and len(peers) != 1 or a.id in peers:
+        log.error("--peer: a follower has one leader, and no agent is its own peer (got %s)", list(peers))
+        return 2
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
-    agent = Agent(ctx, a.id, a.role, peer, url, relloc=a.relloc == "on", out_dir=a.out,
-                  lockstep=a.lockstep)
+    agent = Agent(ctx, a.id, a.role, peers, url, relloc=a.relloc == "on", out_dir=a.out,
+                  lockstep=a.lockstep, per_uav_files=a.per_uav_files)
     bus = ctx.open_bus()
     if bus is None:
         return 0

@@ -35,12 +35,13 @@ class VehicleFlags:
 
 @dataclass(frozen=True)
 class PeerInputs:
-    """What the agent knows of its peer at this step."""
-    alive: bool = True
-    prediction: PredictedTrajectory | None = None
-    state: UavState | None = None
+    """What the agent knows of its team mates and the other teams at this step."""
+    alive: bool = True                                   # every team mate
+    prediction: PredictedTrajectory | None = None        # a follower's leader's
+    states: dict[int, UavState] = field(default_factory=dict)   # team mates' by UAV id
     capture_order: CaptureOrder | None = None
     commands: tuple[str, ...] = field(default_factory=tuple)
+    others: tuple[UavState, ...] = ()                    # other teams' UAVs
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,10 @@ class StepResult:
     decision: Decision | None = None        # None: no mission
     setpoint: Setpoint | None = None
     predicted: np.ndarray | None = None     # (h, 6) north, east, vn, ve, an, ae (the MPC's prediction)
+
+
+def _leader_state(peer: PeerInputs, executor: MissionExecutor) -> UavState | None:
+    return peer.states.get(executor.team.uavs[0]) if executor.index else None
 
 
 class ControlStep:
@@ -86,7 +91,8 @@ class ControlStep:
         down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s)
         ob = Observation(tel.t_s, x, down, yaw_rad, vehicle.armed, vehicle.offboard, vehicle.in_air,
                          peer_alive=peer.alive, vd_m_s=self.vertical.vd_m_s, leader_prediction=peer.prediction,
-                         leader_state=peer.state, follower_state=peer.state, capture_order=peer.capture_order,
+                         leader_state=_leader_state(peer, executor), follower_states=peer.states,
+                         others=peer.others, capture_order=peer.capture_order,
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne)
         d = executor.decide(ob)

@@ -1,8 +1,11 @@
 """The mission executor (paper IV-C, V-B): pure logic, one step per telemetry.
 
-For each constellation in plan order: fly there in formation; when both UAVs have
-been within T_pos and T_vel of their poses (and on heading) for the hold time, the
-leader orders a synchronized capture a little ahead in time; both capture; go on.
+For each constellation in its team's order: fly there in formation; when every UAV
+of the team has been within T_pos and T_vel of its pose (and on heading) for the hold
+time, the leader orders a synchronized capture a little ahead in time; all capture; go
+on. A team is a leader and k - 1 followers; each follower flies the leader's
+prediction shifted by its own offset. Near a UAV of another team, a UAV that would
+come closer holds (``separation_hold``).
 
 The executor neither talks MAVLink nor zenoh: it reads an :class:`Observation` and
 returns a :class:`Decision` the agent carries out.
@@ -43,7 +46,8 @@ class Observation:
     peer_alive: bool = True
     leader_prediction: PredictedTrajectory | None = None     # follower
     leader_state: UavState | None = None                     # follower
-    follower_state: UavState | None = None                   # leader
+    follower_states: dict[int, UavState] = field(default_factory=dict)   # leader: by UAV id
+    others: tuple[UavState, ...] = ()                        # fresh states of other teams' UAVs
     capture_order: CaptureOrder | None = None                # follower
     commands: list[str] = field(default_factory=list)
     vd_m_s: float = 0.0                                      # filtered vertical speed
@@ -68,7 +72,7 @@ class Decision:
     capture_order: CaptureOrder | None = None
     events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
     pose_error_m: float = 0.0
-    formation: np.ndarray | None = None     # leader: (h, 3) offset north, east, follower yaw (deg)
+    formation: np.ndarray | None = None     # leader: (h, 3 m) per follower: offset north, east, its yaw (deg)
 
 
 @dataclass(frozen=True)
@@ -94,10 +98,18 @@ class ExecutorSettings:
 
 
 class MissionExecutor:
-    def __init__(self, role: str, plan: Plan, mission_id: str, cfg: ExecutorSettings) -> None:
+    def __init__(self, role: str, plan: Plan, mission_id: str, cfg: ExecutorSettings,
+                 uav_id: int | None = None) -> None:
+        """``uav_id``: this UAV (default: the first team's leader or first follower, by role)."""
         self.role, self.plan, self.mission_id, self.cfg = role, plan, mission_id, cfg
-        self.index = 0 if role == "leader" else 1
-        self.steps = plan.steps()
+        uav_id = uav_id if uav_id is not None else plan.teams[0].uavs[0 if role == "leader" else 1]
+        team, self.index = plan.team_of(uav_id)
+        self.team_index = plan.teams.index(team)
+        self.team = team
+        self.followers = team.uavs[1:]
+        self.steps = plan.steps(self.team_index)
+        self.other_team_uavs = frozenset(plan.uavs) - frozenset(team.uavs)
+        self.separation_hold: np.ndarray | None = None
         self.phase = Phase.PLANNED
         self.after_landing = Phase.DONE       # or ABORTED: the phase once on the ground, disarmed
         self.step = 0
@@ -141,7 +153,19 @@ class MissionExecutor:
         return np.array([p.north_m, p.east_m]), math.radians(p.yaw_deg)
 
     def offset(self, step: int) -> np.ndarray:
-        return self.plan.offset(self.steps[step].id)
+        """This UAV's offset from its leader at ``step`` (north, east)."""
+        return self.plan.offset(self.steps[step].id, self.index)
+
+    def offsets(self, step: int) -> np.ndarray:
+        """Every follower's offset at ``step`` (m, 2)."""
+        return np.array([self.plan.offset(self.steps[step].id, j) for j in range(1, len(self.team.uavs))])
+
+    def follower_yaws(self, step: int) -> list[float]:
+        return [math.radians(p.yaw_deg) for p in self.steps[step].poses[1:]]
+
+    def formation_rows(self, offsets: np.ndarray, yaws_rad) -> np.ndarray:
+        """One formation row: per follower its offset and heading (deg)."""
+        return np.concatenate([[*o, math.degrees(y)] for o, y in zip(offsets, yaws_rad)])
 
     def _once(self, action: str, t_s: float, every_s: float = 3.0) -> bool:
         last = self._asked.get(action)
@@ -180,8 +204,36 @@ class MissionExecutor:
                 self._leader(ob, d)
             else:
                 self._follower(ob, d)
+            self._keep_apart(ob, d)
             self._keep_inside_the_fence(ob, d)
         return self._finish(d)
+
+    def _keep_apart(self, ob: Observation, d: Decision) -> None:
+        """A reference that takes this UAV (a leader: any UAV of its team) closer to a UAV of
+        another team that is within the plan's separation: hold instead, said once per hold."""
+        sep = self.plan.min_team_separation_m
+        if d.ref_pos is None or not ob.others:
+            self.separation_hold = None
+            return
+        others = np.array([[o.north_m, o.east_m] for o in ob.others])
+        here = ob.state[[0, 3]]
+        own = [d.ref_pos]
+        if self.role == "leader" and d.formation is not None:
+            own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
+        now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
+        closing = any(float(np.linalg.norm(r[:, None] - others[None], axis=-1).min()) < sep and
+                      float(np.linalg.norm(r[:, None] - others[None], axis=-1).min())
+                      < float(np.linalg.norm(p - others, axis=-1).min()) - 0.05 for r, p in zip(own, now))
+        if not closing:
+            self.separation_hold = None
+            return
+        if self.separation_hold is None:
+            self.separation_hold = self._stopping_point(ob)
+            near = min(ob.others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
+            d.events.append((EventKind.SEPARATION_HOLD, self.steps[self.step].id,
+                             f"UAV {near.uav_id} of another team within {sep:g} m: holding"))
+        d.ref_pos, d.ref_vel = trajectory.hold_reference(self.separation_hold, self.cfg.horizon)
+        self.hold_since = None
 
     def _keep_inside_the_fence(self, ob: Observation, d: Decision) -> None:
         """A reference that would take the UAV beyond the plan's fence from its home (a bad
@@ -250,31 +302,34 @@ class MissionExecutor:
         return ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
 
     # ------------------------------------------------------------ leader
+    def _followers(self, ob: Observation) -> list[UavState | None]:
+        return [ob.follower_states.get(u) for u in self.followers]
+
     def _leader(self, ob: Observation, d: Decision) -> None:
-        fol = ob.follower_state
+        fols = self._followers(ob)
         self._note_follower_age(ob)
-        follower_up = fol is not None and fol.phase.flying_mission
-        if not follower_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
-            self._hold_here(ob, d, "waiting for the follower")
+        followers_up = all(f is not None and f.phase.flying_mission for f in fols)
+        if not followers_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
+            self._hold_here(ob, d, "waiting for the followers")
             return
         target, yaw = self.pose()
         pos = ob.state[[0, 3]]
         if self.cfg.transitions == "smooth":
             self._smooth_reference(ob, d, pos)
         else:
-            follower_yaw = math.radians(self.steps[self.step].poses[1].yaw_deg)
             d.ref_pos, d.ref_vel = trajectory.straight_line(pos, target, self.cfg.transition.speed_m_s,
                                                             self.cfg.period_s, self.cfg.horizon)
             d.yaw_rad = yaw
-            d.formation = np.tile([*self.offset(self.step), math.degrees(follower_yaw)], (self.cfg.horizon, 1))
+            d.formation = np.tile(self.formation_rows(self.offsets(self.step), self.follower_yaws(self.step)),
+                                  (self.cfg.horizon, 1))
         err = float(np.linalg.norm(pos - target))
         d.pose_error_m = err
         m = self.cfg.mission
         speed = ob.speed_m_s
         mine = self._still_on_pose(err, speed) and abs(
             wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
-        theirs = (fol is not None and fol.step == self.step and fol.phase.on_pose
-                  and ob.t_s - fol.t_s < self._fresh_s())
+        theirs = all(f is not None and f.step == self.step and f.phase.on_pose and ob.t_s - f.t_s < self._fresh_s()
+                     for f in fols)
         if self.phase == Phase.CAPTURING:
             if ob.t_s + 1e-9 >= self.capture_at:
                 c = self.steps[self.step]
@@ -296,10 +351,10 @@ class MissionExecutor:
             self.hold_since = None
 
     def _note_follower_age(self, ob: Observation) -> None:
-        """How old the follower's state is on arrival: its delay plus its period."""
-        fol = ob.follower_state
-        if fol is not None and ob.t_s - fol.t_s < LEAD_MAX_S / 2:
-            self.follower_ages.append((ob.t_s, ob.t_s - fol.t_s))
+        """How old the followers' states are on arrival: their delay plus their period."""
+        ages = [ob.t_s - f.t_s for f in self._followers(ob) if f is not None and ob.t_s - f.t_s < LEAD_MAX_S / 2]
+        if ages:
+            self.follower_ages.append((ob.t_s, max(ages)))
         while self.follower_ages and ob.t_s - self.follower_ages[0][0] > AGE_WINDOW_S:
             self.follower_ages.popleft()
 
@@ -319,23 +374,27 @@ class MissionExecutor:
 
     def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray) -> None:
         leg = self._transition(ob, pos)
-        if leg is None:                                # the follower has not heard of the step yet
-            off0, fyaw0 = self._leg_start(ob, pos)
+        if leg is None:                                # a follower has not heard of the step yet
+            offs0, fyaws0 = self._leg_start(ob, pos)
             self._hold_here(ob, d, "announcing the leg")
-            d.formation = np.tile([*off0, math.degrees(fyaw0)], (self.cfg.horizon, 1))
+            d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
         ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))   # now, then the horizon
         d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
         d.yaw_rad = float(ref["leader_yaw"][0])
-        d.formation = np.column_stack([ref["offset"][1:], np.degrees(ref["follower_yaw"][1:])])
+        offs, yaws = ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])
+        d.formation = np.concatenate([np.concatenate([offs[:, j], yaws[:, j:j + 1]], axis=1)
+                                      for j in range(offs.shape[1])], axis=1)
 
-    def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, float]:
-        """The formation offset and follower heading a leg starts from."""
-        fol = ob.follower_state
+    def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, list[float]]:
+        """Every follower's offset and heading a leg starts from."""
         if self.step == 0:
-            return ((np.array([fol.north_m, fol.east_m]) - pos) if fol else self.offset(0),
-                    math.radians(fol.yaw_deg) if fol else ob.yaw_rad)
-        return self.offset(self.step - 1), math.radians(self.steps[self.step - 1].poses[1].yaw_deg)
+            offs, yaws = [], []
+            for f, planned in zip(self._followers(ob), self.offsets(0)):
+                offs.append(np.array([f.north_m, f.east_m]) - pos if f else planned)
+                yaws.append(math.radians(f.yaw_deg) if f else ob.yaw_rad)
+            return np.array(offs), yaws
+        return self.offsets(self.step - 1), self.follower_yaws(self.step - 1)
 
     def _transition(self, ob: Observation, pos: np.ndarray) -> Transition | None:
         """The planned motion of the formation to the current step's constellation,
@@ -347,18 +406,20 @@ class MissionExecutor:
             return self.leg
         if self.step_started_s is None:
             self.step_started_s = ob.t_s
-        waited = ob.t_s - self.step_started_s
-        fol = ob.follower_state
-        heard = fol is not None and fol.step == self.step and ob.t_s - fol.t_s < self._fresh_s()
+        leg = self.plan.leg_to(self.steps[self.step].id)
+        waited = ob.t_s - self.step_started_s - leg.wait_s     # the plan's wait keeps the teams apart
+        if waited < 0:
+            return None
+        heard = all(f is not None and f.step == self.step and ob.t_s - f.t_s < self._fresh_s()
+                    for f in self._followers(ob))
         if not heard and waited < LEG_ACK_TIMEOUT_S:
             return None
         target, yaw = self.pose()
-        off0, fyaw0 = self._leg_start(ob, pos)
-        fyaw1 = math.radians(self.steps[self.step].poses[1].yaw_deg)
+        offs0, fyaws0 = self._leg_start(ob, pos)
         self.leg = Transition.plan(
-            ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, off0, self.offset(self.step),
-            (ob.yaw_rad, fyaw0), (yaw, fyaw1), self.cfg.transition.speed_m_s, self.cfg.transition.accel_m_s2,
-            self.cfg.transition.yaw_rate_rad_s, self.plan.baseline_dip(self.steps[self.step].id))
+            ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, offs0, self.offsets(self.step),
+            (ob.yaw_rad, *fyaws0), (yaw, *self.follower_yaws(self.step)), self.cfg.transition.speed_m_s,
+            self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s, leg.baseline_dip)
         self.leg_step, self.hold_reason = self.step, None
         return self.leg
 
@@ -367,6 +428,11 @@ class MissionExecutor:
         m = self.cfg.mission
         return (error_m < m.capture_position_tol_m - m.capture_position_margin_m
                 and speed_m_s < m.capture_speed_tol_m_s - m.capture_speed_margin_m_s)
+
+    def _for_this_team(self, order: CaptureOrder) -> bool:
+        """An order of this mission for a step of this team (teams share the capture key)."""
+        return (order.mission_id == self.mission_id and 0 <= order.step < len(self.steps)
+                and self.steps[order.step].id == order.constellation)
 
     def _advance(self, d: Decision) -> None:
         self.hold_since, self.capture_at = None, None
@@ -385,7 +451,7 @@ class MissionExecutor:
     def _follower(self, ob: Observation, d: Decision) -> None:
         pred, lead = ob.leader_prediction, ob.leader_state
         order = ob.capture_order
-        if order is not None and order.mission_id == self.mission_id and order.step not in self.capture_done:
+        if order is not None and self._for_this_team(order) and order.step not in self.capture_done:
             self.last_order = order
         if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
             o = self.last_order
@@ -400,7 +466,9 @@ class MissionExecutor:
         offset = self.offset(self.step)
         stale = ob.t_s - pred.t0_s > self.cfg.stale_prediction_s
         self.prediction_steps[stale] += 1
-        rows = pred.formation if len(pred.formation) == len(pred.states) else None
+        cols = slice(3 * (self.index - 1), 3 * self.index)        # this follower's columns
+        rows = pred.formation[:, cols] if len(pred.formation) == len(pred.states) and \
+            pred.formation.shape[1] >= 3 * self.index else None
         if stale and lead is not None:
             # keep the formation relative to the last known leader state
             now_offset = rows[0, :2] if rows is not None else offset

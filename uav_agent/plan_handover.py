@@ -1,10 +1,11 @@
 """Plans arriving at an agent and handed between peers.
 
 The ground station uploads a plan to every agent; an agent takes it only if it names
-this UAV in this role beside this peer, and takes the same mission id once (an
-upload after an outage is acknowledged, not restarted). An agent that restarts
-mid-mission learns from its peer's event history what is already captured; an agent
-whose peer comes back mid-mission hands it the plan and the start.
+this UAV in this role in a team with these team mates, and takes the same mission id
+once (an upload after an outage is acknowledged, not restarted). An agent that
+restarts mid-mission learns from its team mates' event histories what is already
+captured; an agent whose team mate comes back mid-mission hands it the plan and the
+start.
 """
 from __future__ import annotations
 
@@ -34,21 +35,19 @@ HANDOVER_TRIES = 10
 class AcceptedPlan:
     mission_id: str
     plan: Plan
-    captured: frozenset[int]        # constellations the peer already captured in this mission
+    captured: frozenset[int]        # constellations the team mates already captured in this mission
 
 
-def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int, home_ne=None) -> None:
-    """PlanError unless this agent can fly ``plan`` as ``role`` of ``uav_id`` beside ``peer_id``,
-    and no pose of it is beyond the plan's fence from ``home_ne`` (its home; default the
-    plan's start for it)."""
-    if plan.views != 2 or len(plan.teams) != 1:
-        raise PlanError(f"views/teams: this agent flies one stereo pair; the plan has {len(plan.teams)} "
-                        f"team(s) of {plan.views} views")
-    leader, follower = plan.teams[0].uavs
-    mine, peer = (leader, follower) if role == Role.LEADER else (follower, leader)
-    if (mine, peer) != (uav_id, peer_id):
-        raise PlanError(f"uavs: the plan has {mine} as the {role} with {peer}, "
-                        f"this is agent {uav_id} with {peer_id}")
+def check_flyable(plan: Plan, uav_id: int, role: Role, peer_ids: tuple[int, ...], home_ne=None) -> None:
+    """PlanError unless this agent can fly ``plan`` as ``role`` of ``uav_id`` with ``peer_ids``
+    (a leader's followers, a follower's leader), and no pose of it is beyond the plan's
+    fence from ``home_ne`` (its home; default the plan's start for it)."""
+    team, member = plan.team_of(uav_id)
+    planned_role = Role.LEADER if member == 0 else Role.FOLLOWER
+    mates = team.uavs[1:] if member == 0 else team.uavs[:1]
+    if planned_role != role or tuple(mates) != tuple(peer_ids):
+        raise PlanError(f"uavs: the plan has {uav_id} as a {planned_role} in team {team.id} {list(team.uavs)} "
+                        f"(leader first), this is the {role} agent {uav_id} with {list(peer_ids)}")
     if plan.fence_m is not None:
         farthest, cid = plan.farthest_from_start(uav_id, home_ne)
         if farthest > plan.fence_m:
@@ -59,11 +58,11 @@ def check_flyable(plan: Plan, uav_id: int, role: Role, peer_id: int, home_ne=Non
 class PlanDesk:
     """Takes plans for one agent and hands them over to its peer."""
 
-    def __init__(self, uav_id: int, role: Role, peer_id: int, keys: Keys, request: Request,
+    def __init__(self, uav_id: int, role: Role, peer_ids: tuple[int, ...], keys: Keys, request: Request,
                  home_ne: Callable[[Origin | None], np.ndarray | None] = lambda origin: None) -> None:
         """``home_ne(origin)``: this UAV's home in the mission frame around ``origin`` (None:
         not known yet, the plan's start for it is taken)."""
-        self.uav_id, self.role, self.peer_id = uav_id, Role(role), peer_id
+        self.uav_id, self.role, self.peer_ids = uav_id, Role(role), tuple(peer_ids)
         self.keys, self.request, self.home_ne = keys, request, home_ne
         self.accepted_mission: str | None = None
 
@@ -73,7 +72,7 @@ class PlanDesk:
         try:
             msg = codec.decode(MissionPlan, payload)
             plan = parse_plan_text(msg.plan_json, "uploaded plan")
-            check_flyable(plan, self.uav_id, self.role, self.peer_id, self.home_ne(plan.origin))
+            check_flyable(plan, self.uav_id, self.role, self.peer_ids, self.home_ne(plan.origin))
             accepted = None
             if msg.mission_id != self.accepted_mission:
                 if phase is not None and phase not in (Phase.PLANNED, Phase.DONE, Phase.ABORTED):
@@ -90,38 +89,40 @@ class PlanDesk:
                                     role=self.role, software_version=VERSION))
 
     def peer_captures(self, mission_id: str) -> set[int]:
-        """Constellations the peer has captured in this mission (its event history):
-        non-empty when this agent restarts mid-mission."""
+        """Constellations the team mates have captured in this mission (their event
+        histories): non-empty when this agent restarts mid-mission."""
         done = set()
-        for payload in self.request(self.keys.history(self.peer_id), b"", 1.0):
-            try:
-                e = codec.decode(MissionEvent, payload)
-            except ProtocolError:
-                continue
-            if e.kind == EventKind.CAPTURE and e.mission_id == mission_id:
-                done.add(e.constellation)
+        for peer in self.peer_ids:
+            for payload in self.request(self.keys.history(peer), b"", 1.0):
+                try:
+                    e = codec.decode(MissionEvent, payload)
+                except ProtocolError:
+                    continue
+                if e.kind == EventKind.CAPTURE and e.mission_id == mission_id:
+                    done.add(e.constellation)
         if done:
-            log.info("agent %d has captured %s of mission %s", self.peer_id, sorted(done), mission_id)
+            log.info("team mates %s have captured %s of mission %s", list(self.peer_ids), sorted(done), mission_id)
         return done
 
-    def hand_over(self, mission_id: str, plan: Plan, stop: threading.Event, retry_s: float = 0.5) -> bool:
-        """The peer came (back) during the mission: hand it the plan and start it; it
-        learns from this agent's history what is captured and joins in."""
+    def hand_over(self, peer_id: int, mission_id: str, plan: Plan, stop: threading.Event,
+                  retry_s: float = 0.5) -> bool:
+        """Team mate ``peer_id`` came (back) during the mission: hand it the plan and start
+        it; it learns from the team's histories what is captured and joins in."""
         payload = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
         for _ in range(HANDOVER_TRIES):
             if stop.is_set():
                 return False
             acks = []
-            for reply in self.request(self.keys.plan(self.peer_id), payload, 2.0):
+            for reply in self.request(self.keys.plan(peer_id), payload, 2.0):
                 try:
                     acks.append(codec.decode(PlanAck, reply))
                 except ProtocolError as exc:
-                    log.warning("bad plan acknowledgement from agent %d: %s", self.peer_id, exc)
+                    log.warning("bad plan acknowledgement from agent %d: %s", peer_id, exc)
             if acks and acks[0].accepted:
                 start = codec.encode(MissionCommand(mission_id=mission_id, command=Command.START))
-                self.request(self.keys.command(self.peer_id), start, 2.0)
-                log.info("agent %d rejoined mission %s", self.peer_id, mission_id)
+                self.request(self.keys.command(peer_id), start, 2.0)
+                log.info("agent %d rejoined mission %s", peer_id, mission_id)
                 return True
             time.sleep(retry_s)
-        log.warning("agent %d did not take the plan back", self.peer_id)
+        log.warning("agent %d did not take the plan back", peer_id)
         return False

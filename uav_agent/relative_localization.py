@@ -91,7 +91,7 @@ class LeaderFeatures:
 class FollowerLocalizer:
     """Follower side: fixes from the two frames and the range, filtered into its position."""
 
-    def __init__(self, bus, keys, uav_id: int, leader_id: int, out_dir: str | None,
+    def __init__(self, bus, keys, uav_id: int, leader_id: int, out_dir: str | None, file_suffix: str = "",
                  fusion: FusionSettings = FusionSettings()) -> None:
         self.uav_id, self.leader_id = uav_id, leader_id
         self.leader_sets: deque[FeatureSet] = deque(maxlen=10)
@@ -105,8 +105,9 @@ class FollowerLocalizer:
         self._paired: deque[float] = deque(maxlen=20)
         self.cam: DownwardCamera | None = None
         self._lock = threading.Lock()
-        self._fixes_log = CsvLog(Path(out_dir) / "relloc.csv", RELLOC_COLUMNS, 1) if out_dir else None
-        self._fused_log = CsvLog(Path(out_dir) / "localization.csv", FUSED_COLUMNS) if out_dir else None
+        out = Path(out_dir) if out_dir else None
+        self._fixes_log = CsvLog(out / f"relloc{file_suffix}.csv", RELLOC_COLUMNS, 1) if out else None
+        self._fused_log = CsvLog(out / f"localization{file_suffix}.csv", FUSED_COLUMNS) if out else None
         self.own: deque[tuple[float, Features, np.ndarray]] = deque(maxlen=10)
         self.worker = LatestWorker("relloc", self._process)
         bus.subscribe(keys.camera(uav_id), DownwardFrame, self.worker.put, inline=True)

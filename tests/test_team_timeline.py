@@ -1,0 +1,41 @@
+"""ground_station/team_timeline.py: every UAV's planned motion, and teams kept apart."""
+import numpy as np
+import pytest
+
+from ground_station.team_timeline import CAPTURE_S, closest_approach, separate, team_track
+from protocol.errors import PlanningError
+from protocol.plan import Constellation, Pose, TransitionLimits
+
+pytestmark = pytest.mark.unit
+
+
+def _pair(cid, north, east, baseline=4.0):
+    return Constellation(cid, cid, (Pose(north, east, 0.0), Pose(north, east + baseline, 0.0)), baseline, 20.0,
+                         0, 0, 0)
+
+
+def test_a_team_track_flies_each_leg_then_holds_for_the_capture():
+    tr = team_track([[0, 0], [0, 4]], [_pair(0, 40, 0)], TransitionLimits(), {})
+    assert tr.leg_start_s == (0.0,)
+    leg_s = tr.done_s[0] - CAPTURE_S
+    assert np.allclose(tr.at(np.array([0.0]))[0], [[0, 0], [0, 4]])
+    assert np.allclose(tr.at(np.array([leg_s, tr.end_s + 50]))[:, 0], [[40, 0], [40, 0]])
+    waited = team_track([[0, 0], [0, 4]], [_pair(0, 40, 0)], TransitionLimits(), {0: 5.0})
+    assert waited.leg_start_s == (5.0,) and waited.end_s == pytest.approx(tr.end_s + 5.0)
+
+
+def test_crossing_teams_get_a_wait_that_keeps_them_apart():
+    """Team 0 flies north along east = 0, team 1 crosses it flying east: without a wait they meet."""
+    starts = [np.array([[0.0, 0.0], [0.0, 4.0]]), np.array([[40.0, -40.0], [40.0, -36.0]])]
+    steps = [[_pair(0, 80, 0), _pair(1, 120, 0)], [_pair(2, 40, 40)]]
+    plain = [team_track(s, st, TransitionLimits(), {}) for s, st in zip(starts, steps)]
+    assert closest_approach(plain).distance_m < 10.0
+    waits, tracks = separate(starts, steps, TransitionLimits(), 10.0)
+    assert sum(sum(w.values()) for w in waits) > 0
+    assert closest_approach(tracks).distance_m >= 10.0
+
+
+def test_teams_that_start_too_close_are_told_to_move_apart():
+    starts = [np.array([[0.0, 0.0], [0.0, 4.0]]), np.array([[0.0, 8.0], [0.0, 12.0]])]
+    with pytest.raises(PlanningError, match="teams 0 and 1 start 4.0 m apart"):
+        separate(starts, [[_pair(0, 40, 0)], [_pair(1, 40, 60)]], TransitionLimits(), 10.0)
