@@ -76,7 +76,7 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for pattern in ("truth.csv", "captures.csv", "relloc*.csv", "localization*.csv", "formation*.csv",
-                    "summary.json", "camera.csv", "team_distance.png"):
+                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json"):
         for stale in out.glob(pattern):
             stale.unlink()
     scene = load_scene(args.scene)
@@ -182,6 +182,11 @@ def report(out: Path, plan, wall_s: float, args) -> int:
     print(f"  worst capture: formation {max(v.formation_error_m for v in verdicts):.3f} m, "
           f"sync {max(v.sync_s for v in verdicts):.2f} s")
     print(f"  downward-camera overlap min {summary['downward_overlap_min']}")
+    steps = summary["control_step_ms"]
+    if steps:
+        worst = max(steps, key=lambda u: steps[u]["p99"])
+        print(f"  control step p99 {steps[worst]['p99']:.1f} ms at worst (UAV {worst}), MPC solve p99 "
+              f"{max(m['p99'] for m in summary['mpc_solve_ms'].values()):.1f} ms")
     for team, c in summary.get("captures_by_team", {}).items():
         print(f"  team {team}: {c['within_tolerance']}/{c['constellations']} within tolerance")
     for uav, fe_u in summary.get("formation_error_by_uav_m", {}).items():

@@ -3,6 +3,7 @@ summary.json's figures and the per-capture verdicts, never from what agents beli
 from __future__ import annotations
 
 import csv
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,6 +269,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
                               "speeds_m_s": [_r(s) for s in v.speeds_m_s], "ok": v.ok, "problems": v.problems}
                              for v in verdicts],
         "judged_from": "simulator ground truth (truth.csv, captures.csv)",
+        **agent_timing(run, plan),
     }
     if len(plan.uavs) > 2:
         summary["views"] = plan.views
@@ -281,6 +283,21 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         summary["min_team_distance_m"] = round(least, 3)
         summary["teams_apart"] = bool(least >= plan.min_team_separation_m - TEAM_SEPARATION_SLACK_M)
     return summary, verdicts
+
+
+def agent_timing(run: Path, plan: Plan) -> dict:
+    """``control_step_ms`` and ``mpc_solve_ms`` per UAV id, from each agent's timing_uav<N>.json."""
+    out: dict[str, dict] = {"control_step_ms": {}, "mpc_solve_ms": {}}
+    for u in plan.uavs:
+        path = run / f"timing_uav{u}.json"
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        for key in out:
+            if isinstance(doc.get(key), dict):
+                out[key][str(u)] = doc[key]
+    return out
 
 
 TEAM_SEPARATION_SLACK_M = 1.0      # design.md: never closer than the plan's separation less 1 m

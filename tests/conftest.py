@@ -56,6 +56,15 @@ def bus(router):
     b.close()
 
 
+def succeeds(fn) -> bool:
+    """Whether ``fn()`` returns without raising (for wait_for on an action that may fail at first)."""
+    try:
+        fn()
+        return True
+    except Exception:
+        return False
+
+
 def wait_for(predicate, timeout_s: float, step_s: float = 0.05) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -173,3 +173,42 @@ def test_a_reference_beyond_the_fence_holds_and_is_reported_once():
                                                                 TransitionLimits()))
     ex.phase, ex.ready_since = "transit", 0.0
     assert not ex.decide(ob(10.0)).events and ex.fence_hold is None
+
+
+def _team_leader(plan, uav_id):
+    ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
+                                                                TransitionLimits()), uav_id)
+    ex.phase, ex.ready_since = "transit", 0.0
+    return ex
+
+
+def test_a_uav_of_another_team_in_the_way_holds_the_team_and_is_reported_once():
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 3)
+    assert ex.team.uavs == (3, 4) and ex.other_team_uavs == {1, 2}
+    here = np.array([0.0, 30.0])
+    target, _ = ex.pose()
+    ahead = here + 6.0 * (target - here) / np.linalg.norm(target - here)     # on its way, 6 m ahead
+    fol = {4: _state(4, 0.0, 40.0, phase="transit")}
+    ob = lambda t, others: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -50.0, 0.0, True, True, True,
+                                       follower_states=fol, others=others)
+    first, second = ex.decide(ob(10.0, (_state(1, *ahead),))), ex.decide(ob(10.05, (_state(1, *ahead),)))
+    assert [e[0] for e in first.events] == ["separation_hold"] and "UAV 1 of another team" in first.events[0][2]
+    assert not second.events and np.allclose(second.ref_vel, 0.0), "holding, said once"
+    behind = here - 6.0 * (target - here) / np.linalg.norm(target - here)  # near, but moving away from it
+    assert not ex.decide(ob(10.1, (_state(1, *behind),))).events and ex.separation_hold is None
+
+
+def test_a_follower_of_a_trinocular_team_flies_its_own_columns_of_the_formation():
+    plan = make_plan(load_scene("scenes/trinocular.yaml"))
+    ex = MissionExecutor("follower", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                  plan.transition), 3)
+    assert ex.index == 2 and np.allclose(ex.offset(0), plan.offset(plan.teams[0].order[0], 2))
+    from dataclasses import replace
+    formation = np.zeros((10, 6))
+    formation[:, 3:5] = [7.0, -3.0]              # UAV 3's offset; UAV 2's columns stay zero
+    pred = replace(_prediction(10.0, 0.0, 0.0), formation=formation)
+    ex.phase = "transit"
+    d = ex.decide(Observation(10.0, np.zeros(6), -50.0, 0.0, True, True, True, leader_prediction=pred,
+                              leader_state=_state(1, 0, 0)))
+    assert np.allclose(d.ref_pos[-1], [7.0, -3.0])

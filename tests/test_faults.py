@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import DATA, wait_for
+from conftest import DATA, succeeds, wait_for
 
 from ground_station.operations import GroundStation, new_mission_id
 from ground_station.planner import make_plan
@@ -44,7 +44,7 @@ def _start_mission(stack, bus):
             done.set()
     gs.follow(on_event)
     mission = new_mission_id(plan)
-    assert wait_for(lambda: _try(lambda: gs.upload(plan, mission, timeout_s=2.0)), 60.0, 0.5)
+    assert wait_for(lambda: succeeds(lambda: gs.upload(plan, mission, timeout_s=2.0)), 60.0, 0.5)
     gs.command("start", mission, [1, 2])
     assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 150.0, 0.2)
     time.sleep(1.0)                                   # mid-leg, on the way to the second constellation
@@ -92,12 +92,6 @@ def test_a_killed_leader_agent_restarts_and_resumes_where_it_stopped(stack, bus)
     _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=1))
 
 
-def _try(fn) -> bool:
-    try:
-        fn()
-        return True
-    except Exception:
-        return False
 
 
 @pytest.fixture

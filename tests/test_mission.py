@@ -81,6 +81,9 @@ def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
                 "leader_path_m", "flown_leader_path_m", "downward_camera"):
         assert key in summary
     assert 0.0 < summary["downward_overlap_min"] <= 1.0
+    for key in ("control_step_ms", "mpc_solve_ms"):
+        assert set(summary[key]) == {"1", "2"} and all(0 < t["median"] <= t["p99"] <= t["max"]
+                                                      for t in summary[key].values()), key
     assert "COMPLETE" in r.stdout
     db = sqlite3.connect(run / "record.sqlite")
     assert db.execute("SELECT state FROM missions").fetchone()[0] == "complete"

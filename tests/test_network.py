@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import DATA, wait_for
-from test_faults import _try, finish_after_outage
+from conftest import DATA, succeeds, wait_for
+from test_faults import finish_after_outage
 
 from ground_station.launcher import Stack, free_tcp_port
 from ground_station.operations import GroundStation, new_mission_id
@@ -112,7 +112,7 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
         done = threading.Event()
         gs.follow(lambda e: (events.append(e), e.kind == "mission_complete" and done.set()))
         mission = new_mission_id(plan)
-        assert wait_for(lambda: _try(lambda: gs.upload(plan, mission, timeout_s=5.0)), 90.0, 1.0)
+        assert wait_for(lambda: succeeds(lambda: gs.upload(plan, mission, timeout_s=5.0)), 90.0, 1.0)
         gs.command("start", mission, [1, 2], timeout_s=5.0)
         assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 200.0, 0.5)
         time.sleep(2.0)

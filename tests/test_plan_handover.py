@@ -67,6 +67,18 @@ def test_a_plan_for_other_uavs_is_refused_by_name(desk, needle):
     assert not ack.accepted and needle in ack.reason and desk.accepted_mission is None
 
 
+TRI = make_plan(load_scene("scenes/trinocular.yaml"))
+
+
+@pytest.mark.parametrize("uav, role, peers, ok", [
+    (1, "leader", (2, 3), True), (3, "follower", (1,), True), (1, "leader", (2,), False),
+    (3, "follower", (2,), False), (2, "leader", (1, 3), False)])
+def test_a_team_member_takes_a_plan_only_with_its_team_mates(uav, role, peers, ok):
+    ack = codec.decode(PlanAck, PlanDesk(uav, role, peers, KEYS, Peer().request).take(upload(plan=TRI), None)[0])
+    assert ack.accepted == ok and (ok or "in team 0 [1, 2, 3]" in ack.reason)
+
+
+
 def test_garbage_and_bad_plans_are_refused_with_the_reason():
     desk = PlanDesk(1, "leader", (2,), KEYS, Peer().request)
     assert "payload" in codec.decode(PlanAck, desk.take(b"\x00\x01", None)[0]).reason

@@ -50,3 +50,22 @@ def test_a_failed_transaction_leaves_nothing_half_written(tmp_path):
             db.execute("INSERT INTO no_such_table VALUES (1)")
     assert rec.captures("m1") == [] and rec.integrity() == "ok"
     rec.close()
+
+
+def test_a_mission_of_two_teams_is_complete_when_both_are_and_shows_each_teams_progress(tmp_path):
+    from ground_station.planner import make_plan
+    from protocol.scene import load_scene
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    rec = MissionRecord(tmp_path / "r.sqlite")
+    rec.new_mission("m1", plan.scene, len(plan.constellations), plan.to_json())
+    rec.add_event(_event("started", 1.0))
+    first = plan.teams[0].order[0]
+    for uav in plan.teams[0].uavs:
+        rec.add_event(_event("capture", 10.0, uav, constellation=first, step=0))
+    assert [(p.team, p.captured, p.constellations) for p in rec.team_progress("m1")] == [
+        (0, 1, len(plan.teams[0].order)), (1, 0, len(plan.teams[1].order))]
+    rec.add_event(_event("mission_complete", 50.0, uav=plan.teams[0].uavs[0]))
+    assert rec.mission("m1").state == "flying", "one team done, the other still flying"
+    rec.add_event(_event("mission_complete", 52.0, uav=plan.teams[1].uavs[0]))
+    assert rec.mission("m1").state == "complete"
+    rec.close()

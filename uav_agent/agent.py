@@ -8,6 +8,7 @@ autopilot link and the bus.
 """
 from __future__ import annotations
 
+import json
 import logging
 import math
 import queue
@@ -101,6 +102,12 @@ class Agent:
     @property
     def solve_times(self) -> StepTimes:
         return self.control.solve_times
+
+    def write_timing(self) -> None:
+        """``timing_uav<N>.json`` in the run folder: the control step's and the MPC's durations."""
+        if self.out_dir and self.step_times.count:
+            doc = {"control_step_ms": self.step_times.to_doc(), "mpc_solve_ms": self.solve_times.to_doc()}
+            (Path(self.out_dir) / f"timing_uav{self.id}.json").write_text(json.dumps(doc))
 
     # ------------------------------------------------------------ bus side (bus thread)
     def attach(self, bus) -> None:

@@ -65,6 +65,7 @@ def serve(ctx: ProcessContext) -> int:
         for what, times in (("control steps", agent.step_times), ("of which MPC solves", agent.solve_times)):
             if times.count:
                 log.info("%s: %d, median %.2f ms, p99 %.2f ms", what, times.count, *times.summary_ms())
+        agent.write_timing()
         if agent.executor is not None and sum(agent.executor.prediction_steps):
             fresh, stale = agent.executor.prediction_steps
             log.info("followed the leader's prediction %d steps, %d of them on a stale one", fresh + stale, stale)

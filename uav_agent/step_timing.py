@@ -18,5 +18,16 @@ class StepTimes:
 
     def summary_ms(self) -> tuple[float, float]:
         """Median and 99th percentile of the stored durations (ms)."""
-        kept = self._ring[:min(self.count, len(self._ring))] * 1e3
+        kept = self._kept_ms()
         return float(np.median(kept)), float(np.percentile(kept, 99))
+
+    def to_doc(self) -> dict:
+        """``{"median", "p99", "max"}`` in ms (summary.json's form), rounded to microseconds."""
+        kept = self._kept_ms()
+        if not len(kept):
+            return {"median": None, "p99": None, "max": None}
+        return {"median": round(float(np.median(kept)), 3), "p99": round(float(np.percentile(kept, 99)), 3),
+                "max": round(float(kept.max()), 3)}
+
+    def _kept_ms(self) -> np.ndarray:
+        return self._ring[:min(self.count, len(self._ring))] * 1e3
