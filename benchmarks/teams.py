@@ -1,9 +1,10 @@
 """k views and teams: (a) the k-view constellation per segment (k = 2, 3, 4) over 500
 random segments; (b) the makespan of T = 1, 2 and 4 teams on the shipped city scenes
 as planned (OR-Tools within the planner's budget), against one team, against the
-routing solver given 30 s, and against our own cluster-first baseline (k-means on the
-constellations, then each cluster's tour by the single-team heuristic) in the same
-time; (c) with --missions, a two-team lockstep mission's wall time and every agent's
+routing solver given 30 s (the better of it from the same first split and from its own), against our own cluster-first
+search alone (k-means on the constellations, then each cluster's tour by the
+single-team heuristic) and against OR-Tools alone (its own first solution), each in
+the planner's 1 s; (c) with --missions, a two-team lockstep mission's wall time and every agent's
 control step with 4 and 6 vehicles (mc-demo runs, timings from summary.json).
 
 Run: .venv/bin/python benchmarks/teams.py [--missions]
@@ -25,7 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ground_station import team_routes, team_timeline, tour  # noqa: E402
-from ground_station.constellation import Limits, solve_views  # noqa: E402
+from ground_station.constellation import Limits, plan_constellations, solve_views  # noqa: E402
+from ground_station.surfaces import partition, visible_segments  # noqa: E402
 from ground_station.planner import make_plan  # noqa: E402
 from protocol.plan import TransitionLimits  # noqa: E402
 from protocol.scene import load_scene, parse_scene  # noqa: E402
@@ -65,8 +67,7 @@ def _scene_with_teams(path: str, teams: int) -> dict:
 def _costs(plan_scene, teams: int):
     """The planner's own leg times for each team's start, and the steps."""
     scene = parse_scene(plan_scene)
-    plan = make_plan(scene, time_budget_s=0.3)
-    consts = list(plan.constellations)
+    consts = plan_constellations(scene, partition(visible_segments(scene), Limits.of(scene).l_max_m))
     poses = np.array([[p.ne for p in c.poses] for c in consts])
     yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts])
     lim = TransitionLimits()
@@ -76,28 +77,20 @@ def _costs(plan_scene, teams: int):
 
 
 def cluster_first(costs, consts, starts, budget_s: float) -> float:
-    """Our own baseline: k-means on the leader poses seeded at the team starts, each
-    cluster toured by the single-team heuristic; the makespan with captures."""
-    pts = np.array([c.poses[0].ne for c in consts])
-    centres = np.array([s[0] for s in starts], float)
-    for _ in range(30):
-        label = np.argmin(np.linalg.norm(pts[:, None] - centres[None], axis=-1), axis=1)
-        centres = np.array([pts[label == t].mean(0) if (label == t).any() else centres[t] for t in range(len(starts))])
-    spans = []
-    for t, c in enumerate(costs):
-        idx = np.flatnonzero(label == t)
-        if not len(idx):
-            continue
-        sub = c[np.ix_(np.r_[0, idx + 1], np.r_[0, idx + 1])]
-        r = tour.solve(sub, "auto", budget_s / len(costs))
-        spans.append(r.cost + team_timeline.CAPTURE_S * len(idx))
-    return max(spans)
+    """Our own search alone (team_routes.cluster_first): the makespan with captures."""
+    orders = team_routes.cluster_first(costs, np.array([c.poses[0].ne for c in consts]),
+                                       np.array([s[0] for s in starts]), budget_s)
+    return max(team_routes.team_cost_s(c, o, team_timeline.CAPTURE_S) for c, o in zip(costs, orders))
+
+
+def or_tools_alone(costs, budget_s: float) -> float:
+    return team_routes.route_teams(costs, team_timeline.CAPTURE_S, budget_s).makespan_s
 
 
 def makespans() -> None:
     print("(b) makespan (legs and captures, s), planned within the budget; gap to OR-Tools at 30 s")
     print(f"    {'scene':<11s} {'teams':>5s} {'planned':>9s} {'vs 1 team':>9s} {'time s':>7s} {'30 s best':>10s} "
-          f"{'gap':>6s} {'cluster-first':>14s}")
+          f"{'gap':>6s} {'cluster-first':>14s} {'OR-Tools alone':>16s}")
     for path in ("scenes/city_block.yaml", "scenes/large_city.yaml"):
         one = None
         for teams in (1, 2, 4):
@@ -112,10 +105,12 @@ def makespans() -> None:
                 print(f"    {Path(path).stem:<11s} {teams:5d} {span:9.1f} {1.0:9.2f} {plan_s:7.2f}")
                 continue
             consts, starts, costs = _costs(doc, teams)
-            best = team_routes.route_teams(costs, team_timeline.CAPTURE_S, 30.0).makespan_s
-            own = cluster_first(costs, consts, starts, 1.0)
+            pts, st = np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts])
+            best = min(team_routes.route_teams(costs, team_timeline.CAPTURE_S, 30.0, pts, st).makespan_s,
+                       or_tools_alone(costs, 30.0))
+            own, alone = cluster_first(costs, consts, starts, 1.0), or_tools_alone(costs, 1.0)
             print(f"    {Path(path).stem:<11s} {teams:5d} {span:9.1f} {span / one:9.2f} {plan_s:7.2f} {best:10.1f} "
-                  f"{(span / best - 1) * 100:5.1f}% {own:9.1f} ({own / span:.2f}x)")
+                  f"{(span / best - 1) * 100:5.1f}% {own:9.1f} ({own / span:.2f}x) {alone:9.1f} ({alone / span:.2f}x)")
     print("    targets: 2 teams on city_block <= 0.55 of one team; within 2 % of the 30 s best; planning <= 2 s")
 
 

@@ -148,7 +148,8 @@ def views_cost(scene: Scene, length_m: float, xs, y: float) -> tuple[float, floa
     """Eq. 5 terms (depth, match, total) of k cameras at ``xs`` along the wall, distance ``y``
     (module docstring: best pair per wall point; worst leader-follower match)."""
     s = np.linspace(0.0, length_m, SAMPLES)
-    e = np.min([depth_error(scene.camera, xs[i], xs[j], y, s) for i, j in combinations(range(len(xs)), 2)], axis=0)
+    pairs = np.array(list(combinations(xs, 2)))                 # (P, 2): every pair, in order along the wall
+    e = depth_error(scene.camera, pairs[:, :1], pairs[:, 1:], y, s).min(axis=0)
     lead = xs[leader_index(len(xs))]
     j_match = max(float(match_cost(view_angle_deg(abs(x - lead), scene.flight_altitude_m)))
                   for j, x in enumerate(xs) if j != leader_index(len(xs)))

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.downward_camera import DownwardCamera, footprint, polygon_overlap
+from protocol.downward_camera import DownwardCamera, footprint, overlaps
 from protocol.plan import TransitionLimits
 from protocol.transition import Transition
 
@@ -71,13 +71,13 @@ def _check(cid: int, leg: Transition, camera: DownwardCamera, altitude_m: float)
     """The least overlap of any follower's footprint with its leader's, and the least
     distance between any two UAVs of the team, along the leg."""
     r = leg.sample(np.linspace(0.0, leg.duration_s, SAMPLES_PER_LEG))
-    overlaps, gaps = [], []
-    for pos, offs, yl, yfs in zip(r["pos"], r["offsets"], r["leader_yaw"], r["follower_yaws"]):
-        a = footprint(camera, np.array([*pos, -altitude_m]), np.array([0.0, 0.0, yl]))
-        for off, yf in zip(offs, yfs):
-            b = footprint(camera, np.array([*(pos + off), -altitude_m]), np.array([0.0, 0.0, yf]))
-            overlaps.append(polygon_overlap(a, b))
-        members = np.vstack([np.zeros(2), offs])
-        gaps.append(min(np.linalg.norm(p - q) for i, p in enumerate(members) for q in members[i + 1:]))
-    return LegCheck(cid, round(leg.duration_s, 3), round(float(min(overlaps)), 4), round(float(min(gaps)), 3),
-                    leg.baseline_dip)
+    down = np.full(len(r["pos"]), -altitude_m)
+    level = lambda pos, yaw: np.array([footprint(camera, np.array([*p, z]), np.array([0.0, 0.0, y]))
+                                       for p, z, y in zip(pos, down, yaw)])
+    lead = level(r["pos"], r["leader_yaw"])
+    least = min(float(overlaps(lead, level(r["pos"] + r["offsets"][:, j], r["follower_yaws"][:, j])).min())
+                for j in range(r["offsets"].shape[1]))
+    members = np.concatenate([np.zeros((len(down), 1, 2)), r["offsets"]], axis=1)
+    gaps = np.linalg.norm(members[:, :, None] - members[:, None], axis=-1)
+    gaps[:, np.arange(members.shape[1]), np.arange(members.shape[1])] = np.inf
+    return LegCheck(cid, round(leg.duration_s, 3), round(least, 4), round(float(gaps.min()), 3), leg.baseline_dip)

@@ -85,7 +85,8 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
     """Several teams: the split and orders (:mod:`team_routes`), every leg checked, and
     the waits that keep the teams apart (:mod:`team_timeline`)."""
     k = scene.views
-    routes = team_routes.route_teams(times, team_timeline.CAPTURE_S, time_budget_s)
+    routes = team_routes.route_teams(times, team_timeline.CAPTURE_S, time_budget_s,
+                                     np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts]))
     steps = [[consts[i] for i in order] for order in routes.orders]
     waits, tracks = team_timeline.separate(starts, steps, limits, separation_m)
     legs = []

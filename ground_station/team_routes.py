@@ -1,10 +1,12 @@
 """The constellations split among T teams and each team's visiting order, to minimise
 the makespan: the longest team's flight time (paper III, d = T k UAVs).
 
-A min-max open vehicle-routing problem with one start per team: solved with OR-Tools'
-routing library (a time dimension whose global span cost is the makespan, guided local
-search within the time budget). One team is the paper's fixed-start open TSP and stays
-with :mod:`tour`.
+A min-max open vehicle-routing problem with one start per team. A first split comes
+from our own cluster-first search (k-means on the constellations seeded at the team
+starts, each cluster toured by :mod:`tour`'s heuristic); OR-Tools' routing library
+improves it (a time dimension whose global span cost is the makespan, guided local
+search from that assignment within the rest of the budget); the better of the two is
+kept. One team is the paper's fixed-start open TSP and stays with :mod:`tour`.
 """
 from __future__ import annotations
 
@@ -38,21 +40,57 @@ def team_cost_s(cost: np.ndarray, order, capture_s: float) -> float:
     return tour.path_cost(cost, np.asarray(order, int)) + capture_s * len(order)
 
 
-def route_teams(costs: list[np.ndarray], capture_s: float, time_budget_s: float = 1.0) -> TeamRoutes:
-    """``costs[t]``: team t's (n+1)x(n+1) leg times, node 0 its start, node i+1 constellation i."""
+def route_teams(costs: list[np.ndarray], capture_s: float, time_budget_s: float = 1.0,
+                points_ne: np.ndarray | None = None, starts_ne: np.ndarray | None = None) -> TeamRoutes:
+    """``costs[t]``: team t's (n+1)x(n+1) leg times, node 0 its start, node i+1
+    constellation i. ``points_ne`` (n, 2) and ``starts_ne`` (T, 2), the constellations'
+    and the teams' positions, seed the split (without them OR-Tools starts alone)."""
     t0 = time.perf_counter()
     if len(costs) == 1:
         r = tour.solve(costs[0], "auto", time_budget_s)
         return TeamRoutes((r.order,), (team_cost_s(costs[0], r.order, capture_s),), r.method,
                           time.perf_counter() - t0)
-    orders = _or_tools(costs, capture_s, time_budget_s)
-    orders = tuple(tuple(int(i) for i in tour.or_opt(c, tour.two_opt(c, np.array(o, int)))) if o else ()
-                   for c, o in zip(costs, orders))
-    return TeamRoutes(orders, tuple(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)),
-                      "or-tools", time.perf_counter() - t0)
+    first = None
+    if points_ne is not None and starts_ne is not None:
+        first = cluster_first(costs, points_ne, starts_ne, 0.3 * time_budget_s)
+    left = time_budget_s - (time.perf_counter() - t0)
+    candidates = [(_polished(costs, _or_tools(costs, capture_s, left, first)), "or-tools")]
+    if first is not None:
+        candidates.append((first, "cluster-first"))
+    spans = [max(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)) for orders, _ in candidates]
+    orders, method = candidates[int(np.argmin(spans))]
+    return TeamRoutes(orders, tuple(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)), method,
+                      time.perf_counter() - t0)
 
 
-def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float) -> list[list[int]]:
+def _polished(costs: list[np.ndarray], orders) -> tuple[tuple[int, ...], ...]:
+    return tuple(tuple(int(i) for i in tour.or_opt(c, tour.two_opt(c, np.array(o, int)))) if len(o) else ()
+                 for c, o in zip(costs, orders))
+
+
+def cluster_first(costs: list[np.ndarray], points_ne: np.ndarray, starts_ne: np.ndarray,
+                  time_budget_s: float) -> tuple[tuple[int, ...], ...]:
+    """Our own split: k-means on the constellations seeded at the team starts, then
+    each cluster's tour from its team's start (:func:`tour.solve`)."""
+    pts, centres = np.asarray(points_ne, float), np.array(starts_ne, float)
+    label = np.zeros(len(pts), int)
+    for _ in range(50):
+        label = np.argmin(np.linalg.norm(pts[:, None] - centres[None], axis=-1), axis=1)
+        moved = np.array([pts[label == t].mean(0) if (label == t).any() else centres[t] for t in range(len(centres))])
+        if np.allclose(moved, centres):
+            break
+        centres = moved
+    orders = []
+    for t, c in enumerate(costs):
+        idx = np.flatnonzero(label == t)
+        sub = c[np.ix_(np.r_[0, idx + 1], np.r_[0, idx + 1])]
+        r = tour.solve(sub, "auto", time_budget_s / len(costs)) if len(idx) else None
+        orders.append(tuple(int(idx[i]) for i in r.order) if r else ())
+    return tuple(orders)
+
+
+def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float,
+              first: tuple[tuple[int, ...], ...] | None = None) -> list[list[int]]:
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     teams, n = len(costs), costs[0].shape[0] - 1
@@ -69,7 +107,12 @@ def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float) -
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     params.time_limit.FromMilliseconds(max(10, int(time_budget_s * 1000)))
-    solution = routing.SolveWithParameters(params)
+    initial = None
+    if first is not None:
+        routing.CloseModelWithParameters(params)
+        initial = routing.ReadAssignmentFromRoutes([[teams + i for i in o] for o in first], True)
+    solution = (routing.SolveFromAssignmentWithParameters(initial, params) if initial is not None
+                else routing.SolveWithParameters(params))
     if solution is None:
         raise PlanningError(f"the routing solver found no split of {n} constellations among {teams} teams")
     orders = []

@@ -3,9 +3,9 @@
 Each team's timeline, by the plan's own time model: at t = 0 every UAV at its start at
 the flight altitude; for each constellation, the leg's wait, the leg as the agents fly
 it (:class:`protocol.transition.Transition`), then the hold and capture. A team that is
-done stays where it captured last. Where two UAVs of different teams come closer than
-the separation, the team that arrived later waits longer before the leg that brought
-it, until no two do.
+done lands where it captured last and counts no more once down. Where two UAVs of
+different teams come closer than the separation, the team whose leg began later waits
+before that leg until the other team has finished its current step, until no two do.
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ from protocol.transition import Transition
 SAMPLE_S = 0.5
 CAPTURE_S = 3.0                 # a constellation's hold and capture: the 2 s hold, settling and the lead
 WAIT_STEP_S = 2.0
-MAX_ROUNDS = 300
+LANDING_S = 60.0                # from the last capture to the ground (50 m at 1 m/s, and a margin)
+MAX_ROUNDS = 200
 
 
 @dataclass(frozen=True)
@@ -38,38 +39,60 @@ class TeamTrack:
         return self.done_s[-1] if self.done_s else 0.0
 
     def at(self, t: np.ndarray) -> np.ndarray:
-        """Positions (len(t), k, 2) at times ``t`` (after the end: where it stopped)."""
+        """Positions (len(t), k, 2) at times ``t``: where it stopped until it has landed,
+        then NaN (on the ground, no one's neighbour)."""
         flat = self.pos.reshape(len(self.t_s), -1)
-        return np.column_stack([np.interp(t, self.t_s, flat[:, i]) for i in range(flat.shape[1])]).reshape(
-            len(t), *self.pos.shape[1:])
+        out = np.column_stack([np.interp(t, self.t_s, flat[:, i]) for i in range(flat.shape[1])])
+        out[np.asarray(t) > self.end_s + LANDING_S] = np.nan
+        return out.reshape(len(t), *self.pos.shape[1:])
 
     def step_at(self, t: float) -> int:
         """The step whose leg or hold is under way at ``t`` (-1: before the first leg)."""
         return int(np.searchsorted(np.asarray(self.leg_start_s), t, side="right")) - 1
 
 
-def team_track(start_ne, steps: list[Constellation], limits: TransitionLimits, waits: dict[int, float],
-               capture_s: float = CAPTURE_S) -> TeamTrack:
+@dataclass(frozen=True)
+class PlannedLeg:
+    """One leg's motion from its start: times (n,), positions (n, k, 2), where it ends."""
+    cid: int
+    t_s: np.ndarray
+    pos: np.ndarray
+
+
+def team_legs(start_ne, steps: list[Constellation], limits: TransitionLimits) -> list[PlannedLeg]:
+    """Every leg of a team as the agents fly it, from rest to rest (waits only shift them)."""
     start = np.asarray(start_ne, float)
-    times, rows, starts, done = [0.0], [start], [], []
-    lead, offs, yaws, t = start[0], start[1:] - start[0], (0.0,) * len(start), 0.0
+    lead, offs, yaws, out = start[0], start[1:] - start[0], (0.0,) * len(start), []
     for c in steps:
-        t += waits.get(c.id, 0.0)
         pts = np.array([p.ne for p in c.poses])
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
-        leg = Transition.plan(t, lead, pts[0], offs, pts[1:] - pts[0], yaws, to_yaws, limits.speed_m_s,
+        leg = Transition.plan(0.0, lead, pts[0], offs, pts[1:] - pts[0], yaws, to_yaws, limits.speed_m_s,
                               limits.accel_m_s2, limits.yaw_rate_rad_s)
-        starts.append(t)
-        ts = t + np.append(np.arange(0.0, leg.duration_s, SAMPLE_S), leg.duration_s)
+        ts = np.append(np.arange(0.0, leg.duration_s, SAMPLE_S), leg.duration_s)
         r = leg.sample(ts)
-        times.extend(ts)
-        rows.extend(np.concatenate([r["pos"][:, None], r["pos"][:, None] + r["offsets"]], axis=1))
-        t += leg.duration_s + capture_s
-        times.append(t)
-        rows.append(pts)
-        done.append(t)
+        out.append(PlannedLeg(c.id, ts, np.concatenate([r["pos"][:, None], r["pos"][:, None] + r["offsets"]], axis=1)))
         lead, offs, yaws = pts[0], pts[1:] - pts[0], to_yaws
-    return TeamTrack(np.array(times), np.array(rows), tuple(starts), tuple(done))
+    return out
+
+
+def track_of(start_ne, legs: list[PlannedLeg], waits: dict[int, float], capture_s: float = CAPTURE_S) -> TeamTrack:
+    """The team's timeline: each leg after its wait, then the hold and capture."""
+    times, rows, starts, done, t = [np.zeros(1)], [np.asarray(start_ne, float)[None]], [], [], 0.0
+    for leg in legs:
+        t += waits.get(leg.cid, 0.0)
+        starts.append(t)
+        times.append(t + leg.t_s)
+        rows.append(leg.pos)
+        t += leg.t_s[-1] + capture_s
+        times.append(np.array([t]))
+        rows.append(leg.pos[-1:])
+        done.append(t)
+    return TeamTrack(np.concatenate(times), np.concatenate(rows), tuple(starts), tuple(done))
+
+
+def team_track(start_ne, steps: list[Constellation], limits: TransitionLimits, waits: dict[int, float],
+               capture_s: float = CAPTURE_S) -> TeamTrack:
+    return track_of(start_ne, team_legs(start_ne, steps, limits), waits, capture_s)
 
 
 @dataclass(frozen=True)
@@ -84,8 +107,8 @@ def cross_team_distances(tracks: list[TeamTrack], dt_s: float = SAMPLE_S) -> tup
     their UAVs at each."""
     t = np.arange(0.0, max(tr.end_s for tr in tracks) + dt_s, dt_s)
     at = [tr.at(t) for tr in tracks]
-    return t, {(a, b): np.linalg.norm(at[a][:, :, None] - at[b][:, None], axis=-1).min(axis=(1, 2))
-               for a in range(len(tracks)) for b in range(a + 1, len(tracks))}
+    gap = lambda a, b: np.nan_to_num(np.linalg.norm(at[a][:, :, None] - at[b][:, None], axis=-1), nan=np.inf)
+    return t, {(a, b): gap(a, b).min(axis=(1, 2)) for a in range(len(tracks)) for b in range(a + 1, len(tracks))}
 
 
 def closest_approach(tracks: list[TeamTrack]) -> Closest:
@@ -106,30 +129,34 @@ def first_conflict(tracks: list[TeamTrack], separation_m: float) -> Closest | No
 def separate(starts: list, steps: list[list[Constellation]], limits: TransitionLimits, separation_m: float,
              capture_s: float = CAPTURE_S) -> tuple[list[dict[int, float]], list[TeamTrack]]:
     """Waits before legs (per team, constellation id -> seconds) that keep every two UAVs
-    of different teams ``separation_m`` apart along the planned timeline."""
+    of different teams ``separation_m`` apart along the planned timeline. At each
+    conflict one of the two teams waits before its current leg until the other has
+    finished its current step: the one whose wait puts the next conflict later (then
+    the shorter makespan)."""
+    legs = [team_legs(s, st, limits) for s, st in zip(starts, steps)]
     waits: list[dict[int, float]] = [{} for _ in steps]
-    tracks = [team_track(s, st, limits, w, capture_s) for s, st, w in zip(starts, steps, waits)]
+    tracks = [track_of(s, lg, w, capture_s) for s, lg, w in zip(starts, legs, waits)]
+    c = first_conflict(tracks, separation_m)
     for _ in range(MAX_ROUNDS):
-        c = first_conflict(tracks, separation_m)
         if c is None:
             return waits, tracks
-        late = _later_arrival(tracks, c)
-        step = tracks[late].step_at(c.t_s)
-        if step < 0:
+        options = []
+        for late, other in (c.teams, c.teams[::-1]):
+            step = tracks[late].step_at(c.t_s)
+            if step < 0:
+                continue                                # at its start: waiting there does not move it away
+            theirs = tracks[other].step_at(c.t_s)
+            clear = tracks[other].done_s[theirs] if theirs >= 0 else 0.0
+            cid = steps[late][step].id
+            w = {**waits[late], cid: waits[late].get(cid, 0.0) + max(WAIT_STEP_S, clear - tracks[late].leg_start_s[step])}
+            trial = tracks[:late] + [track_of(starts[late], legs[late], w, capture_s)] + tracks[late + 1:]
+            nxt = first_conflict(trial, separation_m)
+            options.append(((nxt.t_s if nxt else math.inf), -max(tr.end_s for tr in trial), late, w, trial, nxt))
+        if not options:
             a, b = c.teams
             raise PlanningError(f"teams {a} and {b} start {c.distance_m:.1f} m apart, closer than the "
                                 f"separation of {separation_m:g} m: move their starts apart")
-        cid = steps[late][step].id
-        waits[late][cid] = waits[late].get(cid, 0.0) + WAIT_STEP_S
-        tracks[late] = team_track(starts[late], steps[late], limits, waits[late], capture_s)
-    c = first_conflict(tracks, separation_m)
+        *_, late, w, tracks, c = max(options, key=lambda o: o[:2])
+        waits[late] = w
     raise PlanningError(f"teams {c.teams[0]} and {c.teams[1]} come {c.distance_m:.1f} m close at t = {c.t_s:.0f} s "
                         f"and waiting does not part them: give a smaller min_team_separation_m or other starts")
-
-
-def _later_arrival(tracks: list[TeamTrack], c: Closest) -> int:
-    """Of the two teams in conflict, the one whose current leg began later."""
-    a, b = c.teams
-    began = [tracks[i].leg_start_s[tracks[i].step_at(c.t_s)] if tracks[i].step_at(c.t_s) >= 0 else -1.0
-             for i in (a, b)]
-    return a if began[0] > began[1] else b

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 # camera axes in the body frame (FRD): image x -> body right, image y -> body back, optical axis down
 BODY_FROM_CAMERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -71,6 +72,15 @@ def polygon_overlap(a: np.ndarray, b: np.ndarray) -> float:
         return 0.0
     smaller = min(abs(_area(a)), abs(_area(b)))
     return float(abs(_area(_clip(a, b))) / smaller) if smaller > 0 else 0.0
+
+
+def overlaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`polygon_overlap` of many pairs at once: ``a`` and ``b`` (n, m, 2) rings of
+    convex polygons (shapely's vectorised intersection)."""
+    pa, pb = shapely.polygons(np.asarray(a, float)), shapely.polygons(np.asarray(b, float))
+    smaller = np.minimum(shapely.area(pa), shapely.area(pb))
+    inter = shapely.area(shapely.intersection(pa, pb))
+    return np.where(smaller > 0, inter / np.where(smaller > 0, smaller, 1.0), 0.0)
 
 
 def _area(poly: np.ndarray) -> float:
