@@ -1,12 +1,16 @@
 """The constellations split among T teams and each team's visiting order, to minimise
 the makespan: the longest team's flight time (paper III, d = T k UAVs).
 
-A min-max open vehicle-routing problem with one start per team. A first split comes
-from our own cluster-first search (k-means on the constellations seeded at the team
-starts, each cluster toured by :mod:`tour`'s heuristic); OR-Tools' routing library
-improves it (a time dimension whose global span cost is the makespan, guided local
-search from that assignment within the rest of the budget); the better of the two is
-kept. One team is the paper's fixed-start open TSP and stays with :mod:`tour`.
+A min-max open vehicle-routing problem with one start per team, solved two ways in
+the time budget: OR-Tools' routing library (a time dimension whose global span cost is
+the makespan; savings for the first solution, then guided local search), and our own
+cluster-first search (k-means on the constellations seeded at the team starts, each
+cluster toured by :mod:`tour`'s heuristic). The better is kept and rebalanced:
+constellations move from the longest team to where another takes them cheapest while
+that shortens the makespan. OR-Tools wins on a block (30 constellations), our own
+search on a city (464), where the solver's search is too slow for the budget
+(docs/benchmarks.md). One team is the paper's fixed-start open TSP and stays with
+:mod:`tour`.
 """
 from __future__ import annotations
 
@@ -44,7 +48,7 @@ def route_teams(costs: list[np.ndarray], capture_s: float, time_budget_s: float 
                 points_ne: np.ndarray | None = None, starts_ne: np.ndarray | None = None) -> TeamRoutes:
     """``costs[t]``: team t's (n+1)x(n+1) leg times, node 0 its start, node i+1
     constellation i. ``points_ne`` (n, 2) and ``starts_ne`` (T, 2), the constellations'
-    and the teams' positions, seed the split (without them OR-Tools starts alone)."""
+    and the teams' positions, for our own search (without them, OR-Tools alone)."""
     t0 = time.perf_counter()
     if len(costs) == 1:
         r = tour.solve(costs[0], "auto", time_budget_s)
@@ -52,15 +56,56 @@ def route_teams(costs: list[np.ndarray], capture_s: float, time_budget_s: float 
                           time.perf_counter() - t0)
     first = None
     if points_ne is not None and starts_ne is not None:
-        first = cluster_first(costs, points_ne, starts_ne, 0.3 * time_budget_s)
-    left = time_budget_s - (time.perf_counter() - t0)
-    candidates = [(_polished(costs, _or_tools(costs, capture_s, left, first)), "or-tools")]
+        first = cluster_first(costs, points_ne, starts_ne, 0.2 * time_budget_s)
+    left = 0.8 * time_budget_s - (time.perf_counter() - t0)
+    candidates = [(_polished(costs, _or_tools(costs, capture_s, left)), "or-tools")]
     if first is not None:
         candidates.append((first, "cluster-first"))
     spans = [max(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)) for orders, _ in candidates]
     orders, method = candidates[int(np.argmin(spans))]
+    orders = rebalance(costs, orders, capture_s, t0 + time_budget_s)
     return TeamRoutes(orders, tuple(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)), method,
                       time.perf_counter() - t0)
+
+
+def rebalance(costs: list[np.ndarray], orders, capture_s: float, deadline: float) -> tuple[tuple[int, ...], ...]:
+    """Move constellations out of the longest team, each to its cheapest place in another
+    team, while that shortens the makespan (and time remains); the two tours polished
+    after each move."""
+    orders = [list(o) for o in orders]
+    while time.perf_counter() < deadline:
+        spans = [team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)]
+        longest = int(np.argmax(spans))
+        move = _best_move(costs, orders, spans, longest, capture_s)
+        if move is None:
+            break
+        i, team, place = move
+        cid = orders[longest].pop(i)
+        orders[team].insert(place, cid)
+        for t in (longest, team):
+            orders[t] = list(_polished([costs[t]], [orders[t]])[0])
+    return tuple(tuple(o) for o in orders)
+
+
+def _best_move(costs, orders, spans, longest: int, capture_s: float) -> tuple[int, int, int] | None:
+    """(index in the longest team, team, place) of the move that shortens the makespan most."""
+    best, move = max(spans), None
+    others = [t for t in range(len(costs)) if t != longest]
+    for i in range(len(orders[longest])):
+        rest = orders[longest][:i] + orders[longest][i + 1:]
+        left = team_cost_s(costs[longest], rest, capture_s)
+        if left >= best - 1e-9:
+            continue
+        v = orders[longest][i] + 1
+        for t in others:
+            c, path = costs[t], np.array([0] + [x + 1 for x in orders[t]])
+            nxt = np.append(path[1:], -1)
+            add = c[path, v] + np.where(nxt >= 0, c[v, np.maximum(nxt, 0)] - c[path, np.maximum(nxt, 0)], 0.0)
+            place = int(np.argmin(add))
+            span = max([left, spans[t] + add[place] + capture_s] + [spans[u] for u in others if u != t])
+            if span < best - 1e-9:
+                best, move = span, (i, t, place)
+    return move
 
 
 def _polished(costs: list[np.ndarray], orders) -> tuple[tuple[int, ...], ...]:
@@ -89,8 +134,7 @@ def cluster_first(costs: list[np.ndarray], points_ne: np.ndarray, starts_ne: np.
     return tuple(orders)
 
 
-def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float,
-              first: tuple[tuple[int, ...], ...] | None = None) -> list[list[int]]:
+def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float) -> list[list[int]]:
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     teams, n = len(costs), costs[0].shape[0] - 1
@@ -104,15 +148,10 @@ def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float,
     routing.AddDimensionWithVehicleTransits(callbacks, 0, horizon, True, "time")
     routing.GetDimensionOrDie("time").SetGlobalSpanCostCoefficient(SPAN_WEIGHT)
     params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.SAVINGS
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     params.time_limit.FromMilliseconds(max(10, int(time_budget_s * 1000)))
-    initial = None
-    if first is not None:
-        routing.CloseModelWithParameters(params)
-        initial = routing.ReadAssignmentFromRoutes([[teams + i for i in o] for o in first], True)
-    solution = (routing.SolveFromAssignmentWithParameters(initial, params) if initial is not None
-                else routing.SolveWithParameters(params))
+    solution = routing.SolveWithParameters(params)
     if solution is None:
         raise PlanningError(f"the routing solver found no split of {n} constellations among {teams} teams")
     orders = []
