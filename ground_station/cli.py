@@ -15,15 +15,25 @@ from .planner import make_plan
 
 def cmd_plan(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
-    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs),
-                     max_extent_m=args.max_extent)
+    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs) if args.uavs else None,
+                     max_extent_m=args.max_extent, min_team_separation_m=args.min_team_separation)
     Path(args.out).write_text(plan.to_json())
     if args.plot:
         plot_plan(plan, args.plot)
     p = plan.planner
-    print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations, "
-          f"leader path {plan.leader_path_m:.1f} m, tour cost {plan.cost_m:.1f} m "
-          f"({p.tour}{', optimal' if p.optimal else ''}, {p.time_s:.2f} s) -> {args.out}")
+    if len(plan.teams) == 1:
+        print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations of "
+              f"{plan.views} views, leader path {plan.leader_path_m:.1f} m, tour cost {plan.cost_m:.1f} m "
+              f"({p.tour}{', optimal' if p.optimal else ''}, {p.time_s:.2f} s) -> {args.out}")
+    else:
+        print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations of "
+              f"{plan.views} views, {len(plan.teams)} teams, makespan {plan.makespan_s:.1f} s ({p.tour}, "
+              f"{p.time_s:.2f} s) -> {args.out}")
+        for t in plan.teams:
+            waits = sum(leg.wait_s for leg in plan.legs if leg.to in t.order)
+            print(f"  team {t.id} (UAVs {', '.join(map(str, t.uavs))}): {len(t.order)} constellations, "
+                  f"{t.cost_s:.1f} s" + (f", {waits:.0f} s of waits to keep {plan.min_team_separation_m:g} m "
+                                        "from the other teams" if waits else ""))
     if plan.legs:
         worst = min(plan.legs, key=lambda leg: leg.min_overlap)
         print(f"  smooth legs: downward-camera overlap >= {worst.min_overlap:.0%} (worst on the leg to "
@@ -51,8 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's straight lines and formation jumps, tour by distance")
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
-    p.add_argument("--uavs", type=int, nargs=2, default=[1, 2], metavar=("LEADER", "FOLLOWER"),
-                   help="the MAVLink ids of the UAVs that fly it (default 1 2)")
+    p.add_argument("--uavs", type=int, nargs="+", metavar="ID",
+                   help="the MAVLink ids of the UAVs that fly it, one per scene start, leaders first in each team "
+                        "(default 1 2 ... d)")
+    p.add_argument("--min-team-separation", type=float, default=10.0, metavar="M",
+                   help="the least distance kept between UAVs of different teams along the plan (default 10 m)")
     p.add_argument("--max-extent", type=float, default=5000.0, metavar="M",
                    help="refuse a scene wider than this, before any work (default 5000 m)")
     p.set_defaults(func=cmd_plan)

@@ -53,11 +53,11 @@ def cmd_upload(args) -> int:
             print(f"mc-gs upload: {exc}", file=sys.stderr)
             return 1
         rec = _record(args)
-        rec.new_mission(mission_id, plan.scene, len(plan.order), plan.to_json())
+        rec.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
         rec.close()
         for uav, ack in sorted(acks.items()):
             print(f"agent {uav}: accepted as {ack.role} (multicover {ack.software_version})")
-        print(f"mission {mission_id}: {len(plan.order)} constellations uploaded")
+        print(f"mission {mission_id}: {len(plan.constellations)} constellations uploaded")
         return 0
     return _with_bus(args, body)
 

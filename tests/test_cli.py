@@ -74,3 +74,15 @@ def test_mc_gs_export_writes_map_data_and_refuses_a_too_large_scene(tmp_path):
     huge.write_text(yaml.safe_dump({**BASE, "cuboids": [{"center": [100000, 0], "size": [20, 12], "height_m": 10}]}))
     r = run("plan", str(huge), "--out", str(tmp_path / "x.json"))
     assert r.returncode == 2 and "more than the 5 km" in r.stderr and not (tmp_path / "x.json").exists()
+
+
+def test_mc_gs_plan_plans_teams_with_the_uavs_given(tmp_path):
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+                                    timeout=60)
+    out = tmp_path / "teams.json"
+    r = run("plan", "scenes/two_teams.yaml", "--out", str(out), "--uavs", "11", "12", "13", "14")
+    assert r.returncode == 0, r.stderr
+    assert "2 teams, makespan" in r.stdout and "team 1 (UAVs 13, 14)" in r.stdout
+    assert [t["uavs"] for t in json.loads(out.read_text())["teams"]] == [[11, 12], [13, 14]]
+    r = run("plan", "scenes/two_teams.yaml", "--out", str(tmp_path / "x.json"), "--uavs", "1", "2")
+    assert r.returncode == 2 and "uavs: 2 ids for the scene's 4 starts" in r.stderr
