@@ -63,12 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
-    cam, origin = None, PX4_SITL_HOME
+    cam, origin, views = None, PX4_SITL_HOME, 2
     if args.scene:
         from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
         start = [tuple(s) for scene in scenes for s in scene.start]
-        cam, origin = scenes[0].downward_camera, scenes[0].origin or PX4_SITL_HOME
+        cam, origin, views = scenes[0].downward_camera, scenes[0].origin or PX4_SITL_HOME, scenes[0].views
     n = args.vehicles or len(start)
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))
@@ -82,7 +82,7 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,
-                    boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights))
+                    boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights), team_size=views)
     try:
         params = parse_assignments(args.param)
         if args.offboard_loss_timeout is not None:

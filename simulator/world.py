@@ -54,6 +54,7 @@ class SimConfig:
     origin: Origin = PX4_SITL_HOME       # the mission frame's origin on the ground (the scene's origin)
     boot_stagger_s: float = 3.0          # vehicle N booted (N - 1) x this before the world's clock started
     pad_heights_m: tuple[float, ...] = ()   # each vehicle's take-off pad above the ground (default 0)
+    team_size: int = 2                   # the scene's views: UWB ranges within consecutive teams of this many
 
     def pad_height_m(self, i: int) -> float:
         return self.pad_heights_m[i] if i < len(self.pad_heights_m) else 0.0
@@ -85,13 +86,15 @@ class World:
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
         self._marks: dict[int, int] = {}
-        self._cam_pubs, self._uwb_pubs, self._fleet_of = [], [], []
+        self._cam_pubs, self._uwb_pubs, self._team_of = [], [], []
         self._update_views()
 
     def attach_bus(self, bus, keys_of_vehicle: list) -> None:
         """Start publishing UWB ranges and camera frames on ``bus`` (may come late),
-        each vehicle's under its own fleet's keys; UWB ranges only within a fleet."""
-        self._fleet_of = [k.fleet for k in keys_of_vehicle]
+        each vehicle's under its own fleet's keys; UWB ranges only within a team (each
+        fleet's vehicles in consecutive teams of the scene's views)."""
+        fleets = [k.fleet for k in keys_of_vehicle]
+        self._team_of = [(f, fleets[:i].count(f) // self.cfg.team_size) for i, f in enumerate(fleets)]
         self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
         self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
 
@@ -171,7 +174,7 @@ class World:
                                       float(deg[i, 0]), float(deg[i, 1]), float(deg[i, 2] % 360.0)])
         if self._uwb_pubs and self._due("uwb", self.cfg.uwb_rate_hz):
             for i, j, r in uwb_ranges(s.pos, self.cfg.noise.uwb_white_m, self.rng):
-                if self._fleet_of[i] != self._fleet_of[j]:
+                if self._team_of[i] != self._team_of[j]:
                     continue
                 msg = UwbRange(t_s=self.t_s, uav_a=i + 1, uav_b=j + 1, range_m=r)
                 self._uwb_pubs[i].put(msg)

@@ -56,3 +56,14 @@ def test_uwb_ranges_stay_within_a_fleet_and_frames_need_flight(world):
     assert ranges and {(m.uav_a, m.uav_b) for m in ranges} == {(1, 2)}, "no ranges across fleets"
     assert np.allclose([m.range_m for m in ranges], 10.0)
     assert not [k for k, _ in bus.sent if "camera" in k], "no frames on the ground"
+
+
+def test_uwb_ranges_stay_within_a_team(tmp_path):
+    w = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0), (0.0, 20.0), (0.0, 30.0)), team_size=2,
+                        port_offset=free_tcp_port() % 2000 + 5000, gcs_link=False, speed=200.0,
+                        noise=NoiseSettings.off(), out_dir=str(tmp_path)))
+    bus = StandInBus()
+    w.attach_bus(bus, [Keys("a")] * 4)
+    w.run(threading.Event(), sim_duration_s=1.0)
+    w.close()
+    assert {(m.uav_a, m.uav_b) for k, m in bus.sent if "uwb" in k} == {(1, 2), (3, 4)}, "teams of two"
