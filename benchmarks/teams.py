@@ -84,6 +84,7 @@ def cluster_first(costs, consts, starts, budget_s: float) -> float:
 
 
 def or_tools_alone(costs, budget_s: float) -> float:
+    """OR-Tools without our own search (its two first solutions, each half the time)."""
     return team_routes.route_teams(costs, team_timeline.CAPTURE_S, budget_s).makespan_s
 
 

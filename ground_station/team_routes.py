@@ -3,7 +3,8 @@ the makespan: the longest team's flight time (paper III, d = T k UAVs).
 
 A min-max open vehicle-routing problem with one start per team, solved two ways in
 the time budget: OR-Tools' routing library (a time dimension whose global span cost is
-the makespan; savings for the first solution, then guided local search), and our own
+the makespan; guided local search from two first solutions, the cheapest global arc
+and the most constrained path, for diversity), and our own
 cluster-first search (k-means on the constellations seeded at the team starts, each
 cluster toured by :mod:`tour`'s heuristic). The better is kept and rebalanced:
 constellations move from the longest team to where another takes them cheapest while
@@ -24,6 +25,7 @@ from protocol.errors import PlanningError
 from . import tour
 
 TICKS_PER_S = 100               # the routing solver works in integers: centiseconds
+FIRST_SOLUTIONS = ("GLOBAL_CHEAPEST_ARC", "PATH_MOST_CONSTRAINED_ARC")
 SPAN_WEIGHT = 100               # the makespan against the sum of the teams' times (the tie-break)
 
 
@@ -58,9 +60,13 @@ def route_teams(costs: list[np.ndarray], capture_s: float, time_budget_s: float 
     if points_ne is not None and starts_ne is not None:
         first = cluster_first(costs, points_ne, starts_ne, 0.2 * time_budget_s)
     left = 0.8 * time_budget_s - (time.perf_counter() - t0)
-    candidates = [(_polished(costs, _or_tools(costs, capture_s, left)), "or-tools")]
+    found = [_or_tools(costs, capture_s, left / len(FIRST_SOLUTIONS), way) for way in FIRST_SOLUTIONS]
+    candidates = [(_polished(costs, orders), "or-tools") for orders in found if orders is not None]
     if first is not None:
         candidates.append((first, "cluster-first"))
+    if not candidates:
+        raise PlanningError(f"the routing solver found no split of {costs[0].shape[0] - 1} constellations among "
+                            f"{len(costs)} teams within {time_budget_s:g} s: give a longer --time-budget")
     spans = [max(team_cost_s(c, o, capture_s) for c, o in zip(costs, orders)) for orders, _ in candidates]
     orders, method = candidates[int(np.argmin(spans))]
     orders = rebalance(costs, orders, capture_s, t0 + time_budget_s)
@@ -134,7 +140,9 @@ def cluster_first(costs: list[np.ndarray], points_ne: np.ndarray, starts_ne: np.
     return tuple(orders)
 
 
-def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float) -> list[list[int]]:
+def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float,
+              first_solution: str) -> list[list[int]] | None:
+    """OR-Tools' routes (None: no solution within the time)."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     teams, n = len(costs), costs[0].shape[0] - 1
@@ -148,12 +156,12 @@ def _or_tools(costs: list[np.ndarray], capture_s: float, time_budget_s: float) -
     routing.AddDimensionWithVehicleTransits(callbacks, 0, horizon, True, "time")
     routing.GetDimensionOrDie("time").SetGlobalSpanCostCoefficient(SPAN_WEIGHT)
     params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.SAVINGS
+    params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first_solution)
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     params.time_limit.FromMilliseconds(max(10, int(time_budget_s * 1000)))
     solution = routing.SolveWithParameters(params)
     if solution is None:
-        raise PlanningError(f"the routing solver found no split of {n} constellations among {teams} teams")
+        return None
     orders = []
     for t in range(teams):
         index, order = routing.Start(t), []
