@@ -89,9 +89,10 @@ def or_tools_alone(costs, budget_s: float) -> float:
 
 
 def makespans() -> None:
-    print("(b) makespan (legs and captures, s), planned within the budget; gap to OR-Tools at 30 s")
-    print(f"    {'scene':<11s} {'teams':>5s} {'planned':>9s} {'vs 1 team':>9s} {'time s':>7s} {'30 s best':>10s} "
-          f"{'gap':>6s} {'cluster-first':>14s} {'OR-Tools alone':>16s}")
+    print("(b) makespan (legs and captures, s) planned within the budget, with the waits that keep the teams apart;")
+    print("    the routing alone (no waits) against OR-Tools at 30 s and against each search alone in the same 1 s")
+    print(f"    {'scene':<11s} {'teams':>5s} {'planned':>9s} {'vs 1 team':>9s} {'time s':>7s} {'routing':>8s} "
+          f"{'30 s best':>10s} {'gap':>6s} {'cluster-first':>14s} {'OR-Tools alone':>16s}")
     for path in ("scenes/city_block.yaml", "scenes/large_city.yaml"):
         one = None
         for teams in (1, 2, 4):
@@ -106,12 +107,14 @@ def makespans() -> None:
                 print(f"    {Path(path).stem:<11s} {teams:5d} {span:9.1f} {1.0:9.2f} {plan_s:7.2f}")
                 continue
             consts, starts, costs = _costs(doc, teams)
+            routing = max(team_routes.team_cost_s(c, t.order, team_timeline.CAPTURE_S) for c, t in zip(costs, plan.teams))
             pts, st = np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts])
             best = min(team_routes.route_teams(costs, team_timeline.CAPTURE_S, 30.0, pts, st).makespan_s,
                        or_tools_alone(costs, 30.0))
             own, alone = cluster_first(costs, consts, starts, 1.0), or_tools_alone(costs, 1.0)
-            print(f"    {Path(path).stem:<11s} {teams:5d} {span:9.1f} {span / one:9.2f} {plan_s:7.2f} {best:10.1f} "
-                  f"{(span / best - 1) * 100:5.1f}% {own:9.1f} ({own / span:.2f}x) {alone:9.1f} ({alone / span:.2f}x)")
+            print(f"    {Path(path).stem:<11s} {teams:5d} {span:9.1f} {span / one:9.2f} {plan_s:7.2f} {routing:8.1f} "
+                  f"{best:10.1f} {(routing / best - 1) * 100:5.1f}% {own:9.1f} ({own / routing:.2f}x) "
+                  f"{alone:9.1f} ({alone / routing:.2f}x)")
     print("    targets: 2 teams on city_block <= 0.55 of one team; within 2 % of the 30 s best; planning <= 2 s")
 
 

@@ -119,6 +119,14 @@ def _recorded_plan(rec: MissionRecord, mission):
         return None
 
 
+def _team_bars(progress: Progress, bars: dict[int, int], teams: list) -> None:
+    """One progress bar per team, when the mission has several."""
+    for p in teams if len(teams) > 1 else ():
+        if p.team not in bars:
+            bars[p.team] = progress.add_task(f"  team {p.team}", total=p.constellations)
+        progress.update(bars[p.team], completed=p.captured)
+
+
 def team_lines(rec: MissionRecord, mission) -> list[str]:
     """Each team's progress, when the mission has several."""
     progress = rec.team_progress(mission.id)
@@ -150,13 +158,15 @@ def cmd_status(args) -> int:
         mission = rec.latest_mission()
         task = progress.add_task("constellations", total=mission.steps_total if mission else 0,
                                  completed=mission.captured if mission else 0)
+        teams: dict[int, int] = {}                     # team id -> its progress bar (several teams)
 
         def on_event(e: MissionEvent) -> None:
             rec.add_event(e)
             m = rec.mission(e.mission_id)
             if m is not None:
                 progress.update(task, total=m.steps_total, completed=m.captured)
-            if e.kind in ("mission_complete", "aborted") and args.until_done:
+                _team_bars(progress, teams, rec.team_progress(m.id))
+            if args.until_done and m is not None and m.state in ("complete", "aborted"):
                 done.set()
 
         def on_status(s: AgentStatus) -> None:
