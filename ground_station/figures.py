@@ -138,7 +138,8 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
                 ax.plot(t, ref, ":", color=st["color"], lw=1.0, alpha=0.8)
             axes[2].plot(t, -every[u].pos[:, 2], **{**st, "label": None})
             axes[3].plot(t, unwrap(every[u].att_deg[:, 2]), **{**st, "label": None})
-        axes[3].plot(t, unwrap(lead_ref[:, 2]), ":", color="0.3", lw=1.0)
+        near = (lead_ref[:, 2] - lead.att_deg[:, 2] + 180.0) % 360.0 - 180.0      # the reference beside the flight
+        axes[3].plot(t, unwrap(lead.att_deg[:, 2]) + near, ":", color="0.3", lw=1.0)
     axes[0].plot([], [], ":", color="0.3", label="references (leader: its pose; followers: leader + offset)")
     for ax, name in zip(axes, ("north [m]", "east [m]", "height [m]", "yaw [deg]")):
         ax.set_ylabel(name)
@@ -192,8 +193,8 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
                    label=f"planned separation {plan.min_team_separation_m:g} m")
         ax.set_ylim(0, min(float(np.nanmax(gap)), 10 * plan.min_team_separation_m) * 1.05)
         ax.set_xlabel("time [s]")
-        ax.set_ylabel("distance [m]")
-        ax.legend(loc="upper right", fontsize=8)
+        ax.set_ylabel("distance [m] (up to 10x the separation)")
+        ax.legend(loc="lower right", fontsize=8)
         _mark_captures([ax], cap_t)
         ax.set_title("The teams apart (ground truth)")
         _save(fig, run / "team_distance.png", out)
