@@ -92,7 +92,7 @@ def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None)
     for col in ("uav", "role", "phase", "mode", "step", "north m", "east m", "alt m", "speed m/s",
                 "formation err m", "link", "peer", "localization"):
         table.add_column(col)
-    plan = _recorded_plan(rec, mission)
+    plan = rec.plan(mission.id) if mission else None
     uavs = plan.uavs if plan is not None else (1, 2)
     leaders = {t.uavs[0] for t in plan.teams} if plan is not None else {1}
     rows = live.values() if live else [s for u in uavs if (s := rec.last_status(u))]
@@ -108,15 +108,6 @@ def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None)
 
 
 _COL = {"uav_id": "uav", "autopilot_mode": "mode"}
-
-
-def _recorded_plan(rec: MissionRecord, mission):
-    from protocol.errors import PlanError
-    from protocol.plan import parse_plan_text
-    try:
-        return parse_plan_text(rec.plan_json(mission.id), "recorded plan") if mission else None
-    except PlanError:
-        return None
 
 
 def _team_bars(progress: Progress, bars: dict[int, int], teams: list) -> None:

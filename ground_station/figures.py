@@ -118,7 +118,7 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
     from .run_report import GNSS_TOL_M, fleet_tracks, read_csv, team_distance, team_runs
     run = Path(run_dir)
     every = fleet_tracks(read_csv(run / "truth.csv"))
-    teams = team_runs(run, plan, every, read_csv(run / "captures.csv"), GNSS_TOL_M)
+    teams = team_runs(run, plan, every, {}, GNSS_TOL_M, verdicts)
     style = _styles(plan)
     cap_t = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
     t = every[plan.uavs[0]].t

@@ -50,8 +50,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     starts = [np.asarray(scene.start[t * k:(t + 1) * k], float) for t in range(scene.teams)]
     poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), k, 2)
     yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), k)
-    times = [tour.leg_times(s, poses, np.zeros(k), yaws, limits.speed_m_s, limits.accel_m_s2,   # facing north
-                            limits.yaw_rate_rad_s) for s in starts] if smooth or scene.teams > 1 else []
+    times = _leg_times(starts, poses, yaws, limits) if smooth or scene.teams > 1 else []
     dist = [tour.leg_costs(s, poses) for s in starts]
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
@@ -78,6 +77,14 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
     fence = max(draft.farthest_from_start(u)[0] for u in draft.uavs) + FENCE_MARGIN_M
     return parse_plan(replace(draft, fence_m=round(fence, 1)).to_doc())
+
+
+def _leg_times(starts: list[np.ndarray], poses: np.ndarray, yaws: np.ndarray, limits: TransitionLimits):
+    """Every team's leg times (the UAVs start facing north): between constellations computed once."""
+    k = poses.shape[1]
+    args = (limits.speed_m_s, limits.accel_m_s2, limits.yaw_rate_rad_s)
+    first = tour.leg_times(starts[0], poses, np.zeros(k), yaws, *args)
+    return [first] + [tour.with_start(first, s, poses, np.zeros(k), yaws, *args) for s in starts[1:]]
 
 
 def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],

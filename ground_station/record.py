@@ -63,6 +63,7 @@ class MissionRecord:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(SCHEMA)
+        self._plans: dict[str, Plan | None] = {}      # parsed once per mission
 
     @contextmanager
     def _tx(self):
@@ -78,6 +79,7 @@ class MissionRecord:
 
     def new_mission(self, mission_id: str, scene: str, steps_total: int, plan_json: str) -> None:
         now = time.time()
+        self._plans.pop(mission_id, None)
         with self._tx() as db:
             db.execute("INSERT OR REPLACE INTO missions VALUES (?, ?, ?, 'uploaded', ?, ?, ?)",
                        (mission_id, scene, now, steps_total, plan_json, now))
@@ -106,24 +108,26 @@ class MissionRecord:
 
     def _every_team_done(self, db, mission_id: str) -> bool:
         """Each team's leader has said its part of the mission is complete."""
-        plan = self._plan(db, mission_id)
+        plan = self.plan(mission_id)
         if plan is None:
             return True
         done = {r[0] for r in db.execute("SELECT DISTINCT uav FROM events WHERE mission_id = ? AND "
                                          "kind = 'mission_complete'", (mission_id,))}
         return {t.uavs[0] for t in plan.teams} <= done
 
-    @staticmethod
-    def _plan(db, mission_id: str) -> Plan | None:
-        row = db.execute("SELECT plan_json FROM missions WHERE id = ?", (mission_id,)).fetchone()
-        try:
-            return parse_plan_text(row[0], "recorded plan") if row else None
-        except PlanError:
-            return None
+    def plan(self, mission_id: str) -> Plan | None:
+        """The mission's recorded plan (None: no such mission, or not a plan this version reads)."""
+        if mission_id not in self._plans:
+            row = self._db.execute("SELECT plan_json FROM missions WHERE id = ?", (mission_id,)).fetchone()
+            try:
+                self._plans[mission_id] = parse_plan_text(row[0], "recorded plan") if row else None
+            except PlanError:
+                self._plans[mission_id] = None
+        return self._plans[mission_id]
 
     def team_progress(self, mission_id: str) -> list[TeamProgress]:
         """Each team's captured constellations of its own, in the plan's teams."""
-        plan = self._plan(self._db, mission_id)
+        plan = self.plan(mission_id)
         if plan is None:
             return []
         done = {r[0] for r in self._db.execute("SELECT DISTINCT constellation FROM captures WHERE mission_id = ?",

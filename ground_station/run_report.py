@@ -209,18 +209,21 @@ class TeamRun:
         return np.linalg.norm(self.error_vec, axis=-1)
 
 
-def team_runs(run: Path, plan: Plan, every: dict[int, Track], caps: dict, abs_tol_m: float) -> list[TeamRun]:
+def team_runs(run: Path, plan: Plan, every: dict[int, Track], caps: dict, abs_tol_m: float,
+              verdicts: list[CaptureVerdict] | None = None) -> list[TeamRun]:
+    """Each team's run; ``verdicts``: the captures already judged (default: judged here)."""
     out = []
     for ti, team in enumerate(plan.teams):
-        verdicts = judge_captures(plan, caps, every, abs_tol_m, ti)
+        verdicts_ti = ([v for v in verdicts if v.team == ti] if verdicts is not None
+                       else judge_captures(plan, caps, every, abs_tol_m, ti))
         lead = every[team.uavs[0]]
-        offsets, steps = active_offsets(plan, lead.t, verdicts, recorded_formation(run, plan, ti), ti)
+        offsets, steps = active_offsets(plan, lead.t, verdicts_ti, recorded_formation(run, plan, ti), ti)
         targets = np.array([plan.by_id[team.order[s]].poses[0].ne for s in steps])
         holding = (np.linalg.norm(lead.pos[:, :2] - targets, axis=1) < 1.0 + abs_tol_m) & (
             np.linalg.norm(lead.vel[:, :2], axis=1) < 0.3)
         err = np.stack([every[u].pos[:, :2] - lead.pos[:, :2] - offsets[:, j] for j, u in enumerate(team.uavs[1:])],
                        axis=1)
-        out.append(TeamRun(ti, team.uavs, verdicts, offsets, steps, holding, err))
+        out.append(TeamRun(ti, team.uavs, verdicts_ti, offsets, steps, holding, err))
     return out
 
 

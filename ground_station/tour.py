@@ -47,16 +47,33 @@ def leg_times(start: np.ndarray, poses: np.ndarray, start_yaw: np.ndarray, yaws:
     """(n+1)x(n+1) flight times of smooth transitions (:mod:`protocol.transition`) of k
     UAVs, the leader first: the longest UAV path flown rest to rest under the speed and
     acceleration limits, or the heading turn, whichever takes longer."""
-    pts = np.concatenate([start[None], poses], axis=0)            # (n+1, k, 2)
-    y = np.concatenate([start_yaw[None], yaws], axis=0)            # (n+1, k) rad
-    leader, offsets = pts[:, 0], pts[:, 1:] - pts[:, :1]           # (n+1, 2), (n+1, k-1, 2)
-    out = np.zeros((len(pts), len(pts)))
-    for i in range(len(pts)):                                     # one row at a time: memory stays small
-        scale = np.max([path_scale_m(leader - leader[i], np.broadcast_to(offsets[i, m], offsets[:, m].shape),
-                                     offsets[:, m]) for m in range(offsets.shape[1])], axis=0)
-        out[i] = np.maximum(trapezoid_duration_s(scale, speed_m_s, accel_m_s2),
-                            turn_duration_s(np.broadcast_to(y[i], y.shape), y, yaw_rate_rad_s))
+    pts, y = _nodes(start, poses, start_yaw, yaws)
+    return np.array([_time_row(pts, y, i, speed_m_s, accel_m_s2, yaw_rate_rad_s)   # a row at a time: memory
+                     for i in range(len(pts))])                                 # stays small
+
+
+def with_start(times: np.ndarray, start: np.ndarray, poses: np.ndarray, start_yaw: np.ndarray, yaws: np.ndarray,
+               speed_m_s: float, accel_m_s2: float, yaw_rate_rad_s: float) -> np.ndarray:
+    """:func:`leg_times` from another start: only the start's row is new (the rest, between
+    constellations, is every team's; a tour never returns to node 0, so its column is kept)."""
+    pts, y = _nodes(start, poses, start_yaw, yaws)
+    out = times.copy()
+    out[0] = _time_row(pts, y, 0, speed_m_s, accel_m_s2, yaw_rate_rad_s)
     return out
+
+
+def _nodes(start, poses, start_yaw, yaws) -> tuple[np.ndarray, np.ndarray]:
+    """Every node's positions (n+1, k, 2) and headings (n+1, k), node 0 the start."""
+    return np.concatenate([start[None], poses], axis=0), np.concatenate([start_yaw[None], yaws], axis=0)
+
+
+def _time_row(pts: np.ndarray, y: np.ndarray, i: int, speed_m_s: float, accel_m_s2: float,
+              yaw_rate_rad_s: float) -> np.ndarray:
+    leader, offsets = pts[:, 0], pts[:, 1:] - pts[:, :1]           # (n+1, 2), (n+1, k-1, 2)
+    scale = np.max([path_scale_m(leader - leader[i], np.broadcast_to(offsets[i, m], offsets[:, m].shape),
+                                 offsets[:, m]) for m in range(offsets.shape[1])], axis=0)
+    return np.maximum(trapezoid_duration_s(scale, speed_m_s, accel_m_s2),
+                      turn_duration_s(np.broadcast_to(y[i], y.shape), y, yaw_rate_rad_s))
 
 
 def path_cost(cost: np.ndarray, order: np.ndarray) -> float:

@@ -42,3 +42,15 @@ def _instance(n, seed):
     lead = rng.uniform(0, 300, (n, 2))
     poses = np.stack([lead, lead + rng.uniform(-8, 8, (n, 2))], 1)
     return tour.leg_costs(np.array([[0.0, 0.0], [0.0, 10.0]]), poses)
+
+
+def test_another_start_changes_only_the_start_row_of_the_leg_times():
+    import math
+    rng = np.random.default_rng(4)
+    poses = rng.uniform(0, 100, (7, 2, 2))
+    yaws = rng.uniform(-math.pi, math.pi, (7, 2))
+    args = (np.zeros(2), yaws, 4.5, 1.2, math.radians(30))
+    a, b = np.array([[0.0, 0.0], [0.0, 10.0]]), np.array([[50.0, -20.0], [50.0, -10.0]])
+    direct = tour.leg_times(b, poses, *args)
+    moved = tour.with_start(tour.leg_times(a, poses, *args), b, poses, *args)
+    assert np.array_equal(moved[:, 1:], direct[:, 1:]), "what a tour from b can use is the same"

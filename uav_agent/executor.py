@@ -221,9 +221,8 @@ class MissionExecutor:
         if self.role == "leader" and d.formation is not None:
             own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
         now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
-        closing = any(float(np.linalg.norm(r[:, None] - others[None], axis=-1).min()) < sep and
-                      float(np.linalg.norm(r[:, None] - others[None], axis=-1).min())
-                      < float(np.linalg.norm(p - others, axis=-1).min()) - 0.05 for r, p in zip(own, now))
+        least = lambda pts: float(np.linalg.norm(np.atleast_2d(pts)[:, None] - others[None], axis=-1).min())
+        closing = any((ahead := least(r)) < sep and ahead < least(p) - 0.05 for r, p in zip(own, now))
         if not closing:
             self.separation_hold = None
             return
@@ -382,9 +381,8 @@ class MissionExecutor:
         ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))   # now, then the horizon
         d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
         d.yaw_rad = float(ref["leader_yaw"][0])
-        offs, yaws = ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])
-        d.formation = np.concatenate([np.concatenate([offs[:, j], yaws[:, j:j + 1]], axis=1)
-                                      for j in range(offs.shape[1])], axis=1)
+        rows = np.concatenate([ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])[..., None]], axis=2)
+        d.formation = rows.reshape(len(rows), -1)             # per follower: offset north, east, yaw
 
     def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, list[float]]:
         """Every follower's offset and heading a leg starts from."""
