@@ -30,7 +30,7 @@ from ground_station.constellation import Limits, plan_constellations, solve_view
 from ground_station.surfaces import partition, visible_segments  # noqa: E402
 from ground_station.planner import make_plan  # noqa: E402
 from protocol.plan import TransitionLimits  # noqa: E402
-from protocol.scene import load_scene, parse_scene  # noqa: E402
+from protocol.scene import parse_scene  # noqa: E402
 
 SCENE = {"name": "bench", "flight_altitude_m": 50,
          "camera": {"focal_length_mm": 4.7, "aperture_deg": 60, "resolution_px": 1024},

@@ -34,6 +34,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"  team {t.id} (UAVs {', '.join(map(str, t.uavs))}): {len(t.order)} constellations, "
                   f"{t.cost_s:.1f} s" + (f", {waits:.0f} s of waits to keep {plan.min_team_separation_m:g} m "
                                         "from the other teams" if waits else ""))
+    if plan.battery is not None:
+        _print_sorties(plan)
     if plan.legs:
         worst = min(plan.legs, key=lambda leg: leg.min_overlap)
         print(f"  smooth legs: downward-camera overlap >= {worst.min_overlap:.0%} (worst on the leg to "
@@ -45,6 +47,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 MIN_LEG_OVERLAP = 0.5
+
+
+def _print_sorties(plan) -> None:
+    """Each team's sorties: time and margin against the battery less its reserve."""
+    b = plan.battery
+    budget = b.endurance_s * (1.0 - b.reserve)
+    print(f"  battery: {b.endurance_s:.0f} s hover, {b.reserve:.0%} reserve ({budget:.0f} s a sortie), "
+          f"{b.swap_s:.0f} s a swap")
+    for t in plan.teams:
+        who = f"team {t.id}: " if len(plan.teams) > 1 else ""
+        for i, (sortie, ts) in enumerate(zip(t.sorties, t.sortie_times_s)):
+            print(f"  {who}sortie {i + 1}: {len(sortie)} constellation{'s' * (len(sortie) != 1)}, {ts:.0f} s, "
+                  f"margin {budget - ts:.0f} s")
+        print(f"  {who}{len(t.sorties)} sorties, {(t.cost_s or 0.0) / 60:.1f} min with the swaps")
 
 
 def build_parser() -> argparse.ArgumentParser:

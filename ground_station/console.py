@@ -47,17 +47,19 @@ def cmd_upload(args) -> int:
     mission_id = args.mission_id or new_mission_id(plan)
 
     def body(ctx, gs: GroundStation) -> int:
+        rec = _record(args)
+        held = rec.held(mission_id)
         try:
-            acks = gs.upload(plan, mission_id, timeout_s=args.timeout)
+            acks = gs.upload(plan, mission_id, timeout_s=args.timeout, captured=held)
         except LinkError as exc:
             print(f"mc-gs upload: {exc}", file=sys.stderr)
             return 1
-        rec = _record(args)
         rec.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
         rec.close()
         for uav, ack in sorted(acks.items()):
             print(f"agent {uav}: accepted as {ack.role} (multicover {ack.software_version})")
-        print(f"mission {mission_id}: {len(plan.constellations)} constellations uploaded")
+        print(f"mission {mission_id}: {len(plan.constellations)} constellations uploaded"
+              + (f"; the record holds {len(held)} of them captured: the mission goes on after them" if held else ""))
         return 0
     return _with_bus(args, body)
 
@@ -86,11 +88,29 @@ def cmd_mission_command(args) -> int:
     return _with_bus(args, body)
 
 
+def cmd_swap(args) -> int:
+    """The operator's battery swap on the simulated vehicles (on the ground, disarmed)."""
+    rec = _record(args)
+    mission = rec.latest_mission()
+    uavs = args.uavs or (list(rec.plan(mission.id).uavs) if mission and rec.plan(mission.id) else [1, 2])
+    rec.close()
+
+    def body(ctx, gs: GroundStation) -> int:
+        try:
+            gs.swap_batteries(uavs, timeout_s=args.timeout)
+        except LinkError as exc:
+            print(f"mc-gs swap: {exc}", file=sys.stderr)
+            return 1
+        print(f"batteries swapped on {', '.join(map(str, uavs))}: `mc-gs start` begins the next sortie")
+        return 0
+    return _with_bus(args, body)
+
+
 def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None) -> Table:
     mission = rec.latest_mission()
     table = Table(title=f"mission {mission.id} ({mission.scene}): {mission.state}" if mission else "no mission")
     for col in ("uav", "role", "phase", "mode", "step", "north m", "east m", "alt m", "speed m/s",
-                "formation err m", "link", "peer", "localization"):
+                "formation err m", "link", "peer", "localization", "battery"):
         table.add_column(col)
     plan = rec.plan(mission.id) if mission else None
     uavs = plan.uavs if plan is not None else (1, 2)
@@ -103,11 +123,16 @@ def status_table(rec: MissionRecord, live: dict[int, AgentStatus] | None = None)
                       g("phase"), g("autopilot_mode"), f"{g('step') + 1}/{g('steps_total')}",
                       f"{g('north_m'):.1f}", f"{g('east_m'):.1f}", f"{-g('down_m'):.1f}", f"{g('speed_m_s'):.2f}",
                       f"{g('formation_error_m'):.2f}", "ok" if g("link_ok") else "LOST",
-                      "ok" if g("peer_ok") else "LOST", g("localization"))
+                      "ok" if g("peer_ok") else "LOST", g("localization"), _battery_cell(g("battery_pct")))
     return table
 
 
 _COL = {"uav_id": "uav", "autopilot_mode": "mode"}
+SWAP_HINT = "home between two sorties: swap the batteries (mc-gs swap), then mc-gs start"
+
+
+def _battery_cell(pct) -> str:
+    return "" if pct is None or pct < 0 else f"{pct:.0f} %"
 
 
 def _team_bars(progress: Progress, bars: dict[int, int], teams: list) -> None:
@@ -136,6 +161,8 @@ def cmd_status(args) -> int:
             return 0
         console.print(status_table(rec))
         console.print(f"captured {mission.captured} of {mission.steps_total} constellations")
+        if mission.state == "landed":
+            console.print(SWAP_HINT)
         for line in team_lines(rec, mission):
             console.print("  " + line)
         for t, uav, kind, step, const, detail in rec.events(mission.id)[-args.events:]:
@@ -170,6 +197,9 @@ def cmd_status(args) -> int:
                 grid = Table.grid()
                 grid.add_row(table)
                 grid.add_row(progress)
+                latest = rec.latest_mission()
+                if latest is not None and latest.state == "landed":
+                    grid.add_row(SWAP_HINT)
                 view.update(grid)
                 time.sleep(0.25)
         return 0
@@ -192,6 +222,10 @@ def add_operation_commands(sub) -> None:
         p.add_argument("--mission", help="mission id (default: the latest in the record)")
         common(p)
         p.set_defaults(func=cmd_mission_command)
+    p = sub.add_parser("swap", help="swap the batteries of the simulated vehicles (each on the ground, disarmed)")
+    p.add_argument("--uavs", type=int, nargs="+", metavar="ID", help="which (default: every UAV of the latest mission)")
+    common(p)
+    p.set_defaults(func=cmd_swap)
     p = sub.add_parser("status", help="the mission's progress, from the record; --follow: live, recording")
     p.add_argument("--follow", action="store_true", help="follow live over zenoh and record events and status")
     p.add_argument("--until-done", action="store_true", help="with --follow: end when the mission ends")

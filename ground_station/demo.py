@@ -25,6 +25,7 @@ from protocol.mavlink_signing import write_signing_key
 from protocol.messages import MissionEvent
 from protocol.scene import load_scene
 
+from .battery_crew import BatteryCrew
 from .figures import plot_plan, plot_run
 from .launcher import Stack
 from .operations import GroundStation, new_mission_id, plan_agents
@@ -76,7 +77,7 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for pattern in ("truth.csv", "captures.csv", "relloc*.csv", "localization*.csv", "formation*.csv",
-                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json"):
+                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json", "battery.*"):
         for stale in out.glob(pattern):
             stale.unlink()
     scene = load_scene(args.scene)
@@ -107,22 +108,34 @@ def run_demo(args: argparse.Namespace) -> int:
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)
         captured: list[MissionEvent] = []
-        leaders, complete = {t.uavs[0] for t in plan.teams}, set()
+        leaders, complete, home = {t.uavs[0] for t in plan.teams}, {}, {}
+        crew = BatteryCrew(gs, plan, mission_id) if plan.battery is not None else None
 
         def on_event(e: MissionEvent) -> None:
             if e.mission_id not in (mission_id, ""):
                 return
             record.add_event(e)
+            if crew is not None:
+                crew.on_event(e)
+            if e.kind in ("sortie_complete", "battery_low") and e.uav_id in leaders:
+                print(f"  t={e.t_s:7.2f} s  UAV {e.uav_id}: {e.detail}", flush=True)
             if e.kind == "capture" and e.uav_id in leaders:
                 captured.append(e)
                 team = f"team {plan.teams[plan.team_index_of(e.constellation)].id}  " if len(plan.teams) > 1 else ""
                 print(f"  t={e.t_s:7.2f} s  {team}captured constellation {e.constellation:3d}  "
                       f"({len(captured)}/{len(plan.constellations)})", flush=True)
             if e.kind == "mission_complete":
-                complete.add(e.uav_id)
-                if complete >= leaders:
-                    done.set()
-        gs.follow(on_event, record.add_status)
+                complete[e.uav_id] = e.t_s
+            if e.kind == "sortie_complete":
+                home[e.uav_id] = e.t_s
+            if _finished(plan, complete, home):
+                done.set()
+
+        def on_status(s) -> None:
+            record.add_status(s)
+            if crew is not None:
+                crew.on_status(s)
+        gs.follow(on_event, on_status)
         record.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
         _upload(gs, plan, mission_id, stack, stop)
         gs.command("start", mission_id, plan_agents(plan))
@@ -133,6 +146,8 @@ def run_demo(args: argparse.Namespace) -> int:
                                 f"(see {out / 'logs'})")
             if time.monotonic() - wall0 > args.timeout:
                 raise LinkError(f"mission not complete after {args.timeout:.0f} s")
+            if crew is not None:
+                crew.work()
             done.wait(0.2)
         if stop.is_set():
             print("interrupted: stopping every process", file=sys.stderr)
@@ -151,6 +166,13 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"processes that did not stop cleanly: {bad}", file=sys.stderr)
     wall = time.monotonic() - wall0
     return report(out, plan, wall, args)
+
+
+def _finished(plan, complete: dict[int, float], home: dict[int, float]) -> bool:
+    """Every team's leader has completed its part; with sorties, every UAV is home after it."""
+    if not all(t.uavs[0] in complete for t in plan.teams):
+        return False
+    return plan.battery is None or all(home.get(u, -1.0) >= complete[t.uavs[0]] for t in plan.teams for u in t.uavs)
 
 
 def _upload(gs: GroundStation, plan, mission_id: str, stack: Stack, stop: threading.Event) -> None:
@@ -195,12 +217,23 @@ def report(out: Path, plan, wall_s: float, args) -> int:
         print(f"  teams never closer than {summary['min_team_distance_m']:.1f} m (planned separation "
               f"{plan.min_team_separation_m:g} m){'' if summary['teams_apart'] else ': TOO CLOSE'}")
         ok = ok and summary["teams_apart"]
+    if plan.battery is not None:
+        planned = {(t.id, i): ts for t in plan.teams for i, ts in enumerate(t.sortie_times_s)}
+        for f in summary.get("flights", []):
+            plan_s = planned.get((plan.teams[f["team"]].id, f["flight"] - 1))
+            print(f"  {'team %d ' % f['team'] if len(plan.teams) > 1 else ''}sortie {f['flight']}: {f['time_s']:.0f} s"
+                  + (f" (planned {plan_s:.0f} s)" if plan_s else "") + f", {len(f['captures'])} captures, battery "
+                  f"at landing {f['battery_at_landing_pct']} %")
+        lowest = min((v for v in summary["battery_min_pct"].values() if v is not None), default=None)
+        print(f"  lowest battery {lowest} % (reserve {summary['battery_reserve_pct']:g} %)"
+              + ("" if summary["battery_above_reserve"] else ": BELOW THE RESERVE"))
+        ok = ok and bool(summary["battery_above_reserve"])
     if len(plan.teams) == 1:
         print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
     for v in verdicts:
         if not v.ok:
             print(f"  team {v.team} step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
-    extra = " team_distance.png" if len(plan.teams) > 1 else ""
+    extra = (" team_distance.png" if len(plan.teams) > 1 else "") + (" battery.png" if plan.battery else "")
     print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png{extra} summary.json)")
     return 0 if ok else 1
 

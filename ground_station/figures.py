@@ -192,10 +192,38 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
         ax.axhline(plan.min_team_separation_m, color="tab:red", ls="--", lw=1,
                    label=f"planned separation {plan.min_team_separation_m:g} m")
         ax.set_ylim(0, min(float(np.nanmax(gap)), 10 * plan.min_team_separation_m) * 1.05)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("distance [m] (up to 10x the separation)")
-        ax.legend(loc="lower right", fontsize=8)
-        _mark_captures([ax], cap_t)
-        ax.set_title("The teams apart (ground truth)")
-        _save(fig, run / "team_distance.png", out)
+        _timeline(fig, ax, "distance [m] (up to 10x the separation)", "lower right", cap_t,
+                  "The teams apart (ground truth)", run / "team_distance.png", out)
+    if plan.battery is not None and (run / "battery.csv").exists():
+        _plot_battery(run, plan, every, verdicts, style, cap_t, out)
     return out
+
+
+def _plot_battery(run: Path, plan: Plan, every: dict, verdicts: list, style: dict, cap_t, out: list[Path]) -> None:
+    """battery.png: every UAV's charge over the mission, its flights shaded, the reserve."""
+    from .run_report import read_csv
+    from .sortie_report import flights
+    battery = read_csv(run / "battery.csv")
+    fig, ax = plt.subplots(figsize=(10, 4), dpi=110)
+    for u in plan.uavs:
+        sel = battery["uav"] == u
+        ax.plot(battery["t_s"][sel], battery["remaining_pct"][sel], **style[u])
+    for f in flights(plan, every, verdicts, battery):
+        ax.axvspan(f.takeoff_s, f.landing_s, color=TEAM_COLOURS[f.team % len(TEAM_COLOURS)], alpha=0.07)
+        ax.text(0.5 * (f.takeoff_s + f.landing_s), 102, f"sortie {f.index + 1}" if len(plan.teams) == 1
+                else f"team {f.team}: {f.index + 1}", ha="center", fontsize=8)
+    ax.axhline(100 * plan.battery.reserve, color="tab:red", ls="--", lw=1,
+               label=f"reserve {100 * plan.battery.reserve:g} %")
+    ax.set_ylim(0, 108)
+    _timeline(fig, ax, "battery [%]", "lower left", cap_t, "Batteries (simulator truth): flights shaded, a swap "
+              "between two", run / "battery.png", out)
+
+
+def _timeline(fig, ax, ylabel: str, legend_at: str, cap_t, title: str, path: Path, out: list[Path]) -> None:
+    """A one-axis figure over the mission's time: labels, legend, the captures, saved."""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.legend(loc=legend_at, fontsize=8)
+    _mark_captures([ax], cap_t)
+    ax.set_title(title)
+    _save(fig, path, out)

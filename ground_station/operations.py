@@ -7,6 +7,8 @@ import uuid
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from protocol import codec
 from protocol.errors import LinkError, ProtocolError
 from protocol.keys import Keys
@@ -54,10 +56,25 @@ class GroundStation:
             raise LinkError(f"{what} failed: " + "; ".join(problems))
         return acks
 
-    def upload(self, plan: Plan, mission_id: str, timeout_s: float = 5.0) -> dict[int, PlanAck]:
-        """Send the plan to every agent it names and collect their acknowledgements."""
-        msg = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+    def upload(self, plan: Plan, mission_id: str, timeout_s: float = 5.0,
+               captured: frozenset[int] | set[int] = frozenset()) -> dict[int, PlanAck]:
+        """Send the plan to every agent it names and collect their acknowledgements.
+        ``captured``: what the record holds of this mission id (agents go on after it)."""
+        msg = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json(),
+                                       captured=np.array(sorted(captured), float)))
         return self._ask_each(plan_agents(plan), self.keys.plan, msg, PlanAck, "the plan", timeout_s)
+
+    def swap_batteries(self, uavs: list[int], timeout_s: float = 3.0) -> None:
+        """The operator's battery swap on each simulated vehicle (only on the ground, disarmed);
+        LinkError naming each that refused or did not answer."""
+        from protocol.messages import BatterySwapAck
+        problems = []
+        for uav in uavs:
+            ack = self._ask(self.keys.battery_swap(uav), b"", BatterySwapAck, timeout_s)
+            if ack is None or not ack.accepted:
+                problems.append(f"vehicle {uav}: " + (ack.reason if ack else f"no answer within {timeout_s:g} s"))
+        if problems:
+            raise LinkError("battery swap failed: " + "; ".join(problems))
 
     def command(self, command: str, mission_id: str, agents: list[int], timeout_s: float = 3.0) -> dict[int, CommandAck]:
         msg = codec.encode(MissionCommand(mission_id=mission_id, command=command))

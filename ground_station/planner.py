@@ -13,6 +13,7 @@ from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DEFAULT_TRANSITIONS, T
 from protocol.geodesy import to_geodetic
 from protocol.scene import Origin, Scene
 
+from . import sorties as sortie_plan
 from . import team_routes, team_timeline, tour
 from .constellation import Limits, plan_constellations
 from .leg_check import check_legs
@@ -33,11 +34,11 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     One team: ``paper``, the tour minimises distance (the longest UAV leg, paper IV-B);
     ``smooth``, the flight time of the planned transitions, turns included. Several
     teams: the split and the orders minimise the makespan by the flight times, and
-    waits before legs keep the teams ``min_team_separation_m`` apart.
+    waits before legs keep the teams ``min_team_separation_m`` apart. With the scene's
+    ``battery``, each team's order is cut into sorties (:mod:`sorties`).
     """
     if transitions not in TRANSITION_MODES:
         raise PlanError(f"transitions: {transitions!r} is not one of {', '.join(TRANSITION_MODES)}")
-    _check_supported(scene)
     _check_extent(scene, max_extent_m)
     uavs = tuple(uavs) if uavs is not None else tuple(range(1, len(scene.start) + 1))
     if len(uavs) != len(scene.start):
@@ -50,20 +51,28 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     starts = [np.asarray(scene.start[t * k:(t + 1) * k], float) for t in range(scene.teams)]
     poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), k, 2)
     yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), k)
-    times = _leg_times(starts, poses, yaws, limits) if smooth or scene.teams > 1 else []
+    timed = smooth or scene.teams > 1 or scene.battery is not None
+    times = _leg_times(starts, poses, yaws, limits) if timed else []
     dist = [tour.leg_costs(s, poses) for s in starts]
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
+    model = (sortie_plan.SortieModel.of(scene.battery, scene.flight_altitude_m, team_timeline.CAPTURE_S)
+             if scene.battery is not None else None)
+    if model is not None:
+        sortie_plan.check_reachable(times, model, [c.id for c in consts])
     if scene.teams == 1:
         result = tour.solve(times[0] if smooth else dist[0], tour_method, time_budget_s)
-        teams = (Team(0, uavs, scene.start, tuple(result.order), round(result.cost, 3) if smooth else None),)
+        team = Team(0, uavs, scene.start, tuple(result.order), round(result.cost, 3) if smooth else None)
         info = PlannerInfo(result.method, result.optimal, "flight time (s)" if smooth else "distance (m)",
                            round(result.cost, 3), round(result.lower_bound, 3))
-        legs = _leg_checks(scene, starts[0], consts, result.order, limits) if smooth else ()
+        if model is not None:
+            team, info = _with_sorties(team, times[0], model, time_budget_s, info)
+        teams = (team,)
+        legs = _leg_checks(scene, starts[0], consts, team, limits) if smooth else ()
         makespan = None
     else:
         teams, legs, makespan, info = _plan_teams(scene, starts, consts, times, uavs, limits, time_budget_s,
-                                                  min_team_separation_m)
+                                                  min_team_separation_m, model)
     first = teams[0]
     leader_pts = np.concatenate([starts[0][:1], poses[list(first.order), 0]])
     draft = Plan(
@@ -72,6 +81,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         min_resolution_px_per_m=scene.min_resolution_px_per_m, limits=lim.for_plan(), transitions=transitions,
         transition=limits, legs=legs, cuboids=scene.cuboids, polygons=scene.polygons,
         downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
+        battery=scene.battery,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
         cost_m=round(sum(tour.path_cost(d, np.array(t.order, int)) for d, t in zip(dist, teams)), 3),
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
@@ -87,23 +97,42 @@ def _leg_times(starts: list[np.ndarray], poses: np.ndarray, yaws: np.ndarray, li
     return [first] + [tour.with_start(first, s, poses, np.zeros(k), yaws, *args) for s in starts[1:]]
 
 
+def _with_sorties(team: Team, times: np.ndarray, model, time_budget_s: float,
+                  info: PlannerInfo | None = None) -> tuple[Team, PlannerInfo | None]:
+    """The team's order cut into sorties (and, by the routing search, reordered)."""
+    s = sortie_plan.plan_sorties(team.order, times, model, time_budget_s)
+    team = replace(team, order=tuple(c for sortie in s.sorties for c in sortie), sorties=s.sorties,
+                   sortie_times_s=s.times_s, cost_s=s.total_s)
+    if info is not None:
+        info = replace(info, tour=f"{info.tour}, sorties by {s.method}", optimal=False,
+                       objective="mission time with sorties (s)", objective_value=s.total_s, lower_bound=None)
+    return team, info
+
+
 def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],
-                uavs: tuple[int, ...], limits: TransitionLimits, time_budget_s: float, separation_m: float):
-    """Several teams: the split and orders (:mod:`team_routes`), every leg checked, and
-    the waits that keep the teams apart (:mod:`team_timeline`)."""
+                uavs: tuple[int, ...], limits: TransitionLimits, time_budget_s: float, separation_m: float,
+                model=None):
+    """Several teams: the split and orders (:mod:`team_routes`), sorties with a battery,
+    every leg checked, and the waits that keep the teams apart (:mod:`team_timeline`)."""
     k = scene.views
     routes = team_routes.route_teams(times, team_timeline.CAPTURE_S, time_budget_s,
                                      np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts]))
-    steps = [[consts[i] for i in order] for order in routes.orders]
-    waits, tracks = team_timeline.separate(starts, steps, limits, separation_m)
+    teams = [Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order))
+             for t, order in enumerate(routes.orders)]
+    if model is not None:
+        teams = [_with_sorties(t, times[t.id], model, time_budget_s / len(teams))[0] for t in teams]
+    steps = [[consts[i] for i in t.order] for t in teams]
+    cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
+    waits, tracks = team_timeline.separate(starts, steps, limits, separation_m, sortie_starts=cuts,
+                                           ground_s=model.overhead_s + model.swap_s if model else 0.0)
     legs = []
-    for start, order, wait in zip(starts, routes.orders, waits):
+    for start, team, wait in zip(starts, teams, waits):
         legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3))
-                 for leg in _leg_checks(scene, start, consts, order, limits)]
-    teams = tuple(Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order),
-                       round(tracks[t].end_s, 3)) for t, order in enumerate(routes.orders))
-    makespan = round(max(tr.end_s for tr in tracks), 3)
-    info = PlannerInfo(routes.method, False, "makespan (s)", makespan, None)
+                 for leg in _leg_checks(scene, start, consts, team, limits)]
+    teams = tuple(replace(t, cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3))
+                  for t in teams)
+    makespan = round(max(t.cost_s for t in teams), 3)
+    info = PlannerInfo(routes.method + (", sorties" if model else ""), False, "makespan (s)", makespan, None)
     return teams, tuple(legs), makespan, info
 
 
@@ -125,17 +154,11 @@ def _geodetic(c: Constellation, origin: Origin, altitude_m: float) -> Constellat
                                   for p, a, o, h in zip(c.poses, lat, lon, alt)))
 
 
-def _check_supported(scene: Scene) -> None:
-    """What the scene format holds but this planner does not plan yet: a clear error."""
-    unsupported = [(scene.battery is not None, "battery: sorties are not planned yet")]
-    problems = [text for bad, text in unsupported if bad]
-    if problems:
-        raise PlanningError("this scene needs what the planner does not do yet: " + "; ".join(problems))
-
-
-def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], order,
+def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,
                 limits: TransitionLimits) -> tuple[Leg, ...]:
-    checks = check_legs(start, [consts[i] for i in order], scene.downward_camera, scene.flight_altitude_m, limits,
-                        scene.min_baseline_m)
+    """Every leg of the team checked; each sortie's first leg from the start."""
+    flights = team.sorties or (team.order,)
+    checks = [c for flight in flights for c in check_legs(start, [consts[i] for i in flight], scene.downward_camera,
+                                                           scene.flight_altitude_m, limits, scene.min_baseline_m)]
     return tuple(Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip)
                  for c in checks)

@@ -27,13 +27,14 @@ CREATE TABLE IF NOT EXISTS captures (
 CREATE TABLE IF NOT EXISTS agent_status (
   id INTEGER PRIMARY KEY AUTOINCREMENT, mission_id TEXT, uav INTEGER NOT NULL, t_s REAL, phase TEXT, mode TEXT,
   step INTEGER, steps_total INTEGER, north_m REAL, east_m REAL, down_m REAL, speed_m_s REAL,
-  formation_error_m REAL, link_ok INTEGER, peer_ok INTEGER, localization TEXT, wall REAL NOT NULL);
+  formation_error_m REAL, link_ok INTEGER, peer_ok INTEGER, localization TEXT, wall REAL NOT NULL,
+  battery_pct REAL);
 CREATE INDEX IF NOT EXISTS events_mission ON events (mission_id, id);
 CREATE UNIQUE INDEX IF NOT EXISTS events_once ON events (mission_id, uav, kind, t_s, step, constellation);
 CREATE INDEX IF NOT EXISTS status_uav ON agent_status (uav, id);
 """
 STATE_OF_EVENT = {"started": "flying", "paused": "paused", "resumed": "flying", "aborted": "aborted",
-                  "mission_complete": "complete"}
+                  "mission_complete": "complete", "sortie_complete": "landed"}
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ class MissionRecord:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(SCHEMA)
+        columns = {r[1] for r in self._db.execute("PRAGMA table_info(agent_status)")}
+        if "battery_pct" not in columns:                      # a record written before batteries
+            self._db.execute("ALTER TABLE agent_status ADD COLUMN battery_pct REAL")
         self._plans: dict[str, Plan | None] = {}      # parsed once per mission
 
     @contextmanager
@@ -98,7 +102,9 @@ class MissionRecord:
             state = STATE_OF_EVENT.get(e.kind)
             if e.kind == "mission_complete" and not self._every_team_done(db, e.mission_id):
                 state = None
-            if state and (e.kind != "started" or self._state(db, e.mission_id) in ("uploaded", "paused")):
+            if e.kind == "sortie_complete" and self._state(db, e.mission_id) == "complete":
+                state = None
+            if state and (e.kind != "started" or self._state(db, e.mission_id) in ("uploaded", "paused", "landed")):
                 db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?",
                            (state, time.time(), e.mission_id))
 
@@ -125,6 +131,19 @@ class MissionRecord:
                 self._plans[mission_id] = None
         return self._plans[mission_id]
 
+    def held(self, mission_id: str) -> frozenset[int]:
+        """The constellations this mission has captured by every UAV of the team that flies
+        each: a restarted mission goes on after them, never capturing one twice."""
+        plan = self.plan(mission_id)
+        rows = self._db.execute("SELECT constellation, uav FROM captures WHERE mission_id = ?", (mission_id,))
+        by: dict[int, set[int]] = {}
+        for cid, uav in rows:
+            by.setdefault(cid, set()).add(uav)
+        if plan is None:
+            return frozenset(by)
+        return frozenset(c for c, uavs in by.items()
+                         if c in plan.by_id and set(plan.teams[plan.team_index_of(c)].uavs) <= uavs)
+
     def team_progress(self, mission_id: str) -> list[TeamProgress]:
         """Each team's captured constellations of its own, in the plan's teams."""
         plan = self.plan(mission_id)
@@ -142,11 +161,11 @@ class MissionRecord:
     def add_status(self, s: AgentStatus) -> None:
         with self._tx() as db:
             db.execute("INSERT INTO agent_status (mission_id, uav, t_s, phase, mode, step, steps_total, north_m, "
-                       "east_m, down_m, speed_m_s, formation_error_m, link_ok, peer_ok, localization, wall) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       "east_m, down_m, speed_m_s, formation_error_m, link_ok, peer_ok, localization, wall, "
+                       "battery_pct) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                        (s.mission_id, s.uav_id, s.t_s, s.phase, s.autopilot_mode, s.step, s.steps_total, s.north_m,
                         s.east_m, s.down_m, s.speed_m_s, s.formation_error_m, int(s.link_ok), int(s.peer_ok),
-                        s.localization, time.time()))
+                        s.localization, time.time(), s.battery_pct))
 
     # ------------------------------------------------------------ reading
     def latest_mission(self) -> MissionSummary | None:

@@ -14,6 +14,8 @@ from protocol.downward_camera import footprint, polygon_overlap
 from protocol.messages import LOCALIZATION
 from protocol.plan import Plan, load_plan
 
+from .sortie_report import battery_summary, flights, working_mask
+
 
 SYNC_TOL_S = 0.1
 POS_TOL_M = 0.2
@@ -238,11 +240,12 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     t = every[plan.uavs[0]].t
     window = _mission_window(plan, every, verdicts)
     win = (t >= window[0]) & (t <= window[1])
+    working = {tr.team: win & working_mask(plan, tr.team, every[tr.uavs[0]], verdicts) for tr in teams}
     pooled = lambda f: np.concatenate([f(tr) for tr in teams]) if teams else np.zeros(0)
-    err = pooled(lambda tr: tr.errors[win].ravel())
-    err_hold = pooled(lambda tr: tr.errors[win & tr.holding].ravel())
-    err_transit = pooled(lambda tr: tr.errors[win & ~tr.holding].ravel())
-    overlap = _least_overlap(plan, every, win)
+    err = pooled(lambda tr: tr.errors[working[tr.team]].ravel())
+    err_hold = pooled(lambda tr: tr.errors[working[tr.team] & tr.holding].ravel())
+    err_transit = pooled(lambda tr: tr.errors[working[tr.team] & ~tr.holding].ravel())
+    overlap = _least_overlap(plan, every, working)
     lead0 = every[plan.uavs[0]]
     flown = float(np.linalg.norm(np.diff(lead0.pos[win, :2], axis=0), axis=1).sum()) if win.sum() > 1 else 0.0
     followers = [(tr, j, u) for tr in teams for j, u in enumerate(tr.uavs[1:])]
@@ -274,9 +277,13 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         "judged_from": "simulator ground truth (truth.csv, captures.csv)",
         **agent_timing(run, plan),
     }
+    battery = read_csv(run / "battery.csv") if (run / "battery.csv").exists() else {}
+    if len(battery.get("t_s", [])):
+        summary.update(battery_summary(plan, battery, flights(plan, every, verdicts, battery)))
     if len(plan.uavs) > 2:
         summary["views"] = plan.views
-        summary["formation_error_by_uav_m"] = {str(u): stats(tr.errors[win, j]) for tr, j, u in followers}
+        summary["formation_error_by_uav_m"] = {str(u): stats(tr.errors[working[tr.team], j])
+                                              for tr, j, u in followers}
         summary["captures_by_team"] = {str(plan.teams[tr.team].id): {
             "constellations": len(tr.verdicts), "captured": sum(1 for v in tr.verdicts if not math.isnan(v.t_s)),
             "within_tolerance": sum(1 for v in tr.verdicts if v.ok)} for tr in teams}
@@ -329,15 +336,18 @@ def _mission_window(plan: Plan, every: dict[int, Track], verdicts: list[CaptureV
     return min(starts), max(cap_times) if cap_times else float(every[plan.uavs[0]].t[-1])
 
 
-def _least_overlap(plan: Plan, every: dict[int, Track], win: np.ndarray) -> np.ndarray:
-    """At each time of the window, the least downward-camera overlap of any follower with its leader."""
+def _least_overlap(plan: Plan, every: dict[int, Track], working: dict[int, np.ndarray]) -> np.ndarray:
+    """At each time a team works (``working[team]``), the least downward-camera overlap of
+    any of its followers with its leader; every team's times one after the other."""
     cam = plan.downward_camera
     fp = lambda tr, k: footprint(cam, tr.pos[k], np.radians(tr.att_deg[k]))
-    ks = np.flatnonzero(win)
-    if not len(ks):
-        return np.zeros(0)
-    return np.min([[polygon_overlap(fp(every[team.uavs[0]], k), fp(every[u], k)) for k in ks]
-                   for team in plan.teams for u in team.uavs[1:]], axis=0)
+    per_team = []
+    for ti, team in enumerate(plan.teams):
+        ks = np.flatnonzero(working[ti])
+        if len(ks):
+            per_team.append(np.min([[polygon_overlap(fp(every[team.uavs[0]], k), fp(every[u], k)) for k in ks]
+                                    for u in team.uavs[1:]], axis=0))
+    return np.concatenate(per_team) if per_team else np.zeros(0)
 
 
 def _r(x: float) -> float | None:

@@ -3,7 +3,9 @@
 Each team's timeline, by the plan's own time model: at t = 0 every UAV at its start at
 the flight altitude; for each constellation, the leg's wait, the leg as the agents fly
 it (:class:`protocol.transition.Transition`), then the hold and capture. A team that is
-done lands where it captured last and counts no more once down. Where two UAVs of
+done lands where it captured last and counts no more once down. With sorties, the leg
+to a sortie's first constellation is the flight home, the time on the ground there
+(landing, swap, take-off) and the flight out; the last sortie ends with the flight home. Where two UAVs of
 different teams come closer than the separation, the team whose leg began later waits
 before that leg until the other team has finished its current step, until no two do.
 """
@@ -33,10 +35,12 @@ class TeamTrack:
     pos: np.ndarray
     leg_start_s: tuple[float, ...]
     done_s: tuple[float, ...]
+    home_s: float = 0.0                 # the flight home after the last capture (sorties)
 
     @property
     def end_s(self) -> float:
-        return self.done_s[-1] if self.done_s else 0.0
+        """When its last capture is done, or it is home after the last sortie."""
+        return (self.done_s[-1] if self.done_s else 0.0) + self.home_s
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """Positions (len(t), k, 2) at times ``t``: where it stopped until it has landed,
@@ -53,41 +57,77 @@ class TeamTrack:
 
 @dataclass(frozen=True)
 class PlannedLeg:
-    """One leg's motion from its start: times (n,), positions (n, k, 2), where it ends."""
+    """One leg's motion from its start: times (n,), positions (n, k, 2), where it ends.
+    A wait before the leg is spent at sample ``wait_at`` (0: where it starts; a sortie's
+    first leg: at the start after the take-off, as the agents wait)."""
     cid: int
     t_s: np.ndarray
     pos: np.ndarray
+    wait_at: int = 0
 
 
-def team_legs(start_ne, steps: list[Constellation], limits: TransitionLimits) -> list[PlannedLeg]:
-    """Every leg of a team as the agents fly it, from rest to rest (waits only shift them)."""
+def _flown(cid: int, a: np.ndarray, b: np.ndarray, yaws_a, yaws_b, limits: TransitionLimits) -> PlannedLeg:
+    """The formation from positions ``a`` (k, 2) to ``b``, rest to rest."""
+    leg = Transition.plan(0.0, a[0], b[0], a[1:] - a[0], b[1:] - b[0], yaws_a, yaws_b, limits.speed_m_s,
+                          limits.accel_m_s2, limits.yaw_rate_rad_s)
+    ts = np.append(np.arange(0.0, leg.duration_s, SAMPLE_S), leg.duration_s)
+    r = leg.sample(ts)
+    return PlannedLeg(cid, ts, np.concatenate([r["pos"][:, None], r["pos"][:, None] + r["offsets"]], axis=1))
+
+
+def _joined(first: PlannedLeg, ground_s: float, second: PlannedLeg) -> PlannedLeg:
+    """Home, on the ground for ``ground_s``, then out again: one leg."""
+    t = np.concatenate([first.t_s, first.t_s[-1] + ground_s + second.t_s])
+    return PlannedLeg(second.cid, t, np.concatenate([first.pos, second.pos]), wait_at=len(first.t_s))
+
+
+def team_legs(start_ne, steps: list[Constellation], limits: TransitionLimits, sortie_starts=frozenset(),
+              ground_s: float = 0.0) -> list[PlannedLeg]:
+    """Every leg of a team as the agents fly it, from rest to rest (waits only shift
+    them). ``sortie_starts``: the constellations a sortie after the first begins with;
+    ``ground_s``: the landing, swap and take-off between two sorties."""
     start = np.asarray(start_ne, float)
-    lead, offs, yaws, out = start[0], start[1:] - start[0], (0.0,) * len(start), []
+    rest = (0.0,) * len(start)                          # on the ground: facing north
+    here, yaws, out = start, rest, []
     for c in steps:
         pts = np.array([p.ne for p in c.poses])
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
-        leg = Transition.plan(0.0, lead, pts[0], offs, pts[1:] - pts[0], yaws, to_yaws, limits.speed_m_s,
-                              limits.accel_m_s2, limits.yaw_rate_rad_s)
-        ts = np.append(np.arange(0.0, leg.duration_s, SAMPLE_S), leg.duration_s)
-        r = leg.sample(ts)
-        out.append(PlannedLeg(c.id, ts, np.concatenate([r["pos"][:, None], r["pos"][:, None] + r["offsets"]], axis=1)))
-        lead, offs, yaws = pts[0], pts[1:] - pts[0], to_yaws
+        if c.id in sortie_starts and out:
+            out.append(_joined(_flown(c.id, here, start, yaws, rest, limits), ground_s,
+                               _flown(c.id, start, pts, rest, to_yaws, limits)))
+        else:
+            out.append(_flown(c.id, here, pts, yaws, to_yaws, limits))
+        here, yaws = pts, to_yaws
     return out
 
 
-def track_of(start_ne, legs: list[PlannedLeg], waits: dict[int, float], capture_s: float = CAPTURE_S) -> TeamTrack:
-    """The team's timeline: each leg after its wait, then the hold and capture."""
+def home_leg(start_ne, steps: list[Constellation], limits: TransitionLimits) -> PlannedLeg:
+    """The flight home after the last constellation."""
+    last = steps[-1]
+    start = np.asarray(start_ne, float)
+    return _flown(-1, np.array([p.ne for p in last.poses]), start,
+                  tuple(math.radians(p.yaw_deg) for p in last.poses), (0.0,) * len(start), limits)
+
+
+def track_of(start_ne, legs: list[PlannedLeg], waits: dict[int, float], capture_s: float = CAPTURE_S,
+             home: PlannedLeg | None = None) -> TeamTrack:
+    """The team's timeline: each leg after its wait, then the hold and capture; then the
+    flight ``home``, if any."""
     times, rows, starts, done, t = [np.zeros(1)], [np.asarray(start_ne, float)[None]], [], [], 0.0
     for leg in legs:
-        t += waits.get(leg.cid, 0.0)
-        starts.append(t)
-        times.append(t + leg.t_s)
-        rows.append(leg.pos)
-        t += leg.t_s[-1] + capture_s
+        wait, h = waits.get(leg.cid, 0.0), leg.wait_at
+        starts.append(t if h else t + wait)
+        times += [t + leg.t_s[:h], t + wait + leg.t_s[h:]]
+        rows += [leg.pos[:h], leg.pos[h:]]
+        t += wait + leg.t_s[-1] + capture_s
         times.append(np.array([t]))
         rows.append(leg.pos[-1:])
         done.append(t)
-    return TeamTrack(np.concatenate(times), np.concatenate(rows), tuple(starts), tuple(done))
+    if home is not None and legs:
+        times.append(t + home.t_s)
+        rows.append(home.pos)
+    return TeamTrack(np.concatenate(times), np.concatenate(rows), tuple(starts), tuple(done),
+                     float(home.t_s[-1]) if home is not None and legs else 0.0)
 
 
 def team_track(start_ne, steps: list[Constellation], limits: TransitionLimits, waits: dict[int, float],
@@ -127,15 +167,19 @@ def first_conflict(tracks: list[TeamTrack], separation_m: float) -> Closest | No
 
 
 def separate(starts: list, steps: list[list[Constellation]], limits: TransitionLimits, separation_m: float,
-             capture_s: float = CAPTURE_S) -> tuple[list[dict[int, float]], list[TeamTrack]]:
+             capture_s: float = CAPTURE_S, sortie_starts: list[frozenset] | None = None,
+             ground_s: float = 0.0) -> tuple[list[dict[int, float]], list[TeamTrack]]:
     """Waits before legs (per team, constellation id -> seconds) that keep every two UAVs
     of different teams ``separation_m`` apart along the planned timeline. At each
     conflict one of the two teams waits before its current leg until the other has
     finished its current step: the one whose wait puts the next conflict later (then
     the shorter makespan)."""
-    legs = [team_legs(s, st, limits) for s, st in zip(starts, steps)]
+    cuts = sortie_starts if sortie_starts is not None else [None] * len(steps)
+    legs = [team_legs(s, st, limits, cut or frozenset(), ground_s) for s, st, cut in zip(starts, steps, cuts)]
+    homes = [home_leg(s, st, limits) if cut is not None and st else None for s, st, cut in zip(starts, steps, cuts)]
     waits: list[dict[int, float]] = [{} for _ in steps]
-    tracks = [track_of(s, lg, w, capture_s) for s, lg, w in zip(starts, legs, waits)]
+    track = lambda t, w: track_of(starts[t], legs[t], w, capture_s, homes[t])
+    tracks = [track(t, w) for t, w in enumerate(waits)]
     c = first_conflict(tracks, separation_m)
     for _ in range(MAX_ROUNDS):
         if c is None:
@@ -149,7 +193,7 @@ def separate(starts: list, steps: list[list[Constellation]], limits: TransitionL
             clear = tracks[other].done_s[theirs] if theirs >= 0 else 0.0
             cid = steps[late][step].id
             w = {**waits[late], cid: waits[late].get(cid, 0.0) + max(WAIT_STEP_S, clear - tracks[late].leg_start_s[step])}
-            trial = tracks[:late] + [track_of(starts[late], legs[late], w, capture_s)] + tracks[late + 1:]
+            trial = tracks[:late] + [track(late, w)] + tracks[late + 1:]
             nxt = first_conflict(trial, separation_m)
             options.append(((nxt.t_s if nxt else math.inf), -max(tr.end_s for tr in trial), late, w, trial, nxt))
         if not options:

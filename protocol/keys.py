@@ -57,6 +57,10 @@ class Keys:
     def camera(self, uav: int | str) -> str:
         return f"{self.root}/sim/uav/{uav}/camera/down"
 
+    def battery_swap(self, uav: int | str) -> str:
+        """Queryable of the simulator: a get swaps vehicle ``uav``'s battery (the operator's hands)."""
+        return f"{self.root}/sim/uav/{uav}/battery/swap"
+
     def uwb(self, uav: int | str) -> str:
         return f"{self.root}/sim/uav/{uav}/uwb"
 

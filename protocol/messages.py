@@ -38,11 +38,13 @@ class Phase(StrEnum):
     ABORTED = "aborted"
     LANDING = "landing"
     FAILSAFE = "failsafe"
+    RETURNING = "returning"        # a sortie's end, or a low battery: the team flies home
+    LANDED = "landed"              # home between two sorties: the batteries to swap, then start
 
     @property
     def flying_mission(self) -> bool:
         """In the air and working through the plan."""
-        return self in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING)
+        return self in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING, Phase.RETURNING)
 
     @property
     def on_pose(self) -> bool:
@@ -63,6 +65,8 @@ class EventKind(StrEnum):
     WARNING = "warning"
     GEOFENCE_HOLD = "geofence_hold"            # a reference beyond the plan's fence: holding instead
     SEPARATION_HOLD = "separation_hold"        # a UAV of another team too close: holding instead
+    SORTIE_COMPLETE = "sortie_complete"        # the team is home and landed: swap the batteries, start
+    BATTERY_LOW = "battery_low"                # a team member's battery warning: the team goes home
 
 
 class Localization(StrEnum):
@@ -97,6 +101,8 @@ class UavState:
     phase: Phase
     pose_error_m: float = field(metadata={"min": 0.0})
     localization: Localization
+    battery_pct: float = field(default=-1.0, metadata={"min": -1.0, "max": 100.0})   # -1: not known
+    battery_low: bool = False               # the autopilot's battery warning (low or worse)
 
 
 @message("prediction")
@@ -124,6 +130,8 @@ class MissionPlan:
     mission_id: str = field(metadata={"max_len": 128})
     fleet: str = field(metadata={"max_len": 128})
     plan_json: str
+    captured: np.ndarray = field(default_factory=lambda: np.zeros(0), metadata={"shape": (None,)})
+    # the constellations the ground station's record holds for this mission id: they are not flown again
 
 
 @message("plan_ack")
@@ -190,6 +198,16 @@ class AgentStatus:
     peer_ok: bool
     localization: Localization
     dropped_messages: int = field(metadata={"min": 0})
+    battery_pct: float = field(default=-1.0, metadata={"min": -1.0, "max": 100.0})
+    sortie: int = field(default=0, metadata={"min": 0})          # the team's sortie under way (0 the first)
+
+
+@message("battery_swap_ack")
+class BatterySwapAck:
+    """The simulator's answer to an operator's battery swap (only on the ground, disarmed)."""
+    uav_id: int = field(metadata=_ID)
+    accepted: bool
+    reason: str
 
 
 @message("uwb_range")
@@ -231,4 +249,4 @@ class FeatureSet:
 
 
 CATALOGUE = (UavState, PredictedTrajectory, MissionPlan, PlanAck, MissionCommand, CommandAck,
-             CaptureOrder, MissionEvent, AgentStatus, UwbRange, DownwardFrame, FeatureSet)
+             CaptureOrder, MissionEvent, AgentStatus, BatterySwapAck, UwbRange, DownwardFrame, FeatureSet)

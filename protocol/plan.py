@@ -19,7 +19,7 @@ import numpy as np
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import PlanError
-from .scene import Camera, Cuboid, Footprint, Origin
+from .scene import Battery, Camera, Cuboid, Footprint, Origin
 
 VERSIONS = (1, 2)
 DEFAULT_UAVS = (1, 2)
@@ -125,6 +125,17 @@ class Team:
     start: tuple[tuple[float, float], ...]
     order: tuple[int, ...]
     cost_s: float | None = None
+    sorties: tuple[tuple[int, ...], ...] = ()      # the order cut into flights on one battery each
+    sortie_times_s: tuple[float, ...] = ()         # each sortie's planned time, take-off to landing
+
+    def sortie_of(self, cid: int) -> int:
+        """The index of the sortie that flies constellation ``cid`` (0 without sorties)."""
+        return next((i for i, s in enumerate(self.sorties) if cid in s), 0)
+
+    @property
+    def sortie_ends(self) -> frozenset[int]:
+        """The constellations after which the team flies home and lands."""
+        return frozenset(s[-1] for s in self.sorties if s)
 
 
 @dataclass(frozen=True)
@@ -161,11 +172,12 @@ class Plan:
     makespan_s: float | None = None
     min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M
     fence_m: float | None = None        # no UAV may be farther than this from its home (horizontally)
+    battery: Battery | None = None      # the scene's: its teams fly sorties
 
     # ------------------------------------------------------------ the whole fleet
     @property
     def version(self) -> int:
-        return 1 if self.views == 2 and len(self.teams) == 1 and self.origin is None else 2
+        return 1 if self.views == 2 and len(self.teams) == 1 and self.origin is None and self.battery is None else 2
 
     @property
     def uavs(self) -> tuple[int, ...]:
@@ -300,7 +312,8 @@ def parse_plan(doc: Any) -> Plan:
         makespan_s=_optional_number(d, "makespan_s"),
         min_team_separation_m=_read.number(d.get("min_team_separation_m", DEFAULT_MIN_TEAM_SEPARATION_M),
                                            "min_team_separation_m", lo=0.0),
-        fence_m=_fence(d["fence"]) if "fence" in d else None)
+        fence_m=_fence(d["fence"]) if "fence" in d else None,
+        battery=_battery(d["battery"]) if "battery" in d else None)
 
 
 def _is_int(v: Any) -> bool:
@@ -344,16 +357,39 @@ def _teams_v2(d: dict, views: int) -> tuple[Team, ...]:
     teams = []
     for i, t in enumerate(_read.list(d["teams"], "teams", 1)):
         key = f"teams[{i}]"
-        t = _read.mapping(t, key, {"id", "uavs", "start", "order", "cost_s", "sorties"}, {"uavs", "start", "order"})
+        t = _read.mapping(t, key, {"id", "uavs", "start", "order", "cost_s", "sorties", "sortie_times_s"},
+                          {"uavs", "start", "order"})
+        order = _order(t["order"], f"{key}.order")
+        sorties = _sorties(t.get("sorties", []), f"{key}.sorties", order)
+        times = tuple(_read.number(v, f"{key}.sortie_times_s[{j}]", lo=0.0)
+                      for j, v in enumerate(_read.list(t.get("sortie_times_s", []), f"{key}.sortie_times_s")))
+        if times and len(times) != len(sorties):
+            _read.fail(f"{key}.sortie_times_s", f"{len(times)} times for {len(sorties)} sorties")
         teams.append(Team(_read.integer(t.get("id", i), f"{key}.id", 0), _uav_ids(t["uavs"], f"{key}.uavs", views),
-                          _starts(t["start"], f"{key}.start", views), _order(t["order"], f"{key}.order"),
-                          _read.number(t["cost_s"], f"{key}.cost_s", lo=0.0) if "cost_s" in t else None))
+                          _starts(t["start"], f"{key}.start", views), order,
+                          _read.number(t["cost_s"], f"{key}.cost_s", lo=0.0) if "cost_s" in t else None,
+                          sorties, times))
     every = [u for t in teams for u in t.uavs]
     if len(set(every)) != len(every):
         _read.fail("teams", "a UAV is in more than one team")
     if "uavs" in d and sorted(_uav_ids(d["uavs"], "uavs")) != sorted(every):
         _read.fail("uavs", f"{d['uavs']!r} are not the teams' UAVs {every}")
     return tuple(teams)
+
+
+def _sorties(value: Any, key: str, order: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
+    """A team's sorties: lists of constellation ids that, in turn, make its order."""
+    sorties = tuple(_order(s, f"{key}[{j}]") for j, s in enumerate(_read.list(value, key)))
+    if sorties and (any(not s for s in sorties) or tuple(c for s in sorties for c in s) != order):
+        _read.fail(key, "the sorties must be non-empty and together make the team's order, in order")
+    return sorties
+
+
+def _battery(v: Any) -> Battery:
+    b = _read.obj(v, "battery")
+    return Battery(_read.number(b.get("endurance_s"), "battery.endurance_s", positive=True),
+                   _read.number(b.get("reserve", 0.2), "battery.reserve", 0.0, 0.9),
+                   _read.number(b.get("swap_s", 60.0), "battery.swap_s", 0.0))
 
 
 def _check_orders(teams: tuple[Team, ...], ids: set[int]) -> None:
@@ -520,7 +556,9 @@ def _plan_doc(p: Plan) -> dict:
     doc["uavs"] = list(p.uavs)
     if p.version == 2:
         doc["teams"] = [_drop_none({"id": t.id, "uavs": list(t.uavs), "start": [list(s) for s in t.start],
-                                    "order": list(t.order), "cost_s": t.cost_s}) for t in p.teams]
+                                    "order": list(t.order), "cost_s": t.cost_s,
+                                    "sorties": [list(s) for s in t.sorties] or None,
+                                    "sortie_times_s": list(t.sortie_times_s) or None}) for t in p.teams]
         doc["makespan_s"] = p.makespan_s
         doc["min_team_separation_m"] = p.min_team_separation_m
     doc["cuboids"] = [c.to_doc() for c in p.cuboids]
@@ -543,5 +581,7 @@ def _plan_doc(p: Plan) -> dict:
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}
+    if p.battery is not None:
+        doc["battery"] = vars(p.battery).copy()
     doc["planner"] = _drop_none(vars(p.planner).copy())
     return _drop_none(doc)

@@ -21,7 +21,7 @@ from protocol.scene import Origin
 
 from .mavlink_link import UdpLink
 from .mission_store import MissionStore
-from .parameters import (BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNING, OBL_LAND, OBL_RETURN,
+from .parameters import (BAT_LAND, BAT_RETURN, BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNING, OBL_LAND, OBL_RETURN,
                          ParamError, Parameters, from_wire, wire_value)
 
 log = logging.getLogger(__name__)
@@ -29,10 +29,14 @@ SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCE
            | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK)
 GEOFENCE = mav.MAV_SYS_STATUS_GEOFENCE
+BATTERY = mav.MAV_SYS_STATUS_SENSOR_BATTERY
+BAT_OK, BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 0, 1, 2, 3     # PX4's battery warnings
+CHARGE_STATE = (mav.MAV_BATTERY_CHARGE_STATE_OK, mav.MAV_BATTERY_CHARGE_STATE_LOW,
+                mav.MAV_BATTERY_CHARGE_STATE_CRITICAL, mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY)
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10     # MAVLink FTP: no files here (parameters come by PARAM_*)
 DEFAULT_INTERVALS_S = {
-    "offboard": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0},
-    "gcs": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0, 49: 10.0},
+    "offboard": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0, 147: 1.0},
+    "gcs": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0, 49: 10.0, 147: 1.0},
 }
 
 
@@ -57,6 +61,11 @@ class VehicleView:
     att: np.ndarray           # roll, pitch, yaw (rad)
     rates: np.ndarray
     on_ground: bool
+    battery_charge: float = 1.0      # the pack's remaining charge (fraction)
+    battery_v: float = 16.8
+    battery_a: float = 0.0
+    battery_used_mah: float = 0.0
+    battery_left_s: float = 0.0      # at the power drawn now
 
 
 @dataclass
@@ -101,6 +110,7 @@ class Autopilot:
         self.rejected: Counter[str] = Counter()
         self.landed_since_s: float | None = None
         self.capture_index = 0
+        self.battery_warning = BAT_OK
         self._last_view_t = 0.0
         self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
                            for link in links}
@@ -226,6 +236,9 @@ class Autopilot:
         if p[0] == 1.0:
             if not self.armed and not view.on_ground:
                 return mav.MAV_RESULT_DENIED
+            if not self.armed and self._battery_level(view) >= BAT_CRITICAL:
+                self._statustext("Arming denied: battery critical")
+                return mav.MAV_RESULT_DENIED
             if not self.armed:
                 self.armed, self.mode, self.hold_pos = True, px4.HOLD, view.pos.copy()
                 self.home_pos, self.fence_breached = view.pos.copy(), False
@@ -245,6 +258,8 @@ class Autopilot:
 
     def _set_mode(self, custom: int, view: VehicleView) -> int:
         if custom == px4.OFFBOARD:
+            if self.battery_warning >= BAT_CRITICAL and self.params["COM_LOW_BAT_ACT"] in (BAT_LAND, BAT_RETURN):
+                return mav.MAV_RESULT_DENIED              # the battery failsafe is flying it home or down
             sp = self.setpoint
             if (sp is None or view.t_s - sp.t_s > self.cfg.offboard_max_gap_s or self.stream_start_s is None
                     or view.t_s - self.stream_start_s < self.cfg.offboard_min_stream_s):
@@ -330,6 +345,7 @@ class Autopilot:
                                           or view.t_s - self.setpoint.t_s > self.params["COM_OF_LOSS_T"]):
             self._offboard_lost(view)
         self._check_fence(view)
+        self._check_battery(view)
         if self.mode == px4.OFFBOARD:
             return self._limited(*self._offboard(view, dt))
         if self.hold_pos is None:
@@ -393,6 +409,31 @@ class Autopilot:
             if action in (GF_HOLD, GF_RETURN, GF_LAND):
                 self._failsafe({GF_HOLD: px4.HOLD, GF_RETURN: px4.RTL, GF_LAND: px4.LAND}[action], view)
         self.fence_breached = out
+
+    def _battery_level(self, view: VehicleView) -> int:
+        p, charge = self.params, view.battery_charge
+        return (BAT_EMERGENCY if charge < p["BAT_EMERGEN_THR"] else BAT_CRITICAL if charge < p["BAT_CRIT_THR"]
+                else BAT_LOW if charge < p["BAT_LOW_THR"] else BAT_OK)
+
+    def _check_battery(self, view: VehicleView) -> None:
+        """PX4's battery failsafe: a warning when low; at critical COM_LOW_BAT_ACT (return
+        or land), at emergency land; each once, as the level is reached."""
+        level = self._battery_level(view)
+        if level <= self.battery_warning:
+            self.battery_warning = level if view.on_ground else self.battery_warning
+            return
+        self.battery_warning = level
+        action = int(self.params["COM_LOW_BAT_ACT"])
+        text = {BAT_LOW: "Low battery level! Return advised", BAT_CRITICAL: "Critical battery level!",
+                BAT_EMERGENCY: "Emergency battery level! Landing"}[level]
+        log.warning("vehicle %d: %s (%.0f %%)", self.sysid, text, 100 * view.battery_charge)
+        self._statustext(text)
+        if view.on_ground or level == BAT_LOW or action not in (BAT_LAND, BAT_RETURN):
+            return
+        if level == BAT_CRITICAL and action == BAT_RETURN and self.mode not in (px4.RTL, px4.LAND):
+            self._failsafe(px4.RTL, view)
+        elif (level == BAT_EMERGENCY or action == BAT_LAND) and self.mode != px4.LAND:
+            self._failsafe(px4.LAND, view)
 
     def _return(self, view: VehicleView) -> np.ndarray:
         """RTL: climb to RTL_RETURN_ALT above home (or stay higher), fly over home at
@@ -476,6 +517,13 @@ class Autopilot:
     def base_mode(self) -> int:
         return mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
 
+    def _battery_status(self, m, v: VehicleView):
+        f = _battery_status_fields(v)
+        left_s = max(int(v.battery_left_s), 1) if v.battery_left_s > 0 else 0      # 0: unknown
+        return m.battery_status_encode(0, mav.MAV_BATTERY_FUNCTION_ALL, mav.MAV_BATTERY_TYPE_LIPO, 32767,
+                                       f["voltages"], f["current_battery"], f["current_consumed"], -1,
+                                       f["battery_remaining"], left_s, CHARGE_STATE[self.battery_warning])
+
     def landed_state(self, view: VehicleView) -> int:
         if view.on_ground and not (self.armed and self.mode == px4.TAKEOFF):
             return mav.MAV_LANDED_STATE_ON_GROUND
@@ -506,9 +554,13 @@ class Autopilot:
             return m.gps_raw_int_encode(self._unix_us(v.t_s), 3, lat, lon, alt, 80, 120, speed, cog, 12)
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
             fence = GEOFENCE if self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0 else 0
-            healthy = SENSORS | (0 if self.fence_breached else GEOFENCE)
-            return m.sys_status_encode(SENSORS | GEOFENCE, SENSORS | fence, healthy, 200, 16000, 1000, 90,
-                                       0, 0, 0, 0, 0, 0)
+            healthy = SENSORS | (0 if self.fence_breached else GEOFENCE) | (
+                BATTERY if self.battery_warning < BAT_CRITICAL else 0)
+            return m.sys_status_encode(SENSORS | GEOFENCE | BATTERY, SENSORS | fence | BATTERY, healthy, 200,
+                                       int(v.battery_v * 1000), int(v.battery_a * 100),
+                                       int(round(100 * v.battery_charge)), 0, 0, 0, 0, 0, 0)
+        if msg_id == mav.MAVLINK_MSG_ID_BATTERY_STATUS:
+            return self._battery_status(m, v)
         if msg_id == mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return m.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state(v))
         if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
@@ -526,6 +578,14 @@ class Autopilot:
             return m.autopilot_version_encode(caps, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                               0, 0, 1000 + self.sysid)
         return None
+
+
+def _battery_status_fields(v: VehicleView, cells: int = 4) -> dict:
+    """BATTERY_STATUS as PX4 fills it: cell voltages (mV, unknown slots UINT16_MAX),
+    current (cA), consumed (mAh), remaining (%)."""
+    cell_mv = int(v.battery_v * 1000 / cells)
+    return {"voltages": [cell_mv] * cells + [65535] * (10 - cells), "current_battery": int(v.battery_a * 100),
+            "current_consumed": int(v.battery_used_mah), "battery_remaining": int(round(100 * v.battery_charge))}
 
 
 def _whole(param: float, invalid: int = 0) -> int:

@@ -15,6 +15,7 @@ from protocol.keys import Keys
 from protocol.mavlink_signing import load_signing_key
 from protocol.shell import ProcessContext, add_common_options, run_process
 
+from .battery import BatterySpec
 from .parameters import ParamError, Parameters, parse_assignments
 from .sensors import NoiseSettings
 from .world import SimConfig, World
@@ -56,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pad-heights", metavar="M,M,...",
                    help="each vehicle's take-off pad above the ground (metres, in vehicle order; default 0): "
                         "homes at different elevations")
+    p.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                   help="every pack's charge at the start (default 1: full)")
+    p.add_argument("--battery-endurance", type=float, metavar="S",
+                   help="hover time on a full pack (default: the scene's battery.endurance_s, or 1200 s)")
     p.add_argument("--sim-duration", type=float, metavar="S", help="stop after S simulated seconds")
     add_common_options(p)
     return p
@@ -63,12 +68,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
-    cam, origin, views = None, PX4_SITL_HOME, 2
+    cam, origin, views, battery = None, PX4_SITL_HOME, 2, BatterySpec()
     if args.scene:
         from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
         start = [tuple(s) for scene in scenes for s in scene.start]
         cam, origin, views = scenes[0].downward_camera, scenes[0].origin or PX4_SITL_HOME, scenes[0].views
+        if scenes[0].battery is not None:
+            battery = replace(battery, endurance_s=scenes[0].battery.endurance_s)
+    if args.battery_endurance is not None:
+        if args.battery_endurance <= 0:
+            raise ConfigError(f"--battery-endurance {args.battery_endurance:g}: must be positive")
+        battery = replace(battery, endurance_s=args.battery_endurance)
+    if not 0.0 <= args.battery_charge <= 1.0:
+        raise ConfigError(f"--battery-charge {args.battery_charge:g}: a fraction within 0-1")
     n = args.vehicles or len(start)
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))
@@ -82,7 +95,8 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,
-                    boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights), team_size=views)
+                    boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights), team_size=views,
+                    battery=battery, battery_charge=args.battery_charge)
     try:
         params = parse_assignments(args.param)
         if args.offboard_loss_timeout is not None:
@@ -119,6 +133,16 @@ def fleet_keys(ctx: ProcessContext, vehicles: int) -> list[Keys]:
     return [Keys(names[i // per]) for i in range(vehicles)]
 
 
+def _swap(world: World, i: int) -> bytes:
+    """The operator's battery swap on vehicle ``i`` (done at the world's next tick)."""
+    from protocol import codec
+    from protocol.messages import BatterySwapAck
+    refusal = world.swap_refusal(i)
+    if not refusal:
+        world.swaps.append(i)
+    return codec.encode(BatterySwapAck(uav_id=i + 1, accepted=not refusal, reason=refusal))
+
+
 def serve(ctx: ProcessContext) -> int:
     cfg = sim_config(ctx.args, ctx.settings.mavlink.signing_key_file)
     keys = fleet_keys(ctx, len(cfg.start_ne))
@@ -130,7 +154,9 @@ def serve(ctx: ProcessContext) -> int:
         if bus is not None:
             bus_holder.append(bus)
             world.attach_bus(bus, keys)
-            log.info("zenoh bus up: publishing UWB ranges and camera frames")
+            for i, k in enumerate(keys):
+                bus.queryable(k.battery_swap(i + 1), lambda payload, i=i: _swap(world, i))
+            log.info("zenoh bus up: publishing UWB ranges and camera frames, swapping batteries on request")
     threading.Thread(target=connect, name="bus-connect", daemon=True).start()
     mode = "lockstep" if cfg.lockstep else f"{cfg.speed:g}x real time"
     print(f"mc-sim: {len(cfg.start_ne)} vehicles, {mode}, MAVLink offboard links on UDP "

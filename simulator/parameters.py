@@ -19,6 +19,7 @@ REAL32, INT32 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32
 # offboard-loss and geofence actions, PX4's numbering (COM_OBL_RC_ACT, GF_ACTION)
 OBL_HOLD, OBL_RETURN, OBL_LAND = 5, 3, 4
 GF_NONE, GF_WARNING, GF_HOLD, GF_RETURN, GF_LAND = 0, 1, 2, 3, 5
+BAT_WARN, BAT_LAND, BAT_RETURN = 0, 2, 3       # COM_LOW_BAT_ACT: warn only; land; return (land at emergency)
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,12 @@ SPECS = (
               (GF_NONE, GF_WARNING, GF_HOLD, GF_RETURN, GF_LAND)),
     ParamSpec("GF_MAX_HOR_DIST", REAL32, 0.0, 0.0, 10000.0, "m", "geofence: horizontal distance from home (0: off)"),
     ParamSpec("GF_MAX_VER_DIST", REAL32, 0.0, 0.0, 1000.0, "m", "geofence: height above home (0: off)"),
+    ParamSpec("BAT_LOW_THR", REAL32, 0.15, 0.12, 0.5, "", "battery low below this charge: a warning"),
+    ParamSpec("BAT_CRIT_THR", REAL32, 0.07, 0.05, 0.25, "", "battery critical below this charge: COM_LOW_BAT_ACT"),
+    ParamSpec("BAT_EMERGEN_THR", REAL32, 0.05, 0.03, 0.1, "", "battery emergency below this charge: land"),
+    ParamSpec("COM_LOW_BAT_ACT", INT32, BAT_RETURN, 0, 3, "",
+              "battery failsafe: 0 warning, 2 land at critical, 3 return at critical and land at emergency",
+              (BAT_WARN, BAT_LAND, BAT_RETURN)),
     ParamSpec("COM_DISARM_LAND", REAL32, 1.0, -1.0, 20.0, "s", "disarm this long after landing (negative: never)"),
     ParamSpec("MAV_SYS_ID", INT32, 1, 1, 250, "", "MAVLink system id (takes effect at the next boot)"),
 )

@@ -1,5 +1,5 @@
 """The ground-truth record of a run (design.md run folder): truth.csv, captures.csv,
-camera.csv. Rows are flushed at least once a second and on close."""
+camera.csv, battery.csv. Rows are flushed at least once a second and on close."""
 from __future__ import annotations
 
 import csv
@@ -11,6 +11,7 @@ TRUTH_COLUMNS = ["t_s", "uav", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s"
 CAPTURE_COLUMNS = ["constellation", "t_s", "uav", "north_m", "east_m", "down_m", "yaw_deg",
                    "nav_error_m"]          # the largest horizontal GNSS bias of that UAV over the last minute
 CAMERA_COLUMNS = ["t_s", "uav", "north_m", "east_m", "down_m", "roll_deg", "pitch_deg", "yaw_deg"]
+BATTERY_COLUMNS = ["t_s", "uav", "remaining_pct", "voltage_v", "current_a"]
 
 
 class CsvLog:
@@ -42,7 +43,8 @@ class TruthLog:
         self.truth = CsvLog(self.folder / "truth.csv", TRUTH_COLUMNS)
         self.captures = CsvLog(self.folder / "captures.csv", CAPTURE_COLUMNS)
         self.camera = CsvLog(self.folder / "camera.csv", CAMERA_COLUMNS)
+        self.battery = CsvLog(self.folder / "battery.csv", BATTERY_COLUMNS)
 
     def close(self) -> None:
-        for log in (self.truth, self.captures, self.camera):
+        for log in (self.truth, self.captures, self.camera, self.battery):
             log.close()

@@ -19,6 +19,7 @@ from protocol.scene import Origin
 from protocol.messages import DownwardFrame, UwbRange
 
 from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
+from .battery import Batteries, BatterySpec
 from .camera import GroundRenderer
 from .mavlink_link import UdpLink
 from .quadrotor import QuadParams, QuadState, Quadrotors, euler_from_quat
@@ -55,6 +56,9 @@ class SimConfig:
     boot_stagger_s: float = 3.0          # vehicle N booted (N - 1) x this before the world's clock started
     pad_heights_m: tuple[float, ...] = ()   # each vehicle's take-off pad above the ground (default 0)
     team_size: int = 2                   # the scene's views: UWB ranges within consecutive teams of this many
+    battery: BatterySpec = field(default_factory=BatterySpec)
+    battery_charge: float = 1.0          # every pack's charge at the start
+    battery_rate_hz: float = 1.0
 
     def pad_height_m(self, i: int) -> float:
         return self.pad_heights_m[i] if i < len(self.pad_heights_m) else 0.0
@@ -76,13 +80,15 @@ class World:
         self._yaw_off = np.array([f.yaw_offset_rad for f in frames])
         self.nav = NavigationNoise(n, cfg.noise, self.rng)
         self.wind = Wind(n, cfg.noise, self.rng)
+        self.batteries = Batteries(cfg.battery, cfg.quad, n, cfg.battery_charge)
+        self.swaps: list[int] = []                   # vehicles whose pack the operator asked to swap
         self.t_s = 0.0
         self.autopilots = [self._autopilot(i) for i in range(n)]
         self.log = TruthLog(cfg.out_dir) if cfg.out_dir else None
         self.lockstep_misses = 0
         self.lockstep_waits = 0
         self._local_views: list[VehicleView] = []
-        self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0}
+        self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0, "battery": 0.0}
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
         self._marks: dict[int, int] = {}
@@ -137,6 +143,8 @@ class World:
         armed = np.array([ap.armed for ap in self.autopilots])
         self.quads.wind_m_s[:] = self.wind.step(self.cfg.tick_s)
         self.quads.step(dt, vel_sp, yaw_sp, armed, substeps)
+        self.batteries.step(self.cfg.tick_s, self.quads.state, self.quads.wind_m_s, armed)
+        self._swap_batteries()
         self.t_s = round(self.t_s + self.cfg.tick_s, 9)
         self.nav.step(self.cfg.tick_s)
         self._update_views()
@@ -155,7 +163,11 @@ class World:
         att = att.copy()
         att[:, 2] -= self._yaw_off
         omega, ground = s.omega.copy(), s.on_ground.tolist()
-        self._local_views = [VehicleView(self.t_s, local[i, 0], local[i, 1], att[i], omega[i], ground[i])
+        b = self.batteries
+        left = b.charge * b.capacity_j / np.maximum(b.voltage_v * b.current_a, 1e-3)
+        self._local_views = [VehicleView(self.t_s, local[i, 0], local[i, 1], att[i], omega[i], ground[i],
+                                         float(b.charge[i]), float(b.voltage_v[i]), float(b.current_a[i]),
+                                         float(b.used_mah[i]), float(left[i]))
                              for i in range(len(s.pos))]
 
     def _due(self, name: str, rate_hz: float) -> bool:
@@ -172,6 +184,11 @@ class World:
             for i in range(len(s.pos)):
                 self.log.truth.write([self.t_s, i + 1, *s.pos[i].tolist(), *s.vel[i].tolist(),
                                       float(deg[i, 0]), float(deg[i, 1]), float(deg[i, 2] % 360.0)])
+        if self.log and self._due("battery", self.cfg.battery_rate_hz):
+            b = self.batteries
+            for i in range(len(s.pos)):
+                self.log.battery.write([self.t_s, i + 1, float(100 * b.charge[i]), float(b.voltage_v[i]),
+                                        float(b.current_a[i])])
         if self._uwb_pubs and self._due("uwb", self.cfg.uwb_rate_hz):
             for i, j, r in uwb_ranges(s.pos, self.cfg.noise.uwb_white_m, self.rng):
                 if self._team_of[i] != self._team_of[j]:
@@ -198,6 +215,21 @@ class World:
             if self.log:
                 deg = np.degrees(self._euler[i])
                 self.log.camera.write([self.t_s, i + 1, *s.pos[i].tolist(), *map(float, deg)])
+
+    def swap_refusal(self, i: int) -> str:
+        """Why vehicle ``i``'s pack cannot be swapped now ('' if it can): only on the ground, disarmed."""
+        if not 0 <= i < len(self.autopilots):
+            return f"no vehicle {i + 1}"
+        if self.autopilots[i].armed or not bool(self.quads.state.on_ground[i]):
+            return f"vehicle {i + 1} is armed or in the air"
+        return ""
+
+    def _swap_batteries(self) -> None:
+        while self.swaps:
+            i = self.swaps.pop()
+            if not self.swap_refusal(i):
+                self.batteries.swap(i)
+                log.info("vehicle %d: battery swapped at t=%.1f", i + 1, self.t_s)
 
     def _on_capture(self, i: int, cap: Capture) -> None:
         s = self.quads.state

@@ -24,9 +24,10 @@ def _strategy_for(cls):
         if spec.kind is np.ndarray:
             cols = spec.shape[1] if spec.shape and len(spec.shape) == 2 and spec.shape[1] else 3
             cols *= 1 if spec.columns_multiple_of is None else 2     # e.g. two followers' formation
+            flat = spec.shape is not None and len(spec.shape) == 1
             parts[name] = st.integers(0, 60).flatmap(
-                lambda n, c=cols: st.lists(finite, min_size=n * c, max_size=n * c).map(
-                    lambda v, c=c: np.array(v, float).reshape(-1, c)))
+                lambda n, c=cols, flat=flat: st.lists(finite, min_size=n * c, max_size=n * c).map(
+                    lambda v, c=c, flat=flat: np.array(v, float).reshape(-1 if flat else (-1, c))))
         elif spec.kind is float:
             parts[name] = st.floats(spec.lo if spec.lo is not None else -1e9,
                                     spec.hi if spec.hi is not None else 1e9, allow_nan=False)

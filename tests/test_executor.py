@@ -36,25 +36,28 @@ def test_a_landed_mission_is_done_and_an_aborted_one_aborted():
     assert ex.decide(_ob(2.0, False, False)).phase == "aborted"
 
 
-def _holding_leader_with_follower_ages(ages_s) -> list:
+def _holding_leader_with_follower_ages(ages_s, acknowledges: bool = True) -> list:
     """The leader on its first pose, its follower holding too but heard with the given
-    ages (one per control step): the capture orders it gives."""
+    ages (one per control step): the capture orders it gives. The follower shows an
+    order it holds (``acknowledges``) as soon as it is given."""
     plan = make_plan(load_scene(DATA / "one_building.yaml"))
     settings = ExecutorSettings(horizon=10, period_s=0.05, mission=MissionSettings(), transitions="paper",
                                 transition=TransitionLimits())
     ex = MissionExecutor("leader", plan, "m1", settings)
     ex.phase, ex.ready_since = "transit", 0.0
     (north, east), yaw = ex.pose(0)
-    orders = []
+    orders, captured = [], []
     for k, age in enumerate(ages_s):
         t = 10.0 + 0.05 * k
+        phase = "capturing" if orders and acknowledges and not captured else "holding"
         fol = UavState(uav_id=2, t_s=t - age, north_m=0.0, east_m=0.0, down_m=-50.0, vn_m_s=0.0, ve_m_s=0.0,
-                       vd_m_s=0.0, yaw_deg=0.0, step=0, phase="holding", pose_error_m=0.0, localization="gnss")
+                       vd_m_s=0.0, yaw_deg=0.0, step=0, phase=phase, pose_error_m=0.0, localization="gnss")
         ob = Observation(t, np.array([north, 0, 0, east, 0, 0]), -plan.flight_altitude_m, yaw, True, True, True,
                          follower_states={2: fol})
         d = ex.decide(ob)
         orders += [d.capture_order] if d.capture_order else []
-    return orders
+        captured += [t] if d.capture_sequence else []
+    return (orders, captured) if not acknowledges else orders
 
 
 def test_a_slow_link_stalling_now_and_then_does_not_restart_the_hold():
@@ -62,6 +65,29 @@ def test_a_slow_link_stalling_now_and_then_does_not_restart_the_hold():
     orders = _holding_leader_with_follower_ages(stalling)
     assert len(orders) == 1 and orders[0].capture_t_s < 10.0 + 4.0, "a capture agreed within the 4 s"
     assert not _holding_leader_with_follower_ages([2.0] * 80), "a follower unheard for 2 s is not holding"
+
+
+def test_without_the_followers_word_that_it_holds_the_order_the_leader_orders_again_further_ahead():
+    orders, captured = _holding_leader_with_follower_ages([0.05] * 400, acknowledges=False)
+    leads = np.diff([o.capture_t_s for o in orders])
+    assert len(orders) == 6 and np.all(np.diff(leads) >= -1e-9), "each order later than the one before"
+    assert len(captured) == 1 and captured[0] >= orders[-1].capture_t_s - 1e-9, "then it captures regardless"
+
+
+def test_a_follower_does_not_take_an_order_that_came_too_late_to_acknowledge():
+    from protocol.messages import CaptureOrder, PredictedTrajectory
+    plan = make_plan(load_scene(DATA / "one_building.yaml"))
+    ex = MissionExecutor("follower", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
+                                                                  TransitionLimits()))
+    ex.phase = "transit"
+    pred = PredictedTrajectory(uav_id=1, t0_s=9.7, dt_s=0.05, step=0, down_m=-30.0, yaw_deg=0.0,
+                               states=np.zeros((10, 6)), formation=np.zeros((10, 3)))
+    order = lambda t: CaptureOrder(mission_id="m1", step=0, constellation=plan.order[0], capture_t_s=t)
+    ob = lambda o: Observation(10.0, np.zeros(6), -30.0, 0.0, True, True, True, leader_prediction=pred,
+                               capture_order=o)
+    late = ex.decide(ob(order(10.1)))                 # 0.1 s left, the leader is heard 0.3 s late
+    assert late.phase != "capturing" and late.capture_sequence is None, "not taken, not captured alone"
+    assert ex.decide(ob(order(10.6))).phase == "capturing", "an order with time enough is taken"
 
 
 def test_the_executor_flies_the_planned_dip():

@@ -70,7 +70,7 @@ def radio_link(request):
     """A namespace holding the router's end of the link: a plain veth pair, or (the
     parameter) a link with 100 ms delay and 5 % loss each way, emulated in user space
     on TUN devices (the kernel need not have tc netem). Yields (namespace, router
-    address, a function that cuts or restores the link)."""
+    address, a function that cuts or restores the link, whether it is the lossy one)."""
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root")
     n = os.getpid() % 250 + 1
@@ -80,8 +80,9 @@ def radio_link(request):
     cleanup = None
     try:
         _run("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
-        router_ip, link, cleanup = (_emulated if getattr(request, "param", False) else _veth)(ns, n)
-        yield ns, router_ip, link
+        lossy = bool(getattr(request, "param", False))
+        router_ip, link, cleanup = (_emulated if lossy else _veth)(ns, n)
+        yield ns, router_ip, link, lossy
     finally:
         if cleanup is not None:
             cleanup()
@@ -91,7 +92,7 @@ def radio_link(request):
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("radio_link", [False, True], ids=["plain-link", "delay-100ms-loss-5pct"], indirect=True)
 def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_link):
-    ns, router_ip, link = radio_link
+    ns, router_ip, link, lossy = radio_link
     config = tmp_path / "radio.yaml"
     config.write_text("bus:\n  lease_ms: 3000\ncontrol:\n  stale_prediction_periods: 20\n")
     stack = Stack(tmp_path / "run", fleet=f"net{os.getpid()}", config_file=str(config), router_host=router_ip,
@@ -99,7 +100,8 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
     bus = None
     try:
         stack.start_router()
-        stack.start_sim(SCENE, ["--speed", "1", "--no-gnss-error"])
+        speed = "1" if lossy else "2"                 # the emulated link's delays are wall time
+        stack.start_sim(SCENE, ["--speed", speed, "--no-gnss-error"])
         # the link's resilience, on exact navigation: relative localization off (over this link its
         # fixes pair late and the formation holds to about 0.2 m, docs/reliability.md)
         stack.start_agent(1, "leader", ["--relloc", "off"])
@@ -116,12 +118,13 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
         gs.command("start", mission, [1, 2], timeout_s=5.0)
         assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 200.0, 0.5)
         time.sleep(2.0)
-        link(False)                                   # the radio link is cut for 15 s
-        time.sleep(15.0)
+        link(False)                                   # the radio link is cut for 10 s (the lease is 3 s)
+        time.sleep(10.0)
         link(True)
         finish_after_outage(stack, gs, plan, done, 400.0)   # slow: every lost packet stalls the stream
-        summary, _ = summarize(stack.out_dir, gnss_error=False)
-        assert summary["captures_within_tolerance"] == summary["constellations"], "judged from ground truth"
+        summary, verdicts = summarize(stack.out_dir, gnss_error=False)
+        assert summary["captures_within_tolerance"] == summary["constellations"], \
+            [(v.constellation, v.problems) for v in verdicts if not v.ok]
     finally:
         if bus is not None:
             bus.close()

@@ -108,3 +108,10 @@ def test_a_plan_that_leaves_the_fence_is_refused_by_the_agent():
     ack = codec.decode(PlanAck, far_home.take(upload(plan=PLAN), None)[0])
     assert not ack.accepted and "from this UAV's home" in ack.reason, "measured from where the UAV really is"
     assert codec.decode(PlanAck, PlanDesk(1, "leader", (2,), KEYS, Peer().request).take(upload(), None)[0]).accepted
+
+
+def test_a_restarted_agent_goes_on_after_what_the_ground_stations_record_holds():
+    desk = PlanDesk(1, "leader", (2,), KEYS, Peer(captured=(1,)).request)
+    held = codec.encode(MissionPlan(mission_id="m1", fleet="t", plan_json=PLAN.to_json(), captured=np.array([3.0])))
+    ack, taken = desk.take(held, None)
+    assert codec.decode(PlanAck, ack).accepted and taken.captured == {1, 3}, "the record's and the team mate's"

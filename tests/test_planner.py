@@ -6,7 +6,7 @@ import pytest
 from conftest import DATA
 
 from ground_station.planner import make_plan
-from protocol.errors import MulticoverError, PlanningError
+from protocol.errors import MulticoverError
 from protocol.plan import parse_plan
 from protocol.scene import load_scene, parse_scene
 
@@ -25,13 +25,6 @@ def test_shipped_scenes_plan(name):
         assert len(p.constellations) >= 300
     again = parse_plan(json.loads(p.to_json()))
     assert again.order == p.order
-
-
-@pytest.mark.unit
-def test_what_the_planner_does_not_do_yet_is_a_clear_error():
-    with pytest.raises(PlanningError, match="the planner does not do yet") as err:
-        make_plan(parse_scene({**BASE, "battery": {"endurance_s": 600}}))
-    assert "battery: sorties are not planned yet" in str(err.value)
 
 
 @pytest.mark.unit

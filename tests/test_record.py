@@ -69,3 +69,32 @@ def test_a_mission_of_two_teams_is_complete_when_both_are_and_shows_each_teams_p
     rec.add_event(_event("mission_complete", 52.0, uav=plan.teams[1].uavs[0]))
     assert rec.mission("m1").state == "complete"
     rec.close()
+
+
+def test_the_record_holds_a_constellation_once_every_uav_of_its_team_captured_it(tmp_path):
+    from conftest import DATA
+
+    from ground_station.planner import make_plan
+    from protocol.scene import load_scene
+    plan = make_plan(load_scene(DATA / "one_building.yaml"))
+    rec = MissionRecord(tmp_path / "r.sqlite")
+    rec.new_mission("m1", plan.scene, len(plan.constellations), plan.to_json())
+    a, b = plan.order[:2]
+    rec.add_event(_event("capture", 10.0, 1, constellation=a, step=0))
+    rec.add_event(_event("capture", 10.0, 2, constellation=a, step=0))
+    rec.add_event(_event("capture", 20.0, 1, constellation=b, step=1))     # the follower's never came
+    assert rec.held("m1") == {a}
+    rec.add_event(_event("sortie_complete", 30.0))
+    assert rec.mission("m1").state == "landed"
+    rec.add_event(_event("started", 40.0))
+    assert rec.mission("m1").state == "flying", "the next sortie"
+    rec.close()
+    old = sqlite3.connect(tmp_path / "old.sqlite")
+    old.execute("CREATE TABLE agent_status (id INTEGER PRIMARY KEY, mission_id TEXT, uav INTEGER NOT NULL, t_s REAL, "
+                "phase TEXT, mode TEXT, step INTEGER, steps_total INTEGER, north_m REAL, east_m REAL, down_m REAL, "
+                "speed_m_s REAL, formation_error_m REAL, link_ok INTEGER, peer_ok INTEGER, localization TEXT, "
+                "wall REAL NOT NULL)")
+    old.close()
+    MissionRecord(tmp_path / "old.sqlite").close()                   # a record from before batteries
+    columns = {r[1] for r in sqlite3.connect(tmp_path / "old.sqlite").execute("PRAGMA table_info(agent_status)")}
+    assert "battery_pct" in columns

@@ -287,7 +287,8 @@ class Agent:
         yaw = self.frame.heading_to_mission(c.attitude_rad[2])
         above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
         vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
-                               above_home_m, self.frame.home_ned_m[:2])
+                               above_home_m, self.frame.home_ned_m[:2], c.battery_low,
+                               c.battery_critical and c.mode in (px4.RTL, px4.LAND))
         leader = self.peers[self.peer_ids[0]]
         peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
                           leader.prediction if self.role == Role.FOLLOWER else None,
@@ -349,7 +350,8 @@ class Agent:
         self.pubs.state.put(UavState(uav_id=self.id, t_s=tel.t_s, north_m=float(x[0]), east_m=float(x[3]),
                                      down_m=tel.down_m, vn_m_s=float(x[1]), ve_m_s=float(x[4]),
                                      vd_m_s=tel.vd_m_s, yaw_deg=math.degrees(yaw), step=step, phase=phase,
-                                     pose_error_m=float(err), localization=self.localization))
+                                     pose_error_m=float(err), localization=self.localization,
+                                     battery_pct=self.client.battery_pct, battery_low=self.client.battery_low))
         if tel.t_s - self.last_status_t >= self.ctx.settings.mission.status_period_s:
             self.last_status_t = tel.t_s
             ex = self.executor
@@ -360,7 +362,8 @@ class Agent:
                 down_m=tel.down_m, speed_m_s=float(math.hypot(x[1], x[4])), formation_error_m=float(err),
                 link_ok=self.client.link_ok, peer_ok=all(p.alive for p in self.peers.values()),
                 localization=self.localization,
-                dropped_messages=self.bus.dropped_total))
+                dropped_messages=self.bus.dropped_total, battery_pct=self.client.battery_pct,
+                sortie=ex.sortie if ex else 0))
 
     def _event(self, kind: EventKind, constellation: int, detail: str, step: int | None = None) -> None:
         if self.pubs is None:

@@ -70,6 +70,8 @@ class AutopilotClient:
         self.mode = 0
         self.armed = False
         self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
+        self.battery_pct = -1.0                             # BATTERY_STATUS (-1: not heard)
+        self.battery_state = mav.MAV_BATTERY_CHARGE_STATE_UNDEFINED
         self.position: Telemetry | None = None
         self.rejected: Counter[str] = Counter()
         self.attitude_rad = (0.0, 0.0, 0.0)
@@ -84,6 +86,17 @@ class AutopilotClient:
         self.system_time: tuple[int, int] | None = None     # SYSTEM_TIME: (time_unix_usec, time_boot_ms)
         self.timesync_rtt_s: float | None = None            # TIMESYNC: round trip to the autopilot
         self.timesync_boot_minus_mono_ns: int | None = None  # its boot clock minus this host's monotonic one
+
+    @property
+    def battery_low(self) -> bool:
+        """The autopilot's battery warning: low, critical or emergency."""
+        return self.battery_state in (mav.MAV_BATTERY_CHARGE_STATE_LOW, mav.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+                                      mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY)
+
+    @property
+    def battery_critical(self) -> bool:
+        """Critical or worse: the autopilot's own failsafe is taking the vehicle home or down."""
+        return self.battery_state in (mav.MAV_BATTERY_CHARGE_STATE_CRITICAL, mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY)
 
     # ------------------------------------------------------------ link
     @property
@@ -129,6 +142,9 @@ class AutopilotClient:
             self.attitude_t_s = msg.time_boot_ms / 1000.0
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
+        elif kind == "BATTERY_STATUS":
+            if -1 <= msg.battery_remaining <= 100:
+                self.battery_pct, self.battery_state = float(msg.battery_remaining), msg.charge_state
         elif kind == "GPS_GLOBAL_ORIGIN":
             if _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude):
                 self.ekf_origin = Origin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)

@@ -31,6 +31,8 @@ class VehicleFlags:
     in_air: bool
     above_home_m: float = 0.0
     home_ne: np.ndarray | None = None
+    battery_low: bool = False            # the autopilot's battery warning
+    battery_failsafe: bool = False       # critical: the autopilot's own failsafe flies it home or down
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,8 @@ class ControlStep:
                          leader_state=_leader_state(peer, executor), follower_states=peer.states,
                          others=peer.others, capture_order=peer.capture_order,
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
-                         home_ne=vehicle.home_ne)
+                         home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
+                         battery_failsafe=vehicle.battery_failsafe)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

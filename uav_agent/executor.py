@@ -30,8 +30,11 @@ FRESH_S = 0.5                  # the follower is holding only on a state younger
                                # twice its worst recent age, on a slower link)
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
+MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
+HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
+HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 
 
 @dataclass
@@ -53,6 +56,8 @@ class Observation:
     vd_m_s: float = 0.0                                      # filtered vertical speed
     above_home_m: float = 0.0                                # height above its own home (its take-off spot)
     home_ne: np.ndarray | None = None                        # its home in the mission frame (the fence's centre)
+    battery_low: bool = False                                # the autopilot's battery warning
+    battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
 
     @property
     def speed_m_s(self) -> float:
@@ -116,6 +121,9 @@ class MissionExecutor:
         self.paused_from: str | None = None
         self.hold_since: float | None = None
         self.capture_at: float | None = None
+        self.capture_lead = 0.0
+        self.orders_sent = 0
+        self.seen_armed: set[int] = set()
         self.capture_done: set[int] = set()
         self.streaming_since: float | None = None
         self.hold_pos: np.ndarray | None = None
@@ -129,6 +137,12 @@ class MissionExecutor:
         self.leg_step = -1
         self.follower_ages: deque[tuple[float, float]] = deque()
         self.step_started_s: float | None = None   # when the leader moved on to its current step
+        self.takeoff_step = 0                      # the step the team took off for (its first leg starts
+                                                   # from where the UAVs are)
+        ends = {c for s in team.sorties for c in s[-1:]}
+        self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in ends}    # then home, land
+        self.home_leg: Transition | None = None
+        self.home_since: float | None = None
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
 
     @property
@@ -145,6 +159,15 @@ class MissionExecutor:
         self.capture_done = {i for i, c in enumerate(self.steps) if c.id in captured_constellations}
         remaining = [i for i in range(len(self.steps)) if i not in self.capture_done]
         self.step = remaining[0] if remaining else len(self.steps) - 1
+
+    @property
+    def sortie(self) -> int:
+        """The team's sortie under way (or next, on the ground)."""
+        return self.team.sortie_of(self.steps[self.step].id)
+
+    @property
+    def remaining(self) -> int:
+        return len(self.steps) - len(self.capture_done)
 
     # ------------------------------------------------------------ helpers
     def pose(self, step: int | None = None) -> tuple[np.ndarray, float]:
@@ -179,11 +202,15 @@ class MissionExecutor:
         d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
-        if self.phase in (Phase.PLANNED, Phase.DONE, Phase.ABORTED, Phase.LANDING):
+        if ob.battery_failsafe and ob.in_air and self.phase not in (Phase.FAILSAFE, Phase.LANDING):
+            self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
+            d.events.append((EventKind.BATTERY_LOW, self._cid(), "battery critical: the autopilot's failsafe "
+                                                                "takes the vehicle home"))
+        if self.phase in (Phase.PLANNED, Phase.DONE, Phase.ABORTED, Phase.LANDING, Phase.LANDED, Phase.FAILSAFE):
             if self.phase == Phase.LANDING and ob.offboard and self._once(LAND, ob.t_s):
                 d.actions.append(LAND)
-            if self.phase == Phase.LANDING and not ob.armed and not ob.in_air:
-                self.phase = self.after_landing
+            if self.phase in (Phase.LANDING, Phase.FAILSAFE) and not ob.armed and not ob.in_air:
+                self._landed(d)
             d.ref_pos = None
             return self._finish(d)
         if self.phase != Phase.TAKEOFF and ob.armed and ob.in_air and not ob.offboard:
@@ -194,6 +221,8 @@ class MissionExecutor:
             self._takeoff(ob, d)
         elif self.phase == Phase.PAUSED:
             self._hold_here(ob, d, "paused")
+        elif self.phase == Phase.RETURNING:
+            self._return_home(ob, d)
         elif not ob.peer_alive:
             self._hold_here(ob, d, "peer lost")
             self.hold_since = None                     # the capture rule starts again
@@ -207,6 +236,88 @@ class MissionExecutor:
             self._keep_apart(ob, d)
             self._keep_inside_the_fence(ob, d)
         return self._finish(d)
+
+    # ------------------------------------------------------------ sorties
+    def _cid(self) -> int:
+        return self.steps[self.step].id
+
+    def _after_landing(self) -> Phase:
+        """Home with constellations left: landed between sorties; else done."""
+        return Phase.LANDED if self.remaining else Phase.DONE
+
+    def _landed(self, d: Decision) -> None:
+        self.phase, self.home_leg = self.after_landing, None
+        if self.phase == Phase.LANDED:
+            d.events.append((EventKind.SORTIE_COMPLETE, -1, f"home, {self.remaining} constellations left: swap "
+                                                            "the batteries, then start the next sortie"))
+        elif self.team.sorties and self.phase == Phase.DONE:
+            d.events.append((EventKind.SORTIE_COMPLETE, -1, "home: the mission is complete"))
+
+    def _go_home(self, d: Decision, reason: str) -> None:
+        """End the sortie: the team flies home (the leader plans the leg, followers follow it)."""
+        self.phase, self.home_leg, self.home_since, self.hold_since = Phase.RETURNING, None, None, None
+        d.events.append((EventKind.LEG_STARTED, -1, f"home: {reason}"))
+
+    def _home(self, ob: Observation) -> np.ndarray:
+        return np.asarray(self.team.start[self.index], float)
+
+    def _return_home(self, ob: Observation, d: Decision) -> None:
+        if self.role == "leader":
+            self._lead_home(ob, d)
+        else:
+            self._follower(ob, d)
+
+    def _lead_home(self, ob: Observation, d: Decision) -> None:
+        pos = ob.state[[0, 3]]
+        starts = np.asarray(self.team.start, float)
+        if self.home_leg is None:
+            fols = self._followers(ob)
+            offs = np.array([[f.north_m, f.east_m] if f else pos + o for f, o in
+                             zip(fols, starts[1:] - starts[0])]) - pos
+            yaws = (ob.yaw_rad, *[math.radians(f.yaw_deg) if f else ob.yaw_rad for f in fols])
+            self.home_leg = Transition.plan(ob.t_s + self.cfg.leg_announce_s, pos, starts[0], offs,
+                                            starts[1:] - starts[0], yaws, yaws, self.cfg.transition.speed_m_s,
+                                            self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s)
+        self._fly_leg(ob, d, self.home_leg)
+        fols = self._followers(ob)
+        there = lambda p, home: float(np.linalg.norm(np.asarray(p) - home)) < HOME_REACHED_M
+        mine = there(pos, starts[0]) and ob.speed_m_s < 0.3
+        theirs = all(f is not None and there((f.north_m, f.east_m), home) for f, home in zip(fols, starts[1:]))
+        if not mine:
+            return
+        self.home_since = self.home_since if self.home_since is not None else ob.t_s
+        if theirs or ob.t_s - self.home_since > HOME_WAIT_S:
+            self.phase, self.after_landing = Phase.LANDING, self._after_landing()
+
+    def _fly_leg(self, ob: Observation, d: Decision, leg: Transition) -> None:
+        """The reference and the followers' rows along a planned leg, from now over the horizon."""
+        ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))
+        d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
+        d.yaw_rad = float(ref["leader_yaw"][0])
+        rows = np.concatenate([ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])[..., None]], axis=2)
+        d.formation = rows.reshape(len(rows), -1)             # per follower: offset north, east, yaw
+
+    def _follower_home(self, ob: Observation, d: Decision, lead: UavState | None) -> bool:
+        """A follower ends its sortie with its leader: it lands when the leader does and it is
+        home; it flies home alone when the leader's autopilot took over (battery failsafe).
+        True when it decided."""
+        if lead is None:
+            return False
+        home = self._home(ob)
+        at_home = float(np.linalg.norm(ob.state[[0, 3]] - home)) < HOME_REACHED_M
+        if lead.phase == Phase.LANDING and at_home and self.phase == Phase.RETURNING:
+            self.phase, self.after_landing = Phase.LANDING, self._after_landing()
+            return True
+        if lead.phase in (Phase.FAILSAFE, Phase.LANDED) and self.phase != Phase.LANDING:
+            self.phase = Phase.RETURNING
+            d.ref_pos, d.ref_vel = trajectory.straight_line(ob.state[[0, 3]], home, self.cfg.transition.speed_m_s,
+                                                            self.cfg.period_s, self.cfg.horizon)
+            if at_home and ob.speed_m_s < 0.3:
+                self.phase, self.after_landing = Phase.LANDING, self._after_landing()
+            return True
+        if lead.phase == Phase.RETURNING:
+            self.phase = Phase.RETURNING
+        return False
 
     def _keep_apart(self, ob: Observation, d: Decision) -> None:
         """A reference that takes this UAV (a leader: any UAV of its team) closer to a UAV of
@@ -255,9 +366,12 @@ class MissionExecutor:
         return d
 
     def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
-        if cmd == "start" and self.phase == Phase.PLANNED:
-            self.phase = Phase.TAKEOFF
-            d.events.append((EventKind.STARTED, -1, f"{self.role} starting"))
+        if cmd == "start" and self.phase in (Phase.PLANNED, Phase.LANDED):
+            self.phase, self.takeoff_step = Phase.TAKEOFF, self.step
+            self.streaming_since, self.ready_since, self.leg, self.leg_step = None, None, None, -1
+            self.step_started_s = None
+            d.events.append((EventKind.STARTED, -1, f"{self.role} starting sortie {self.sortie + 1}"
+                             if self.team.sorties else f"{self.role} starting"))
         elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
             self.paused_from, self.phase = self.phase, Phase.PAUSED
             self.hold_pos = ob.state[[0, 3]].copy()
@@ -308,8 +422,16 @@ class MissionExecutor:
         fols = self._followers(ob)
         self._note_follower_age(ob)
         followers_up = all(f is not None and f.phase.flying_mission for f in fols)
-        if not followers_up and self.step == 0 and ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
+        if not followers_up and self.step == self.takeoff_step and \
+                ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
             self._hold_here(ob, d, "waiting for the followers")
+            return
+        low = [u for u, f in zip(self.followers, fols) if f is not None and (f.battery_low or f.phase == Phase.FAILSAFE)]
+        if (ob.battery_low or low) and self.phase != Phase.CAPTURING:
+            who = "its own" if ob.battery_low else f"UAV {low[0]}'s"
+            d.events.append((EventKind.BATTERY_LOW, self._cid(), f"{who} battery low: the team goes home"))
+            self._go_home(d, "battery low")
+            self._lead_home(ob, d)
             return
         target, yaw = self.pose()
         pos = ob.state[[0, 3]]
@@ -330,24 +452,43 @@ class MissionExecutor:
         theirs = all(f is not None and f.step == self.step and f.phase.on_pose and ob.t_s - f.t_s < self._fresh_s()
                      for f in fols)
         if self.phase == Phase.CAPTURING:
-            if ob.t_s + 1e-9 >= self.capture_at:
-                c = self.steps[self.step]
-                d.capture_sequence = c.id + 1
-                d.events.append((EventKind.CAPTURE, c.id, f"step {self.step + 1} of {len(self.steps)}"))
-                self.capture_done.add(self.step)
-                self._advance(d)
+            self._capture_when_armed(ob, d, fols)
             return
         self.phase = Phase.HOLDING if err < 2.0 else Phase.TRANSIT
         if mine and theirs:
             self.hold_since = self.hold_since if self.hold_since is not None else ob.t_s
             if ob.t_s - self.hold_since + 1e-9 >= m.capture_hold_s:
-                self.capture_at = ob.t_s + self._capture_lead_s()
-                self.phase = Phase.CAPTURING
-                c = self.steps[self.step]
-                d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
-                                               capture_t_s=self.capture_at)
+                self.phase, self.orders_sent, self.seen_armed = Phase.CAPTURING, 0, set()
+                self._order_capture(ob, d, self._capture_lead_s())
         else:
             self.hold_since = None
+
+    def _order_capture(self, ob: Observation, d: Decision, lead_s: float) -> None:
+        self.capture_at, self.capture_lead = ob.t_s + lead_s, lead_s
+        self.orders_sent += 1
+        c = self.steps[self.step]
+        d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
+                                       capture_t_s=self.capture_at)
+
+    def _capture_when_armed(self, ob: Observation, d: Decision, fols: list[UavState | None]) -> None:
+        """Capture at the agreed moment if every follower has shown it holds the order
+        (its state CAPTURING this step); else order again further ahead: an order that
+        came late is not taken, so no one captures alone. A follower seen armed that
+        shows it no more has captured: then capture at once (the acknowledgement was late)."""
+        armed = {u for u, f in zip(self.followers, fols)
+                 if f is not None and f.step == self.step and f.phase == Phase.CAPTURING}
+        self.seen_armed |= armed
+        if ob.t_s + 1e-9 < self.capture_at:
+            return
+        if len(armed) < len(self.followers) and (len(self.seen_armed) < len(self.followers)) \
+                and self.orders_sent < MAX_CAPTURE_ORDERS:
+            self._order_capture(ob, d, min(2.0 * self.capture_lead, LEAD_MAX_S))
+            return
+        c = self.steps[self.step]
+        d.capture_sequence = c.id + 1
+        d.events.append((EventKind.CAPTURE, c.id, f"step {self.step + 1} of {len(self.steps)}"))
+        self.capture_done.add(self.step)
+        self._advance(d)
 
     def _note_follower_age(self, ob: Observation) -> None:
         """How old the followers' states are on arrival: their delay plus their period."""
@@ -378,15 +519,11 @@ class MissionExecutor:
             self._hold_here(ob, d, "announcing the leg")
             d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
-        ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))   # now, then the horizon
-        d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
-        d.yaw_rad = float(ref["leader_yaw"][0])
-        rows = np.concatenate([ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])[..., None]], axis=2)
-        d.formation = rows.reshape(len(rows), -1)             # per follower: offset north, east, yaw
+        self._fly_leg(ob, d, leg)
 
     def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, list[float]]:
         """Every follower's offset and heading a leg starts from."""
-        if self.step == 0:
+        if self.step == self.takeoff_step:
             offs, yaws = [], []
             for f, planned in zip(self._followers(ob), self.offsets(0)):
                 offs.append(np.array([f.north_m, f.east_m]) - pos if f else planned)
@@ -427,6 +564,13 @@ class MissionExecutor:
         return (error_m < m.capture_position_tol_m - m.capture_position_margin_m
                 and speed_m_s < m.capture_speed_tol_m_s - m.capture_speed_margin_m_s)
 
+    @staticmethod
+    def _in_time(order: CaptureOrder, ob: Observation, pred: PredictedTrajectory | None) -> bool:
+        """An order is taken only with time left for the word that it is (this UAV's
+        state) to reach the leader before the moment: about the leader's delay to here."""
+        delay = max(ob.t_s - pred.t0_s, 0.0) if pred is not None else 0.0
+        return order.capture_t_s - ob.t_s > delay - 1e-9
+
     def _for_this_team(self, order: CaptureOrder) -> bool:
         """An order of this mission for a step of this team (teams share the capture key)."""
         return (order.mission_id == self.mission_id and 0 <= order.step < len(self.steps)
@@ -434,14 +578,21 @@ class MissionExecutor:
 
     def _advance(self, d: Decision) -> None:
         self.hold_since, self.capture_at = None, None
-        if self.step + 1 >= len(self.steps):
+        ends_sortie = self.step in self.sortie_ends
+        if self.step + 1 >= len(self.steps) or not self.remaining:
             self.phase = Phase.DONE
             d.events.append((EventKind.MISSION_COMPLETE, -1, f"{len(self.steps)} constellations captured"))
-            if self.cfg.mission.on_complete == "land":
+            if ends_sortie:
+                self._go_home(d, "the mission is complete")
+            elif self.cfg.mission.on_complete == "land":
                 self.phase = Phase.LANDING
             return
-        self.step += 1
+        self.step = next((i for i in range(self.step + 1, len(self.steps)) if i not in self.capture_done),
+                         self.step + 1)
         self.step_started_s = None
+        if ends_sortie:
+            self._go_home(d, f"sortie {self.team.sortie_of(self.steps[self.step - 1].id) + 1} complete")
+            return
         self.phase = Phase.TRANSIT
         d.events.append((EventKind.LEG_STARTED, self.steps[self.step].id, f"step {self.step + 1}"))
 
@@ -449,7 +600,8 @@ class MissionExecutor:
     def _follower(self, ob: Observation, d: Decision) -> None:
         pred, lead = ob.leader_prediction, ob.leader_state
         order = ob.capture_order
-        if order is not None and self._for_this_team(order) and order.step not in self.capture_done:
+        if order is not None and self._for_this_team(order) and order.step not in self.capture_done \
+                and self._in_time(order, ob, pred):
             self.last_order = order
         if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
             o = self.last_order
@@ -457,6 +609,8 @@ class MissionExecutor:
             d.events.append((EventKind.CAPTURE, o.constellation, "follower"))
             self.capture_done.add(o.step)
             self.last_order = None
+        if self._follower_home(ob, d, lead):
+            return
         if pred is None:
             self._hold_here(ob, d, "no prediction")
             return
@@ -489,7 +643,8 @@ class MissionExecutor:
         on_pose = (self._still_on_pose(d.pose_error_m, speed)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
-                and len(self.steps) - 1 in self.capture_done:
+                and len(self.steps) - 1 in self.capture_done and not self.team.sorties:
             self.phase = Phase.LANDING if m.on_complete == "land" else Phase.DONE
             return
-        self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)
+        if self.phase != Phase.RETURNING:
+            self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)

@@ -3,8 +3,8 @@
 The ground station uploads a plan to every agent; an agent takes it only if it names
 this UAV in this role in a team with these team mates, and takes the same mission id
 once (an upload after an outage is acknowledged, not restarted). An agent that
-restarts mid-mission learns from its team mates' event histories what is already
-captured; an agent whose team mate comes back mid-mission hands it the plan and the
+restarts mid-mission learns what is already captured from the upload (the ground
+station's record) and from its team mates' event histories; an agent whose team mate comes back mid-mission hands it the plan and the
 start.
 """
 from __future__ import annotations
@@ -35,7 +35,8 @@ HANDOVER_TRIES = 10
 class AcceptedPlan:
     mission_id: str
     plan: Plan
-    captured: frozenset[int]        # constellations the team mates already captured in this mission
+    captured: frozenset[int]        # constellations already captured in this mission (the ground station's
+                                    # record and the team mates' histories)
 
 
 def check_flyable(plan: Plan, uav_id: int, role: Role, peer_ids: tuple[int, ...], home_ne=None) -> None:
@@ -78,7 +79,8 @@ class PlanDesk:
                 if phase is not None and phase not in (Phase.PLANNED, Phase.DONE, Phase.ABORTED):
                     raise PlanError(f"mission {self.accepted_mission} is flying ({phase})")
                 self.accepted_mission = msg.mission_id
-                accepted = AcceptedPlan(msg.mission_id, plan, frozenset(self.peer_captures(msg.mission_id)))
+                held = {int(c) for c in msg.captured}
+                accepted = AcceptedPlan(msg.mission_id, plan, frozenset(held | self.peer_captures(msg.mission_id)))
             return self._ack(msg.mission_id, True, ""), accepted
         except (ProtocolError, PlanError) as exc:
             log.warning("refused a plan: %s", exc)

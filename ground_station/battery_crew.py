@@ -1,0 +1,64 @@
+"""The ground crew of a simulated mission with sorties: when a team is home and landed,
+its batteries are swapped after the plan's ``swap_s`` (simulated time) and its next
+sortie started, so that a multi-sortie mission runs with one command (mc-demo).
+
+Events and status arrive on the bus thread and are only noted; :meth:`BatteryCrew.work`
+does the swapping and starting from the caller's thread.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass, field
+
+from protocol.messages import AgentStatus, EventKind, MissionEvent
+from protocol.plan import Plan
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _TeamGround:
+    landed: dict[int, float] = field(default_factory=dict)   # UAV -> when it said its sortie ended
+    captured: set[int] = field(default_factory=set)
+
+
+class BatteryCrew:
+    def __init__(self, gs, plan: Plan, mission_id: str, say=print) -> None:
+        self.gs, self.plan, self.mission_id, self.say = gs, plan, mission_id, say
+        self.swap_s = plan.battery.swap_s if plan.battery is not None else 0.0
+        self.teams = {t.id: _TeamGround() for t in plan.teams}
+        self.now_s = 0.0
+        self.swaps = 0
+        self._lock = threading.Lock()
+
+    def on_event(self, e: MissionEvent) -> None:
+        if e.mission_id != self.mission_id or e.kind not in (EventKind.SORTIE_COMPLETE, EventKind.CAPTURE):
+            return
+        team, member = self.plan.team_of(e.uav_id)
+        with self._lock:
+            if e.kind == EventKind.CAPTURE and member == 0:
+                self.teams[team.id].captured.add(e.constellation)
+            elif e.kind == EventKind.SORTIE_COMPLETE:
+                self.teams[team.id].landed[e.uav_id] = e.t_s
+
+    def on_status(self, s: AgentStatus) -> None:
+        self.now_s = max(self.now_s, s.t_s)
+
+    def due(self) -> list[int]:
+        """The teams whose every UAV is home and landed, and whose swap time is over."""
+        with self._lock:
+            return [t.id for t in self.plan.teams if len(self.teams[t.id].landed) == len(t.uavs)
+                    and len(self.teams[t.id].captured) < len(t.order)
+                    and self.now_s >= max(self.teams[t.id].landed.values()) + self.swap_s]
+
+    def work(self) -> None:
+        """Swap and start every team that is due (zenoh queries: not from the bus thread)."""
+        for tid in self.due():
+            team = self.plan.teams[tid]
+            with self._lock:
+                self.teams[tid].landed.clear()
+            self.gs.swap_batteries(list(team.uavs))
+            self.gs.command("start", self.mission_id, list(team.uavs))
+            self.swaps += 1
+            self.say(f"  t={self.now_s:7.2f} s  team {tid}: batteries swapped, next sortie started", flush=True)

@@ -1,0 +1,147 @@
+"""Missions longer than a battery: sorties with a swap between them, a low battery in
+flight, and missions that go on from the ground station's record after restarts.
+Lockstep, judged from the simulator's ground truth."""
+import time
+
+import pytest
+from conftest import DATA, succeeds, wait_for
+
+from ground_station.operations import GroundStation, new_mission_id
+from ground_station.planner import make_plan
+from ground_station.record import MissionRecord
+from ground_station.run_report import summarize
+from protocol.bus import Bus, ZenohOptions, zenoh_config
+from protocol.keys import Keys
+from protocol.messages import MissionEvent
+from protocol.scene import load_scene
+from test_faults import rows
+
+pytestmark = pytest.mark.mission
+
+SORTIES = str(DATA / "one_building_sorties.yaml")     # endurance 150 s: two sorties
+ONE = str(DATA / "one_building.yaml")
+
+
+class Station:
+    """A ground station: its own bus, its record, the events it hears."""
+
+    def __init__(self, stack, record_path):
+        self.bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
+        self.gs = GroundStation(self.bus, Keys(stack.fleet))
+        self.record = MissionRecord(record_path)
+        self.events: list[MissionEvent] = []
+        self.gs.follow(self._on_event)
+
+    def _on_event(self, e: MissionEvent) -> None:
+        self.events.append(e)
+        self.record.add_event(e)
+
+    def fly(self, plan, mission: str, uavs=(1, 2)) -> None:
+        """Upload (with what the record holds of this mission) and start."""
+        held = self.record.held(mission)
+        assert wait_for(lambda: succeeds(lambda: self.gs.upload(plan, mission, timeout_s=2.0, captured=held)),
+                        60.0, 0.5)
+        self.record.new_mission(mission, plan.scene, len(plan.constellations), plan.to_json())
+        self.gs.command("start", mission, list(uavs))
+
+    def seen(self, kind: str, uavs=(1, 2), after_s: float = -1.0) -> bool:
+        return {e.uav_id for e in self.events if e.kind == kind and e.t_s > after_s} >= set(uavs)
+
+    def close(self) -> None:
+        self.bus.close()
+        self.record.close()
+
+
+def _flying(stack, scene: str, sim_args=()) -> tuple:
+    """Router, lockstep simulator and a pair's agents; the plan of ``scene`` in the run
+    folder and a new mission id."""
+    stack.start_router()
+    stack.start_sim(scene, ["--lockstep", "--no-gnss-error", *sim_args])
+    stack.start_agent(1, "leader")
+    stack.start_agent(2, "follower")
+    plan = make_plan(load_scene(scene))
+    (stack.out_dir / "plan.json").write_text(plan.to_json())
+    return plan, new_mission_id(plan)
+
+
+def _captured_once_each(stack, plan) -> None:
+    caps = rows(stack.out_dir / "captures.csv")
+    for uav in ("1", "2"):
+        assert sorted(int(c["constellation"]) for c in caps if c["uav"] == uav) == sorted(plan.order), \
+            "every constellation captured once by each UAV"
+
+
+@pytest.mark.timeout(300)
+def test_two_sorties_with_a_battery_swap_and_a_ground_station_restart_between_them(stack, tmp_path):
+    plan, mission = _flying(stack, SORTIES)
+    assert len(plan.teams[0].sorties) == 2
+    first = Station(stack, tmp_path / "record.sqlite")
+    first.fly(plan, mission)
+    assert wait_for(lambda: first.seen("sortie_complete"), 150.0, 0.2), "both home and landed"
+    held = first.record.held(mission)
+    assert held == set(plan.teams[0].sorties[0]), "the record holds the first sortie's captures"
+    first.close()                                     # the ground station goes down between the sorties
+    second = Station(stack, tmp_path / "record.sqlite")
+    assert second.record.mission(mission).state == "landed"
+    second.gs.swap_batteries([1, 2])
+    second.fly(plan, mission)
+    assert wait_for(lambda: second.seen("mission_complete", (1,)) and second.seen("sortie_complete"), 200.0, 0.2)
+    time.sleep(1.0)
+    stack.stop("sim")
+    second.close()
+    _captured_once_each(stack, plan)
+    summary, verdicts = summarize(stack.out_dir, gnss_error=False)
+    assert summary["captures_within_tolerance"] == len(plan.constellations), [v.problems for v in verdicts]
+    flights = summary["flights"]
+    assert [f["captures"] for f in flights] == [list(s) for s in plan.teams[0].sorties], "a landing between"
+    assert summary["battery_above_reserve"], summary["battery_min_pct"]
+
+
+@pytest.mark.timeout(300)
+def test_both_agents_killed_mid_leg_go_on_from_the_record_and_capture_nothing_twice(stack, tmp_path):
+    plan, mission = _flying(stack, ONE)
+    station = Station(stack, tmp_path / "record.sqlite")
+    station.fly(plan, mission)
+    assert wait_for(lambda: len([e for e in station.events if e.kind == "capture" and e.uav_id == 2]) >= 2,
+                    150.0, 0.1)
+    time.sleep(1.0)                                   # mid-leg to the third constellation
+    stack.kill("agent1")
+    stack.kill("agent2")
+    held = station.record.held(mission)
+    assert len(held) == 2
+    time.sleep(2.0)
+    stack.start_agent(1, "leader")
+    stack.start_agent(2, "follower")
+    station.fly(plan, mission)
+    done = lambda: len({e.constellation for e in station.events if e.kind == "capture" and e.uav_id == 1}) == 4
+    assert wait_for(done, 200.0, 0.2), [(e.uav_id, e.kind, e.detail) for e in station.events]
+    time.sleep(1.0)
+    stack.stop("sim")
+    station.close()
+    _captured_once_each(stack, plan)
+
+
+@pytest.mark.timeout(300)
+def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(stack, tmp_path):
+    """The mission was planned for one flight, but the packs were not full: the battery
+    warning (BAT_LOW_THR set for a small pack) ends the sortie early; a swap and a start finish it."""
+    plan, mission = _flying(stack, ONE, ["--battery-endurance", "150", "--battery-charge", "0.6",
+                                         "--param", "BAT_LOW_THR=0.4"])
+    station = Station(stack, tmp_path / "record.sqlite")
+    station.fly(plan, mission)
+    assert wait_for(lambda: station.seen("sortie_complete"), 150.0, 0.2), "home and landed on the warning"
+    assert any(e.kind == "battery_low" for e in station.events)
+    held = station.record.held(mission)
+    assert 0 < len(held) < 4 and station.record.integrity() == "ok"
+    assert station.record.mission(mission).state == "landed"
+    station.gs.swap_batteries([1, 2])
+    landed_at = max(e.t_s for e in station.events if e.kind == "sortie_complete")
+    station.gs.command("start", mission, [1, 2])
+    done = lambda: len({e.constellation for e in station.events if e.kind == "capture" and e.uav_id == 1}) == 4
+    assert wait_for(done, 200.0, 0.2), [(e.uav_id, e.kind, e.detail) for e in station.events if e.t_s > landed_at]
+    time.sleep(1.0)
+    stack.stop("sim")
+    station.close()
+    _captured_once_each(stack, plan)
+    summary, _ = summarize(stack.out_dir, gnss_error=False)
+    assert min(summary["battery_min_pct"].values()) > 7.0, "home before the autopilot's critical level"
