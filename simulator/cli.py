@@ -173,6 +173,7 @@ def serve(ctx: ProcessContext) -> int:
             (Path(cfg.out_dir) / "sim.json").write_text(json.dumps(stats, indent=1))
         for bus in bus_holder:
             bus.close()
+        time.sleep(0.2)   # zenoh drops the queryables' Python callbacks on its own threads: not while Python exits
         log.info("stopped at t=%.1f s (%s)", stats["t_s"], json.dumps(stats))
     return 0
 
