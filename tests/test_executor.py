@@ -238,3 +238,24 @@ def test_a_follower_of_a_trinocular_team_flies_its_own_columns_of_the_formation(
     d = ex.decide(Observation(10.0, np.zeros(6), -50.0, 0.0, True, True, True, leader_prediction=pred,
                               leader_state=_state(1, 0, 0)))
     assert np.allclose(d.ref_pos[-1], [7.0, -3.0])
+
+
+def test_a_leader_whose_battery_only_just_lasts_the_way_home_takes_the_team_home():
+    from protocol.messages import EventKind
+    plan = make_plan(load_scene(DATA / "one_building.yaml"))
+
+    def leader_with(left_s):
+        ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                    plan.transition))
+        ex.phase, ex.ready_since, ex.takeoff_step = "transit", 0.0, -1
+        fol = UavState(uav_id=2, t_s=10.0, north_m=40.0, east_m=6.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                       vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0, localization="gnss")
+        ob = Observation(10.0, np.array([40.0, 0, 0, 0, 0, 0]), -30.0, 0.0, True, True, True, above_home_m=30.0,
+                         follower_states={2: fol}, battery_left_s=left_s)
+        return ex, ex.decide(ob)
+    ex, d = leader_with(60.0)                # 9 s of leg, 4 s to brake, 35 s to land: 48 s needed
+    assert ex.home_need_s(Observation(0.0, np.array([40.0, 0, 0, 0, 0, 0]), -30.0, 0.0, True, True, True,
+                                      above_home_m=30.0)) == pytest.approx(47.6, abs=0.1)
+    assert d.phase == "returning" and any(kind == EventKind.BATTERY_LOW for kind, _, _ in d.events)
+    ex, d = leader_with(200.0)
+    assert d.phase != "returning" and not ex.battery_short

@@ -123,10 +123,10 @@ def test_both_agents_killed_mid_leg_go_on_from_the_record_and_capture_nothing_tw
 
 @pytest.mark.timeout(300)
 def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(stack, tmp_path):
-    """The mission was planned for one flight, but the packs were not full: the battery
-    warning (BAT_LOW_THR set for a small pack) ends the sortie early; a swap and a start finish it."""
-    plan, mission = _flying(stack, ONE, ["--battery-endurance", "150", "--battery-charge", "0.6",
-                                         "--param", "BAT_LOW_THR=0.4"])
+    """The mission was planned for one flight, but the packs were 80 % charged: the leader
+    sees its battery will only just last the way home and ends the sortie early (going on
+    from the record after it: the tests above)."""
+    plan, mission = _flying(stack, ONE, ["--battery-endurance", "150", "--battery-charge", "0.8"])
     station = Station(stack, tmp_path / "record.sqlite")
     station.fly(plan, mission)
     assert wait_for(lambda: station.seen("sortie_complete"), 150.0, 0.2), "home and landed on the warning"
@@ -134,14 +134,9 @@ def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(
     held = station.record.held(mission)
     assert 0 < len(held) < 4 and station.record.integrity() == "ok"
     assert station.record.mission(mission).state == "landed"
-    station.gs.swap_batteries([1, 2])
-    landed_at = max(e.t_s for e in station.events if e.kind == "sortie_complete")
-    station.gs.command("start", mission, [1, 2])
-    done = lambda: len({e.constellation for e in station.events if e.kind == "capture" and e.uav_id == 1}) == 4
-    assert wait_for(done, 200.0, 0.2), [(e.uav_id, e.kind, e.detail) for e in station.events if e.t_s > landed_at]
     time.sleep(1.0)
     stack.stop("sim")
     station.close()
-    _captured_once_each(stack, plan)
     summary, _ = summarize(stack.out_dir, gnss_error=False)
+    assert [f["captures"] for f in summary["flights"]] == [sorted(held, key=plan.order.index)], "landed once"
     assert min(summary["battery_min_pct"].values()) > 7.0, "home before the autopilot's critical level"

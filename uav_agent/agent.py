@@ -288,7 +288,7 @@ class Agent:
         above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
         vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
                                above_home_m, self.frame.home_ned_m[:2], c.battery_low,
-                               c.battery_critical and c.mode in (px4.RTL, px4.LAND))
+                               c.battery_critical and c.mode in (px4.RTL, px4.LAND), c.battery_left_s)
         leader = self.peers[self.peer_ids[0]]
         peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
                           leader.prediction if self.role == Role.FOLLOWER else None,
@@ -347,14 +347,15 @@ class Agent:
     def _publish_state(self, tel, x, yaw, phase: Phase, step: int, err: float) -> None:
         if self.pubs is None:
             return
+        ex = self.executor
         self.pubs.state.put(UavState(uav_id=self.id, t_s=tel.t_s, north_m=float(x[0]), east_m=float(x[3]),
                                      down_m=tel.down_m, vn_m_s=float(x[1]), ve_m_s=float(x[4]),
                                      vd_m_s=tel.vd_m_s, yaw_deg=math.degrees(yaw), step=step, phase=phase,
                                      pose_error_m=float(err), localization=self.localization,
-                                     battery_pct=self.client.battery_pct, battery_low=self.client.battery_low))
+                                     battery_pct=self.client.battery_pct,
+                                     battery_low=self.client.battery_low or bool(ex and ex.battery_short)))
         if tel.t_s - self.last_status_t >= self.ctx.settings.mission.status_period_s:
             self.last_status_t = tel.t_s
-            ex = self.executor
             self.pubs.status.put(AgentStatus(
                 uav_id=self.id, role=self.role, mission_id=self.mission_id, t_s=tel.t_s, phase=phase,
                 autopilot_mode=px4.mode_name(self.client.mode), step=step,

@@ -72,6 +72,7 @@ class AutopilotClient:
         self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
         self.battery_pct = -1.0                             # BATTERY_STATUS (-1: not heard)
         self.battery_state = mav.MAV_BATTERY_CHARGE_STATE_UNDEFINED
+        self.battery_left_s = -1.0                          # flight time left at the present power (-1: unknown)
         self.position: Telemetry | None = None
         self.rejected: Counter[str] = Counter()
         self.attitude_rad = (0.0, 0.0, 0.0)
@@ -145,6 +146,7 @@ class AutopilotClient:
         elif kind == "BATTERY_STATUS":
             if -1 <= msg.battery_remaining <= 100:
                 self.battery_pct, self.battery_state = float(msg.battery_remaining), msg.charge_state
+                self.battery_left_s = float(msg.time_remaining) if 0 < msg.time_remaining < 10 ** 6 else -1.0
         elif kind == "GPS_GLOBAL_ORIGIN":
             if _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude):
                 self.ekf_origin = Origin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)

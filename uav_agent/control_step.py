@@ -33,6 +33,7 @@ class VehicleFlags:
     home_ne: np.ndarray | None = None
     battery_low: bool = False            # the autopilot's battery warning
     battery_failsafe: bool = False       # critical: the autopilot's own failsafe flies it home or down
+    battery_left_s: float = -1.0         # flight time left at the present power (-1: unknown)
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,7 @@ class ControlStep:
                          others=peer.others, capture_order=peer.capture_order,
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
-                         battery_failsafe=vehicle.battery_failsafe)
+                         battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

@@ -35,6 +35,8 @@ MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captur
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
+LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
+HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 
 
 @dataclass
@@ -58,6 +60,7 @@ class Observation:
     home_ne: np.ndarray | None = None                        # its home in the mission frame (the fence's centre)
     battery_low: bool = False                                # the autopilot's battery warning
     battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
+    battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
 
     @property
     def speed_m_s(self) -> float:
@@ -143,6 +146,7 @@ class MissionExecutor:
         self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in ends}    # then home, land
         self.home_leg: Transition | None = None
         self.home_since: float | None = None
+        self.battery_short = False                 # its battery has just enough left to get home and land
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
 
     @property
@@ -202,6 +206,7 @@ class MissionExecutor:
         d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
+        self.battery_short = self._battery_short(ob)
         if ob.battery_failsafe and ob.in_air and self.phase not in (Phase.FAILSAFE, Phase.LANDING):
             self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
             d.events.append((EventKind.BATTERY_LOW, self._cid(), "battery critical: the autopilot's failsafe "
@@ -253,12 +258,26 @@ class MissionExecutor:
         elif self.team.sorties and self.phase == Phase.DONE:
             d.events.append((EventKind.SORTIE_COMPLETE, -1, "home: the mission is complete"))
 
+    def home_need_s(self, ob: Observation) -> float:
+        """The time to fly home from here and land, by the plan's leg limits and PX4's landing."""
+        lim = self.cfg.transition
+        dist = float(np.linalg.norm(ob.state[[0, 3]] - self.home_ne))
+        return dist / lim.speed_m_s + lim.speed_m_s / lim.accel_m_s2 + ob.above_home_m / LANDING_SPEED_M_S \
+            + LANDING_SETTLE_S
+
+    def _battery_short(self, ob: Observation) -> bool:
+        """Its battery, at the power drawn now, lasts little more than the way home: go now."""
+        return ob.in_air and ob.battery_left_s > 0 and self.phase.flying_mission and \
+            ob.battery_left_s < HOME_FACTOR * self.home_need_s(ob) + HOME_MARGIN_S
+
     def _go_home(self, d: Decision, reason: str) -> None:
         """End the sortie: the team flies home (the leader plans the leg, followers follow it)."""
         self.phase, self.home_leg, self.home_since, self.hold_since = Phase.RETURNING, None, None, None
         d.events.append((EventKind.LEG_STARTED, -1, f"home: {reason}"))
 
-    def _home(self, ob: Observation) -> np.ndarray:
+    @property
+    def home_ne(self) -> np.ndarray:
+        """This UAV's start in the plan: where its sorties begin and end."""
         return np.asarray(self.team.start[self.index], float)
 
     def _return_home(self, ob: Observation, d: Decision) -> None:
@@ -303,7 +322,7 @@ class MissionExecutor:
         True when it decided."""
         if lead is None:
             return False
-        home = self._home(ob)
+        home = self.home_ne
         at_home = float(np.linalg.norm(ob.state[[0, 3]] - home)) < HOME_REACHED_M
         if lead.phase == Phase.LANDING and at_home and self.phase == Phase.RETURNING:
             self.phase, self.after_landing = Phase.LANDING, self._after_landing()
@@ -427,9 +446,10 @@ class MissionExecutor:
             self._hold_here(ob, d, "waiting for the followers")
             return
         low = [u for u, f in zip(self.followers, fols) if f is not None and (f.battery_low or f.phase == Phase.FAILSAFE)]
-        if (ob.battery_low or low) and self.phase != Phase.CAPTURING:
-            who = "its own" if ob.battery_low else f"UAV {low[0]}'s"
-            d.events.append((EventKind.BATTERY_LOW, self._cid(), f"{who} battery low: the team goes home"))
+        if (ob.battery_low or self.battery_short or low) and self.phase != Phase.CAPTURING:
+            why = (f"UAV {low[0]}'s battery low" if low else "its own battery low" if ob.battery_low else
+                   f"its own battery: {ob.battery_left_s:.0f} s left, {self.home_need_s(ob):.0f} s to get home")
+            d.events.append((EventKind.BATTERY_LOW, self._cid(), f"{why}: the team goes home"))
             self._go_home(d, "battery low")
             self._lead_home(ob, d)
             return
