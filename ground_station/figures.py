@@ -210,11 +210,11 @@ def _plot_battery(run: Path, plan: Plan, every: dict, verdicts: list, style: dic
         ax.plot(battery["t_s"][sel], battery["remaining_pct"][sel], **style[u])
     for f in flights(plan, every, verdicts, battery):
         ax.axvspan(f.takeoff_s, f.landing_s, color=TEAM_COLOURS[f.team % len(TEAM_COLOURS)], alpha=0.07)
-        ax.text(0.5 * (f.takeoff_s + f.landing_s), 102, f"sortie {f.index + 1}" if len(plan.teams) == 1
-                else f"team {f.team}: {f.index + 1}", ha="center", fontsize=8)
+        ax.text(0.5 * (f.takeoff_s + f.landing_s), 104 - 4 * (f.team % 2), f"sortie {f.index + 1}"
+                if len(plan.teams) == 1 else f"team {f.team}: sortie {f.index + 1}", ha="center", fontsize=8)
     ax.axhline(100 * plan.battery.reserve, color="tab:red", ls="--", lw=1,
                label=f"reserve {100 * plan.battery.reserve:g} %")
-    ax.set_ylim(0, 108)
+    ax.set_ylim(0, 110)
     _timeline(fig, ax, "battery [%]", "lower left", cap_t, "Batteries (simulator truth): flights shaded, a swap "
               "between two", run / "battery.png", out)
 
