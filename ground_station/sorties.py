@@ -129,16 +129,21 @@ def greedy_split(order, times: np.ndarray, model: SortieModel) -> Sorties:
 
 def plan_sorties(order, times: np.ndarray, model: SortieModel, time_budget_s: float = 1.0) -> Sorties:
     """The best of the tour's optimal cut, the routing solver's sorties (started from the
-    cut, in its rounded-up centiseconds) and the optimal cut of the solver's order."""
-    check_reachable([times[np.ix_([0, *np.asarray(order, int) + 1], [0, *np.asarray(order, int) + 1])]], model,
-                    list(order))
-    cut = split(order, times, model)
-    if len(cut.sorties) < 2 or time_budget_s <= 0:
-        return cut
-    ticked = np.ceil(times * TICKS_PER_S) / TICKS_PER_S          # a sortie that fits in these fits in seconds
-    routed = _route(split(order, ticked, model), times, model, time_budget_s)
-    found = [cut] + ([routed, split([c for s in routed.sorties for c in s], times, model)] if routed else [])
-    return min((r for r in found if max(r.times_s) <= model.budget_s + 1e-9), key=lambda r: r.total_s)
+    cut, in its rounded-up centiseconds) and the optimal cut of the solver's order.
+    ``times`` may hold more constellations than ``order`` (a team's share): only its own are flown."""
+    order = list(order)
+    nodes = np.array([0, *np.asarray(order, int) + 1])
+    own = times[np.ix_(nodes, nodes)]                 # the team's start and its constellations, 0..m
+    check_reachable([own], model, order)
+    local = list(range(len(order)))
+    cut = split(local, own, model)
+    best = cut
+    if len(cut.sorties) >= 2 and time_budget_s > 0:
+        ticked = np.ceil(own * TICKS_PER_S) / TICKS_PER_S          # a sortie that fits in these fits in seconds
+        routed = _route(split(local, ticked, model), own, model, time_budget_s)
+        found = [cut] + ([routed, split([c for s in routed.sorties for c in s], own, model)] if routed else [])
+        best = min((r for r in found if max(r.times_s) <= model.budget_s + 1e-9), key=lambda r: r.total_s)
+    return Sorties(tuple(tuple(order[c] for c in s) for s in best.sorties), best.times_s, best.total_s, best.method)
 
 
 def _route(start: Sorties, times: np.ndarray, model: SortieModel, time_budget_s: float) -> Sorties | None:

@@ -97,3 +97,11 @@ def test_two_teams_with_a_battery_fly_sorties_and_stay_apart():
         tracks.append(track_of(t.start, team_legs(t.start, steps, plan.transition, cuts, 80.0), waits,
                                home=home_leg(t.start, steps, plan.transition)))
     assert closest_approach(tracks).distance_m >= plan.min_team_separation_m - 1e-6
+
+
+def test_a_teams_sorties_fly_only_its_own_share_of_the_constellations():
+    times = _times(30, seed=7)
+    share = list(range(0, 30, 2))                      # the other half is another team's
+    best = sp.plan_sorties(share, times, MODEL, time_budget_s=0.5)
+    assert sorted(c for s in best.sorties for c in s) == share and len(best.sorties) >= 2
+    assert best.total_s < 0.9 * sp.split(share, times, MODEL).total_s, "reordered: the share's order is a bad one"
