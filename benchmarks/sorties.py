@@ -43,7 +43,8 @@ def main() -> None:
         print(f"    baseline, the tour cut greedily: {len(base.sorties)} sorties, {base.total_s / 60:.1f} min")
         rows = [("the tour's optimal cut", lambda: sp.split(order, times, model)),
                 ("planner (best of cut and routing, 1 s)", lambda: sp.plan_sorties(order, times, model, 1.0)),
-                ("routing from the cut, 10 s asked (at most 0.05 s + 10 ms a constellation)", lambda: sp.plan_sorties(order, times, model, 10.0))]
+                ("routing from the cut, 10 s asked (at most 0.05 s + 10 ms a constellation)",
+                 lambda: sp.plan_sorties(order, times, model, 10.0))]
         for name, run in rows:
             t0 = time.perf_counter()
             r = run()

@@ -21,8 +21,8 @@ from protocol.scene import Origin
 
 from .mavlink_link import UdpLink
 from .mission_store import MissionStore
-from .parameters import (BAT_LAND, BAT_RETURN, BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNING, OBL_LAND, OBL_RETURN,
-                         ParamError, Parameters, from_wire, wire_value)
+from .parameters import (BAT_LAND, BAT_RETURN, BY_NAME, GF_HOLD, GF_LAND, GF_NONE, GF_RETURN, GF_WARNING, OBL_LAND,
+                         OBL_RETURN, ParamError, Parameters, from_wire, wire_value)
 
 log = logging.getLogger(__name__)
 SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL

@@ -445,7 +445,8 @@ class MissionExecutor:
                 ob.t_s - (self.ready_since or ob.t_s) < self.cfg.leader_wait_s:
             self._hold_here(ob, d, "waiting for the followers")
             return
-        low = [u for u, f in zip(self.followers, fols) if f is not None and (f.battery_low or f.phase == Phase.FAILSAFE)]
+        low = [u for u, f in zip(self.followers, fols)
+               if f is not None and (f.battery_low or f.phase == Phase.FAILSAFE)]
         if (ob.battery_low or self.battery_short or low) and self.phase != Phase.CAPTURING:
             why = (f"UAV {low[0]}'s battery low" if low else "its own battery low" if ob.battery_low else
                    f"its own battery: {ob.battery_left_s:.0f} s left, {self.home_need_s(ob):.0f} s to get home")

@@ -4,8 +4,8 @@ The ground station uploads a plan to every agent; an agent takes it only if it n
 this UAV in this role in a team with these team mates, and takes the same mission id
 once (an upload after an outage is acknowledged, not restarted). An agent that
 restarts mid-mission learns what is already captured from the upload (the ground
-station's record) and from its team mates' event histories; an agent whose team mate comes back mid-mission hands it the plan and the
-start.
+station's record) and from its team mates' event histories; an agent whose team mate
+comes back mid-mission hands it the plan and the start.
 """
 from __future__ import annotations
 
