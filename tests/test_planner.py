@@ -14,7 +14,7 @@ from test_scene import BASE
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("name", ["paper", "city_block", "large_city"])
+@pytest.mark.parametrize("name", ["paper", "city_block", "large_city", "sorties"])
 def test_shipped_scenes_plan(name):
     s = load_scene(f"scenes/{name}.yaml")
     p = make_plan(s, time_budget_s=0.3)
