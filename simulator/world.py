@@ -27,6 +27,7 @@ from .sensors import NavigationNoise, NoiseSettings, Wind, uwb_ranges
 from .truth_log import TruthLog
 
 BIAS_WINDOW_S = 60.0           # captures.csv nav_error_m: the largest GNSS bias over this window
+BATTERY_STEP_S = 0.1           # the packs drain at the power drawn, sampled this often
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +82,8 @@ class World:
         self.nav = NavigationNoise(n, cfg.noise, self.rng)
         self.wind = Wind(n, cfg.noise, self.rng)
         self.batteries = Batteries(cfg.battery, cfg.quad, n, cfg.battery_charge)
+        self._battery_t = 0.0
+        self._battery_left_s = np.full(n, -1.0)
         self.swaps: list[int] = []                   # vehicles whose pack the operator asked to swap
         self.t_s = 0.0
         self.autopilots = [self._autopilot(i) for i in range(n)]
@@ -143,9 +146,9 @@ class World:
         armed = np.array([ap.armed for ap in self.autopilots])
         self.quads.wind_m_s[:] = self.wind.step(self.cfg.tick_s)
         self.quads.step(dt, vel_sp, yaw_sp, armed, substeps)
-        self.batteries.step(self.cfg.tick_s, self.quads.state, self.quads.wind_m_s, armed)
-        self._swap_batteries()
         self.t_s = round(self.t_s + self.cfg.tick_s, 9)
+        if self.t_s - self._battery_t >= BATTERY_STEP_S - 1e-9 or self.swaps:
+            self._drain(armed)
         self.nav.step(self.cfg.tick_s)
         self._update_views()
         for ap, view in zip(self.autopilots, self._local_views):
@@ -163,8 +166,7 @@ class World:
         att = att.copy()
         att[:, 2] -= self._yaw_off
         omega, ground = s.omega.copy(), s.on_ground.tolist()
-        b = self.batteries
-        left = b.charge * b.capacity_j / np.maximum(b.voltage_v * b.current_a, 1e-3)
+        b, left = self.batteries, self._battery_left_s
         self._local_views = [VehicleView(self.t_s, local[i, 0], local[i, 1], att[i], omega[i], ground[i],
                                          float(b.charge[i]), float(b.voltage_v[i]), float(b.current_a[i]),
                                          float(b.used_mah[i]), float(left[i]))
@@ -223,6 +225,14 @@ class World:
         if self.autopilots[i].armed or not bool(self.quads.state.on_ground[i]):
             return f"vehicle {i + 1} is armed or in the air"
         return ""
+
+    def _drain(self, armed: np.ndarray) -> None:
+        """The packs over the time since their last step, at the power drawn now; then the swaps asked for."""
+        b = self.batteries
+        b.step(self.t_s - self._battery_t, self.quads.state, self.quads.wind_m_s, armed)
+        self._battery_t = self.t_s
+        self._swap_batteries()
+        self._battery_left_s = b.charge * b.capacity_j / np.maximum(b.voltage_v * b.current_a, 1e-3)
 
     def _swap_batteries(self) -> None:
         while self.swaps:

@@ -28,7 +28,8 @@ def rows(path):
 def _start_mission(stack, bus):
     """Simulator and both agents on lockstep, a plan uploaded and started, run until
     a second after the first capture (mid-leg); the ground station, plan, mission id,
-    the events as they come and a 'complete' flag."""
+    the events as they come, a 'complete' flag and the simulated time the agents last
+    reported (a list of one)."""
     stack.start_sim(SCENE, ["--lockstep", "--no-gnss-error"])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
@@ -37,24 +38,25 @@ def _start_mission(stack, bus):
     gs = GroundStation(bus, Keys(stack.fleet))
     events: list[MissionEvent] = []
     done = threading.Event()
+    sim_t = [0.0]
 
     def on_event(e):
         events.append(e)
         if e.kind == "mission_complete":
             done.set()
-    gs.follow(on_event)
+    gs.follow(on_event, lambda s: sim_t.__setitem__(0, max(sim_t[0], s.t_s)))
     mission = new_mission_id(plan)
     assert wait_for(lambda: succeeds(lambda: gs.upload(plan, mission, timeout_s=2.0)), 60.0, 0.5)
     gs.command("start", mission, [1, 2])
     assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 150.0, 0.2)
     time.sleep(1.0)                                   # mid-leg, on the way to the second constellation
-    return gs, plan, mission, events, done
+    return gs, plan, mission, events, done, sim_t
 
 
 def _fly_and_kill(stack, bus, victim: int):
     """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
     restart it 3 s later; the plan and the other agent's lost and back events."""
-    gs, plan, mission, events, done = _start_mission(stack, bus)
+    gs, plan, mission, events, done, _ = _start_mission(stack, bus)
     survivor = 3 - victim
     stack.kill(f"agent{victim}")
     killed_at = time.monotonic()
@@ -113,18 +115,19 @@ def test_a_frozen_follower_agent_is_held_by_its_autopilot_and_recovers(short_lea
     sees the frozen agent go within the (short) lease and holds; SIGCONT: the agent
     catches up with its telemetry and the mission completes, every capture once."""
     stack, b = short_lease
-    gs, plan, mission, events, done = _start_mission(stack, b)
+    gs, plan, mission, events, done, sim_t = _start_mission(stack, b)
     stack.kill("agent2", signal.SIGSTOP)
     frozen_at = time.monotonic()
     assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == 1 for e in events), 4.0, 0.05), \
         "the leader notices the frozen follower within the lease"
     noticed_s = time.monotonic() - frozen_at
     time.sleep(max(0.0, 4.0 - noticed_s))
+    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
+    assert wait_for(lambda: sim_t[0] > lost.t_s + 9.0, 30.0, 0.1), "frozen long enough to see the hold (sim time)"
     stack.kill("agent2", signal.SIGCONT)
     assert done.wait(200.0), f"the mission completes after SIGCONT: {[(e.uav_id, e.kind) for e in events]}"
     time.sleep(1.0)
     stack.stop("sim")
-    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
     back = next(e for e in events if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
     _check_once_each_and_held(stack, plan, lost, back)
     assert "failsafe to Hold" in (stack.out_dir / "logs" / "sim.log").read_text()
@@ -136,7 +139,7 @@ def test_the_router_dies_and_restarts_and_the_mission_resumes(short_lease):
     restarted router and finish the mission; the ground station catches up with what
     it missed from the agents' histories."""
     stack, b = short_lease
-    gs, plan, mission, events, done = _start_mission(stack, b)
+    gs, plan, mission, events, done, _ = _start_mission(stack, b)
     stack.kill("router")
     stack.procs["router"].wait(5)
     time.sleep(3.0)
