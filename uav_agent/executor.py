@@ -142,8 +142,7 @@ class MissionExecutor:
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
-        ends = {c for s in team.sorties for c in s[-1:]}
-        self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in ends}    # then home, land
+        self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in team.sortie_ends}   # then home, land
         self.home_leg: Transition | None = None
         self.home_since: float | None = None
         self.battery_short = False                 # its battery has just enough left to get home and land
@@ -289,8 +288,8 @@ class MissionExecutor:
     def _lead_home(self, ob: Observation, d: Decision) -> None:
         pos = ob.state[[0, 3]]
         starts = np.asarray(self.team.start, float)
+        fols = self._followers(ob)
         if self.home_leg is None:
-            fols = self._followers(ob)
             offs = np.array([[f.north_m, f.east_m] if f else pos + o for f, o in
                              zip(fols, starts[1:] - starts[0])]) - pos
             yaws = (ob.yaw_rad, *[math.radians(f.yaw_deg) if f else ob.yaw_rad for f in fols])
@@ -298,7 +297,6 @@ class MissionExecutor:
                                             starts[1:] - starts[0], yaws, yaws, self.cfg.transition.speed_m_s,
                                             self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s)
         self._fly_leg(ob, d, self.home_leg)
-        fols = self._followers(ob)
         there = lambda p, home: float(np.linalg.norm(np.asarray(p) - home)) < HOME_REACHED_M
         mine = there(pos, starts[0]) and ob.speed_m_s < 0.3
         theirs = all(f is not None and there((f.north_m, f.east_m), home) for f, home in zip(fols, starts[1:]))
