@@ -58,14 +58,14 @@ def depth_error(camera: Camera, x1: float, x2: float, y: float, s: np.ndarray) -
     return d.max(axis=0) - d.min(axis=0)
 
 
-def view_angle_deg(baseline_m: float, altitude_m: float) -> float:
-    """Relative view angle gamma of the two downward cameras, in degrees.
+def view_angle_deg(baseline_m, altitude_m):
+    """Relative view angle gamma of the two downward cameras, in degrees (arrays too).
 
     The angle between both cameras' lines of sight to the ground point midway
     between them, 2 atan(b / 2h): the viewpoint change that feature matching on the
     shared ground patch sees.
     """
-    return math.degrees(2 * math.atan(baseline_m / (2 * altitude_m)))
+    return np.degrees(2 * np.arctan(np.asarray(baseline_m) / (2 * np.asarray(altitude_m))))
 
 
 def match_cost(gamma_deg: float | np.ndarray) -> float | np.ndarray:

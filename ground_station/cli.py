@@ -21,12 +21,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.plot:
         plot_plan(plan, args.plot)
     p = plan.planner
+    walls = len({(s.start, s.end) for s in plan.segments})
+    segs = f"{walls} segments" + (f" in {len(plan.segments)} rows" if walls != len(plan.segments) else "")
     if len(plan.teams) == 1:
-        print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations of "
+        print(f"{scene.name}: {segs}, {len(plan.constellations)} constellations of "
               f"{plan.views} views, leader path {plan.leader_path_m:.1f} m, tour cost {plan.cost_m:.1f} m "
               f"({p.tour}{', optimal' if p.optimal else ''}, {p.time_s:.2f} s) -> {args.out}")
     else:
-        print(f"{scene.name}: {len(plan.segments)} segments, {len(plan.constellations)} constellations of "
+        print(f"{scene.name}: {segs}, {len(plan.constellations)} constellations of "
               f"{plan.views} views, {len(plan.teams)} teams, makespan {plan.makespan_s:.1f} s ({p.tour}, "
               f"{p.time_s:.2f} s) -> {args.out}")
         for t in plan.teams:
@@ -36,6 +38,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                         "from the other teams" if waits else ""))
     if plan.battery is not None:
         _print_sorties(plan)
+    alts = [plan.altitude_m(c.poses[0]) for c in plan.constellations]
+    pitches = [c.poses[0].gimbal_pitch_deg for c in plan.constellations]
+    print(f"  captures at {min(alts):.1f}-{max(alts):.1f} m, camera pitch {min(pitches):.1f} to {max(pitches):.1f} deg; "
+          f"legs at up to {max((leg.cruise_altitude_m or 0.0 for leg in plan.legs), default=plan.flight_altitude_m):.1f} m")
     if plan.legs:
         worst = min(plan.legs, key=lambda leg: leg.min_overlap)
         print(f"  smooth legs: downward-camera overlap >= {worst.min_overlap:.0%} (worst on the leg to "
@@ -118,8 +124,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="also draw the paper's Fig. 9 comparison to this PNG")
     p.add_argument("--per-axis", action="store_true", help="fit each axis on its own (default: one model for both)")
     p.set_defaults(func=cmd_identify)
+    p = sub.add_parser("assess", help="triangulate each wall from a run's capture images and measure its depth "
+                                      "error and coverage against the truth (quality.json, quality.png, colmap/)")
+    p.add_argument("run", help="run folder (mc-demo --out, or mc-sim's and the agents' --out): captures/")
+    p.add_argument("--plan", help="the mission's plan (default: RUN/plan.json)")
+    p.set_defaults(func=cmd_assess)
     add_operation_commands(sub)
     return parser
+
+
+def cmd_assess(args: argparse.Namespace) -> int:
+    from .assess import assess_run, summary_line
+    run = Path(args.run)
+
+    def show(w) -> None:
+        print(f"  c{w.constellation:<3d} coverage {100 * w.coverage:5.1f} %  depth error median "
+              f"{100 * w.median_m:6.1f} cm, p95 {100 * w.p95_m:6.1f} cm  (predicted {100 * w.predicted_m:5.1f} cm)  "
+              f"{w.time_s:.2f} s")
+    from protocol.plan import load_plan
+    walls = assess_run(run, load_plan(args.plan) if args.plan else None, progress=show)
+    print(summary_line(walls))
+    print(f"  -> {run / 'quality.json'}, {run / 'quality.png'}, {run / 'colmap'}/ (COLMAP text model)")
+    return 0
 
 
 def cmd_export(args: argparse.Namespace) -> int:

@@ -26,7 +26,7 @@ three-variable SLSQP (:func:`solve_full`) is kept to check that reduction.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import combinations
 
 import numpy as np
@@ -38,6 +38,8 @@ from protocol.plan import Limits as PlanLimits
 from protocol.scene import Scene
 
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
+from .surfaces import wall_height_m
+from .wall_rows import CaptureHeight, solve_rows
 
 SAMPLES = 21   # evenly spread wall points for J_depth
 
@@ -203,20 +205,23 @@ def views_feasible(lim: Limits, length_m: float, sol: ViewSolution, tol: float =
             and xs[-1] - sol.y * lim.tan_half <= tol and xs[0] + sol.y * lim.tan_half >= length_m - tol)
 
 
-def to_world(segment: Segment, sol: ViewSolution, cid: int) -> Constellation:
+def to_world(segment: Segment, sol: ViewSolution, cid: int, height: CaptureHeight | None = None) -> Constellation:
     """Fig. 5 step 3: the inverse transform; each yaw faces the wall. The leader's pose
-    first, then the followers' in order along the wall."""
+    first, then the followers' in order along the wall; with ``height``, the altitude
+    and gimbal pitch of every pose and the costs in 3D."""
     a, d, n = np.asarray(segment.start), segment.direction, segment.normal
     yaw = math.degrees(math.atan2(-n[1], -n[0])) % 360.0
     pts = [a + x * d + sol.y * n for x in sol.xs]
     order = [sol.leader] + [j for j in range(len(pts)) if j != sol.leader]
-    poses = tuple(Pose(float(pts[j][0]), float(pts[j][1]), yaw) for j in order)
-    return Constellation(cid, segment.id, poses, sol.xs[-1] - sol.xs[0], sol.y, sol.depth, sol.match, sol.total)
+    alt, pitch = (height.altitude_m, round(height.pitch_deg, 4)) if height else (None, 0.0)
+    poses = tuple(Pose(float(pts[j][0]), float(pts[j][1]), yaw, alt, pitch) for j in order)
+    costs = (height.depth, height.match, height.total) if height else (sol.depth, sol.match, sol.total)
+    return Constellation(cid, segment.id, poses, sol.xs[-1] - sol.xs[0], sol.y, *costs)
 
 
 def plan_constellations(scene: Scene, segments: list[Segment]) -> list[Constellation]:
-    """One constellation of ``scene.views`` cameras per segment; infeasible segments
-    are named in one error."""
+    """One constellation of ``scene.views`` cameras per segment, in 2D (no altitude);
+    infeasible segments are named in one error."""
     lim = Limits.of(scene)
     out, failed = [], []
     for seg in segments:
@@ -227,3 +232,30 @@ def plan_constellations(scene: Scene, segments: list[Segment]) -> list[Constella
     if failed:
         raise PlanningError("no feasible constellation for " + "; ".join(failed))
     return out
+
+
+def plan_constellations_3d(scene: Scene, segments: list[Segment]) -> tuple[list[Segment], list[Constellation]]:
+    """One constellation per row of each segment's wall (:mod:`wall_rows`): the rows
+    as segments (their height range), and their constellations with altitude and
+    pitch. Infeasible segments are named in one error."""
+    lim = Limits.of(scene)
+    rows, consts, failed = [], [], []
+    solved: dict[tuple[float, float], list] = {}          # walls of one length and height have one answer
+    for seg in segments:
+        key = (round(seg.length_m, 6), round(wall_height_m(scene, seg), 6))
+        try:
+            if key not in solved:
+                flat = solve_views(scene, seg.length_m, scene.views, lim)
+                solved[key] = solve_rows(scene, lim, seg.length_m, key[1], scene.views, flat)
+            found = solved[key]
+        except PlanningError as exc:
+            failed.append(f"segment {seg.id}: {exc}")
+            continue
+        for r in found:
+            row = replace(seg, id=len(rows), bottom_m=r.bottom_m, top_m=r.top_m)
+            rows.append(row)
+            sol = ViewSolution(r.xs, r.y, r.height.depth, r.height.match, r.height.total)
+            consts.append(to_world(row, sol, len(consts), r.height))
+    if failed:
+        raise PlanningError("no feasible constellation for " + "; ".join(failed))
+    return rows, consts

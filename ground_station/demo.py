@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
 import signal
 import sys
 import threading
@@ -52,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--relloc", choices=("on", "off"), default="on",
                    help="the follower's relative localization: downward cameras + UWB (default on; off: the "
                         "follower flies on its own GNSS and the formation is off by the bias difference)")
+    p.add_argument("--capture-images", choices=("on", "off"), default="on",
+                   help="render the capture camera's images and assess them (mc-gs assess; default on)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
     p.add_argument("--boot-stagger", type=float, metavar="S",
                    help="the simulated vehicles boot S apart (mc-sim --boot-stagger; default 3 s)")
@@ -77,9 +80,10 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for pattern in ("truth.csv", "captures.csv", "relloc*.csv", "localization*.csv", "formation*.csv",
-                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json", "battery.*"):
+                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json", "battery.*",
+                    "quality.*", "captures", "colmap"):
         for stale in out.glob(pattern):
-            stale.unlink()
+            shutil.rmtree(stale) if stale.is_dir() else stale.unlink()
     scene = load_scene(args.scene)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
@@ -91,6 +95,7 @@ def run_demo(args: argparse.Namespace) -> int:
     stack = Stack(out, fleet=args.fleet, vehicles=len(plan.uavs), config_file=str(signed_settings(out)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
+    sim_args += [] if args.capture_images == "on" else ["--no-capture-images"]
     sim_args += (["--boot-stagger", str(args.boot_stagger)] if args.boot_stagger is not None else []) + (
         ["--pad-heights", args.pad_heights] if args.pad_heights else [])
     done = threading.Event()
@@ -228,12 +233,25 @@ def report(out: Path, plan, wall_s: float, args) -> int:
         print(f"  lowest battery {lowest} % (reserve {summary['battery_reserve_pct']:g} %)"
               + ("" if summary["battery_above_reserve"] else ": BELOW THE RESERVE"))
         ok = ok and bool(summary["battery_above_reserve"])
+    roof = summary["min_roof_clearance_m"]
+    if roof is not None:
+        print(f"  over the roofs by {roof:.1f} m at least" + ("" if roof > 0 else ": INSIDE A BUILDING"))
+        ok = ok and roof > 0
     if len(plan.teams) == 1:
         print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
     for v in verdicts:
         if not v.ok:
             print(f"  team {v.team} step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
+    if (out / "captures" / "cameras.json").exists():
+        from .assess import assess_run, summary_line
+        walls = assess_run(out, plan)
+        print(f"  capture images (mc-gs assess): {summary_line(walls)}")
+        summary["capture_quality"] = {
+            "walls": len(walls), "coverage_min": round(min((w.coverage for w in walls), default=0.0), 4),
+            "within_prediction": sum(1 for w in walls if w.median_m <= w.predicted_m)}
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
     extra = (" team_distance.png" if len(plan.teams) > 1 else "") + (" battery.png" if plan.battery else "")
+    extra += " quality.png colmap/" if (out / "quality.json").exists() else ""
     print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png{extra} summary.json)")
     return 0 if ok else 1
 

@@ -129,7 +129,8 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
     for tr in teams:
         lead = every[tr.uavs[0]]
         order = [plan.by_id[i] for i in plan.teams[tr.team].order]
-        lead_ref = np.array([[*order[s].poses[0].ne, order[s].poses[0].yaw_deg] for s in tr.steps])
+        lead_ref = np.array([[*order[s].poses[0].ne, order[s].poses[0].yaw_deg, plan.altitude_m(order[s].poses[0])]
+                             for s in tr.steps])
         for j, u in enumerate(tr.uavs):
             st = style[u]
             for ax, k in zip(axes[:2], (0, 1)):
@@ -137,13 +138,14 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
                 ref = lead_ref[:, k] if j == 0 else lead.pos[:, k] + tr.offsets[:, j - 1, k]
                 ax.plot(t, ref, ":", color=st["color"], lw=1.0, alpha=0.8)
             axes[2].plot(t, -every[u].pos[:, 2], **{**st, "label": None})
+            if j == 0:
+                axes[2].plot(t, lead_ref[:, 3], ":", color=st["color"], lw=1.0, alpha=0.8)
             axes[3].plot(t, unwrap(every[u].att_deg[:, 2]), **{**st, "label": None})
         near = (lead_ref[:, 2] - lead.att_deg[:, 2] + 180.0) % 360.0 - 180.0      # the reference beside the flight
         axes[3].plot(t, unwrap(lead.att_deg[:, 2]) + near, ":", color="0.3", lw=1.0)
     axes[0].plot([], [], ":", color="0.3", label="references (leader: its pose; followers: leader + offset)")
     for ax, name in zip(axes, ("north [m]", "east [m]", "height [m]", "yaw [deg]")):
         ax.set_ylabel(name)
-    axes[2].axhline(plan.flight_altitude_m, color="0.5", ls=":", lw=1)
     axes[3].set_xlabel("time [s]")
     axes[0].legend(loc="upper left", fontsize=7, ncol=3)
     _mark_captures(axes, cap_t)
@@ -151,8 +153,8 @@ def plot_run(run_dir: str | Path, plan: Plan, verdicts: list) -> list[Path]:
     _save(fig, run / "positions.png", out)
 
     lead0 = every[plan.uavs[0]]
-    at_alt = np.flatnonzero(np.abs(lead0.pos[:, 2] + plan.flight_altitude_m) < 1.0)
-    w = slice(at_alt[0] if len(at_alt) else 0, None)          # from the leader at altitude on
+    at_alt = np.flatnonzero(np.abs(lead0.pos[:, 2] + plan.cruise_altitude_m(plan.teams[0].order[0])) < 1.0)
+    w = slice(at_alt[0] if len(at_alt) else 0, None)          # from the leader at its take-off altitude on
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, dpi=110)
     for tr in teams:
         for j, u in enumerate(tr.uavs[1:]):

@@ -35,22 +35,24 @@ class LegCheck:
     baseline_dip: float = 0.0
 
 
-def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m: float,
+def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m,
                limits: TransitionLimits, min_separation_m: float = 2.0) -> list[LegCheck]:
     """One LegCheck per leg, the first from the start positions (UAVs facing north),
     with the smallest baseline dip that keeps PLANNED_OVERLAP between every follower and
-    its leader (none if the direct blend does; the direct blend if no dip does)."""
+    its leader (none if the direct blend does; the direct blend if no dip does).
+    ``altitude_m``: the altitude the legs are flown at, one for all or one per leg."""
     out = []
+    alts = np.broadcast_to(np.asarray(altitude_m, float), (len(steps),))
     start_ne = np.asarray(start_ne, float)
     lead, off = start_ne[0], start_ne[1:] - start_ne[0]
     yaws = (0.0,) * len(start_ne)
-    for c in steps:
+    for c, alt in zip(steps, alts):
         pts = np.array([[p.north_m, p.east_m] for p in c.poses])
         to_lead, to_off = pts[0], pts[1:] - pts[0]
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
         out.append(_with_dip(c.id, lambda dip: Transition.plan(
             0.0, lead, to_lead, off, to_off, yaws, to_yaws, limits.speed_m_s, limits.accel_m_s2,
-            limits.yaw_rate_rad_s, dip), camera, altitude_m, min_separation_m))
+            limits.yaw_rate_rad_s, dip), camera, float(alt), min_separation_m))
         lead, off, yaws = to_lead, to_off, to_yaws
     return out
 

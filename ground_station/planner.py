@@ -15,12 +15,15 @@ from protocol.scene import Origin, Scene
 
 from . import sorties as sortie_plan
 from . import team_routes, team_timeline, tour
-from .constellation import Limits, plan_constellations
+from .constellation import Limits, plan_constellations_3d
 from .leg_check import check_legs
+from .roof_clearance import Roofs
 from .surfaces import partition, visible_segments
 
 
 MAX_EXTENT_M = 5000.0          # a larger scene is refused before any work (a typo, or a city at once)
+LEG_OVERLAP_WANTED = 0.7       # a leg's planned downward overlap below this: flown higher, by RAISE_M
+RAISE_M, RAISES = 10.0, 3      # at most RAISES times, up to the flight altitude
 FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start, and this
 
 
@@ -45,8 +48,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         raise PlanError(f"uavs: {len(uavs)} ids for the scene's {len(scene.start)} starts")
     t0 = time.perf_counter()
     lim = Limits.of(scene)
-    segments = partition(visible_segments(scene), lim.l_max_m)
-    consts = plan_constellations(scene, segments)
+    segments, consts = plan_constellations_3d(scene, partition(visible_segments(scene), lim.l_max_m))
     k, smooth = scene.views, transitions == "smooth"
     starts = [np.asarray(scene.start[t * k:(t + 1) * k], float) for t in range(scene.teams)]
     poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), k, 2)
@@ -147,18 +149,40 @@ def _check_extent(scene: Scene, max_extent_m: float) -> None:
 
 
 def _geodetic(c: Constellation, origin: Origin, altitude_m: float) -> Constellation:
-    """The constellation's poses with their WGS84 coordinates at the flight altitude."""
+    """The constellation's poses with their WGS84 coordinates at their altitude (default the flight altitude)."""
     lat, lon, alt = to_geodetic(origin, np.array([p.north_m for p in c.poses]), np.array([p.east_m for p in c.poses]),
-                                -altitude_m)
+                                -np.array([altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses]))
     return replace(c, poses=tuple(replace(p, lat_deg=float(a), lon_deg=float(o), alt_amsl_m=float(h))
                                   for p, a, o, h in zip(c.poses, lat, lon, alt)))
 
 
 def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,
                 limits: TransitionLimits) -> tuple[Leg, ...]:
-    """Every leg of the team checked; each sortie's first leg from the start."""
+    """Every leg of the team checked at its cruise altitude; each sortie's first leg from the start."""
     flights = team.sorties or (team.order,)
-    checks = [c for flight in flights for c in check_legs(start, [consts[i] for i in flight], scene.downward_camera,
-                                                           scene.flight_altitude_m, limits, scene.min_baseline_m)]
-    return tuple(Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip)
-                 for c in checks)
+    roofs = Roofs(scene)
+    out = []
+    for flight in flights:
+        steps = [consts[i] for i in flight]
+        cruise = np.array(_cruise_altitudes(scene, roofs, start, steps))
+        checks = check_legs(start, steps, scene.downward_camera, cruise, limits, scene.min_baseline_m)
+        for _ in range(RAISES):                  # a leg low on overlap is flown higher: wider footprints
+            low = np.array([c.min_overlap < LEG_OVERLAP_WANTED for c in checks]) & (cruise < scene.flight_altitude_m)
+            if not low.any():
+                break
+            cruise = np.where(low, np.minimum(cruise + RAISE_M, scene.flight_altitude_m), cruise)
+            checks = check_legs(start, steps, scene.downward_camera, cruise, limits, scene.min_baseline_m)
+        out += [Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip,
+                    cruise_altitude_m=round(float(a), 2)) for c, a in zip(checks, cruise)]
+    return tuple(out)
+
+
+def _cruise_altitudes(scene: Scene, roofs: Roofs, start: np.ndarray, steps: list[Constellation]) -> list[float]:
+    """Each leg's altitude; the first is the take-off's (from the ground)."""
+    ne = lambda c: np.array([p.ne for p in c.poses])
+    alt = lambda c: scene.flight_altitude_m if c.poses[0].altitude_m is None else c.poses[0].altitude_m
+    prev_ne, prev_alt, out = np.asarray(start, float), 0.0, []
+    for c in steps:
+        out.append(roofs.cruise_altitude_m(prev_ne, ne(c), prev_alt, alt(c)))
+        prev_ne, prev_alt = ne(c), alt(c)
+    return out

@@ -39,6 +39,8 @@ def qgc_plan(plan: Plan, uav_id: int, origin: Origin) -> dict:
         lat, lon, pose_alt = _waypoint(plan, origin, pose)
         items.append(_item(len(items) + 1, mav.MAV_CMD_NAV_WAYPOINT,
                            [CAPTURE_HOLD_S, 0, 0, pose.yaw_deg, lat, lon, pose_alt], altitude_m=pose_alt))
+        items.append(_item(len(items) + 1, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                           [pose.gimbal_pitch_deg, None, None, None, 0, 0, 0], frame=mav.MAV_FRAME_MISSION))
         items.append(_item(len(items) + 1, mav.MAV_CMD_IMAGE_START_CAPTURE, [0, 0, 1, cid + 1, 0, 0, 0],
                            frame=mav.MAV_FRAME_MISSION))
     if poses:

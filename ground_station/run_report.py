@@ -277,6 +277,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         "judged_from": "simulator ground truth (truth.csv, captures.csv)",
         **agent_timing(run, plan),
     }
+    summary["min_roof_clearance_m"] = roof_clearance_m(plan, every)
     battery = read_csv(run / "battery.csv") if (run / "battery.csv").exists() else {}
     if len(battery.get("t_s", [])):
         summary.update(battery_summary(plan, battery, flights(plan, every, verdicts, battery)))
@@ -293,6 +294,22 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         summary["min_team_distance_m"] = round(least, 3)
         summary["teams_apart"] = bool(least >= plan.min_team_separation_m - TEAM_SEPARATION_SLACK_M)
     return summary, verdicts
+
+
+def roof_clearance_m(plan: Plan, every: dict[int, Track]) -> float | None:
+    """The least height of any UAV over a roof it flew above, by truth (negative: it
+    was inside the building); None if no UAV flew over a roof."""
+    import shapely
+    shapes = [(c.corners(), c.height_m) for c in plan.cuboids] + [(np.asarray(f.points), f.height_m)
+                                                                  for f in plan.polygons]
+    least = None
+    for tr in every.values():
+        for ring, height in shapes:
+            over = shapely.contains_xy(shapely.polygons(ring), tr.pos[:, 0], tr.pos[:, 1])
+            if over.any():
+                gap = float((-tr.pos[over, 2]).min()) - height
+                least = gap if least is None else min(least, gap)
+    return None if least is None else round(least, 3)
 
 
 def agent_timing(run: Path, plan: Plan) -> dict:
@@ -326,11 +343,11 @@ def team_distance(plan: Plan, every: dict[int, Track]) -> tuple[np.ndarray, np.n
 
 
 def _mission_window(plan: Plan, every: dict[int, Track], verdicts: list[CaptureVerdict]) -> tuple[float, float]:
-    """From the first leader at the flight altitude to the last capture."""
+    """From the first leader at its take-off altitude to the last capture."""
     starts = []
     for team in plan.teams:
         lead = every[team.uavs[0]]
-        at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0)
+        at_alt = np.flatnonzero(np.abs(lead.pos[:, 2] + plan.cruise_altitude_m(team.order[0])) < 1.0)
         starts.append(float(lead.t[at_alt[0]]) if len(at_alt) else float(lead.t[0]))
     cap_times = [v.t_s for v in verdicts if not math.isnan(v.t_s)]
     return min(starts), max(cap_times) if cap_times else float(every[plan.uavs[0]].t[-1])

@@ -75,16 +75,18 @@ def flights(plan: Plan, every: dict, verdicts: list, battery: dict) -> list[Flig
 
 def working_mask(plan: Plan, team_index: int, lead, verdicts: list) -> np.ndarray:
     """Times the team flies its sortie in formation: all, less each stretch from a
-    sortie's last capture until its leader is back at the flight altitude."""
+    sortie's last capture until its leader is back at the next sortie's take-off altitude."""
     team, t = plan.teams[team_index], lead.t
     mask = np.ones(len(t), bool)
     if not team.sorties:
         return mask
-    at_alt = np.abs(lead.pos[:, 2] + plan.flight_altitude_m) < 1.0
     on_ground = lead.pos[:, 2] > lead.pos[:, 2].max() - AIRBORNE_M
     for v in verdicts:
         if v.team != team_index or math.isnan(v.t_s) or v.constellation not in team.sortie_ends:
             continue
+        i = team.sortie_of(v.constellation)
+        nxt = team.sorties[i + 1][0] if i + 1 < len(team.sorties) else v.constellation
+        at_alt = np.abs(lead.pos[:, 2] + plan.cruise_altitude_m(nxt)) < 1.0
         after = t > v.t_s
         landed = np.flatnonzero(after & on_ground)
         back = np.flatnonzero((t > t[landed[0]]) & at_alt) if len(landed) else np.zeros(0, int)

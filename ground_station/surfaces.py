@@ -90,6 +90,18 @@ def cuboid_walls(scene: Scene) -> list[Segment]:
     return out
 
 
+def wall_height_m(scene: Scene, seg: Segment) -> float:
+    """The height of the building a segment is a wall of (the tallest footprint whose
+    outline runs along the segment's middle)."""
+    if not scene.polygons:
+        return scene.cuboids[seg.cuboid].height_m
+    from shapely.geometry import Point, Polygon
+    mid = Point((np.asarray(seg.start) + np.asarray(seg.end)) / 2)
+    shapes = [(Polygon(c.corners()), c.height_m) for c in scene.cuboids] + \
+             [(Polygon(f.points), f.height_m) for f in scene.polygons]
+    return max((h for poly, h in shapes if poly.exterior.distance(mid) < 0.05), default=max(h for _, h in shapes))
+
+
 def partition(segments: list[Segment], l_max_m: float) -> list[Segment]:
     """Split each segment longer than ``l_max_m`` into the fewest equal parts that fit."""
     out: list[Segment] = []

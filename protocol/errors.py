@@ -36,3 +36,7 @@ class PlanningError(MulticoverError, RuntimeError):
 
 class LinkError(MulticoverError, RuntimeError):
     """A MAVLink or zenoh link failed (timeout, refused command, lost heartbeat)."""
+
+
+class RunError(MulticoverError, ValueError):
+    """A run folder's file is missing or corrupt; the message names it."""

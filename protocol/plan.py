@@ -69,6 +69,8 @@ class Segment:
     end: tuple[float, float]
     cuboid: int
     face: int
+    bottom_m: float = 0.0              # the wall row this segment is: its height range above the ground
+    top_m: float | None = None         # None: the whole wall (the 2D plan)
 
     @property
     def length_m(self) -> float:
@@ -116,6 +118,7 @@ class Leg:
     min_separation_m: float
     baseline_dip: float = 0.0      # the intermediate formation's shortening (0: the direct blend)
     wait_s: float = 0.0            # the team waits this long before the leg (keeps teams apart)
+    cruise_altitude_m: float | None = None   # flown between the two constellations (clears the roofs)
 
 
 @dataclass(frozen=True)
@@ -238,6 +241,11 @@ class Plan:
     def leg_to(self, cid: int) -> Leg:
         """The planner's leg to constellation ``cid`` (a direct one without a wait if it has none)."""
         return self._legs.get(cid) or Leg(cid, 0.0, 0.0, 0.0)
+
+    def cruise_altitude_m(self, cid: int) -> float:
+        """The altitude the team flies its leg to constellation ``cid`` at."""
+        leg = self.leg_to(cid)
+        return self.flight_altitude_m if leg.cruise_altitude_m is None else leg.cruise_altitude_m
 
     def baseline_dip(self, cid: int) -> float:
         """The intermediate formation of the leg to constellation ``cid`` (0: the direct blend)."""
@@ -432,14 +440,17 @@ def _segment(s: Any, key: str) -> Segment:
     s = _read.obj(s, key)
     return Segment(_read.integer(s.get("id"), f"{key}.id"), _read.pair(s.get("start"), f"{key}.start"),
                    _read.pair(s.get("end"), f"{key}.end"), _read.integer(s.get("cuboid", -1), f"{key}.cuboid"),
-                   _read.integer(s.get("face", -1), f"{key}.face"))
+                   _read.integer(s.get("face", -1), f"{key}.face"),
+                   _read.number(s.get("bottom_m", 0.0), f"{key}.bottom_m", lo=0.0),
+                   _optional_number(s, "top_m", f"{key}."))
 
 
 def _camera(v: Any) -> Camera:
     c = _read.obj(v, "camera")
     return Camera(_read.number(c.get("focal_length_mm"), "camera.focal_length_mm", positive=True),
                   _read.number(c.get("aperture_deg"), "camera.aperture_deg", positive=True, hi=179.0),
-                  _read.integer(c.get("resolution_px"), "camera.resolution_px", 1))
+                  _read.integer(c.get("resolution_px"), "camera.resolution_px", 1),
+                  _read.integer(c["height_px"], "camera.height_px", 1) if c.get("height_px") is not None else None)
 
 
 def _limits(v: Any) -> Limits:
@@ -465,7 +476,8 @@ def _leg(v: Any, key: str) -> Leg:
                _read.number(leg.get("min_overlap", 0.0), f"{key}.min_overlap", lo=0.0, hi=1.0),
                _read.number(leg.get("min_separation_m", 0.0), f"{key}.min_separation_m", lo=0.0),
                _read.number(leg.get("baseline_dip", 0.0), f"{key}.baseline_dip", lo=0.0, hi=MAX_BASELINE_DIP),
-               _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0))
+               _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0),
+               _optional_number(leg, "cruise_altitude_m", f"{key}."))
 
 
 def _cuboid(v: Any, key: str) -> Cuboid:
@@ -547,6 +559,8 @@ def _plan_doc(p: Plan) -> dict:
     if p.camera is not None:
         doc["camera"] = {"focal_length_mm": p.camera.focal_length_mm, "aperture_deg": p.camera.aperture_deg,
                          "resolution_px": p.camera.resolution_px}
+        if p.camera.height_px is not None:
+            doc["camera"]["height_px"] = p.camera.height_px
     if p.min_resolution_px_per_m is not None:
         doc["min_resolution_px_per_m"] = p.min_resolution_px_per_m
     doc["flight_altitude_m"] = p.flight_altitude_m
@@ -566,8 +580,9 @@ def _plan_doc(p: Plan) -> dict:
         doc["polygons"] = [{"points": [list(q) for q in f.points], "height_m": f.height_m} for f in p.polygons]
     doc["downward_camera"] = {"hfov_deg": p.downward_camera.hfov_deg, "width_px": p.downward_camera.width_px,
                               "height_px": p.downward_camera.height_px}
-    doc["segments"] = [{"id": s.id, "start": list(s.start), "end": list(s.end), "cuboid": s.cuboid,
-                        "face": s.face} for s in p.segments]
+    doc["segments"] = [_drop_none({"id": s.id, "start": list(s.start), "end": list(s.end), "cuboid": s.cuboid,
+                                   "face": s.face, "bottom_m": round(s.bottom_m, 4) if s.top_m is not None else None,
+                                   "top_m": None if s.top_m is None else round(s.top_m, 4)}) for s in p.segments]
     doc["constellations"] = [_constellation_doc(c) for c in p.constellations]
     if len(p.teams) == 1:
         doc["order"] = list(p.order)          # the one team's, as in version 1
@@ -577,7 +592,8 @@ def _plan_doc(p: Plan) -> dict:
     doc["transition"] = vars(p.transition).copy()
     doc["legs"] = [_drop_none({"to": leg.to, "duration_s": leg.duration_s, "min_overlap": leg.min_overlap,
                                "min_separation_m": leg.min_separation_m,
-                               "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None})
+                               "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None,
+                               "cruise_altitude_m": leg.cruise_altitude_m})
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}

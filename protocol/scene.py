@@ -23,6 +23,7 @@ DEFAULT_VIEWS = 2
 MAX_VIEWS = 4
 DEFAULT_WEIGHTS = (1.0, 1.0)
 DEFAULT_MIN_DISTANCE_M = 5.0       # clearance between a camera and its wall
+DEFAULT_MIN_CAPTURE_ALTITUDE_M = 10.0   # the lowest a capture is flown
 DEFAULT_MIN_BASELINE_M = 2.0       # clearance between two UAVs of a constellation
 
 _read = Reader(SceneError)
@@ -30,10 +31,29 @@ _read = Reader(SceneError)
 
 @dataclass(frozen=True)
 class Camera:
-    """The forward-facing capture camera of paper Fig. 2 (1D model)."""
+    """The forward-facing capture camera of paper Fig. 2 on its pitch gimbal:
+    ``aperture_deg`` across ``resolution_px`` (the image's width); the image is
+    ``height_px`` high (default square), at the same pixel pitch."""
     focal_length_mm: float
     aperture_deg: float
     resolution_px: int
+    height_px: int | None = None
+
+    @property
+    def rows_px(self) -> int:
+        return self.height_px or self.resolution_px
+
+    @property
+    def tan_half_h(self) -> float:
+        return math.tan(math.radians(self.aperture_deg) / 2)
+
+    @property
+    def tan_half_v(self) -> float:
+        return self.tan_half_h * self.rows_px / self.resolution_px
+
+    @property
+    def focal_px(self) -> float:
+        return self.resolution_px / (2 * self.tan_half_h)
 
 
 @dataclass(frozen=True)
@@ -104,6 +124,7 @@ class Scene:
     polygons: tuple[Footprint, ...] = ()
     geojson: Path | None = None
     battery: Battery | None = None
+    min_capture_altitude_m: float = DEFAULT_MIN_CAPTURE_ALTITUDE_M
 
     @property
     def teams(self) -> int:
@@ -112,7 +133,7 @@ class Scene:
 
 _TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
         "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
-        "polygons", "geojson", "battery"}
+        "polygons", "geojson", "battery", "min_capture_altitude_m"}
 _REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "start"}
 
 
@@ -161,7 +182,9 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
                                     positive=True),
         downward_camera=_downward_camera(m.get("downward_camera", {})),
         views=views, origin=origin, polygons=polygons, geojson=geojson,
-        battery=_battery(m["battery"]) if "battery" in m else None)
+        battery=_battery(m["battery"]) if "battery" in m else None,
+        min_capture_altitude_m=_read.number(m.get("min_capture_altitude_m", DEFAULT_MIN_CAPTURE_ALTITUDE_M),
+                                            "min_capture_altitude_m", positive=True))
     _check_starts(scene)
     return scene
 
@@ -210,13 +233,15 @@ def _start(value: Any, views: int) -> tuple[tuple[float, float], ...]:
 
 
 def _camera(value: Any) -> Camera:
-    c = _read.mapping(value, "camera", {"focal_length_mm", "aperture_deg", "resolution_px"},
+    c = _read.mapping(value, "camera", {"focal_length_mm", "aperture_deg", "resolution_px", "height_px"},
                       {"focal_length_mm", "aperture_deg", "resolution_px"})
     aperture = _read.number(c["aperture_deg"], "camera.aperture_deg", positive=True)
     if aperture >= 180:
         _read.fail("camera.aperture_deg", f"{aperture} must be below 180")
+    height = (int(_read.number(c["height_px"], "camera.height_px", positive=True, integer=True))
+              if "height_px" in c else None)
     return Camera(_read.number(c["focal_length_mm"], "camera.focal_length_mm", positive=True), aperture,
-                  int(_read.number(c["resolution_px"], "camera.resolution_px", positive=True, integer=True)))
+                  int(_read.number(c["resolution_px"], "camera.resolution_px", positive=True, integer=True)), height)
 
 
 def _weights(value: Any) -> tuple[float, float]:

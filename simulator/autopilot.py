@@ -81,6 +81,7 @@ class Setpoint:
 class Capture:
     t_s: float
     sequence: int
+    gimbal_pitch_deg: float = 0.0
 
 
 class Autopilot:
@@ -110,6 +111,7 @@ class Autopilot:
         self.rejected: Counter[str] = Counter()
         self.landed_since_s: float | None = None
         self.capture_index = 0
+        self.gimbal_pitch_deg = 0.0          # the capture camera's, held level in roll by its gimbal
         self.battery_warning = BAT_OK
         self._last_view_t = 0.0
         self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
@@ -224,6 +226,7 @@ class Autopilot:
             mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_message_interval,
             mav.MAV_CMD_IMAGE_START_CAPTURE: self._cmd_capture,
+            mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: self._cmd_gimbal,
         }.get(m.command)
         params = [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
         result = mav.MAV_RESULT_UNSUPPORTED if handler is None else handler(params, link, view)
@@ -314,10 +317,19 @@ class Autopilot:
         self._next_due.pop((link.name, msg_id), None)
         return mav.MAV_RESULT_ACCEPTED
 
+    def _cmd_gimbal(self, p, link, view) -> int:
+        """Pitch (deg, negative down; NaN: unchanged) of the capture camera's gimbal."""
+        if math.isnan(p[0]):
+            return mav.MAV_RESULT_ACCEPTED
+        if not -90.0 <= p[0] <= 30.0:
+            return mav.MAV_RESULT_DENIED
+        self.gimbal_pitch_deg = float(p[0])
+        return mav.MAV_RESULT_ACCEPTED
+
     def _cmd_capture(self, p, link, view) -> int:
         sequence = _whole(p[3])
         self.capture_index += 1
-        self.on_capture(Capture(view.t_s, sequence))
+        self.on_capture(Capture(view.t_s, sequence, self.gimbal_pitch_deg))
         lat, lon, alt = self._geodetic(view.pos)
         yaw = view.att[2]
         q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]

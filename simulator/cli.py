@@ -63,17 +63,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hover time on a full pack (default: the scene's battery.endurance_s, or 1200 s)")
     p.add_argument("--sim-duration", type=float, metavar="S", help="stop after S simulated seconds")
     add_common_options(p)
+    p.add_argument("--no-capture-images", action="store_true",
+                   help="do not render the capture camera's images (captures/ in the run folder)")
     return p
 
 
 def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
-    cam, origin, views, battery = None, PX4_SITL_HOME, 2, BatterySpec()
+    cam, origin, views, battery, scene = None, PX4_SITL_HOME, 2, BatterySpec(), None
     if args.scene:
         from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
         start = [tuple(s) for scene in scenes for s in scene.start]
         cam, origin, views = scenes[0].downward_camera, scenes[0].origin or PX4_SITL_HOME, scenes[0].views
+        scene = None if args.no_capture_images else scenes[0]
         if scenes[0].battery is not None:
             battery = replace(battery, endurance_s=scenes[0].battery.endurance_s)
     if args.battery_endurance is not None:
@@ -96,7 +99,7 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,
                     boot_stagger_s=args.boot_stagger, pad_heights_m=_pad_heights(args.pad_heights), team_size=views,
-                    battery=battery, battery_charge=args.battery_charge)
+                    battery=battery, battery_charge=args.battery_charge, scene=scene)
     try:
         params = parse_assignments(args.param)
         if args.offboard_loss_timeout is not None:

@@ -15,12 +15,13 @@ import numpy as np
 from protocol import px4
 from protocol.downward_camera import DownwardCamera
 from protocol.geodesy import PX4_SITL_HOME, LocalFrame, origin_at
-from protocol.scene import Origin
+from protocol.scene import Origin, Scene
 from protocol.messages import DownwardFrame, UwbRange
 
 from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
 from .battery import Batteries, BatterySpec
 from .camera import GroundRenderer
+from .capture_camera import CaptureWriter
 from .mavlink_link import UdpLink
 from .quadrotor import QuadParams, QuadState, Quadrotors, euler_from_quat
 from .sensors import NavigationNoise, NoiseSettings, Wind, uwb_ranges
@@ -60,6 +61,7 @@ class SimConfig:
     battery: BatterySpec = field(default_factory=BatterySpec)
     battery_charge: float = 1.0          # every pack's charge at the start
     battery_rate_hz: float = 1.0
+    scene: Scene | None = None           # its buildings: the capture camera's images (with out_dir)
 
     def pad_height_m(self, i: int) -> float:
         return self.pad_heights_m[i] if i < len(self.pad_heights_m) else 0.0
@@ -88,6 +90,7 @@ class World:
         self.t_s = 0.0
         self.autopilots = [self._autopilot(i) for i in range(n)]
         self.log = TruthLog(cfg.out_dir) if cfg.out_dir else None
+        self.captures = CaptureWriter(cfg.out_dir, cfg.scene, cfg.seed) if cfg.out_dir and cfg.scene else None
         self.lockstep_misses = 0
         self.lockstep_waits = 0
         self._local_views: list[VehicleView] = []
@@ -160,6 +163,7 @@ class World:
         euler = euler_from_quat(s.quat)
         pos, vel, att = self.nav.position(s.pos), self.nav.velocity(s.vel), self.nav.attitude(euler)
         self._euler = euler
+        self._nav_pos = pos
         self._nav_att = att
         # what each autopilot sees: its navigation solution in its own frame (PX4's local position)
         local = np.einsum("nji,nkj->nki", self._rot, np.stack([pos - self._off, vel], axis=1))
@@ -249,6 +253,9 @@ class World:
             nav_error = max(float(b[i]) for b in self._bias_history) if self._bias_history else 0.0
             self.log.captures.write([cap.sequence - 1, cap.t_s, i + 1, *s.pos[i].tolist(), yaw, nav_error])
             self.log.captures.flush()
+        if self.captures is not None:
+            self.captures.add(cap.sequence - 1, i + 1, cap.t_s, s.pos[i].copy(), self._euler[i].copy(),
+                              self._nav_pos[i].copy(), self._nav_att[i].copy(), cap.gimbal_pitch_deg)
 
     # ------------------------------------------------------------ time and links
     def poll(self, timeout_s: float) -> None:
@@ -301,3 +308,5 @@ class World:
                 link.close()
         if self.log:
             self.log.close()
+        if self.captures is not None:
+            self.captures.close()

@@ -52,7 +52,7 @@ def _holding_leader_with_follower_ages(ages_s, acknowledges: bool = True) -> lis
         phase = "capturing" if orders and acknowledges and not captured else "holding"
         fol = UavState(uav_id=2, t_s=t - age, north_m=0.0, east_m=0.0, down_m=-50.0, vn_m_s=0.0, ve_m_s=0.0,
                        vd_m_s=0.0, yaw_deg=0.0, step=0, phase=phase, pose_error_m=0.0, localization="gnss")
-        ob = Observation(t, np.array([north, 0, 0, east, 0, 0]), -plan.flight_altitude_m, yaw, True, True, True,
+        ob = Observation(t, np.array([north, 0, 0, east, 0, 0]), -ex.capture_altitude_m(0), yaw, True, True, True,
                          follower_states={2: fol})
         d = ex.decide(ob)
         orders += [d.capture_order] if d.capture_order else []

@@ -182,9 +182,10 @@ def test_a_fleet_of_own_frames_clocks_and_homes_flies_the_mission_by_truth(tmp_p
     assert plan["version"] == 2 and plan["origin"]["alt_amsl_m"] == 300.0
     assert all("lat_deg" in p for c in plan["constellations"] for p in c["poses"]), "poses carry WGS84"
     truth, caps = rows(run / "truth.csv"), rows(run / "captures.csv")
+    altitude = {c["id"]: c["poses"][0].get("altitude_m", plan["flight_altitude_m"]) for c in plan["constellations"]}
     for c in caps:
-        assert abs(float(truth_at(truth, int(c["uav"]), float(c["t_s"]))["down_m"]) + plan["flight_altitude_m"]) < 0.5, \
-            "at the flight altitude above the ground (not above a constant home altitude)"
+        assert abs(float(truth_at(truth, int(c["uav"]), float(c["t_s"]))["down_m"]) + altitude[int(c["constellation"])]) \
+            < 0.5, "at the capture altitude above the ground (not above a constant home altitude)"
     assert float(truth_at(truth, 2, 0.0)["down_m"]) == pytest.approx(-2.5, abs=0.01), "the follower's pad"
     logs = {u: (run / "logs" / f"agent{u}.log").read_text() for u in (1, 2)}
     origins = {u: re.search(r"EKF origin ([\d.]+), ([\d.]+), ([\d.]+) m", logs[u]).groups() for u in (1, 2)}

@@ -34,9 +34,12 @@ def test_each_uav_gets_its_poses_as_waypoints_with_heading_and_capture(member):
         pose = PLAN.constellation(cid).poses[member]
         n, e, _ = to_mission_frame(PX4_SITL_HOME, it["params"][4], it["params"][5])
         assert np.hypot(n - pose.north_m, e - pose.east_m) < 0.01 and it["params"][3] == pose.yaw_deg
-        assert it["params"][6] == PLAN.flight_altitude_m and it["frame"] == 3, "at the flight altitude above home"
+        assert it["params"][6] == PLAN.altitude_m(pose) and it["frame"] == 3, "at the pose's altitude above home"
     captures = [it["params"][3] for it in items if it["command"] == 2000]
     assert captures == [cid + 1 for cid in PLAN.order]
+    pitches = [it["params"][0] for it in items if it["command"] == 1000]
+    assert pitches == [PLAN.constellation(cid).poses[member].gimbal_pitch_deg for cid in PLAN.order], \
+        "the gimbal pointed before each capture"
 
 
 def test_the_fence_is_a_circle_around_the_start():

@@ -81,7 +81,7 @@ def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
     follower.close()
     rows = (tmp_path / "relloc.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,rel_north_m") and len(rows) >= 3
-    assert (tmp_path / "localization.csv").read_text().splitlines()[1].endswith(",1"), "state index of relative"
+    assert (tmp_path / "localization.csv").read_text().splitlines()[1].split(",")[3] == "1", "state index of relative"
 
 
 def test_without_a_range_there_is_no_fix_and_without_the_leader_no_position(pair):

@@ -76,6 +76,7 @@ class Agent:
         self.localizer = None
         self.position_source = PositionSource()
         self.localization = Localization.GNSS
+        self.gimbal_pitch_deg: float | None = None
         c = ctx.settings.control
         self.period_s = c.period_s
         self.control = ControlStep(load_model(c.model_file or None), c)
@@ -310,6 +311,10 @@ class Agent:
     def _carry_out(self, r: StepResult, tel, yaw: float) -> None:
         d, sp, c = r.decision, r.setpoint, self.client
         self._act(d.actions)
+        if d.gimbal_pitch_deg is not None and (d.gimbal_pitch_deg != self.gimbal_pitch_deg
+                                               or d.capture_sequence is not None):
+            c.point_gimbal(d.gimbal_pitch_deg)
+            self.gimbal_pitch_deg = d.gimbal_pitch_deg
         if d.capture_sequence is not None:
             c.capture(d.capture_sequence)             # before the setpoint that lets a lockstep simulator go on
         c.send_velocity(self.clock.boot_s(tel.t_s), *self.frame.setpoint_to_local(sp.vn_m_s, sp.ve_m_s, sp.vd_m_s,
@@ -338,7 +343,7 @@ class Agent:
             if action == ARM:
                 c.arm()
             elif action == TAKEOFF:
-                c.takeoff(self.frame.takeoff_amsl_m(self.executor.altitude_m))
+                c.takeoff(self.frame.takeoff_amsl_m(self.executor.takeoff_altitude_m))
             elif action == OFFBOARD:
                 c.set_mode(px4.OFFBOARD)
             elif action == LAND:

@@ -241,6 +241,11 @@ class AutopilotClient:
         """MAV_CMD_IMAGE_START_CAPTURE, one image with the given sequence number."""
         self.send_command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, sequence)
 
+    def point_gimbal(self, pitch_deg: float) -> None:
+        """MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: the capture camera's pitch (negative down),
+        heading with the vehicle (yaw NaN), the gimbal's own stabilisation on."""
+        self.send_command(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, pitch_deg, math.nan, math.nan, math.nan, 0, 0, 0)
+
     def set_param(self, name: str, value: float) -> None:
         """PARAM_SET of a REAL32 parameter (the answer, PARAM_VALUE, is not awaited)."""
         self.conn.mav.param_set_send(self.target, px4.COMPONENT_AUTOPILOT, name.encode(), float(value),

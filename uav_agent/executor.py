@@ -33,6 +33,9 @@ LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after t
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
+DESCENT_RADIUS_M = 3.0         # a UAV this close to its pose flies the capture altitude, else the leg's
+CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
+ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
@@ -81,6 +84,7 @@ class Decision:
     events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
     pose_error_m: float = 0.0
     formation: np.ndarray | None = None     # leader: (h, 3 m) per follower: offset north, east, its yaw (deg)
+    gimbal_pitch_deg: float | None = None   # the capture camera's pitch for the step (None: leave it)
 
 
 @dataclass(frozen=True)
@@ -193,6 +197,30 @@ class MissionExecutor:
         """One formation row: per follower its offset and heading (deg)."""
         return np.concatenate([[*o, math.degrees(y)] for o, y in zip(offsets, yaws_rad)])
 
+    @property
+    def takeoff_altitude_m(self) -> float:
+        """The take-off's: the cruise altitude of the sortie's first leg."""
+        return self.plan.cruise_altitude_m(self.steps[self.takeoff_step].id)
+
+    def capture_altitude_m(self, step: int | None = None) -> float:
+        return self.plan.altitude_m(self.steps[self.step if step is None else step].poses[self.index])
+
+    def _altitude_for(self, ob: Observation) -> float:
+        """The step's capture altitude near this UAV's pose (within DESCENT_RADIUS_M), its
+        leg's cruise altitude elsewhere (climbed before the leg, docs/planning.md)."""
+        target, _ = self.pose()
+        if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= DESCENT_RADIUS_M:
+            return self.capture_altitude_m()
+        return self.plan.cruise_altitude_m(self._cid())
+
+    def _climbed(self, ob: Observation) -> bool:
+        """Every member of the team at the leg's cruise altitude (or above it)."""
+        need = self.plan.cruise_altitude_m(self._cid()) - CLIMB_TOL_M
+        return min([-ob.down_m] + [-f.down_m for f in self._followers(ob) if f is not None]) >= need
+
+    def _at_altitude(self, ob: Observation) -> bool:
+        return abs(-ob.down_m - self.capture_altitude_m()) < ALTITUDE_TOL_M
+
     def _once(self, action: str, t_s: float, every_s: float = 3.0) -> bool:
         last = self._asked.get(action)
         if last is None or t_s - last > every_s:
@@ -203,6 +231,10 @@ class MissionExecutor:
     # ------------------------------------------------------------ the step
     def decide(self, ob: Observation) -> Decision:
         d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
+        if self.phase in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING, Phase.PAUSED):
+            d.down_m = -self._altitude_for(ob)
+        elif self.phase == Phase.TAKEOFF:
+            d.down_m = -self.takeoff_altitude_m
         for cmd in ob.commands:
             self._command(cmd, ob, d)
         self.battery_short = self._battery_short(ob)
@@ -409,7 +441,7 @@ class MissionExecutor:
             if self._once(ARM, ob.t_s, 1.0):
                 d.actions.append(ARM)
             return
-        if not ob.in_air or ob.down_m > -self.altitude_m + self.cfg.takeoff_tol_m:
+        if not ob.in_air or ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m:
             if not ob.offboard and ob.above_home_m < 1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
             return
@@ -467,7 +499,8 @@ class MissionExecutor:
         m = self.cfg.mission
         speed = ob.speed_m_s
         mine = self._still_on_pose(err, speed) and abs(
-            wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg)
+            wrap_rad(ob.yaw_rad - yaw)) < math.radians(m.heading_tol_deg) and self._at_altitude(ob)
+        d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
         theirs = all(f is not None and f.step == self.step and f.phase.on_pose and ob.t_s - f.t_s < self._fresh_s()
                      for f in fols)
         if self.phase == Phase.CAPTURING:
@@ -532,6 +565,11 @@ class MissionExecutor:
         return min(LEAD_MAX_S / 2, max(FRESH_S, 2.0 * self._worst_follower_age_s()))
 
     def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray) -> None:
+        if (self.leg is None or self.leg_step != self.step) and not self._climbed(ob):
+            offs0, fyaws0 = self._leg_start(ob, pos)
+            self._hold_here(ob, d, "climbing")
+            d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
+            return
         leg = self._transition(ob, pos)
         if leg is None:                                # a follower has not heard of the step yet
             offs0, fyaws0 = self._leg_start(ob, pos)
@@ -659,7 +697,9 @@ class MissionExecutor:
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
         m = self.cfg.mission
         speed = ob.speed_m_s
-        on_pose = (self._still_on_pose(d.pose_error_m, speed)
+        d.down_m = -self._altitude_for(ob)
+        d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
+        on_pose = (self._still_on_pose(d.pose_error_m, speed) and self._at_altitude(ob)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done and not self.team.sorties:

@@ -8,6 +8,7 @@ as the relative geometry whatever the two GNSS biases are.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections import deque
 from pathlib import Path
@@ -26,7 +27,9 @@ log = logging.getLogger(__name__)
 PAIR_TOLERANCE_S = 0.03        # frames farther apart in time are not paired
 RANGE_TOLERANCE_S = 0.12
 LEADER_STATE_MAX_AGE_S = 0.5
-FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state"]      # state: index in messages.LOCALIZATION
+# state: index in messages.LOCALIZATION; uwb_range_m: the mean UWB range to the leader over UWB_WINDOW_S
+FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state", "rel_down_m", "uwb_range_m"]
+UWB_WINDOW_S = 2.0
 RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid"]
 
 
@@ -202,7 +205,11 @@ class FollowerLocalizer:
         if self._fused_log is None or lead is None:
             return
         rel = own_ne - lead[0]
-        self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION.index(source))
+        down = math.nan if self.down_m is None else float(self.down_m)
+        pair = {self.uav_id, self.leader_id}
+        recent = [r.range_m for r in list(self.ranges) if {r.uav_a, r.uav_b} == pair and 0 <= t_s - r.t_s <= UWB_WINDOW_S]
+        uwb = float(np.mean(recent)) if recent else math.nan
+        self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION.index(source), down, uwb)
 
     def _lead_of_step(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         cached_t, lead = self._step_lead

@@ -1,0 +1,163 @@
+"""3D captures: walls in rows at altitudes with a gimbal pitch, rendered capture images,
+and ``mc-gs assess`` measuring each wall's depth error and coverage against truth."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ground_station.assess import assess, assess_run, export_colmap, summary_line
+from ground_station.camera_model import depth_error
+from ground_station.planner import make_plan
+from ground_station.wall_rows import depth_cost
+from protocol.errors import RunError
+from protocol.scene import parse_scene
+from simulator.capture_camera import CaptureWriter, camera_rotation, intrinsics
+
+from test_scene import BASE
+
+pytestmark = pytest.mark.unit
+
+SCENE = parse_scene(BASE)
+PLAN = make_plan(SCENE)
+
+
+def _camera_rotation(pose):
+    return camera_rotation(0.0, math.radians(pose.gimbal_pitch_deg), math.radians(pose.yaw_deg))
+
+
+def _run(tmp_path, plan, scene, cids, shift_follower_m=np.zeros(3)):
+    """A run folder with each constellation's images rendered from its planned poses
+    (the truth), the follower believed ``shift_follower_m`` off."""
+    (tmp_path / "plan.json").write_text(plan.to_json())
+    writer = CaptureWriter(tmp_path, scene)
+    for cid in cids:
+        c = plan.constellation(cid)
+        for j, (uav, pose) in enumerate(zip(plan.teams[0].uavs, c.poses)):
+            pos = np.array([pose.north_m, pose.east_m, -plan.altitude_m(pose)])
+            euler = np.array([0.0, 0.0, math.radians(pose.yaw_deg)])
+            believed = pos + (shift_follower_m if j else 0.0)
+            writer.add(cid, uav, 10.0 * cid, pos, euler, believed, euler, pose.gimbal_pitch_deg)
+    writer.close()
+    return tmp_path
+
+
+def test_a_rendered_pair_with_known_poses_reconstructs_its_wall_within_the_quantisation_bound(tmp_path):
+    run = _run(tmp_path, PLAN, SCENE, [0, 1])
+    for w in assess(run):
+        assert w.coverage >= 0.9, f"constellation {w.constellation}: {w.coverage:.1%} of the wall"
+        assert w.median_m <= w.predicted_m and w.as_believed.median_m <= w.predicted_m, \
+            f"constellation {w.constellation}: {w.median_m:.3f} m against E_max {w.predicted_m:.3f} m"
+        assert w.points > 1000
+
+
+def test_a_half_metre_relative_pose_error_is_reported_and_grows_as_predicted(tmp_path):
+    c = PLAN.constellation(0)
+    along = np.subtract(c.poses[1].ne, c.poses[0].ne)
+    along /= np.linalg.norm(along)
+    run = _run(tmp_path, PLAN, SCENE, [0], np.array([*(0.5 * along), 0.0]))
+    w = assess(run)[0]
+    # the believed baseline 0.5 m longer: every depth scaled by (b + 0.5) / b
+    expected = 0.5 / c.baseline_m * c.distance_m
+    assert w.as_believed.median_m == pytest.approx(expected, rel=0.2), \
+        f"{w.as_believed.median_m:.2f} m, the scale error predicts {expected:.2f} m"
+    assert w.as_believed.median_m > 5 * w.predicted_m, "reported as far outside the quantisation bound"
+
+
+def test_a_40_m_tall_wall_is_covered_in_rows_each_whole_in_every_view():
+    scene = parse_scene({**BASE, "camera": {**BASE["camera"], "height_px": 768},
+                         "cuboids": [{"center": [40, 30], "size": [20, 12], "height_m": 40}]})
+    plan = make_plan(scene)
+    rows = [s for s in plan.segments if (s.start, s.end) == (plan.segments[0].start, plan.segments[0].end)]
+    assert len(rows) >= 2 and rows[0].bottom_m == 0.0 and rows[-1].top_m == pytest.approx(40.0)
+    assert all(a.top_m == pytest.approx(b.bottom_m) for a, b in zip(rows, rows[1:])), "rows meet"
+    k = np.array([[intrinsics(scene.camera)[n] for n in ("fx_px", "cx_px")], [0, 0]])
+    width, height = scene.camera.resolution_px, scene.camera.rows_px
+    f, c = k[0]
+    for seg in rows:
+        cst = next(x for x in plan.constellations if x.segment == seg.id)
+        corners = np.array([[*p, -z] for p in (seg.start, seg.end) for z in (seg.bottom_m, seg.top_m)])
+        for pose in cst.poses:
+            r = _camera_rotation(pose)
+            cam = (corners - [pose.north_m, pose.east_m, -plan.altitude_m(pose)]) @ r
+            u, v = f * cam[:, 0] / cam[:, 2] + c, f * cam[:, 1] / cam[:, 2] + height / 2
+            assert (cam[:, 2] > 0).all() and (u >= -0.05).all() and (u <= width + 0.05).all(), "the ends in view"
+            assert (v >= -0.05).all() and (v <= height + 0.05).all(), f"row {seg.bottom_m}-{seg.top_m} m whole in the view"
+            assert cam[:, 2].max() <= plan.limits.d_max_m + 1e-6, "at the required resolution"
+    assert rows[0].id != rows[1].id and len({plan.altitude_m(next(
+        x for x in plan.constellations if x.segment == s.id).poses[0]) for s in rows}) == len(rows), \
+        "each row at its own altitude"
+
+
+def test_level_the_depth_model_in_3d_is_the_papers_at_every_height():
+    xs = np.array([[8.0, 12.0]])
+    flat = depth_error(SCENE.camera, 8.0, 12.0, 21.0, np.linspace(0.0, 20.0, 21)).mean()
+    level = depth_cost(SCENE, xs, 20.0, np.array([21.0]), np.array([12.0]), np.array([0.0]), 0.0, 25.0)
+    assert level[0] == pytest.approx(flat, rel=1e-9)
+    pitched = depth_cost(SCENE, xs, 20.0, np.array([21.0]), np.array([30.0]), np.array([0.4]), 0.0, 25.0)
+    assert pitched[0] > flat, "pitched down, the wall is farther along the optical axis"
+
+
+def test_a_missing_or_corrupt_image_or_camera_file_is_named(tmp_path):
+    run = _run(tmp_path, PLAN, SCENE, [0])
+    (run / "captures" / "c0_uav2.png").unlink()
+    with pytest.raises(RunError, match=r"c0_uav2\.png: missing"):
+        assess(run)
+    (run / "captures" / "c0_uav2.png").write_bytes(b"not a png")
+    with pytest.raises(RunError, match=r"c0_uav2\.png: not a readable image"):
+        assess(run)
+    (run / "captures" / "cameras.json").write_text("{\"images\": [")
+    with pytest.raises(RunError, match=r"cameras\.json: not valid JSON"):
+        assess(run)
+    doc = {"intrinsics": intrinsics(SCENE.camera), "images": [{"file": "c0_uav1.png", "constellation": 0}]}
+    (run / "captures" / "cameras.json").write_text(json.dumps(doc))
+    with pytest.raises(RunError, match=r"images\[0\]: needs file, constellation, uav, t_s, true and believed"):
+        assess(run)
+
+
+def test_assess_writes_quality_json_its_figure_and_a_colmap_model(tmp_path):
+    run = _run(tmp_path, PLAN, SCENE, [0])
+    walls = assess_run(run)
+    doc = json.loads((run / "quality.json").read_text())
+    w = doc["walls"][0]
+    assert {"segment", "constellation", "coverage", "depth_error_m", "predicted_depth_error_m", "points"} <= w.keys()
+    assert w["depth_error_m"]["median"] <= w["depth_error_m"]["p95"]
+    assert (run / "quality.png").stat().st_size > 10_000
+    images = (run / "colmap" / "images.txt").read_text().splitlines()
+    cams = json.loads((run / "captures" / "cameras.json").read_text())["images"]
+    lines = [x for x in images if x and not x.startswith("#")]
+    assert [x.split()[-1] for x in lines] == [e["file"] for e in cams]
+    q = np.array(lines[0].split()[1:5], float)
+    t = np.array(lines[0].split()[5:8], float)
+    r_wc = np.array(cams[0]["believed"]["R_world_from_camera"])
+    center = -r_wc @ t
+    assert np.linalg.norm(q) == pytest.approx(1.0) and np.allclose(center, cams[0]["believed"]["position_ned_m"],
+                                                                   atol=1e-3), "COLMAP's world-to-camera pose"
+    assert "1 walls: coverage" in summary_line(walls)
+    assert export_colmap(run).name == "colmap"
+
+
+def test_the_autopilot_points_its_gimbal_and_each_capture_carries_the_pitch():
+    from pymavlink.dialects.v20 import common as mav
+    from test_parameters import Link, _from_gcs, _view
+
+    from simulator.autopilot import Autopilot, AutopilotSettings
+    shots = []
+    ap = Autopilot(1, [], AutopilotSettings(), on_capture=shots.append)
+    link = Link()
+
+    def command(cmd, *p):
+        ap.handle(_from_gcs(link.mav.command_long_encode(1, 1, cmd, 0, *p, *[0.0] * (7 - len(p)))), link, _view())
+        return next(m.result for m in reversed(link.sent) if m.get_type() == "COMMAND_ACK")
+    assert command(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, -19.5, math.nan) == mav.MAV_RESULT_ACCEPTED
+    assert command(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, -120.0) == mav.MAV_RESULT_DENIED, "beyond the gimbal"
+    assert command(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, math.nan) == mav.MAV_RESULT_ACCEPTED, "NaN: unchanged"
+    command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 3)
+    assert shots[-1].sequence == 3 and shots[-1].gimbal_pitch_deg == -19.5
+
+
+def test_the_gimbal_levels_the_camera_on_the_estimate_so_its_error_is_the_estimates():
+    from simulator.capture_camera import camera_attitudes
+    true, believed = camera_attitudes(np.radians([2.0, -3.0, 91.0]), np.radians([1.9, -3.1, 90.5]), -20.0)
+    angle = math.degrees(math.acos((np.trace(true @ believed.T) - 1) / 2))
+    assert angle == pytest.approx(math.hypot(0.1, 0.1, 0.5), abs=0.06), "roll, pitch and heading errors only"
