@@ -83,7 +83,7 @@ class WallQuality:
     predicted_m: float
     points: int
     time_s: float
-    covered: np.ndarray           # (rows, cols) median |error| per cell, NaN where no point
+    covered: np.ndarray           # (rows, cols) mean |error| per cell, NaN where no point
     as_believed: "WallQuality | None" = None     # the same with the poses exactly as believed
 
     def to_doc(self) -> dict:
@@ -264,10 +264,9 @@ def _wall_quality(seg: Segment, cid: int, predicted: float, wall: WallRow, pts: 
         ci = np.clip((s / CELL_M).astype(int), 0, cols - 1)
         ri = np.clip(((wall.top_m - z) / CELL_M).astype(int), 0, rows - 1)
         cell = ri * cols + ci
-        order = np.argsort(cell, kind="stable")
-        uniq, starts = np.unique(cell[order], return_index=True)
-        for c, chunk in zip(uniq, np.split(e[order], starts[1:])):
-            grid.flat[c] = np.median(chunk)
+        count = np.bincount(cell, minlength=rows * cols)
+        total = np.bincount(cell, weights=e, minlength=rows * cols)
+        grid.flat[count > 0] = total[count > 0] / count[count > 0]
     coverage = float(np.isfinite(grid).mean())
     med, p95 = (float(np.median(e)), float(np.percentile(e, 95))) if len(e) else (np.nan, np.nan)
     return WallQuality(seg.id, cid, coverage, med, p95, predicted, int(len(e)), seconds, grid)

@@ -58,7 +58,8 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     dist = [tour.leg_costs(s, poses) for s in starts]
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
-    model = (sortie_plan.SortieModel.of(scene.battery, scene.flight_altitude_m, team_timeline.CAPTURE_S)
+    lowest = min((p.altitude_m for c in consts for p in c.poses if p.altitude_m is not None), default=None)
+    model = (sortie_plan.SortieModel.of(scene.battery, scene.flight_altitude_m, team_timeline.CAPTURE_S, lowest)
              if scene.battery is not None else None)
     if model is not None:
         sortie_plan.check_reachable(times, model, [c.id for c in consts])

@@ -26,6 +26,7 @@ TAKEOFF_SPEED_M_S = 3.0          # PX4's MPC_TKO_SPEED
 TAKEOFF_SETTLE_S = 8.0           # arming, the last metres, OFFBOARD and the team ready
 LANDING_SPEED_M_S = 1.0          # PX4's MPC_LAND_SPEED
 LANDING_SETTLE_S = 5.0           # touch-down detection and disarming
+CLIMB_ENERGY = 1.3               # a climb draws about this much more than a hover (simulator/battery.py)
 TICKS_PER_S = 100
 
 
@@ -39,10 +40,14 @@ class SortieModel:
     swap_s: float
 
     @classmethod
-    def of(cls, battery: Battery, altitude_m: float, capture_s: float) -> "SortieModel":
-        return cls(altitude_m / TAKEOFF_SPEED_M_S + TAKEOFF_SETTLE_S,
-                   altitude_m / LANDING_SPEED_M_S + LANDING_SETTLE_S, capture_s,
-                   battery.endurance_s * (1.0 - battery.reserve), battery.swap_s)
+    def of(cls, battery: Battery, altitude_m: float, capture_s: float,
+           capture_altitude_m: float | None = None) -> "SortieModel":
+        """``capture_altitude_m``: the lowest a capture is flown; the way home climbs from
+        there to ``altitude_m`` (the home leg's), counted at a climb's power."""
+        climb_home = max(altitude_m - (capture_altitude_m if capture_altitude_m is not None else altitude_m), 0.0)
+        return cls(altitude_m / TAKEOFF_SPEED_M_S * CLIMB_ENERGY + TAKEOFF_SETTLE_S,
+                   climb_home / TAKEOFF_SPEED_M_S * CLIMB_ENERGY + altitude_m / LANDING_SPEED_M_S + LANDING_SETTLE_S,
+                   capture_s, battery.endurance_s * (1.0 - battery.reserve), battery.swap_s)
 
     @property
     def overhead_s(self) -> float:

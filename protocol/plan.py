@@ -438,11 +438,14 @@ def _constellation(c: Any, key: str, views: int) -> Constellation:
 
 def _segment(s: Any, key: str) -> Segment:
     s = _read.obj(s, key)
-    return Segment(_read.integer(s.get("id"), f"{key}.id"), _read.pair(s.get("start"), f"{key}.start"),
+    seg = Segment(_read.integer(s.get("id"), f"{key}.id"), _read.pair(s.get("start"), f"{key}.start"),
                    _read.pair(s.get("end"), f"{key}.end"), _read.integer(s.get("cuboid", -1), f"{key}.cuboid"),
                    _read.integer(s.get("face", -1), f"{key}.face"),
                    _read.number(s.get("bottom_m", 0.0), f"{key}.bottom_m", lo=0.0),
                    _optional_number(s, "top_m", f"{key}."))
+    if seg.top_m is not None and seg.top_m <= seg.bottom_m:
+        _read.fail(f"{key}.top_m", f"{seg.top_m} must be above bottom_m ({seg.bottom_m})")
+    return seg
 
 
 def _camera(v: Any) -> Camera:

@@ -149,13 +149,25 @@ class SceneRenderer:
         hit = (t < depth) & (s >= 0) & (s <= wall.length_m) & (up >= 0) & (up <= wall.height_m)
         if not hit.any():
             return
-        tex = wall_texture(wall.seed)
-        size = tex.shape[0]
-        mx = (np.where(hit, s, 0) / WALL_M_PER_TEXEL).astype(np.float32) % size
-        my = (np.where(hit, wall.height_m - up, 0) / WALL_M_PER_TEXEL).astype(np.float32) % size
-        sampled = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP).astype(np.float32)
+        sampled = self._wall_texels(wall, np.where(hit, s, 0.0), np.where(hit, wall.height_m - up, 0.0), hit)
         image[hit] = sampled[hit] * wall.shade
         depth[hit] = t[hit]
+
+    @staticmethod
+    def _wall_texels(wall: Wall, along_m: np.ndarray, down_m: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        """The wall's texture at (along, down from its top): tiles of WALL_TEXTURE_PX, each
+        its own seed, so that no pattern repeats on a wall."""
+        size = WALL_TEXTURE_PX
+        u, v = along_m / WALL_M_PER_TEXEL, down_m / WALL_M_PER_TEXEL
+        ti, tj = (u // size).astype(int), (v // size).astype(int)
+        out = np.zeros(u.shape, np.float32)
+        mx, my = (u - ti * size).astype(np.float32), (v - tj * size).astype(np.float32)
+        pairs = np.unique(np.stack([ti[hit], tj[hit]], axis=1), axis=0)
+        for i, j in pairs:
+            tile = hit & (ti == i) & (tj == j)
+            tex = wall_texture(wall.seed * 4099 + 97 * i + j)
+            out[tile] = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)[tile]
+        return out
 
     def _roof(self, c, rays, ring: np.ndarray, h: float, depth, image) -> None:
         if -c[2] <= h:

@@ -259,3 +259,55 @@ def test_a_leader_whose_battery_only_just_lasts_the_way_home_takes_the_team_home
     assert d.phase == "returning" and any(kind == EventKind.BATTERY_LOW for kind, _, _ in d.events)
     ex, d = leader_with(200.0)
     assert d.phase != "returning" and not ex.battery_short
+
+
+def test_a_leg_starts_once_the_team_has_climbed_and_ends_at_the_capture_altitude():
+    from dataclasses import replace
+    ex = MissionExecutor("leader", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                PLAN.transition))
+    ex.phase, ex.ready_since = "transit", 0.0
+    cruise, capture = PLAN.cruise_altitude_m(ex._cid()), ex.capture_altitude_m()
+    assert cruise > capture + 1.0, "the scene's first leg is flown above its capture altitude"
+    low = lambda t: replace(_state(2, 0.0, 6.0, "transit", t_s=t), down_m=-(cruise - 3.0))
+    for k in range(3):
+        t = 10.0 + 0.05 * k
+        d = ex.decide(Observation(t, np.zeros(6), -cruise, 0.0, True, True, True, follower_states={2: low(t)}))
+        assert ex.hold_reason == "climbing" and d.down_m == -cruise, "the follower is still below the cruise"
+    up = replace(low(10.2), down_m=-cruise)
+    ex.decide(Observation(10.2, np.zeros(6), -cruise, 0.0, True, True, True, follower_states={2: up}))
+    assert ex.hold_reason != "climbing", "climbed: the leg may start"
+    (north, east), _ = ex.pose()
+    d = ex.decide(Observation(10.25, np.array([north, 0, 0, east, 0, 0]), -cruise, 0.0, True, True, True,
+                              follower_states={2: up}))
+    assert d.down_m == -capture, "on its pose: down to the capture altitude"
+    assert d.gimbal_pitch_deg == PLAN.constellation(ex._cid()).poses[0].gimbal_pitch_deg
+
+
+def test_a_follower_on_relative_localization_flies_at_its_leaders_true_height():
+    from dataclasses import replace
+    ex = _follower()
+    ex.step = 1
+    (north, east), _ = ex.pose()
+    capture = ex.capture_altitude_m()
+    lead = replace(_state(1, north, east - 2.0, "holding", step=1), down_m=-capture - 0.4)   # its GNSS reads 0.4 m low
+    pred = _prediction(10.0, north, east - 2.0, step=1)
+    ob = lambda rel: Observation(10.05, np.array([north, 0, 0, east, 0, 0]), -capture, 0.0, True, True, True,
+                                 leader_prediction=pred, leader_state=lead, rel_down_m=rel)
+    assert ex.decide(ob(None)).down_m == pytest.approx(-capture), "on GNSS: its own capture altitude"
+    # the images say the follower is level with the leader: its own estimate is 0.4 m off the leader's
+    assert ex.decide(ob(0.0)).down_m == pytest.approx(-capture + 0.4)
+
+
+def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_leader_moved_on():
+    ex = _follower()
+    (north, east), _ = ex.pose(0)
+    from protocol.messages import CaptureOrder
+    order = CaptureOrder(mission_id="m1", step=0, constellation=ex.steps[0].id, capture_t_s=10.1)
+    ex.decide(Observation(10.0, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
+                          leader_prediction=_prediction(10.0, north, east - 2.0, step=0), capture_order=order,
+                          leader_state=_state(1, north, east - 2.0, step=0)))
+    moved_on = _prediction(10.1, north, east - 2.0, step=1)          # the leader captured and is on step 1
+    d = ex.decide(Observation(10.15, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
+                              leader_prediction=moved_on, leader_state=_state(1, north, east - 2.0, step=1)))
+    assert d.capture_sequence == ex.steps[0].id + 1
+    assert d.gimbal_pitch_deg == ex.steps[0].poses[1].gimbal_pitch_deg != ex.steps[1].poses[1].gimbal_pitch_deg

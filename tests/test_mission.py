@@ -59,11 +59,32 @@ def check_run_by_truth(run, gnss_error_m=0.0):
     return plan, worst
 
 
+def _check_capture_images(run, plan):
+    """The capture camera's images of a flown mission, their poses and their assessment."""
+    cams = json.loads((run / "captures" / "cameras.json").read_text())
+    assert len(cams["images"]) == 2 * len(plan["order"]), "one image per UAV per constellation"
+    for e in cams["images"]:
+        assert (run / "captures" / e["file"]).stat().st_size > 100_000, e["file"]
+        assert {"true", "believed", "autopilot"} <= e.keys()
+        if e["uav"] == 2:
+            assert e["believed"]["position_ned_m"] != e["autopilot"]["position_ned_m"], "the relative estimate"
+            assert abs(e["believed"]["uwb_range_m"] - np.linalg.norm(np.subtract(
+                e["true"]["position_ned_m"], cams["images"][cams["images"].index(e) - 1]["true"]["position_ned_m"]))) \
+                < 0.1, "the UWB range to the leader"
+    walls = json.loads((run / "quality.json").read_text())["walls"]
+    assert sorted(w["constellation"] for w in walls) == sorted(plan["order"])
+    for w in walls:
+        assert w["coverage"] >= 0.9, f"constellation {w['constellation']}: {w['coverage']:.1%} covered"
+        assert 0 < w["depth_error_m"]["median"] <= w["depth_error_m"]["p95"] < 5.0
+    assert (run / "quality.png").exists() and (run / "colmap" / "images.txt").exists()
+
+
 @pytest.mark.timeout(240)
 def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
     run = tmp_path / "run"
     r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
-                        "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200"],
+                        "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200",
+                        "--capture-images", "off"],
                        capture_output=True, text=True, timeout=230, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr
     for name in ("plan.json", "truth.csv", "captures.csv", "summary.json", "plan.png", "positions.png",
@@ -153,7 +174,8 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
                         "--relloc", "on", "--fleet", f"relloc{time.monotonic_ns() % 100000}", "--timeout", "260"],
                        capture_output=True, text=True, timeout=290, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    check_run_by_truth(run, gnss_error_m=3.0)
+    plan, _ = check_run_by_truth(run, gnss_error_m=3.0)
+    _check_capture_images(run, plan)
     fixes = rows(run / "relloc.csv")
     assert sum(int(f["valid"]) for f in fixes) >= 0.8 * len(fixes) > 100
     summary = json.loads((run / "summary.json").read_text())
@@ -174,7 +196,7 @@ def test_a_fleet_of_own_frames_clocks_and_homes_flies_the_mission_by_truth(tmp_p
     path.write_text(yaml.safe_dump(scene))
     run = tmp_path / "run"
     r = subprocess.run([exe("mc-demo"), "--scene", str(path), "--out", str(run), "--lockstep", "--gnss-error", "off",
-                        "--relloc", "off", "--boot-stagger", "7", "--pad-heights", "0,2.5",
+                        "--relloc", "off", "--boot-stagger", "7", "--pad-heights", "0,2.5", "--capture-images", "off",
                         "--fleet", f"field{time.monotonic_ns() % 100000}", "--timeout", "200"],
                        capture_output=True, text=True, timeout=230, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -67,7 +67,8 @@ def check_teams_by_truth(run, leader_tol_m: float) -> None:
 
 def _demo(run, scene, *extra):
     r = subprocess.run([exe("mc-demo"), "--scene", scene, "--out", str(run), "--lockstep",
-                        "--fleet", f"teams{time.monotonic_ns() % 100000}", "--timeout", "250", *extra],
+                        "--fleet", f"teams{time.monotonic_ns() % 100000}", "--timeout", "250",
+                        "--capture-images", "off", *extra],
                        capture_output=True, text=True, timeout=280, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout, json.loads((run / "summary.json").read_text())

@@ -45,6 +45,7 @@ class PeerInputs:
     capture_order: CaptureOrder | None = None
     commands: tuple[str, ...] = field(default_factory=tuple)
     others: tuple[UavState, ...] = ()                    # other teams' UAVs
+    rel_down_m: float | None = None                      # a follower's measured height over its leader (relloc)
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,8 @@ class ControlStep:
                          others=peer.others, capture_order=peer.capture_order,
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
-                         battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s)
+                         battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s,
+                         rel_down_m=peer.rel_down_m)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

@@ -33,8 +33,10 @@ LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after t
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
-DESCENT_RADIUS_M = 3.0         # a UAV this close to its pose flies the capture altitude, else the leg's
+DESCENT_RADIUS_M = 3.0         # a UAV this close to its pose flies the capture altitude, else the leg's,
+DESCENT_RUN = 2.0              # and this many metres farther out per metre it has to descend
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
+MAX_HEIGHT_BIAS_M = 3.0        # the most a follower corrects its height by its relative measurement
 ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
@@ -64,6 +66,7 @@ class Observation:
     battery_low: bool = False                                # the autopilot's battery warning
     battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
+    rel_down_m: float | None = None                          # follower: its height under its leader, measured
 
     @property
     def speed_m_s(self) -> float:
@@ -206,20 +209,33 @@ class MissionExecutor:
         return self.plan.altitude_m(self.steps[self.step if step is None else step].poses[self.index])
 
     def _altitude_for(self, ob: Observation) -> float:
-        """The step's capture altitude near this UAV's pose (within DESCENT_RADIUS_M), its
-        leg's cruise altitude elsewhere (climbed before the leg, docs/planning.md)."""
+        """The step's capture altitude near this UAV's pose (within DESCENT_RADIUS_M, and
+        DESCENT_RUN more per metre to descend, but never over the leg's first half), its
+        leg's cruise altitude elsewhere (climbed before the leg, docs/captures.md)."""
         target, _ = self.pose()
-        if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= DESCENT_RADIUS_M:
-            return self.capture_altitude_m()
-        return self.plan.cruise_altitude_m(self._cid())
+        capture, cruise = self.capture_altitude_m(), self.plan.cruise_altitude_m(self._cid())
+        came_from = self.home_ne if self.step == self.takeoff_step else self.pose(self.step - 1)[0]
+        near = min(DESCENT_RADIUS_M + DESCENT_RUN * max(cruise - capture, 0.0),
+                   max(DESCENT_RADIUS_M, 0.5 * float(np.linalg.norm(target - came_from))))
+        return capture if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= near else cruise
+
+    @staticmethod
+    def _height_bias(ob: Observation, lead: UavState | None) -> float:
+        """A follower on relative localization flies at its leader's true height: its own
+        altitude estimate's bias against the leader's, by the measured height difference
+        (the two GNSS receivers' vertical errors are their own; the stereo pair must be level)."""
+        if ob.rel_down_m is None or lead is None or not math.isfinite(ob.rel_down_m):
+            return 0.0
+        return float(np.clip((ob.down_m - lead.down_m) - ob.rel_down_m, -MAX_HEIGHT_BIAS_M, MAX_HEIGHT_BIAS_M))
 
     def _climbed(self, ob: Observation) -> bool:
         """Every member of the team at the leg's cruise altitude (or above it)."""
         need = self.plan.cruise_altitude_m(self._cid()) - CLIMB_TOL_M
         return min([-ob.down_m] + [-f.down_m for f in self._followers(ob) if f is not None]) >= need
 
-    def _at_altitude(self, ob: Observation) -> bool:
-        return abs(-ob.down_m - self.capture_altitude_m()) < ALTITUDE_TOL_M
+    def _at_altitude(self, ob: Observation, target_down_m: float | None = None) -> bool:
+        target = -self.capture_altitude_m() if target_down_m is None else target_down_m
+        return abs(ob.down_m - target) < ALTITUDE_TOL_M
 
     def _once(self, action: str, t_s: float, every_s: float = 3.0) -> bool:
         last = self._asked.get(action)
@@ -412,6 +428,8 @@ class MissionExecutor:
 
     def _finish(self, d: Decision) -> Decision:
         d.phase, d.step = self.phase, self.step
+        if d.capture_sequence is not None:             # the captured constellation's pitch, not the next step's
+            d.gimbal_pitch_deg = self.plan.constellation(d.capture_sequence - 1).poses[self.index].gimbal_pitch_deg
         return d
 
     def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
@@ -697,9 +715,10 @@ class MissionExecutor:
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
         m = self.cfg.mission
         speed = ob.speed_m_s
-        d.down_m = -self._altitude_for(ob)
+        d.down_m = -self._altitude_for(ob) + self._height_bias(ob, lead)
         d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
-        on_pose = (self._still_on_pose(d.pose_error_m, speed) and self._at_altitude(ob)
+        on_pose = (self._still_on_pose(d.pose_error_m, speed)
+                   and self._at_altitude(ob, -self.capture_altitude_m() + self._height_bias(ob, lead))
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done and not self.team.sorties:
