@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 
 from protocol.errors import PlanError, PlanningError
-from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DEFAULT_TRANSITIONS, TRANSITION_MODES, Constellation,
+from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DESCENT_RADIUS_M, DESCENT_RUN, DEFAULT_TRANSITIONS, TRANSITION_MODES, Constellation,
                            Leg, Plan, PlannerInfo, Team, TransitionLimits, parse_plan)
 from protocol.geodesy import to_geodetic
 from protocol.scene import Origin, Scene
@@ -174,8 +174,16 @@ def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], te
             cruise = np.where(low, np.minimum(cruise + RAISE_M, scene.flight_altitude_m), cruise)
             checks = check_legs(start, steps, scene.downward_camera, cruise, limits, scene.min_baseline_m)
         out += [Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip,
-                    cruise_altitude_m=round(float(a), 2)) for c, a in zip(checks, cruise)]
+                    cruise_altitude_m=round(float(a), 2), descent_radius_m=round(_descent_radius(roofs, step, a), 2))
+                for c, a, step in zip(checks, cruise, steps)]
     return tuple(out)
+
+
+def _descent_radius(roofs: Roofs, c: Constellation, cruise_m: float) -> float:
+    """How far from its pose the team may begin the descent from ``cruise_m`` (docs/captures.md)."""
+    alt = c.poses[0].altitude_m if c.poses[0].altitude_m is not None else cruise_m
+    return roofs.descent_radius_m(np.array([p.ne for p in c.poses]), alt,
+                                  DESCENT_RADIUS_M + DESCENT_RUN * max(cruise_m - alt, 0.0))
 
 
 def _cruise_altitudes(scene: Scene, roofs: Roofs, start: np.ndarray, steps: list[Constellation]) -> list[float]:

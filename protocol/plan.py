@@ -109,6 +109,11 @@ class Limits:
     b_min_m: float
 
 
+DESCENT_RADIUS_M = 3.0     # a UAV this close to its pose flies the capture altitude, else its leg's cruise,
+DESCENT_RUN = 2.0          # and this many metres farther out per metre it has to descend (unless the plan's leg
+                           # says less: roofs near the pose)
+
+
 @dataclass(frozen=True)
 class Leg:
     """The planner's check of a smooth leg to constellation ``to``."""
@@ -119,6 +124,7 @@ class Leg:
     baseline_dip: float = 0.0      # the intermediate formation's shortening (0: the direct blend)
     wait_s: float = 0.0            # the team waits this long before the leg (keeps teams apart)
     cruise_altitude_m: float | None = None   # flown between the two constellations (clears the roofs)
+    descent_radius_m: float | None = None    # the descent to the capture altitude begins this close to the pose
 
 
 @dataclass(frozen=True)
@@ -480,7 +486,8 @@ def _leg(v: Any, key: str) -> Leg:
                _read.number(leg.get("min_separation_m", 0.0), f"{key}.min_separation_m", lo=0.0),
                _read.number(leg.get("baseline_dip", 0.0), f"{key}.baseline_dip", lo=0.0, hi=MAX_BASELINE_DIP),
                _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0),
-               _optional_number(leg, "cruise_altitude_m", f"{key}."))
+               _optional_number(leg, "cruise_altitude_m", f"{key}."),
+               _optional_number(leg, "descent_radius_m", f"{key}."))
 
 
 def _cuboid(v: Any, key: str) -> Cuboid:
@@ -596,7 +603,8 @@ def _plan_doc(p: Plan) -> dict:
     doc["legs"] = [_drop_none({"to": leg.to, "duration_s": leg.duration_s, "min_overlap": leg.min_overlap,
                                "min_separation_m": leg.min_separation_m,
                                "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None,
-                               "cruise_altitude_m": leg.cruise_altitude_m})
+                               "cruise_altitude_m": leg.cruise_altitude_m,
+                               "descent_radius_m": leg.descent_radius_m})
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}

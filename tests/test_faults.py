@@ -30,7 +30,7 @@ def _start_mission(stack, bus):
     a second after the first capture (mid-leg); the ground station, plan, mission id,
     the events as they come, a 'complete' flag and the simulated time the agents last
     reported (a list of one)."""
-    stack.start_sim(SCENE, ["--lockstep", "--no-gnss-error"])
+    stack.start_sim(SCENE, ["--no-capture-images", "--lockstep", "--no-gnss-error"])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
     plan = make_plan(load_scene(SCENE))

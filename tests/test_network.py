@@ -101,7 +101,7 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
     try:
         stack.start_router()
         speed = "1" if lossy else "2"                 # the emulated link's delays are wall time
-        stack.start_sim(SCENE, ["--speed", speed, "--no-gnss-error"])
+        stack.start_sim(SCENE, ["--no-capture-images", "--speed", speed, "--no-gnss-error"])
         # the link's resilience, on exact navigation: relative localization off (over this link its
         # fixes pair late and the formation holds to about 0.2 m, docs/reliability.md)
         stack.start_agent(1, "leader", ["--relloc", "off"])

@@ -17,7 +17,7 @@ SCENE = str(DATA / "one_building.yaml")
 @pytest.mark.timeout(90)
 def test_processes_talk_die_and_stop(stack, bus):
     keys = Keys(stack.fleet)
-    stack.start_sim(SCENE, ["--speed", "1"])
+    stack.start_sim(SCENE, ["--no-capture-images", "--speed", "1"])
     stack.start_agent(1, "leader")
     states, ranges, alive = [], [], {}
     bus.subscribe(keys.state(1), UavState, states.append)

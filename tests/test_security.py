@@ -242,7 +242,7 @@ def test_a_whole_mission_flies_on_the_fleets_allow_list(stack):
     paths = write_fleet_security(stack.out_dir / "fleet", stack.fleet, [1, 2], stack.endpoint)
     stack.start("router", "mc-router", ["--zenoh-config", str(paths["router"]), "--listen", stack.endpoint])
     scene = str(DATA / "one_building.yaml")
-    stack.start_sim(scene, ["--lockstep", "--config", str(paths["sim"])])
+    stack.start_sim(scene, ["--no-capture-images", "--lockstep", "--config", str(paths["sim"])])
     for uav, role in ((1, "leader"), (2, "follower")):
         stack.start_agent(uav, role, ["--config", str(paths[f"uav{uav}"])])
     gs_bus = _bus(stack.endpoint, paths, "gs")

@@ -56,7 +56,7 @@ def _flying(stack, scene: str, sim_args=()) -> tuple:
     """Router, lockstep simulator and a pair's agents; the plan of ``scene`` in the run
     folder and a new mission id."""
     stack.start_router()
-    stack.start_sim(scene, ["--lockstep", "--no-gnss-error", *sim_args])
+    stack.start_sim(scene, ["--no-capture-images", "--lockstep", "--no-gnss-error", *sim_args])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
     plan = make_plan(load_scene(scene))

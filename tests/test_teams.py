@@ -102,7 +102,7 @@ def test_a_trinocular_team_flies_and_a_killed_follower_rejoins(stack, bus):
     plan = make_plan(load_scene(TRINOCULAR))
     (stack.out_dir / "plan.json").write_text(plan.to_json())
     stack.vehicles = 3
-    stack.start_sim(TRINOCULAR, ["--lockstep"])
+    stack.start_sim(TRINOCULAR, ["--no-capture-images", "--lockstep"])
     stack.start_agents(plan)
     gs = GroundStation(bus, Keys(stack.fleet))
     events, done, leader_t = [], threading.Event(), [0.0]

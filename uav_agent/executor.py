@@ -20,7 +20,7 @@ import numpy as np
 
 from protocol.config import MissionSettings, Settings
 from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajectory, UavState
-from protocol.plan import Plan, TransitionLimits
+from protocol.plan import DESCENT_RADIUS_M, DESCENT_RUN, Plan, TransitionLimits
 from protocol.transition import Transition, wrap_rad
 
 from . import trajectory
@@ -33,8 +33,6 @@ LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after t
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
-DESCENT_RADIUS_M = 3.0         # a UAV this close to its pose flies the capture altitude, else the leg's,
-DESCENT_RUN = 2.0              # and this many metres farther out per metre it has to descend
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
 MAX_HEIGHT_BIAS_M = 3.0        # the most a follower corrects its height by its relative measurement
 ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
@@ -215,7 +213,8 @@ class MissionExecutor:
         target, _ = self.pose()
         capture, cruise = self.capture_altitude_m(), self.plan.cruise_altitude_m(self._cid())
         came_from = self.home_ne if self.step == self.takeoff_step else self.pose(self.step - 1)[0]
-        near = min(DESCENT_RADIUS_M + DESCENT_RUN * max(cruise - capture, 0.0),
+        planned = self.plan.leg_to(self._cid()).descent_radius_m
+        near = min(DESCENT_RADIUS_M + DESCENT_RUN * max(cruise - capture, 0.0) if planned is None else planned,
                    max(DESCENT_RADIUS_M, 0.5 * float(np.linalg.norm(target - came_from))))
         return capture if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= near else cruise
 
