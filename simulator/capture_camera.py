@@ -68,8 +68,9 @@ class Wall:
     """One building wall: from ``a`` to ``b`` (north, east), ``height_m`` high, outward ``normal``."""
 
     def __init__(self, a: np.ndarray, b: np.ndarray, height_m: float, seed: int) -> None:
-        self.a, self.height_m, self.seed = np.asarray(a, float), height_m, seed
-        d = np.asarray(b, float) - self.a
+        self.a, self.b, self.height_m, self.seed = np.asarray(a, float), np.asarray(b, float), height_m, seed
+        self.corners_ned = np.array([[*self.a, 0.0], [*self.a, -height_m], [*self.b, 0.0], [*self.b, -height_m]])
+        d = self.b - self.a
         self.length_m = float(np.linalg.norm(d))
         self.dir = d / self.length_m
         self.normal = np.array([self.dir[1], -self.dir[0]])
@@ -120,7 +121,8 @@ class SceneRenderer:
             for roof, h in self.roofs:
                 self._roof(c, rays, roof, h, depth, image)
             for wall in self.walls:
-                self._wall(c, rays, wall, depth, image)
+                if self._in_view(c, r_world_from_camera, wall):
+                    self._wall(c, rays, wall, depth, image)
         return np.clip(image, 0, 255).astype(np.uint8)
 
     def _ground(self, c, rays, depth, image) -> None:
@@ -135,6 +137,20 @@ class SceneRenderer:
         fade = np.clip(1.0 - t / (MAX_RANGE_M * 4), 0.0, 1.0)       # haze toward the horizon
         image[hit] = (tex * fade + SKY_GREY * (1 - fade))[hit]
         depth[hit] = t[hit]
+
+    def _in_view(self, c: np.ndarray, r_world_from_camera: np.ndarray, wall: Wall) -> bool:
+        """False if the wall is surely out of the image: behind the camera, or wholly to
+        one side of it (a wall with a corner behind the camera is kept)."""
+        cam = (wall.corners_ned - c) @ r_world_from_camera
+        if (cam[:, 2] <= 0.1).all():
+            return False
+        if (cam[:, 2] <= 0.1).any():
+            return True
+        f = self.cam.focal_px
+        u = f * cam[:, 0] / cam[:, 2] + self.cam.resolution_px / 2
+        v = f * cam[:, 1] / cam[:, 2] + self.cam.rows_px / 2
+        return not ((u < 0).all() or (u > self.cam.resolution_px).all() or (v < 0).all()
+                    or (v > self.cam.rows_px).all())
 
     def _wall(self, c, rays, wall: Wall, depth, image) -> None:
         n = np.array([wall.normal[0], wall.normal[1], 0.0])
