@@ -152,7 +152,6 @@ class MissionExecutor:
         self.home_since: float | None = None
         self.battery_short = False                 # its battery has just enough left to get home and land
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
-        self.height_bias: float | None = None      # follower: its altitude estimate's bias against the leader's
 
     @property
     def phase(self) -> Phase:
@@ -715,12 +714,10 @@ class MissionExecutor:
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
         m = self.cfg.mission
         speed = ob.speed_m_s
-        if self.phase == Phase.TRANSIT or self.height_bias is None:   # held still on the pose: no creeping
-            self.height_bias = self._height_bias(ob, lead)
-        d.down_m = -self._altitude_for(ob) + self.height_bias
+        d.down_m = -self._altitude_for(ob) + self._height_bias(ob, lead)
         d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
         on_pose = (self._still_on_pose(d.pose_error_m, speed)
-                   and self._at_altitude(ob, -self.capture_altitude_m() + self.height_bias)
+                   and self._at_altitude(ob, -self.capture_altitude_m() + self._height_bias(ob, lead))
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done and not self.team.sorties:
