@@ -5,7 +5,7 @@ from conftest import DATA
 
 from ground_station.planner import make_plan
 from protocol.config import MissionSettings
-from protocol.messages import UavState
+from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
 from protocol.scene import load_scene
 from uav_agent.executor import ExecutorSettings, MissionExecutor, Observation
@@ -291,11 +291,14 @@ def test_a_follower_on_relative_localization_flies_at_its_leaders_true_height():
     capture = ex.capture_altitude_m()
     lead = replace(_state(1, north, east - 2.0, "holding", step=1), down_m=-capture - 0.4)   # its GNSS reads 0.4 m low
     pred = _prediction(10.0, north, east - 2.0, step=1)
-    ob = lambda rel: Observation(10.05, np.array([north, 0, 0, east, 0, 0]), -capture, 0.0, True, True, True,
-                                 leader_prediction=pred, leader_state=lead, rel_down_m=rel)
+    ob = lambda bias: Observation(10.05, np.array([north, 0, 0, east, 0, 0]), -capture, 0.0, True, True, True,
+                                  leader_prediction=pred, leader_state=lead, height_bias_m=bias)
     assert ex.decide(ob(None)).down_m == pytest.approx(-capture), "on GNSS: its own capture altitude"
-    # the images say the follower is level with the leader: its own estimate is 0.4 m off the leader's
-    assert ex.decide(ob(0.0)).down_m == pytest.approx(-capture + 0.4)
+    # the images say its estimate reads 0.4 m low against the leader's
+    assert ex.decide(ob(0.4)).down_m == pytest.approx(-capture + 0.4)
+    assert ex.decide(ob(9.0)).down_m == pytest.approx(-capture + 3.0), "never corrected by more than 3 m"
+    ex.phase = Phase.HOLDING
+    assert ex.decide(ob(0.1)).down_m == pytest.approx(-capture + 3.0), "held while it holds its pose"
 
 
 def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_leader_moved_on():

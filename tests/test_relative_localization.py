@@ -92,3 +92,21 @@ def test_without_a_range_there_is_no_fix_and_without_the_leader_no_position(pair
     time.sleep(0.5)
     assert not follower.fixes
     assert follower.update(5.0, np.zeros(2)) == "gnss" and follower.position(5.0) is None
+
+
+def test_the_height_bias_compares_estimates_and_images_at_each_fixs_own_time(pair):
+    """A follower descending at 0.5 m/s whose estimate reads 0.4 m low: fixes that come
+    0.3 s late still give its bias, not the descent."""
+    _, _, follower = pair
+    true_down = lambda t: -35.0 + 0.5 * t
+    biases = []
+    for k in range(200):
+        t = 0.05 * k
+        follower.note_leader_state(UavState(uav_id=1, t_s=t, north_m=0.0, east_m=0.0, down_m=-30.0, vn_m_s=0.0,
+                                            ve_m_s=0.0, vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit",
+                                            pose_error_m=0.0, localization="gnss"))
+        follower.note_own_height(t, true_down(t) + 0.4)
+        if k % 5 == 0 and t >= 0.3:
+            follower._fold_height(t - 0.3, true_down(t - 0.3) + 30.0)
+            biases.append(follower.height_bias_m)
+    assert len(biases) > 30 and max(abs(b - 0.4) for b in biases) < 0.01

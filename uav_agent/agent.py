@@ -291,12 +291,14 @@ class Agent:
                                above_home_m, self.frame.home_ned_m[:2], c.battery_low,
                                c.battery_critical and c.mode in (px4.RTL, px4.LAND), c.battery_left_s)
         leader = self.peers[self.peer_ids[0]]
-        rel_down = (self.localizer.down_m if isinstance(self.localizer, FollowerLocalizer)
-                    and self.localization != Localization.GNSS else None)
+        bias = None
+        if isinstance(self.localizer, FollowerLocalizer):
+            self.localizer.note_own_height(tel.t_s, tel.down_m)
+            bias = self.localizer.height_bias_m if self.localization != Localization.GNSS else None
         peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
                           leader.prediction if self.role == Role.FOLLOWER else None,
                           {u: p.state for u, p in self.peers.items() if p.state is not None}, order, tuple(commands),
-                          self._other_teams(tel.t_s), rel_down)
+                          self._other_teams(tel.t_s), bias)
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)

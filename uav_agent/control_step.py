@@ -45,7 +45,7 @@ class PeerInputs:
     capture_order: CaptureOrder | None = None
     commands: tuple[str, ...] = field(default_factory=tuple)
     others: tuple[UavState, ...] = ()                    # other teams' UAVs
-    rel_down_m: float | None = None                      # a follower's measured height over its leader (relloc)
+    height_bias_m: float | None = None                   # a follower's altitude estimate's bias (relloc)
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ class ControlStep:
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
                          battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s,
-                         rel_down_m=peer.rel_down_m)
+                         height_bias_m=peer.height_bias_m)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

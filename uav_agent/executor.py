@@ -64,7 +64,7 @@ class Observation:
     battery_low: bool = False                                # the autopilot's battery warning
     battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
-    rel_down_m: float | None = None                          # follower: its height under its leader, measured
+    height_bias_m: float | None = None                       # follower: its altitude's bias against its leader's
 
     @property
     def speed_m_s(self) -> float:
@@ -152,6 +152,7 @@ class MissionExecutor:
         self.home_since: float | None = None
         self.battery_short = False                 # its battery has just enough left to get home and land
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
+        self.height_bias: float | None = None      # follower: the altitude correction it flies with
 
     @property
     def phase(self) -> Phase:
@@ -218,14 +219,17 @@ class MissionExecutor:
                    max(DESCENT_RADIUS_M, 0.5 * float(np.linalg.norm(target - came_from))))
         return capture if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= near else cruise
 
-    @staticmethod
-    def _height_bias(ob: Observation, lead: UavState | None) -> float:
-        """A follower on relative localization flies at its leader's true height: its own
-        altitude estimate's bias against the leader's, by the measured height difference
-        (the two GNSS receivers' vertical errors are their own; the stereo pair must be level)."""
-        if ob.rel_down_m is None or lead is None or not math.isfinite(ob.rel_down_m):
-            return 0.0
-        return float(np.clip((ob.down_m - lead.down_m) - ob.rel_down_m, -MAX_HEIGHT_BIAS_M, MAX_HEIGHT_BIAS_M))
+    def _height_bias(self, ob: Observation) -> float:
+        """A follower on relative localization flies at its leader's true height: its altitude
+        target moved by its estimate's bias against the leader's, which the measured height
+        difference shows (each GNSS receiver's vertical error is its own; the pair must be
+        level). Held while the follower holds its pose: a capture is taken still."""
+        if self.phase in (Phase.HOLDING, Phase.CAPTURING) and self.height_bias is not None:
+            return self.height_bias
+        b = ob.height_bias_m
+        self.height_bias = 0.0 if b is None or not math.isfinite(b) else float(
+            np.clip(b, -MAX_HEIGHT_BIAS_M, MAX_HEIGHT_BIAS_M))
+        return self.height_bias
 
     def _climbed(self, ob: Observation) -> bool:
         """Every member of the team at the leg's cruise altitude (or above it)."""
@@ -714,10 +718,11 @@ class MissionExecutor:
             d.pose_error_m = float(np.linalg.norm(ob.state[[0, 3]] - formation_target))
         m = self.cfg.mission
         speed = ob.speed_m_s
-        d.down_m = -self._altitude_for(ob) + self._height_bias(ob, lead)
+        bias = self._height_bias(ob)
+        d.down_m = -self._altitude_for(ob) + bias
         d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
         on_pose = (self._still_on_pose(d.pose_error_m, speed)
-                   and self._at_altitude(ob, -self.capture_altitude_m() + self._height_bias(ob, lead))
+                   and self._at_altitude(ob, -self.capture_altitude_m() + bias)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done and not self.team.sorties:

@@ -104,6 +104,8 @@ class FollowerLocalizer:
         self.fixes: deque[tuple[float, RelativeFix]] = deque()
         self.fusion, self.filter = fusion, RelativeFilter(fusion)
         self.down_m: float | None = None              # filtered height difference, follower - leader
+        self.height_bias_m: float | None = None       # the estimates' height difference less the measured one
+        self._estimated_down: deque[tuple[float, float]] = deque(maxlen=200)   # (t, follower - leader by estimates)
         self._step_lead: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (-1.0, None)
         self._paired: deque[float] = deque(maxlen=20)
         self.cam: DownwardCamera | None = None
@@ -119,6 +121,30 @@ class FollowerLocalizer:
 
     def note_leader_state(self, s: UavState) -> None:
         self.leader_state = s
+
+    def note_own_height(self, t_s: float, down_m: float) -> None:
+        """This step's altitude estimate, against the leader's at the same time: what each
+        fix's measured height difference is compared with."""
+        s = self.leader_state
+        if s is not None and abs(t_s - s.t_s) <= LEADER_STATE_MAX_AGE_S:
+            self._estimated_down.append((t_s, down_m - (s.down_m + s.vd_m_s * (t_s - s.t_s))))
+
+    def _estimated_down_at(self, t_s: float) -> float | None:
+        h = self._estimated_down
+        if not h or not h[0][0] - 0.1 <= t_s <= h[-1][0] + 0.1:
+            return None
+        return float(np.interp(t_s, [t for t, _ in h], [d for _, d in h]))
+
+    def _fold_height(self, t_fix: float, measured_down_m: float) -> None:
+        """The measured height difference low-passed, and the estimates' bias against it
+        taken at the fix's own time (a bias drifts slowly; the UAVs' climbs do not enter it)."""
+        g = self.fusion.down_gain
+        self.down_m = measured_down_m if self.down_m is None else self.down_m + g * (measured_down_m - self.down_m)
+        estimated = self._estimated_down_at(t_fix)
+        if estimated is not None:
+            sample = estimated - measured_down_m
+            b = self.height_bias_m
+            self.height_bias_m = sample if b is None else b + g * (sample - b)
 
     def note_leader_prediction(self, p: PredictedTrajectory) -> None:
         self.leader_prediction = p
@@ -171,8 +197,7 @@ class FollowerLocalizer:
             fixes, self.fixes = list(self.fixes), deque()
         for t_fix, fix in fixes:
             if fix.valid:
-                d = fix.rel_ned_m[2]
-                self.down_m = d if self.down_m is None else self.down_m + self.fusion.down_gain * (d - self.down_m)
+                self._fold_height(t_fix, float(fix.rel_ned_m[2]))
             used = fix.valid and self.filter.fix(t_fix, horizontal_fix(fix.rel_ned_m, self.down_m))   # gate: jumps
             if self._fixes_log:
                 self._fixes_log.row(f"{t_fix:.3f}", *map(float, fix.rel_ned_m), fix.matches, fix.inliers, int(used))
