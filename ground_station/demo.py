@@ -20,6 +20,7 @@ from pathlib import Path
 import yaml
 
 from protocol.bus import Bus, ZenohOptions, zenoh_config
+from protocol.config import load_settings
 from protocol.errors import LinkError, MulticoverError
 from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
@@ -60,19 +61,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the simulated vehicles boot S apart (mc-sim --boot-stagger; default 3 s)")
     p.add_argument("--pad-heights", metavar="M,M,...",
                    help="each vehicle's take-off pad above the ground (mc-sim --pad-heights)")
+    p.add_argument("--config", metavar="FILE", help="a settings file for every process (docs/configuration.md); "
+                   "the run adds its own MAVLink signing key")
     p.add_argument("--fleet", default="demo")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--log-level", default="WARNING")
     return p
 
 
-def signed_settings(out: Path) -> Path:
-    """A settings file for every process of the run: MAVLink 2 signing with a fresh
-    key between each agent and its autopilot."""
+def signed_settings(out: Path, base: str | None = None) -> Path:
+    """A settings file for every process of the run: ``base``'s (checked first), with
+    MAVLink 2 signing by a fresh key between each agent and its autopilot."""
+    data = {}
+    if base:
+        load_settings(base)
+        data = yaml.safe_load(Path(base).read_text()) or {}
     key = out / "mavlink.key"
     write_signing_key(key)
+    data.setdefault("mavlink", {})["signing_key_file"] = str(key.resolve())
     config = out / "settings.yaml"
-    config.write_text(yaml.safe_dump({"mavlink": {"signing_key_file": str(key.resolve())}}))
+    config.write_text(yaml.safe_dump(data))
     return config
 
 
@@ -92,7 +100,7 @@ def run_demo(args: argparse.Namespace) -> int:
           + (f"leader path {plan.leader_path_m:.0f} m" if len(plan.teams) == 1 else
              f"{len(plan.teams)} teams, makespan {plan.makespan_s:.0f} s") + f" ({plan.planner.tour})", flush=True)
 
-    stack = Stack(out, fleet=args.fleet, vehicles=len(plan.uavs), config_file=str(signed_settings(out)))
+    stack = Stack(out, fleet=args.fleet, vehicles=len(plan.uavs), config_file=str(signed_settings(out, args.config)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
     sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
     sim_args += [] if args.capture_images == "on" else ["--no-capture-images"]

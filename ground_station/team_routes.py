@@ -115,7 +115,7 @@ def _best_move(costs, orders, spans, longest: int, capture_s: float) -> tuple[in
 
 
 def _polished(costs: list[np.ndarray], orders) -> tuple[tuple[int, ...], ...]:
-    return tuple(tuple(int(i) for i in tour.or_opt(c, tour.two_opt(c, np.array(o, int)))) if len(o) else ()
+    return tuple(tuple(int(i) for i in tour.local_optimum(c, np.array(o, int))) if len(o) else ()
                  for c, o in zip(costs, orders))
 
 

@@ -13,6 +13,8 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 
 from protocol.transition import path_scale_m, trapezoid_duration_s, turn_duration_s
 
+from . import tour_search
+
 EXACT_MAX = 13
 
 
@@ -120,94 +122,22 @@ def exact(cost: np.ndarray) -> tuple[np.ndarray, float]:
     return np.array(order[::-1]), best
 
 
-def nearest_neighbour(cost: np.ndarray) -> np.ndarray:
-    n = cost.shape[0] - 1
-    left = np.ones(n + 1, bool)
-    left[0] = False
-    here, order = 0, []
-    for _ in range(n):
-        row = np.where(left, cost[here], np.inf)
-        here = int(np.argmin(row))
-        left[here] = False
-        order.append(here - 1)
-    return np.array(order)
-
-
-def two_opt(cost: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """Segment reversals until none improves (the path's end is free)."""
-    path = np.concatenate([[0], order + 1])
-    m = len(path)
-    improved = True
-    while improved:
-        improved = False
-        for i in range(1, m - 1):
-            a, b = path[i - 1], path[i]
-            j = np.arange(i + 1, m)
-            c_j = path[j]
-            nxt = np.where(j + 1 < m, path[np.minimum(j + 1, m - 1)], -1)
-            after = np.where(nxt >= 0, cost[b, np.maximum(nxt, 0)], 0.0)
-            before = np.where(nxt >= 0, cost[c_j, np.maximum(nxt, 0)], 0.0)
-            delta = cost[a, c_j] + after - cost[a, b] - before
-            k = int(np.argmin(delta))
-            if delta[k] < -1e-9:
-                jj = j[k]
-                path[i:jj + 1] = path[i:jj + 1][::-1].copy()
-                improved = True
-    return path[1:] - 1
-
-
-def or_opt(cost: np.ndarray, order: np.ndarray, max_len: int = 3) -> np.ndarray:
-    """Move runs of 1..max_len nodes (either direction) to their best place."""
-    path = list(np.concatenate([[0], order + 1]))
-    improved = True
-    while improved:
-        improved = False
-        for seg_len in range(1, max_len + 1):
-            i = 1
-            while i + seg_len <= len(path):
-                run = path[i:i + seg_len]
-                prev = path[i - 1]
-                nxt = path[i + seg_len] if i + seg_len < len(path) else None
-                removed = cost[prev, run[0]] + (cost[run[-1], nxt] if nxt is not None else 0.0)
-                bridge = cost[prev, nxt] if nxt is not None else 0.0
-                gain = removed - bridge
-                rest = path[:i] + path[i + seg_len:]
-                r = np.array(rest)
-                u, v = r, np.append(r[1:], -1)
-                has_v = v >= 0
-                best_delta, best = -1e-9, None
-                for run_dir in (run, run[::-1]):
-                    add = cost[u, run_dir[0]] + np.where(has_v, cost[run_dir[-1], np.maximum(v, 0)], 0.0) \
-                        - np.where(has_v, cost[u, np.maximum(v, 0)], 0.0)
-                    delta = add - gain
-                    k = int(np.argmin(delta))
-                    if delta[k] < best_delta:
-                        best_delta, best = delta[k], (k, run_dir)
-                if best is not None:
-                    k, run_dir = best
-                    path = rest[:k + 1] + list(run_dir) + rest[k + 1:]
-                    improved = True
-                else:
-                    i += 1
-    return np.array(path[1:]) - 1
+def local_optimum(cost: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``order`` (of any of the matrix's nodes) improved by 2-opt and Or-opt until no move
+    on the neighbour lists helps."""
+    order = np.asarray(order, int)
+    if len(order) < 3:
+        return order
+    nodes = np.concatenate([[0], order + 1])
+    sub = tour_search.EdgeCosts.of_matrix(cost[np.ix_(nodes, nodes)])
+    return order[tour_search.search(sub, np.arange(len(order)), 0.0)[0]]
 
 
 def heuristic(cost: np.ndarray, time_budget_s: float = 1.0, seed: int = 0) -> tuple[np.ndarray, float]:
-    """Nearest neighbour, then 2-opt and Or-opt to a local optimum; then random
-    double-bridge kicks with local search (iterated local search) while time remains."""
-    rng = np.random.default_rng(seed)
-    t_end = time.perf_counter() + time_budget_s
-    best = or_opt(cost, two_opt(cost, nearest_neighbour(cost)))
-    best_cost = path_cost(cost, best)
-    n = len(best)
-    while n >= 8 and time.perf_counter() < t_end:
-        a, b, c = sorted(rng.choice(np.arange(1, n), 3, replace=False))
-        kicked = np.concatenate([best[:a], best[b:c], best[a:b], best[c:]])
-        cand = or_opt(cost, two_opt(cost, kicked))
-        cand_cost = path_cost(cost, cand)
-        if cand_cost < best_cost - 1e-9:
-            best, best_cost = cand, cand_cost
-    return best, best_cost
+    """Nearest neighbour, then iterated local search on neighbour lists (:mod:`tour_search`)."""
+    costs = tour_search.EdgeCosts.of_matrix(cost)
+    order, _ = tour_search.search(costs, tour_search.nearest_neighbour(costs), time_budget_s, seed)
+    return order, path_cost(cost, order)
 
 
 def genetic(cost: np.ndarray, time_budget_s: float = 1.0, population: int = 100,

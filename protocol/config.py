@@ -14,6 +14,8 @@ import yaml
 
 from .errors import ConfigError
 
+MPC_SOLVERS = ("daqp", "osqp")
+
 
 @dataclass(frozen=True)
 class ControlSettings:
@@ -26,6 +28,11 @@ class ControlSettings:
     weight_input: float = 0.05
     weight_input_rate: float = 3.0
     stale_prediction_periods: float = 20.0
+    solver: str = "daqp"              # the MPC's QP solver: daqp (condensed) | osqp (sparse)
+
+    def __post_init__(self) -> None:
+        if self.solver not in MPC_SOLVERS:
+            raise ConfigError(f"control.solver: {self.solver!r} is not one of {', '.join(MPC_SOLVERS)}")
     model_file: str = ""              # identified model (mc-sim identify); "" = shipped one
 
 

@@ -1,12 +1,13 @@
 """uav_agent/control_step.py: estimate, decide, solve and the setpoint, without bus or MAVLink."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from ground_station.planner import make_plan
 from protocol.config import ControlSettings, Settings
-from protocol.messages import Localization
+from protocol.messages import Localization, UavState
 from protocol.model import load_model
 from protocol.scene import load_scene
 from uav_agent.autopilot_client import Telemetry
@@ -54,14 +55,18 @@ def test_the_leader_flies_toward_its_pose_within_the_limits_and_turns_at_the_rat
     step, ex = ControlStep(load_model(), c), _leader()
     (north, east), yaw = ex.pose(0)
     tel = _tel(10.0)
-    r = step.step(tel, _meas(tel), 0.0, FLYING, PeerInputs(alive=True), ex)
+    follower = UavState(uav_id=2, t_s=10.0, north_m=0.0, east_m=2.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                        vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0, localization="gnss")
+    step.step(tel, _meas(tel), 0.0, FLYING, PeerInputs(alive=True, states={2: follower}), ex)   # the leg is planned
+    tel = _tel(12.0)
+    r = step.step(tel, _meas(tel), 0.0, FLYING, PeerInputs(alive=True, states={2: replace(follower, t_s=12.0)}), ex)
     sp = r.setpoint
     toward = np.array([north, east]) / math.hypot(north, east)
     assert np.dot([sp.vn_m_s, sp.ve_m_s], toward) > 0, "it moves toward its pose"
     assert math.hypot(sp.vn_m_s, sp.ve_m_s) <= c.speed_max_m_s + 1e-6
     assert abs(sp.yaw_rad) <= math.radians(c.yaw_rate_max_deg_s) * c.period_s + 1e-9, "one step of the turn"
     assert sp.vd_m_s == 0.0, "already at the flight altitude"
-    assert r.predicted.shape == (c.horizon, 6) and step.solve_times.count == 1
+    assert r.predicted.shape == (c.horizon, 6) and step.solve_times.count == 2
 
 
 def test_the_altitude_hold_climbs_and_sinks_within_its_limits():

@@ -23,8 +23,6 @@ def rollout(mpc, x, target, steps, speed=4.5):
     return np.array(xs), np.array(us)
 
 
-
-
 def test_reaches_the_target_without_steady_state_error_and_within_limits():
     mpc = FormationMpc(MODEL)
     x0 = np.zeros(6)
@@ -75,9 +73,10 @@ def _exact_first_input(mpc):
     return x[h * 6:h * 6 + 2]
 
 
-def test_first_inputs_match_an_exact_solver_along_a_mission():
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_first_inputs_match_an_exact_solver_along_a_mission(solver):
     h = 20
-    mpc = FormationMpc(MODEL, MpcSettings(horizon=h))
+    mpc = FormationMpc(MODEL, MpcSettings(horizon=h, solver=solver))
     x, worst = np.zeros(6), 0.0
     for target in (np.array([40.0, 30.0]), np.array([10.0, -5.0])):
         for _ in range(250):
@@ -88,3 +87,15 @@ def test_first_inputs_match_an_exact_solver_along_a_mission():
     assert worst < 1e-3
 
 
+
+
+def test_both_solvers_predict_the_same_trajectory_and_an_unknown_one_is_refused():
+    from protocol.errors import ConfigError
+    fast, sparse = (FormationMpc(MODEL, MpcSettings(horizon=30, solver=n, time_limit_s=1.0)) for n in ("daqp", "osqp"))
+    x = np.array([0.0, 2.0, 0.0, 0.0, -1.0, 0.0])
+    rp, rv = trajectory.straight_line(x[[0, 3]], np.array([30.0, 20.0]), 4.5, 0.05, 30)
+    a, b = fast.solve(x, rp, rv), sparse.solve(x, rp, rv)
+    assert a.success and b.success and a.status.startswith("daqp")
+    assert np.abs(a.states - b.states).max() < 1e-2 and np.abs(a.inputs - b.inputs).max() < 1e-2
+    with pytest.raises(ConfigError, match="control.solver"):
+        FormationMpc(MODEL, MpcSettings(solver="cvxpy"))
