@@ -13,10 +13,37 @@ from .figures import plot_plan
 from .planner import make_plan
 
 
+class PlanProgress:
+    """A bar per planning step on the terminal (none when stderr is not one)."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+        self.bars = Progress(TextColumn("{task.description:>15}"), BarColumn(), MofNCompleteColumn(),
+                             TimeElapsedColumn(), console=Console(stderr=True), transient=True,
+                             disable=not sys.stderr.isatty())
+        self.tasks: dict[str, int] = {}
+
+    def __call__(self, step: str, done: int, total: int) -> None:
+        if step not in self.tasks:
+            self.tasks[step] = self.bars.add_task(step, total=total)
+        self.bars.update(self.tasks[step], completed=done, total=total)
+
+    def __enter__(self) -> "PlanProgress":
+        self.bars.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bars.stop()
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
-    plan = make_plan(scene, args.tour, args.time_budget, args.transitions, tuple(args.uavs) if args.uavs else None,
-                     max_extent_m=args.max_extent, min_team_separation_m=args.min_team_separation)
+    with PlanProgress() as progress:
+        plan = make_plan(scene, args.tour, args.time_budget, args.transitions,
+                         tuple(args.uavs) if args.uavs else None, max_extent_m=args.max_extent,
+                         min_team_separation_m=args.min_team_separation, max_segments=args.max_segments,
+                         progress=progress)
     Path(args.out).write_text(plan.to_json())
     if args.plot:
         plot_plan(plan, args.plot)
@@ -90,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the least distance kept between UAVs of different teams along the plan (default 10 m)")
     p.add_argument("--max-extent", type=float, default=5000.0, metavar="M",
                    help="refuse a scene wider than this, before any work (default 5000 m)")
+    p.add_argument("--max-segments", type=int, default=50_000, metavar="N",
+                   help="refuse a scene with more wall segments than this, before any work (default 50000)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("keygen", help="write a new MAVLink 2 signing key (64 hex digits, owner-only)")
     p.add_argument("file", help="key file to create; give it to the agents and autopilots as "

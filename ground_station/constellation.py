@@ -26,7 +26,10 @@ three-variable SLSQP (:func:`solve_full`) is kept to check that reduction.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from multiprocessing import get_context
 from itertools import combinations
 
 import numpy as np
@@ -234,22 +237,20 @@ def plan_constellations(scene: Scene, segments: list[Segment]) -> list[Constella
     return out
 
 
-def plan_constellations_3d(scene: Scene, segments: list[Segment]) -> tuple[list[Segment], list[Constellation]]:
+def plan_constellations_3d(scene: Scene, segments: list[Segment], progress=lambda *_: None
+                           ) -> tuple[list[Segment], list[Constellation]]:
     """One constellation per row of each segment's wall (:mod:`wall_rows`): the rows
     as segments (their height range), and their constellations with altitude and
-    pitch. Infeasible segments are named in one error."""
-    lim = Limits.of(scene)
+    pitch. Walls of one length and height share one answer; many such answers are
+    found by several processes (the same answers). Infeasible segments are named in
+    one error. ``progress(step, done, total)``."""
+    keys = [(round(seg.length_m, 6), round(wall_height_m(scene, seg), 6)) for seg in segments]
+    solved = dict(zip(*_solve_walls(scene, sorted(set(keys)), progress)))
     rows, consts, failed = [], [], []
-    solved: dict[tuple[float, float], list] = {}          # walls of one length and height have one answer
-    for seg in segments:
-        key = (round(seg.length_m, 6), round(wall_height_m(scene, seg), 6))
-        try:
-            if key not in solved:
-                flat = solve_views(scene, seg.length_m, scene.views, lim)
-                solved[key] = solve_rows(scene, lim, seg.length_m, key[1], scene.views, flat)
-            found = solved[key]
-        except PlanningError as exc:
-            failed.append(f"segment {seg.id}: {exc}")
+    for seg, key in zip(segments, keys):
+        found = solved[key]
+        if isinstance(found, str):
+            failed.append(f"segment {seg.id}: {found}")
             continue
         for r in found:
             row = replace(seg, id=len(rows), bottom_m=r.bottom_m, top_m=r.top_m)
@@ -259,3 +260,42 @@ def plan_constellations_3d(scene: Scene, segments: list[Segment]) -> tuple[list[
     if failed:
         raise PlanningError("no feasible constellation for " + "; ".join(failed))
     return rows, consts
+
+
+PARALLEL_FROM = 64           # walls to solve: from this many, in a process per core
+_scene: Scene | None = None  # a worker's scene
+
+
+def _solve_walls(scene: Scene, keys: list[tuple[float, float]], progress):
+    """Each (length, height)'s rows, or the reason it has none."""
+    workers = min(os.cpu_count() or 1, 4)
+    if len(keys) < PARALLEL_FROM or workers < 2:
+        out = []
+        for i, key in enumerate(keys):
+            out.append(_solve_wall(key, scene))
+            if i % 20 == 0:
+                progress("walls", i, len(keys))
+        progress("walls", len(keys), len(keys))
+        return keys, out
+    with ProcessPoolExecutor(workers, mp_context=get_context("fork"), initializer=_set_scene,
+                             initargs=(scene,)) as pool:
+        out = []
+        for found in pool.map(_solve_wall, keys, chunksize=8):
+            out.append(found)
+            if len(out) % 20 == 0 or len(out) == len(keys):
+                progress("walls", len(out), len(keys))
+    return keys, out
+
+
+def _set_scene(scene: Scene) -> None:
+    global _scene
+    _scene = scene
+
+
+def _solve_wall(key: tuple[float, float], scene: Scene | None = None):
+    scene = scene or _scene
+    lim = Limits.of(scene)
+    try:
+        return solve_rows(scene, lim, key[0], key[1], scene.views, solve_views(scene, key[0], scene.views, lim))
+    except PlanningError as exc:
+        return str(exc)

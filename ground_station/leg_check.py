@@ -13,16 +13,21 @@ smallest that restores the overlap while the UAVs stay b_min apart).
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import Callable
 
 import numpy as np
 
-from protocol.downward_camera import DownwardCamera, footprint, overlaps
+from protocol.downward_camera import DownwardCamera, level_footprints, overlaps
 from protocol.plan import TransitionLimits
 from protocol.transition import Transition
 
 SAMPLES_PER_LEG = 41
 PLANNED_OVERLAP = 0.55          # what a leg must keep as planned: a margin for the airframes' tilt
+PARALLEL_FROM = 200             # legs to check: from this many, in a process per core
 DIPS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 
 
@@ -36,25 +41,52 @@ class LegCheck:
 
 
 def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitude_m,
-               limits: TransitionLimits, min_separation_m: float = 2.0) -> list[LegCheck]:
+               limits: TransitionLimits, min_separation_m: float = 2.0, redo: np.ndarray | None = None,
+               previous: list[LegCheck] | None = None, progress: Callable[[int], None] | None = None
+               ) -> list[LegCheck]:
     """One LegCheck per leg, the first from the start positions (UAVs facing north),
     with the smallest baseline dip that keeps PLANNED_OVERLAP between every follower and
     its leader (none if the direct blend does; the direct blend if no dip does).
-    ``altitude_m``: the altitude the legs are flown at, one for all or one per leg."""
-    out = []
+    ``altitude_m``: the altitude the legs are flown at, one for all or one per leg.
+    With ``redo`` (a mask of legs), only those are checked again; the rest are ``previous``'s."""
     alts = np.broadcast_to(np.asarray(altitude_m, float), (len(steps),))
     start_ne = np.asarray(start_ne, float)
     lead, off = start_ne[0], start_ne[1:] - start_ne[0]
     yaws = (0.0,) * len(start_ne)
-    for c, alt in zip(steps, alts):
+    todo = []
+    for i, (c, alt) in enumerate(zip(steps, alts)):
         pts = np.array([[p.north_m, p.east_m] for p in c.poses])
         to_lead, to_off = pts[0], pts[1:] - pts[0]
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
-        out.append(_with_dip(c.id, lambda dip: Transition.plan(
-            0.0, lead, to_lead, off, to_off, yaws, to_yaws, limits.speed_m_s, limits.accel_m_s2,
-            limits.yaw_rate_rad_s, dip), camera, float(alt), min_separation_m))
+        if redo is None or redo[i]:
+            todo.append((i, (c.id, lead, to_lead, off, to_off, yaws, to_yaws, float(alt))))
         lead, off, yaws = to_lead, to_off, to_yaws
+    out = list(previous) if previous is not None else [None] * len(steps)
+    legs = (camera, limits, min_separation_m)
+    workers = min(os.cpu_count() or 1, 4)
+    if len(todo) < PARALLEL_FROM or workers < 2:
+        results = (_check_leg(leg, legs) for _, leg in todo)
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"))
+        results = pool.map(_check_leg, [leg for _, leg in todo], [legs] * len(todo), chunksize=32)
+    try:
+        for done, ((i, _), check) in enumerate(zip(todo, results), 1):
+            out[i] = check
+            if progress is not None and (done % 50 == 0 or done == len(todo)):
+                progress(done)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return out
+
+
+def _check_leg(leg: tuple, settings: tuple) -> LegCheck:
+    cid, lead, to_lead, off, to_off, yaws, to_yaws, alt = leg
+    camera, limits, min_separation_m = settings
+    return _with_dip(cid, lambda dip: Transition.plan(
+        0.0, lead, to_lead, off, to_off, yaws, to_yaws, limits.speed_m_s, limits.accel_m_s2,
+        limits.yaw_rate_rad_s, dip), camera, alt, min_separation_m)
 
 
 def _with_dip(cid: int, plan_leg, camera: DownwardCamera, altitude_m: float, min_separation_m: float) -> LegCheck:
@@ -73,13 +105,11 @@ def _check(cid: int, leg: Transition, camera: DownwardCamera, altitude_m: float)
     """The least overlap of any follower's footprint with its leader's, and the least
     distance between any two UAVs of the team, along the leg."""
     r = leg.sample(np.linspace(0.0, leg.duration_s, SAMPLES_PER_LEG))
-    down = np.full(len(r["pos"]), -altitude_m)
-    level = lambda pos, yaw: np.array([footprint(camera, np.array([*p, z]), np.array([0.0, 0.0, y]))
-                                       for p, z, y in zip(pos, down, yaw)])
+    level = lambda pos, yaw: level_footprints(camera, pos, altitude_m, np.asarray(yaw, float))
     lead = level(r["pos"], r["leader_yaw"])
     least = min(float(overlaps(lead, level(r["pos"] + r["offsets"][:, j], r["follower_yaws"][:, j])).min())
                 for j in range(r["offsets"].shape[1]))
-    members = np.concatenate([np.zeros((len(down), 1, 2)), r["offsets"]], axis=1)
+    members = np.concatenate([np.zeros((len(r["pos"]), 1, 2)), r["offsets"]], axis=1)
     gaps = np.linalg.norm(members[:, :, None] - members[:, None], axis=-1)
     gaps[:, np.arange(members.shape[1]), np.arange(members.shape[1])] = np.inf
     return LegCheck(cid, round(leg.duration_s, 3), round(least, 4), round(float(gaps.min()), 3), leg.baseline_dip)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from typing import Callable
 
 import numpy as np
 
@@ -21,6 +22,8 @@ from .roof_clearance import Roofs
 from .surfaces import partition, visible_segments
 
 
+Progress = Callable[[str, int, int], None]      # (step, done, total): for a progress bar
+MAX_SEGMENTS = 50_000         # more wall segments: refused before any work (mc-gs plan --max-segments)
 MAX_EXTENT_M = 5000.0          # a larger scene is refused before any work (a typo, or a city at once)
 LEG_OVERLAP_WANTED = 0.7       # a leg's planned downward overlap below this: flown higher, by RAISE_M
 RAISE_M, RAISES = 10.0, 3      # at most RAISES times, up to the flight altitude
@@ -30,7 +33,8 @@ FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start
 def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.0,
               transitions: str = DEFAULT_TRANSITIONS, uavs: tuple[int, ...] | None = None,
               limits: TransitionLimits = TransitionLimits(), max_extent_m: float = MAX_EXTENT_M,
-              min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M) -> Plan:
+              min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M, max_segments: int = MAX_SEGMENTS,
+              progress: Progress | None = None) -> Plan:
     """Plan the constellations of every visible segment (k views each) and each team's
     visiting order.
 
@@ -38,24 +42,31 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     ``smooth``, the flight time of the planned transitions, turns included. Several
     teams: the split and the orders minimise the makespan by the flight times, and
     waits before legs keep the teams ``min_team_separation_m`` apart. With the scene's
-    ``battery``, each team's order is cut into sorties (:mod:`sorties`).
+    ``battery``, each team's order is cut into sorties (:mod:`sorties`). A scene larger
+    than ``max_extent_m`` or with more than ``max_segments`` wall segments is refused
+    before any work; ``progress`` hears of each step's advance.
     """
     if transitions not in TRANSITION_MODES:
         raise PlanError(f"transitions: {transitions!r} is not one of {', '.join(TRANSITION_MODES)}")
     _check_extent(scene, max_extent_m)
+    lim = Limits.of(scene)
+    _check_size(scene, lim.l_max_m, max_segments)
+    report = progress or (lambda *_: None)
     uavs = tuple(uavs) if uavs is not None else tuple(range(1, len(scene.start) + 1))
     if len(uavs) != len(scene.start):
         raise PlanError(f"uavs: {len(uavs)} ids for the scene's {len(scene.start)} starts")
     t0 = time.perf_counter()
-    lim = Limits.of(scene)
-    segments, consts = plan_constellations_3d(scene, partition(visible_segments(scene), lim.l_max_m))
+    segments, consts = plan_constellations_3d(scene, partition(visible_segments(scene), lim.l_max_m), report)
     k, smooth = scene.views, transitions == "smooth"
     starts = [np.asarray(scene.start[t * k:(t + 1) * k], float) for t in range(scene.teams)]
     poses = np.array([[p.ne for p in c.poses] for c in consts]).reshape(len(consts), k, 2)
     yaws = np.radians([[p.yaw_deg for p in c.poses] for c in consts]).reshape(len(consts), k)
-    timed = smooth or scene.teams > 1 or scene.battery is not None
+    dense = len(consts) <= tour.DENSE_MAX
+    if not dense and (scene.teams > 1 or scene.battery is not None):
+        raise PlanningError(f"{len(consts)} constellations: teams and sorties are planned up to {tour.DENSE_MAX} "
+                            "(split the area)")
+    timed = dense and (smooth or scene.teams > 1 or scene.battery is not None)
     times = _leg_times(starts, poses, yaws, limits) if timed else []
-    dist = [tour.leg_costs(s, poses) for s in starts]
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
     lowest = min((p.altitude_m for c in consts for p in c.poses if p.altitude_m is not None), default=None)
@@ -64,14 +75,18 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     if model is not None:
         sortie_plan.check_reachable(times, model, [c.id for c in consts])
     if scene.teams == 1:
-        result = tour.solve(times[0] if smooth else dist[0], tour_method, time_budget_s)
-        team = Team(0, uavs, scene.start, tuple(result.order), round(result.cost, 3) if smooth else None)
-        info = PlannerInfo(result.method, result.optimal, "flight time (s)" if smooth else "distance (m)",
+        report("tour", 0, 1)
+        result = (tour.solve(times[0] if smooth else tour.leg_costs(starts[0], poses), tour_method, time_budget_s)
+                  if dense else tour.solve_poses(starts[0], poses, time_budget_s))
+        timed_tour = smooth and dense
+        team = Team(0, uavs, scene.start, tuple(result.order), round(result.cost, 3) if timed_tour else None)
+        info = PlannerInfo(result.method, result.optimal, "flight time (s)" if timed_tour else "distance (m)",
                            round(result.cost, 3), round(result.lower_bound, 3))
+        report("tour", 1, 1)
         if model is not None:
             team, info = _with_sorties(team, times[0], model, time_budget_s, info)
         teams = (team,)
-        legs = _leg_checks(scene, starts[0], consts, team, limits) if smooth else ()
+        legs = _leg_checks(scene, starts[0], consts, team, limits, report) if smooth else ()
         makespan = None
     else:
         teams, legs, makespan, info = _plan_teams(scene, starts, consts, times, uavs, limits, time_budget_s,
@@ -86,7 +101,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
         battery=scene.battery,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
-        cost_m=round(sum(tour.path_cost(d, np.array(t.order, int)) for d, t in zip(dist, teams)), 3),
+        cost_m=round(sum(tour.route_length(s, poses, t.order) for s, t in zip(starts, teams)), 3),
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
     fence = max(draft.farthest_from_start(u)[0] for u in draft.uavs) + FENCE_MARGIN_M
     return parse_plan(replace(draft, fence_m=round(fence, 1)).to_doc())
@@ -149,6 +164,17 @@ def _check_extent(scene: Scene, max_extent_m: float) -> None:
                             "check the coordinates, or split the area")
 
 
+def _check_size(scene: Scene, l_max_m: float, max_segments: int) -> None:
+    """The wall segments the scene can have at most (every outline edge cut at l_max), against the limit."""
+    rings = [c.corners() for c in scene.cuboids] + [np.array(f.points, float) for f in scene.polygons]
+    count = sum(int(np.ceil(np.linalg.norm(np.roll(r, -1, axis=0) - r, axis=1) / l_max_m - 1e-9).sum())
+                for r in rings)
+    if count > max_segments:
+        raise PlanningError(f"the scene has up to {count} wall segments to plan (its outlines cut at l_max "
+                            f"{l_max_m:.1f} m), more than the {max_segments} this planner takes at once (max "
+                            "segments, mc-gs plan --max-segments): split the area, or raise the limit")
+
+
 def _geodetic(c: Constellation, origin: Origin, altitude_m: float) -> Constellation:
     """The constellation's poses with their WGS84 coordinates at their altitude (default the flight altitude)."""
     lat, lon, alt = to_geodetic(origin, np.array([p.north_m for p in c.poses]), np.array([p.east_m for p in c.poses]),
@@ -158,21 +184,24 @@ def _geodetic(c: Constellation, origin: Origin, altitude_m: float) -> Constellat
 
 
 def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,
-                limits: TransitionLimits) -> tuple[Leg, ...]:
+                limits: TransitionLimits, report: Progress = lambda *_: None) -> tuple[Leg, ...]:
     """Every leg of the team checked at its cruise altitude; each sortie's first leg from the start."""
     flights = team.sorties or (team.order,)
     roofs = Roofs(scene)
     out = []
     for flight in flights:
         steps = [consts[i] for i in flight]
+        done = len(out)
+        tick = lambda i: report("leg checks", done + i, len(team.order))
+        args = (start, steps, scene.downward_camera)
         cruise = np.array(_cruise_altitudes(scene, roofs, start, steps))
-        checks = check_legs(start, steps, scene.downward_camera, cruise, limits, scene.min_baseline_m)
+        checks = check_legs(*args, cruise, limits, scene.min_baseline_m, progress=tick)
         for _ in range(RAISES):                  # a leg low on overlap is flown higher: wider footprints
             low = np.array([c.min_overlap < LEG_OVERLAP_WANTED for c in checks]) & (cruise < scene.flight_altitude_m)
             if not low.any():
                 break
             cruise = np.where(low, np.minimum(cruise + RAISE_M, scene.flight_altitude_m), cruise)
-            checks = check_legs(start, steps, scene.downward_camera, cruise, limits, scene.min_baseline_m)
+            checks = check_legs(*args, cruise, limits, scene.min_baseline_m, redo=low, previous=checks)
         out += [Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip,
                     cruise_altitude_m=round(float(a), 2), descent_radius_m=round(_descent_radius(roofs, step, a), 2))
                 for c, a, step in zip(checks, cruise, steps)]

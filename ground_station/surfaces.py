@@ -74,13 +74,17 @@ def union_walls(scene: Scene) -> list[Segment]:
 
 def cuboid_walls(scene: Scene) -> list[Segment]:
     """Every cuboid's footprint edge less the parts touching or inside another footprint."""
+    from shapely import STRtree, box
     out: list[Segment] = []
+    rings = [c.corners() for c in scene.cuboids]
+    tree = STRtree([box(*r.min(axis=0), *r.max(axis=0)) for r in rings])      # only neighbours can block a wall
     for ci, cub in enumerate(scene.cuboids):
-        ring = cub.corners()
+        ring = rings[ci]
+        near = [int(j) for j in tree.query(box(*(ring.min(axis=0) - 1.0), *(ring.max(axis=0) + 1.0))) if j != ci]
         for face in range(4):
             a, b = ring[face], ring[(face + 1) % 4]
-            blocked = [iv for oj, other in enumerate(scene.cuboids) if oj != ci
-                       if (iv := _inside_interval(a, b, other, TOUCH_TOL_M)) is not None]
+            blocked = [iv for oj in sorted(near)
+                       if (iv := _inside_interval(a, b, scene.cuboids[oj], TOUCH_TOL_M)) is not None]
             length = float(np.linalg.norm(b - a))
             for lo, hi in _subtract(blocked):
                 if (hi - lo) * length < MIN_SEGMENT_M:

@@ -9,13 +9,16 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial import Delaunay
 
 from protocol.transition import path_scale_m, trapezoid_duration_s, turn_duration_s
 
 from . import tour_search
 
 EXACT_MAX = 13
+DENSE_MAX = 2000       # more constellations: no n x n matrices (:func:`solve_poses`)
 
 
 @dataclass(frozen=True)
@@ -189,3 +192,36 @@ def solve(cost: np.ndarray, method: str = "auto", time_budget_s: float = 1.0, se
     elapsed = time.perf_counter() - t0
     lb = c if method == "exact" else lower_bound(cost)
     return TourResult(tuple(int(i) for i in order), c, method, method == "exact", lb, elapsed)
+
+
+def solve_poses(start: np.ndarray, poses: np.ndarray, time_budget_s: float = 1.0, seed: int = 0,
+                progress=None) -> TourResult:
+    """The tour by distance (the longest UAV leg) from the poses themselves, for any
+    number of constellations: neighbour lists from a k-d tree, nothing n x n."""
+    pts = np.concatenate([np.asarray(start, float)[None], np.asarray(poses, float)], axis=0)
+    t0 = time.perf_counter()
+    costs = tour_search.EdgeCosts.of_poses(pts)
+    first = tour_search.nearest_neighbour(costs, pts)
+    order, c = tour_search.search(costs, first, time_budget_s, seed, progress)
+    return TourResult(tuple(int(i) for i in order), c, "heuristic", False, spanning_bound(pts[:, 0]),
+                      time.perf_counter() - t0)
+
+
+def route_length(start: np.ndarray, poses: np.ndarray, order) -> float:
+    """The tour's distance: the longest UAV leg of each leg, summed."""
+    pts = np.concatenate([np.asarray(start, float)[None], np.asarray(poses, float)[np.asarray(order, int)]], axis=0)
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=-1).max(axis=-1).sum())
+
+
+def spanning_bound(points: np.ndarray) -> float:
+    """A lower bound of any open path through ``points`` (n, 2) from the first: their
+    Euclidean minimum spanning tree (on the Delaunay triangulation's edges); the
+    leader's legs alone are that long at least."""
+    if len(points) < 4:
+        return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+    tri = Delaunay(points, qhull_options="QJ")
+    edges = np.concatenate([tri.simplices[:, [0, 1]], tri.simplices[:, [1, 2]], tri.simplices[:, [0, 2]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)          # each once: a sparse matrix adds duplicates
+    w = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1) + 1e-12
+    graph = sp.coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(len(points),) * 2).tocsr()
+    return float(minimum_spanning_tree(graph).sum())

@@ -64,6 +64,17 @@ def footprint(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.nda
     return pos[:2] + rays[:, :2] * scale[:, None]
 
 
+def level_footprints(cam: DownwardCamera, ne: np.ndarray, altitude_m: float, yaw_rad: np.ndarray) -> np.ndarray:
+    """(n, 4, 2) ground corners of level cameras at ``ne`` (n, 2), one altitude, headings
+    ``yaw_rad`` (n,): :func:`footprint` of many poses at once."""
+    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
+    rays = np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]) @ BODY_FROM_CAMERA.T
+    c, s = np.cos(yaw_rad)[:, None], np.sin(yaw_rad)[:, None]
+    north = c * rays[:, 0] - s * rays[:, 1]
+    east = s * rays[:, 0] + c * rays[:, 1]
+    return np.asarray(ne, float)[:, None, :] + altitude_m * np.stack([north, east], axis=-1) / rays[:, 2][:, None]
+
+
 def polygon_overlap(a: np.ndarray, b: np.ndarray) -> float:
     """Area of the intersection of two convex polygons over the area of the smaller
     (Sutherland-Hodgman clipping: exact also when edges are collinear, as footprints

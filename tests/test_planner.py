@@ -93,3 +93,42 @@ def test_two_teams_split_the_work_and_keep_apart_on_the_planned_timeline():
 def load_scene_doc(path):
     import yaml
     return yaml.safe_load(open(path))
+
+
+@pytest.mark.unit
+def test_a_scene_with_too_many_walls_is_refused_before_any_work(monkeypatch):
+    import ground_station.planner as planner
+    scene = load_scene("scenes/large_city.yaml")
+    monkeypatch.setattr(planner, "plan_constellations_3d", lambda *a: pytest.fail("planned anyway"))
+    with pytest.raises(MulticoverError, match=r"up to \d+ wall segments.*more than the 100 .*max-segments"):
+        make_plan(scene, max_segments=100)
+
+
+@pytest.mark.unit
+def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_plan(monkeypatch):
+    import ground_station.constellation as constellation
+    import ground_station.leg_check as leg_check
+    scene = load_scene("scenes/city_block.yaml")
+    serial = make_plan(scene)
+    monkeypatch.setattr(constellation, "PARALLEL_FROM", 1)
+    monkeypatch.setattr(leg_check, "PARALLEL_FROM", 1)
+    steps = []
+    parallel = make_plan(scene, progress=lambda step, done, total: steps.append((step, done, total)))
+    assert parallel.constellations == serial.constellations and parallel.legs == serial.legs
+    assert parallel.teams == serial.teams
+    assert {s for s, _, _ in steps} >= {"walls", "tour", "leg checks"}
+    assert all(done <= total for _, done, total in steps) and steps[-1][1] == steps[-1][2]
+
+
+@pytest.mark.unit
+def test_past_the_dense_size_the_tour_is_planned_on_neighbour_lists_and_teams_are_refused(monkeypatch):
+    import ground_station.tour as tour
+    scene = load_scene("scenes/city_block.yaml")
+    dense = make_plan(scene, transitions="paper")
+    monkeypatch.setattr(tour, "DENSE_MAX", 5)
+    sparse = make_plan(scene, transitions="paper")
+    assert sorted(sparse.order) == sorted(dense.order) and sparse.constellations == dense.constellations
+    assert sparse.cost_m <= dense.cost_m * 1.05 and sparse.planner.lower_bound <= sparse.cost_m
+    assert len(sparse.legs) == 0 and len(make_plan(scene).legs) == len(sparse.order), "smooth legs still checked"
+    with pytest.raises(MulticoverError, match="teams and sorties are planned up to 5"):
+        make_plan(load_scene("scenes/two_teams.yaml"))

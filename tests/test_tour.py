@@ -54,3 +54,27 @@ def test_another_start_changes_only_the_start_row_of_the_leg_times():
     direct = tour.leg_times(b, poses, *args)
     moved = tour.with_start(tour.leg_times(a, poses, *args), b, poses, *args)
     assert np.array_equal(moved[:, 1:], direct[:, 1:]), "what a tour from b can use is the same"
+
+
+def test_the_tour_from_poses_alone_is_as_good_as_on_the_full_matrix_and_above_its_bound():
+    rng = np.random.default_rng(3)
+    lead = rng.uniform(0, 800, (400, 2))
+    poses = np.stack([lead, lead + rng.uniform(-10, 10, (400, 2))], 1)
+    start = np.array([[0.0, 0.0], [0.0, 10.0]])
+    sparse = tour.solve_poses(start, poses, time_budget_s=0.3)
+    dense = tour.solve(tour.leg_costs(start, poses), "heuristic", time_budget_s=0.3)
+    assert sorted(sparse.order) == list(range(400))
+    assert sparse.cost == pytest.approx(tour.route_length(start, poses, sparse.order))
+    assert sparse.cost <= dense.cost * 1.03
+    assert dense.lower_bound * 0.8 <= sparse.lower_bound <= min(sparse.cost, dense.cost)
+
+
+def test_the_local_search_keeps_its_cost_and_polishes_a_subset():
+    from ground_station import tour_search
+    c = _instance(60, 5)
+    costs = tour_search.EdgeCosts.of_matrix(c)
+    order, cost = tour_search.search(costs, np.arange(60)[::-1], 0.2, seed=2)
+    assert sorted(order) == list(range(60)) and cost == pytest.approx(tour.path_cost(c, order))
+    subset = np.array([7, 3, 40, 12, 55, 21, 9])
+    polished = tour.local_optimum(c, subset)
+    assert sorted(polished) == sorted(subset) and tour.path_cost(c, polished) <= tour.path_cost(c, subset) + 1e-9
