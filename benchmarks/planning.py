@@ -1,8 +1,8 @@
 """Planning speed and quality: (a) constellation optimisation per segment over 1,000
 random segments, against the general three-variable SLSQP; (b) the tour on 8, 12,
 50, 300 and 1,000 constellations: exact, heuristic and the paper's genetic
-algorithm at equal time, against the best known (a long heuristic run) and the
-minimum-spanning-tree lower bound.
+algorithm at equal time, against the best known (the best of two 20 s heuristic
+runs) and the minimum-spanning-tree lower bound.
 
 Run: .venv/bin/python benchmarks/planning.py
 """
@@ -67,18 +67,19 @@ def tours() -> None:
     for n in (8, 12, 50, 300, 1000):
         c = instance(n, n)
         ex = tour.solve(c, "exact") if n <= 13 else None
-        budget = {8: 0.05, 12: 0.1, 50: 0.5, 300: 2.0, 1000: 2.0}[n]
+        budget = {8: 0.05, 12: 0.1, 50: 0.5, 300: 1.0, 1000: 2.0}[n]
         t0 = time.perf_counter()
         he = tour.solve(c, "heuristic", time_budget_s=budget)
         he_time = time.perf_counter() - t0
         ga = tour.solve(c, "genetic", time_budget_s=he_time)
-        best = ex.cost if ex else min(he.cost, tour.solve(c, "heuristic", time_budget_s=20.0, seed=1).cost)
+        best = ex.cost if ex else min([he.cost] + [tour.solve(c, "heuristic", time_budget_s=20.0, seed=s).cost
+                                                   for s in (1, 2)])
         g = lambda r: (r.cost / best - 1) * 100
         ex_s = f"{ex.cost:8.0f} {ex.time_s:6.2f} s" if ex else f"{'-':>18s}"
         print(f"    {n:5d} {ex_s:>18s} {he.cost:9.0f} ({g(he):5.2f} %) {he_time:5.2f} s "
               f"{ga.cost:10.0f} ({g(ga):6.1f} %) {ga.time_s:5.2f} s {best:11.0f} {he.lower_bound:10.0f}")
-    print("    targets: exact optimum for 12 in <= 1 s; heuristic within 1 % on 12 and 3 % of best known on 300"
-          " in <= 2 s; heuristic better than the GA at equal time")
+    print("    targets: exact optimum for 12 in <= 1 s; heuristic within 1 % on 12 and of the best known on 300"
+          " in <= 1 s; heuristic better than the GA at equal time")
 
 
 if __name__ == "__main__":

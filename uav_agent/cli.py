@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 
 from protocol import px4
 from protocol.shell import ProcessContext, add_common_options, run_process
@@ -42,8 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+GIL_SWITCH_S = 0.001     # a thread holding the GIL hands it to the control loop within this
+
+
 def serve(ctx: ProcessContext) -> int:
     from .agent import Agent
+    sys.setswitchinterval(GIL_SWITCH_S)
     a = ctx.args
     if not 1 <= a.id <= 255:
         log.error("--id must be 1..255")

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 from collections import deque
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from protocol.downward_camera import DownwardCamera
@@ -33,6 +35,21 @@ UWB_WINDOW_S = 2.0
 RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid"]
 
 
+VISION_NICE = 10               # the vision threads' niceness: the control loop goes first on a busy core
+
+
+def background_priority() -> None:
+    """This thread below the process's others for the kernel's scheduler (Linux keeps a
+    niceness per thread), and OpenCV without a thread pool of its own: images wait,
+    control does not. OpenCV's calls release the GIL, so the control thread runs while
+    they do."""
+    cv2.setNumThreads(1)
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), VISION_NICE)
+    except (AttributeError, OSError):           # not Linux: the process's priority for all its threads
+        pass
+
+
 class LatestWorker:
     """A thread that processes only the newest item handed to it."""
 
@@ -48,6 +65,7 @@ class LatestWorker:
             self._cv.notify()
 
     def _run(self) -> None:
+        background_priority()
         while True:
             with self._cv:
                 while self._item is None and not self._stop:
