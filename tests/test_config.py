@@ -31,3 +31,15 @@ def test_local_preset_refuses_other_hosts():
         zenoh_config(ZenohOptions(preset="multi-host"))
     conf = zenoh_config(ZenohOptions(connect=("tcp/127.0.0.1:1",)))
     assert "false" in conf.get_json("scouting/multicast/enabled")
+
+
+def test_an_unknown_mpc_solver_is_refused_by_the_settings_and_by_mc_demo_before_it_starts(tmp_path, capsys):
+    from ground_station.demo import main
+    bad = tmp_path / "settings.yaml"
+    bad.write_text("control: {solver: cvxpy}\n")
+    with pytest.raises(ConfigError, match="control.solver: 'cvxpy' is not one of daqp, osqp"):
+        load_settings(bad)
+    assert load_settings(None).control.solver == "daqp"
+    assert main(["--config", str(bad), "--out", str(tmp_path / "run"), "--capture-images", "off"]) == 2
+    assert "control.solver" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "truth.csv").exists(), "nothing was flown"

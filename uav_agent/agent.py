@@ -90,7 +90,8 @@ class Agent:
         self.mission_id = ""
         self.plan_desk: PlanDesk | None = None
         self.last_status_t = -1e9
-        self.step_times = StepTimes()
+        self.step_times = StepTimes()            # telemetry in to setpoint out
+        self.setpoint_sent = 0.0
         self.bus = None
         self.pubs: Publishers | None = None
         self.history: deque[MissionEvent] = deque(maxlen=HISTORY_EVENTS)
@@ -200,9 +201,10 @@ class Agent:
                 self.tel = self.frame.telemetry(c.position, self.clock)
                 if self.lockstep is not None and self._flying_with_peer():
                     self.lockstep.wait_for(self.tel.t_s)
-                t0 = time.perf_counter()
+                t0 = self.setpoint_sent = time.perf_counter()
                 self.control_step()
-                self.step_times.add(time.perf_counter() - t0)
+                if self.setpoint_sent > t0:                 # telemetry in to setpoint out (design.md)
+                    self.step_times.add(self.setpoint_sent - t0)
         return 0
 
     def _learn_the_vehicle(self) -> None:
@@ -323,6 +325,7 @@ class Agent:
             c.capture(d.capture_sequence)             # before the setpoint that lets a lockstep simulator go on
         c.send_velocity(self.clock.boot_s(tel.t_s), *self.frame.setpoint_to_local(sp.vn_m_s, sp.ve_m_s, sp.vd_m_s,
                                                                                  sp.yaw_rad))
+        self.setpoint_sent = time.perf_counter()
         if d.capture_order is not None:
             self.pubs.capture.put(d.capture_order)        # before the prediction a follower in lockstep awaits
         if self.role == Role.LEADER and r.predicted is not None:
