@@ -24,6 +24,7 @@ OR_RUNS = (1, 2, 3)
 OR_NEIGHBOURS = 6
 KICK_WINDOW = 50                 # positions: a kick's three cuts lie this close together
 SIDEWAYS = 1e-9                  # a kick that leaves the cost equal is kept
+MAX_MOVES_PER_NODE = 100
 GLOBAL_KICKS = 0.6               # the share of kicks with cuts anywhere in the path
 
 
@@ -36,6 +37,9 @@ class EdgeCosts:
 
     @classmethod
     def of_matrix(cls, c: np.ndarray, k: int = NEIGHBOURS) -> "EdgeCosts":
+        """From a cost matrix, symmetric but for node 0's column (never entered: its row is used)."""
+        c = np.array(c, float)
+        c[:, 0] = c[0, :]
         m = c.shape[0]
         k = min(k, m - 1)
         w = c + np.diag(np.full(m, np.inf))
@@ -168,13 +172,15 @@ def _or_opt(p: OpenPath, a: int) -> list[int] | None:
 def improve(p: OpenPath, queue: deque[int], deadline: float = math.inf) -> None:
     """Moves until no node in the queue has one (or the deadline passes)."""
     queued = set(queue)
-    while queue and time.perf_counter() < deadline:
+    moves_left = MAX_MOVES_PER_NODE * len(p.path) + 1000      # a bound, should costs not be symmetric
+    while queue and time.perf_counter() < deadline and moves_left > 0:
         a = queue.popleft()
         queued.discard(a)
         if a == 0:
             continue
         touched = _two_opt(p, a) or _or_opt(p, a)
         if touched:
+            moves_left -= 1
             for t in touched + [a]:
                 if t not in queued:
                     queue.append(t)

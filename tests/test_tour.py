@@ -78,3 +78,14 @@ def test_the_local_search_keeps_its_cost_and_polishes_a_subset():
     subset = np.array([7, 3, 40, 12, 55, 21, 9])
     polished = tour.local_optimum(c, subset)
     assert sorted(polished) == sorted(subset) and tour.path_cost(c, polished) <= tour.path_cost(c, subset) + 1e-9
+
+
+def test_the_start_is_left_by_its_row_whatever_its_column_holds():
+    """Another team's start: its row is new, its column the first team's (never entered)."""
+    c = _instance(30, 8)
+    c[1:, 0] = 0.5 * c[1:, 0] + 7.0
+    r = tour.solve(c, "heuristic", time_budget_s=0.1)
+    assert r.cost == pytest.approx(tour.path_cost(c, np.array(r.order)))
+    order = np.array([4, 9, 2, 17, 11, 0, 23])
+    polished = tour.local_optimum(c, order)
+    assert tour.path_cost(c, polished) <= tour.path_cost(c, order) + 1e-9
