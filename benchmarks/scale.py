@@ -51,7 +51,8 @@ def plan_one(buildings: int) -> dict:
     elapsed = time.perf_counter() - t0
     return {"buildings": buildings, "constellations": len(plan.constellations), "time_s": elapsed,
             "tour_gap": (plan.planner.objective_value / plan.planner.lower_bound - 1) if plan.planner.lower_bound
-            else None, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            else None, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "worker_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
 
 
 def main() -> None:
@@ -76,7 +77,7 @@ def main() -> None:
         per = r["time_s"] / r["constellations"]
         base = base or per
         print(f"  ~{n}: {r['buildings']} buildings, {r['constellations']} constellations in {r['time_s']:.1f} s, "
-              f"peak {r['peak_rss_mb']:.0f} MB, tour {r['tour_gap'] * 100:.0f} % over its spanning-tree bound; "
+              f"peak {r['peak_rss_mb']:.0f} MB (each worker at most {r['worker_peak_rss_mb']:.0f} MB), tour {r['tour_gap'] * 100:.0f} % over its spanning-tree bound; "
               f"ratio {per / base:.2f}")
     print("  targets: 20,000 constellations in <= 2 min and <= 2 GB")
 

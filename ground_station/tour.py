@@ -18,6 +18,8 @@ from protocol.transition import path_scale_m, trapezoid_duration_s, turn_duratio
 from . import tour_search
 
 EXACT_MAX = 13
+RESTART_NODES, RESTARTS_MAX = 400, 10     # the heuristic restarts 400 // n times (at most 10)
+BUDGET_SHARE = 0.98           # of what is left of the budget, for the search (the rest: setting up, the result)
 DENSE_MAX = 2000       # more constellations: no n x n matrices (:func:`solve_poses`)
 
 
@@ -137,10 +139,22 @@ def local_optimum(cost: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 
 def heuristic(cost: np.ndarray, time_budget_s: float = 1.0, seed: int = 0) -> tuple[np.ndarray, float]:
-    """Nearest neighbour, then iterated local search on neighbour lists (:mod:`tour_search`)."""
+    """Nearest neighbour, then iterated local search on neighbour lists (:mod:`tour_search`);
+    a small problem's budget is split over restarts from random orders (it gets stuck
+    sooner than a large one), the best kept."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
     costs = tour_search.EdgeCosts.of_matrix(cost)
-    order, _ = tour_search.search(costs, tour_search.nearest_neighbour(costs), time_budget_s, seed)
-    return order, path_cost(cost, order)
+    n = cost.shape[0] - 1
+    starts = max(1, min(RESTARTS_MAX, RESTART_NODES // max(n, 1)))
+    best, best_cost = None, np.inf
+    for k in range(starts):
+        left = time_budget_s - (time.perf_counter() - t0)
+        first = tour_search.nearest_neighbour(costs) if k == 0 else rng.permutation(n)
+        order, c = tour_search.search(costs, first, max(left, 0.0) / (starts - k), seed + k)
+        if c < best_cost:
+            best, best_cost = order, c
+    return best, path_cost(cost, best)
 
 
 def genetic(cost: np.ndarray, time_budget_s: float = 1.0, population: int = 100,
@@ -180,18 +194,19 @@ def solve(cost: np.ndarray, method: str = "auto", time_budget_s: float = 1.0, se
     n = cost.shape[0] - 1
     if method == "auto":
         method = "exact" if n <= EXACT_MAX else "heuristic"
+    if method not in ("exact", "heuristic", "genetic"):
+        raise ValueError(f"unknown tour method {method!r} (exact, heuristic, genetic, auto)")
     t0 = time.perf_counter()
+    lb = None if method == "exact" else lower_bound(cost)
+    left = BUDGET_SHARE * (time_budget_s - (time.perf_counter() - t0))     # the whole call within the budget
     if method == "exact":
         order, c = exact(cost)
     elif method == "heuristic":
-        order, c = heuristic(cost, time_budget_s, seed)
-    elif method == "genetic":
-        order, c = genetic(cost, time_budget_s, seed=seed)
+        order, c = heuristic(cost, left, seed)
     else:
-        raise ValueError(f"unknown tour method {method!r} (exact, heuristic, genetic, auto)")
-    elapsed = time.perf_counter() - t0
-    lb = c if method == "exact" else lower_bound(cost)
-    return TourResult(tuple(int(i) for i in order), c, method, method == "exact", lb, elapsed)
+        order, c = genetic(cost, left, seed=seed)
+    return TourResult(tuple(int(i) for i in order), c, method, method == "exact", c if lb is None else lb,
+                      time.perf_counter() - t0)
 
 
 def solve_poses(start: np.ndarray, poses: np.ndarray, time_budget_s: float = 1.0, seed: int = 0,
