@@ -31,12 +31,16 @@ from uav_agent.relative_localization import background_priority  # noqa: E402
 from uav_agent.relative_pose import extract, match, relative_position  # noqa: E402
 
 
-def vision(stop: threading.Event, done: list[int]) -> None:
-    background_priority()
+def frames() -> tuple[DownwardCamera, np.ndarray, np.ndarray, np.ndarray]:
     cam = DownwardCamera()
     r = GroundRenderer(cam)
     att = np.radians([1.0, -0.5, 90.0])
-    lead, fol = r.render(np.array([0.0, 0.0, -30.0]), att), r.render(np.array([0.5, 2.0, -30.0]), att)
+    return cam, att, r.render(np.array([0.0, 0.0, -30.0]), att), r.render(np.array([0.5, 2.0, -30.0]), att)
+
+
+def vision(stop: threading.Event, done: list[int], pair) -> None:
+    background_priority()
+    cam, att, lead, fol = pair
     while not stop.is_set():
         a, b = match(extract(lead), extract(fol))
         relative_position(cam, a, b, att, att, float(np.hypot(0.5, 2.0)))
@@ -67,13 +71,17 @@ def control(seconds: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(steps) * 1e3, np.array(late) * 1e3
 
 
-def with_vision(fn, *args):
+def with_vision(pair, fn, *args):
     stop, done = threading.Event(), [0]
-    t = threading.Thread(target=vision, args=(stop, done), daemon=True)
+    t = threading.Thread(target=vision, args=(stop, done, pair), daemon=True)
     t.start()
-    time.sleep(0.5)
+    while done[0] < 2:
+        time.sleep(0.05)
     try:
-        return fn(*args), done[0]
+        before = done[0]
+        t0 = time.perf_counter()
+        result = fn(*args)
+        return result, (done[0] - before) / (time.perf_counter() - t0)
     finally:
         stop.set()
         t.join()
@@ -83,11 +91,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=8.0)
     s = ap.parse_args().seconds
+    pair = frames()
     alone = count(s / 2)
-    beside, fixes = with_vision(count, s / 2)
-    print(f"pure-Python count beside the vision thread: {beside / alone:.3f} of alone ({fixes / (s / 2):.1f} fixes/s)"
+    beside, fixes = with_vision(pair, count, s / 2)
+    print(f"pure-Python count beside the vision thread: {beside / alone:.3f} of alone ({fixes:.1f} fixes/s)"
           f": the vision thread held the GIL about {max(0.0, 1 - beside / alone) * 100:.0f} % of the time")
-    (steps0, late0), (steps1, late1) = control(s), with_vision(control, s)[0]
+    (steps0, late0), (steps1, late1) = control(s), with_vision(pair, control, s)[0]
     for name, st, la in (("alone", steps0, late0), ("beside vision", steps1, late1)):
         print(f"  control loop {name}: step median {np.median(st):.2f} ms, p99 {np.percentile(st, 99):.2f} ms, "
               f"max {st.max():.2f} ms; wake-up late p99 {np.percentile(la, 99):.2f} ms")
