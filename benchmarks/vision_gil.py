@@ -1,7 +1,8 @@
 """Vision beside control in one agent process: how much of the GIL the relative
 localization's thread holds, and what it does to a control loop's steps.
 
-A vision thread as the follower's (background priority, OpenCV without its own pool)
+A vision thread as the follower's (background priority, OpenCV without its own pool,
+the agent's 1 ms GIL switch interval)
 makes fixes from rendered frame pairs without pause: feature extraction, matching,
 5-point pose. Meanwhile the main thread (a) counts in pure Python for a while, the
 count against the same without the vision thread giving the share of the time the
@@ -26,6 +27,7 @@ from protocol.downward_camera import DownwardCamera  # noqa: E402
 from protocol.model import load_model  # noqa: E402
 from simulator.camera import GroundRenderer  # noqa: E402
 from uav_agent import trajectory  # noqa: E402
+from uav_agent.cli import GIL_SWITCH_S  # noqa: E402
 from uav_agent.formation_mpc import FormationMpc, MpcSettings  # noqa: E402
 from uav_agent.relative_localization import background_priority  # noqa: E402
 from uav_agent.relative_pose import extract, match, relative_position  # noqa: E402
@@ -91,6 +93,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=8.0)
     s = ap.parse_args().seconds
+    sys.setswitchinterval(GIL_SWITCH_S)                     # as in the agent
     pair = frames()
     alone = count(s / 2)
     beside, fixes = with_vision(pair, count, s / 2)
