@@ -302,12 +302,12 @@ class Agent:
                           {u: p.state for u, p in self.peers.items() if p.state is not None}, order, tuple(commands),
                           self._other_teams(tel.t_s), bias)
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)
-        if isinstance(self.localizer, FollowerLocalizer):
-            self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
         if r.decision is None:
             self._publish_state(tel, r.state, yaw, Phase.IDLE, -1, 0.0)
-            return
-        self._carry_out(r, tel, yaw)
+        else:
+            self._carry_out(r, tel, yaw)
+        if isinstance(self.localizer, FollowerLocalizer):                 # after the setpoint: it waits for no log
+            self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
 
     def _other_teams(self, t_s: float) -> tuple[UavState, ...]:
         """Fresh states of the UAVs of other teams (none before a plan names them)."""

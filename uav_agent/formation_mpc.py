@@ -86,6 +86,7 @@ class FormationMpc:
         self.Ad, self.Bd = model.discrete(settings.period_s)
         self._build()
         self.condensed = self._condensed() if settings.solver == "daqp" else None
+        self._solver = self._osqp() if self.condensed is None else None
         self._prev: np.ndarray | None = None
         self._prev_y: np.ndarray | None = None
         self._u_prev = np.zeros(NU)
@@ -138,11 +139,14 @@ class FormationMpc:
         self._u = np.concatenate([np.zeros(n_x), np.full(4 * h, vlim), np.full(4 * h, inf),
                                   np.full(4 * h, alim), np.full(4 * h, inf), np.full(4 * h, vlim),
                                   np.full(8 * h, inf)])
-        self._solver = osqp.OSQP()
-        self._solver.setup(self._P, np.zeros(nz), self._A, self._l, self._u, verbose=False,
-                           eps_abs=s.eps_abs, eps_rel=0.0, check_dualgap=False, warm_starting=True,
-                           polishing=False, max_iter=s.max_iter, adaptive_rho=True,
-                           time_limit=s.time_limit_s)
+
+    def _osqp(self) -> osqp.OSQP:
+        s = self.s
+        solver = osqp.OSQP()
+        solver.setup(self._P, np.zeros(self._nz), self._A, self._l, self._u, verbose=False,
+                     eps_abs=s.eps_abs, eps_rel=0.0, check_dualgap=False, warm_starting=True,
+                     polishing=False, max_iter=s.max_iter, adaptive_rho=True, time_limit=s.time_limit_s)
+        return solver
 
     def _condensed(self) -> CondensedQp:
         s = self.s
