@@ -100,12 +100,10 @@ def load_cameras(run: Path) -> Cameras:
     return Cameras(k, w, h, tuple(images))
 
 
-def _relative_at(path: Path, t_s: float) -> tuple[np.ndarray | None, float]:
-    """The follower's relative estimate (north, east, down) at ``t_s`` if it flew on
-    relative localization then (else None), and its mean UWB range to the leader
-    over the seconds before (NaN if not known)."""
-    from .run_report import read_csv
-    r = read_csv(path) if path.exists() else {}
+def _relative_at(r: dict, t_s: float) -> tuple[np.ndarray | None, float]:
+    """The follower's relative estimate (north, east, down) at ``t_s`` in its
+    localization log ``r`` if it flew on relative localization then (else None), and
+    its mean UWB range to the leader over the seconds before (NaN if not known)."""
     if not len(r.get("t_s", ())):
         return None, math.nan
     i = int(np.clip(np.searchsorted(r["t_s"], t_s), 0, len(r["t_s"]) - 1))
@@ -120,8 +118,9 @@ def _relative_at(path: Path, t_s: float) -> tuple[np.ndarray | None, float]:
 def compose_believed(run: Path, plan: Plan) -> int:
     """Put each follower's believed position (module docstring) into cameras.json;
     returns how many images took their leader's plus a relative estimate."""
-    from .run_report import run_file
+    from .run_report import read_csv, run_file
     run = Path(run)
+    logs: dict[Path, dict] = {}                  # each follower's localization log, read once
     doc = read_cameras_doc(run)
     by_key = {(e["constellation"], e["uav"]): e for e in doc["images"]}
     composed = 0
@@ -132,7 +131,10 @@ def compose_believed(run: Path, plan: Plan) -> int:
         e["believed"] = dict(own)
         if member == 0 or lead is None:
             continue
-        rel, uwb = _relative_at(run_file(run, plan, "localization", e["uav"]), e["t_s"])
+        log_path = run_file(run, plan, "localization", e["uav"])
+        if log_path not in logs:
+            logs[log_path] = read_csv(log_path) if log_path.exists() else {}
+        rel, uwb = _relative_at(logs[log_path], e["t_s"])
         if math.isfinite(uwb):
             e["believed"]["uwb_range_m"] = round(uwb, 4)
         if rel is None:

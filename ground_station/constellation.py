@@ -26,10 +26,7 @@ three-variable SLSQP (:func:`solve_full`) is kept to check that reduction.
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-from multiprocessing import get_context
 from itertools import combinations
 
 import numpy as np
@@ -41,6 +38,7 @@ from protocol.plan import Limits as PlanLimits
 from protocol.scene import Scene
 
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
+from .parallel import parallel_map
 from .surfaces import wall_height_m
 from .wall_rows import CaptureHeight, solve_rows
 
@@ -263,37 +261,19 @@ def plan_constellations_3d(scene: Scene, segments: list[Segment], progress=lambd
 
 
 PARALLEL_FROM = 64           # walls to solve: from this many, in a process per core
-_scene: Scene | None = None  # a worker's scene
 
 
 def _solve_walls(scene: Scene, keys: list[tuple[float, float]], progress):
     """Each (length, height)'s rows, or the reason it has none."""
-    workers = min(os.cpu_count() or 1, 4)
-    if len(keys) < PARALLEL_FROM or workers < 2:
-        out = []
-        for i, key in enumerate(keys):
-            out.append(_solve_wall(key, scene))
-            if i % 20 == 0:
-                progress("walls", i, len(keys))
-        progress("walls", len(keys), len(keys))
-        return keys, out
-    with ProcessPoolExecutor(workers, mp_context=get_context("fork"), initializer=_set_scene,
-                             initargs=(scene,)) as pool:
-        out = []
-        for found in pool.map(_solve_wall, keys, chunksize=8):
-            out.append(found)
-            if len(out) % 20 == 0 or len(out) == len(keys):
-                progress("walls", len(out), len(keys))
+    out = []
+    for found in parallel_map(_solve_wall, keys, scene, PARALLEL_FROM):
+        out.append(found)
+        if len(out) % 20 == 0 or len(out) == len(keys):
+            progress("walls", len(out), len(keys))
     return keys, out
 
 
-def _set_scene(scene: Scene) -> None:
-    global _scene
-    _scene = scene
-
-
-def _solve_wall(key: tuple[float, float], scene: Scene | None = None):
-    scene = scene or _scene
+def _solve_wall(key: tuple[float, float], scene: Scene):
     lim = Limits.of(scene)
     try:
         return solve_rows(scene, lim, key[0], key[1], scene.views, solve_views(scene, key[0], scene.views, lim))

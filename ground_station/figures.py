@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from protocol.plan import Plan  # noqa: E402
-from protocol.scene import Cuboid  # noqa: E402
+from protocol.scene import Cuboid, building_outlines  # noqa: E402
 
 LEADER, FOLLOWER = "tab:blue", "tab:red"
 
@@ -23,8 +23,7 @@ def draw_plan(ax, plan: Plan, cuboids: tuple[Cuboid, ...], cones: bool = True, p
     Map view: east to the right, north up.
     """
     aperture = math.radians(plan.camera.aperture_deg if plan.camera else 60.0)
-    outlines = [c.corners() for c in cuboids] + [np.asarray(f.points) for f in plan.polygons]
-    for ne in outlines:
+    for ne, _ in building_outlines(cuboids, plan.polygons):
         ax.add_patch(Polygon(ne[:, ::-1], closed=True, facecolor="#f4d0c8", edgecolor="#b22222", lw=1.2))
     for s in plan.segments:
         ax.plot([s.start[1], s.end[1]], [s.start[0], s.end[0]], color="#8b0000", lw=2.5,

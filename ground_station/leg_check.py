@@ -13,10 +13,7 @@ smallest that restores the overlap while the UAVs stay b_min apart).
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from typing import Callable
 
 import numpy as np
@@ -24,6 +21,8 @@ import numpy as np
 from protocol.downward_camera import DownwardCamera, level_footprints, overlaps
 from protocol.plan import TransitionLimits
 from protocol.transition import Transition
+
+from .parallel import parallel_map
 
 SAMPLES_PER_LEG = 41
 PLANNED_OVERLAP = 0.55          # what a leg must keep as planned: a margin for the airframes' tilt
@@ -62,22 +61,12 @@ def check_legs(start_ne: np.ndarray, steps: list, camera: DownwardCamera, altitu
             todo.append((i, (c.id, lead, to_lead, off, to_off, yaws, to_yaws, float(alt))))
         lead, off, yaws = to_lead, to_off, to_yaws
     out = list(previous) if previous is not None else [None] * len(steps)
-    legs = (camera, limits, min_separation_m)
-    workers = min(os.cpu_count() or 1, 4)
-    if len(todo) < PARALLEL_FROM or workers < 2:
-        results = (_check_leg(leg, legs) for _, leg in todo)
-        pool = None
-    else:
-        pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"))
-        results = pool.map(_check_leg, [leg for _, leg in todo], [legs] * len(todo), chunksize=32)
-    try:
-        for done, ((i, _), check) in enumerate(zip(todo, results), 1):
-            out[i] = check
-            if progress is not None and (done % 50 == 0 or done == len(todo)):
-                progress(done)
-    finally:
-        if pool is not None:
-            pool.shutdown()
+    results = parallel_map(_check_leg, [leg for _, leg in todo], (camera, limits, min_separation_m),
+                           PARALLEL_FROM, chunksize=32)
+    for done, ((i, _), check) in enumerate(zip(todo, results), 1):
+        out[i] = check
+        if progress is not None and (done % 50 == 0 or done == len(todo)):
+            progress(done)
     return out
 
 

@@ -12,7 +12,7 @@ from protocol.errors import PlanError, PlanningError
 from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DESCENT_RADIUS_M, DESCENT_RUN, DEFAULT_TRANSITIONS, TRANSITION_MODES, Constellation,
                            Leg, Plan, PlannerInfo, Team, TransitionLimits, parse_plan)
 from protocol.geodesy import to_geodetic
-from protocol.scene import Origin, Scene
+from protocol.scene import Origin, Scene, building_outlines
 
 from . import sorties as sortie_plan
 from . import team_routes, team_timeline, tour
@@ -155,8 +155,8 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
 
 
 def _check_extent(scene: Scene, max_extent_m: float) -> None:
-    pts = np.concatenate([np.array(scene.start, float)] + [c.corners() for c in scene.cuboids]
-                         + [np.array(f.points) for f in scene.polygons])
+    pts = np.concatenate([np.array(scene.start, float)]
+                         + [ring for ring, _ in building_outlines(scene.cuboids, scene.polygons)])
     span = pts.max(axis=0) - pts.min(axis=0)
     if span.max() > max_extent_m:
         raise PlanningError(f"the scene spans {span[0] / 1000:.1f} km north-south and {span[1] / 1000:.1f} km "
@@ -166,9 +166,8 @@ def _check_extent(scene: Scene, max_extent_m: float) -> None:
 
 def _check_size(scene: Scene, l_max_m: float, max_segments: int) -> None:
     """The wall segments the scene can have at most (every outline edge cut at l_max), against the limit."""
-    rings = [c.corners() for c in scene.cuboids] + [np.array(f.points, float) for f in scene.polygons]
     count = sum(int(np.ceil(np.linalg.norm(np.roll(r, -1, axis=0) - r, axis=1) / l_max_m - 1e-9).sum())
-                for r in rings)
+                for r, _ in building_outlines(scene.cuboids, scene.polygons))
     if count > max_segments:
         raise PlanningError(f"the scene has up to {count} wall segments to plan (its outlines cut at l_max "
                             f"{l_max_m:.1f} m), more than the {max_segments} this planner takes at once (max "

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from protocol.scene import Scene
+from protocol.scene import Scene, building_outlines
 
 ROOF_CLEARANCE_M = 5.0
 CORRIDOR_M = 3.0
@@ -19,8 +19,7 @@ class Roofs:
     def __init__(self, scene: Scene) -> None:
         from shapely import STRtree
         from shapely.geometry import Polygon
-        shapes = [(Polygon(c.corners()), c.height_m) for c in scene.cuboids] + \
-                 [(Polygon(f.points), f.height_m) for f in scene.polygons]
+        shapes = [(Polygon(ring), h) for ring, h in building_outlines(scene.cuboids, scene.polygons)]
         self.polygons = [p for p, _ in shapes]
         self.heights = np.array([h for _, h in shapes], float)
         self.tree = STRtree(self.polygons)

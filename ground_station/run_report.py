@@ -13,6 +13,7 @@ import numpy as np
 from protocol.downward_camera import footprint, polygon_overlap
 from protocol.messages import LOCALIZATION
 from protocol.plan import Plan, load_plan
+from protocol.scene import building_outlines
 
 from .sortie_report import battery_summary, flights, working_mask
 
@@ -300,8 +301,7 @@ def roof_clearance_m(plan: Plan, every: dict[int, Track]) -> float | None:
     """The least height of any UAV over a roof it flew above, by truth (negative: it
     was inside the building); None if no UAV flew over a roof."""
     import shapely
-    shapes = [(c.corners(), c.height_m) for c in plan.cuboids] + [(np.asarray(f.points), f.height_m)
-                                                                  for f in plan.polygons]
+    shapes = building_outlines(plan.cuboids, plan.polygons)
     least = None
     for tr in every.values():
         for ring, height in shapes:

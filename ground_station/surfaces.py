@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from protocol.plan import Segment
-from protocol.scene import Cuboid, Scene
+from protocol.scene import Cuboid, Scene, building_outlines
 
 TOUCH_TOL_M = 1e-3      # walls closer than this touch
 MIN_SEGMENT_M = 0.05    # shorter visible pieces are dropped as slivers
@@ -59,7 +59,7 @@ def union_walls(scene: Scene) -> list[Segment]:
     from shapely.geometry import Polygon
     from shapely.geometry.polygon import orient
     from shapely.ops import unary_union
-    shapes = [Polygon(c.corners()) for c in scene.cuboids] + [Polygon(f.points) for f in scene.polygons]
+    shapes = [Polygon(ring) for ring, _ in building_outlines(scene.cuboids, scene.polygons)]
     union = unary_union(shapes)
     blocks = sorted(getattr(union, "geoms", [union]), key=lambda g: (g.bounds[0], g.bounds[1]))
     out: list[Segment] = []
@@ -101,8 +101,7 @@ def wall_height_m(scene: Scene, seg: Segment) -> float:
         return scene.cuboids[seg.cuboid].height_m
     from shapely.geometry import Point, Polygon
     mid = Point((np.asarray(seg.start) + np.asarray(seg.end)) / 2)
-    shapes = [(Polygon(c.corners()), c.height_m) for c in scene.cuboids] + \
-             [(Polygon(f.points), f.height_m) for f in scene.polygons]
+    shapes = [(Polygon(ring), h) for ring, h in building_outlines(scene.cuboids, scene.polygons)]
     return max((h for poly, h in shapes if poly.exterior.distance(mid) < 0.05), default=max(h for _, h in shapes))
 
 

@@ -209,15 +209,14 @@ def solve(cost: np.ndarray, method: str = "auto", time_budget_s: float = 1.0, se
                       time.perf_counter() - t0)
 
 
-def solve_poses(start: np.ndarray, poses: np.ndarray, time_budget_s: float = 1.0, seed: int = 0,
-                progress=None) -> TourResult:
+def solve_poses(start: np.ndarray, poses: np.ndarray, time_budget_s: float = 1.0, seed: int = 0) -> TourResult:
     """The tour by distance (the longest UAV leg) from the poses themselves, for any
     number of constellations: neighbour lists from a k-d tree, nothing n x n."""
     pts = np.concatenate([np.asarray(start, float)[None], np.asarray(poses, float)], axis=0)
     t0 = time.perf_counter()
     costs = tour_search.EdgeCosts.of_poses(pts)
     first = tour_search.nearest_neighbour(costs, pts)
-    order, c = tour_search.search(costs, first, time_budget_s, seed, progress)
+    order, c = tour_search.search(costs, first, time_budget_s, seed)
     return TourResult(tuple(int(i) for i in order), c, "heuristic", False, spanning_bound(pts[:, 0]),
                       time.perf_counter() - t0)
 

@@ -211,8 +211,7 @@ def nearest_neighbour(costs: EdgeCosts, pts: np.ndarray | None = None) -> np.nda
     return np.array(order, int)
 
 
-def search(costs: EdgeCosts, first: np.ndarray, time_budget_s: float, seed: int = 0,
-           progress: Callable[[float], None] | None = None) -> tuple[np.ndarray, float]:
+def search(costs: EdgeCosts, first: np.ndarray, time_budget_s: float, seed: int = 0) -> tuple[np.ndarray, float]:
     """Local search from ``first``, then kicks while the time budget lasts."""
     rng = np.random.default_rng(seed)
     t_end = time.perf_counter() + time_budget_s
@@ -225,8 +224,6 @@ def search(costs: EdgeCosts, first: np.ndarray, time_budget_s: float, seed: int 
         improve(p, deque(touched), t_end)
         if p.cost > saved_cost + SIDEWAYS:
             p.path, p.pos, p.cost = saved, saved_pos, saved_cost
-        if progress is not None:
-            progress(time.perf_counter())
     return p.path[1:] - 1, p.total()
 
 
@@ -239,11 +236,11 @@ def _double_bridge(p: OpenPath, rng: np.random.Generator) -> list[int]:
         w = min(KICK_WINDOW, n - 2)
         start = int(rng.integers(1, n - w)) if n - w > 1 else 1
         a, b, c = sorted(rng.choice(np.arange(start, start + w), 3, replace=False))
-    span = range(a, min(c, n - 1) + 1)
-    old = sum(p.edge(i) for i in span)
-    p.path = np.concatenate([p.path[:a], p.path[b:c], p.path[a:b], p.path[c:]])
-    p.cost += sum(p.edge(i) for i in span) - old
-    p.pos[p.path[a:c]] = np.arange(a, c)
     mid = a + c - b
+    cuts = (a, mid, c) if c < n else (a, mid)                 # only the legs at the cuts change
+    old = p.edge(a) + p.edge(b) + p.edge(c)
+    p.path = np.concatenate([p.path[:a], p.path[b:c], p.path[a:b], p.path[c:]])
+    p.cost += sum(p.edge(i) for i in cuts) - old
+    p.pos[p.path[a:c]] = np.arange(a, c)
     ends = {a - 1, a, mid - 1, mid, c - 1, min(c, n - 1)}
     return [int(p.path[i]) for i in sorted(ends) if i >= 1]

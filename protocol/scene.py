@@ -131,6 +131,14 @@ class Scene:
         return len(self.start) // self.views
 
 
+def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ...]
+                      ) -> list[tuple[np.ndarray, float]]:
+    """Every building's outline ((n, 2) north, east, as given) and height: the cuboids',
+    then the footprints' (a scene's or a plan's)."""
+    return [(c.corners(), c.height_m) for c in cuboids] + \
+        [(np.asarray(f.points, float), f.height_m) for f in polygons]
+
+
 _TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
         "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
         "polygons", "geojson", "battery", "min_capture_altitude_m"}

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from protocol.downward_camera import rotation_from_euler
-from protocol.scene import Camera, Scene
+from protocol.scene import Camera, Scene, building_outlines
 
 from .camera import ground_texture
 
@@ -79,8 +79,7 @@ class Wall:
 
 def scene_walls(scene: Scene) -> tuple[list[Wall], list[tuple[np.ndarray, float]]]:
     """Every building's walls (counter-clockwise outlines: outward normals) and roofs."""
-    outlines = [(c.corners(), c.height_m) for c in scene.cuboids] + \
-               [(np.asarray(f.points, float), f.height_m) for f in scene.polygons]
+    outlines = building_outlines(scene.cuboids, scene.polygons)
     walls, roofs = [], []
     for bi, (ring, h) in enumerate(outlines):
         if _signed_area(ring) < 0:
