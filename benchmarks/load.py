@@ -8,7 +8,8 @@ same way in the same run.
 The simulator runs at real time (as the vehicles would fly; ``--lockstep``: as fast as
 the two cores allow, which saturates them by design).
 
-Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--lockstep]
+Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--vision process]
+     [--lockstep]
 """
 from __future__ import annotations
 
@@ -80,7 +81,7 @@ def rss_mb(pid: int) -> float:
 
 
 class LoadRun:
-    def __init__(self, pairs: int, sim_seconds: float, relloc: str, scene: Path, timing: list[str]) -> None:
+    def __init__(self, pairs: int, sim_seconds: float, relloc: list[str], scene: Path, timing: list[str]) -> None:
         self.out = Path(tempfile.mkdtemp(prefix=f"mc-load{pairs}-"))
         self.sim_seconds, self.relloc, self.timing = sim_seconds, relloc, timing
         tag = time.monotonic_ns() % 100000
@@ -106,7 +107,7 @@ class LoadRun:
         for f in self.fleets:
             (self.out / f.name).mkdir()
             for uav, role, peer in ((f.leader, "leader", f.follower), (f.follower, "follower", f.leader)):
-                s.start_agent(uav, role, ["--peer", str(peer), "--relloc", self.relloc], fleet=f.name,
+                s.start_agent(uav, role, ["--peer", str(peer), *self.relloc], fleet=f.name,
                               out_dir=self.out / f.name)
         self.bus = Bus(zenoh_config(ZenohOptions(connect=(s.endpoint,))))
         for f in self.fleets:
@@ -200,7 +201,7 @@ class LoadRun:
         return out
 
 
-def measure(pairs: int, sim_seconds: float, relloc: str, scene: Path, timing: list[str]) -> dict:
+def measure(pairs: int, sim_seconds: float, relloc: list[str], scene: Path, timing: list[str]) -> dict:
     run = LoadRun(pairs, sim_seconds, relloc, scene, timing)
     wall0 = time.monotonic()
     run.start()
@@ -237,13 +238,16 @@ def main() -> None:
     p.add_argument("--pairs", type=int, default=4)
     p.add_argument("--sim-seconds", type=float, default=600.0)
     p.add_argument("--relloc", choices=("on", "off"), default="on")
+    p.add_argument("--vision", choices=("process", "thread"), default="process",
+                   help="the agents' image work in its own process (default) or on their threads")
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     args = p.parse_args()
     timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
-    base = measure(1, 0.0, args.relloc, Path(args.scene), timing)
+    relloc = ["--relloc", args.relloc, "--vision", args.vision]
+    base = measure(1, 0.0, relloc, Path(args.scene), timing)
     report(base)
-    load = measure(args.pairs, args.sim_seconds, args.relloc, Path(args.scene), timing)
+    load = measure(args.pairs, args.sim_seconds, relloc, Path(args.scene), timing)
     report(load)
     print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
           f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")

@@ -34,7 +34,7 @@ def constellations(n: int = 1000) -> None:
     fast, slow, gap = [], [], []
     for L in lengths:
         t0 = time.perf_counter()
-        r = solve_reduced(scene, float(L), lim)
+        solve_reduced(scene, float(L), lim)
         fast.append(time.perf_counter() - t0)
     for L in lengths[:200]:
         t0 = time.perf_counter()

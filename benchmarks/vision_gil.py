@@ -29,7 +29,7 @@ from simulator.camera import GroundRenderer  # noqa: E402
 from uav_agent import trajectory  # noqa: E402
 from uav_agent.cli import GIL_SWITCH_S  # noqa: E402
 from uav_agent.formation_mpc import FormationMpc, MpcSettings  # noqa: E402
-from uav_agent.relative_localization import background_priority  # noqa: E402
+from uav_agent.vision import background_priority  # noqa: E402
 from uav_agent.relative_pose import extract, match, relative_position  # noqa: E402
 
 

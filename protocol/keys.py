@@ -33,6 +33,10 @@ class Keys:
     def features(self, uav: int | str) -> str:
         return f"{self.root}/uav/{uav}/features"
 
+    def relative_fix(self, uav: int | str) -> str:
+        """Follower ``uav``'s relative-localization fixes (its vision process to its agent)."""
+        return f"{self.root}/uav/{uav}/relative_fix"
+
     def plan(self, uav: int | str) -> str:
         """Queryable of agent ``uav``: a get with a MissionPlan payload uploads it."""
         return f"{self.root}/uav/{uav}/plan"

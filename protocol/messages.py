@@ -248,5 +248,24 @@ class FeatureSet:
     descriptors: bytes = field(metadata={"max_len": 8 * 1024 * 1024})
 
 
+@message("relative_fix")
+class RelativeFixReport:
+    """One relative-localization fix of a follower, from its and its leader's downward
+    frames of time ``t_s`` and the UAVs' UWB range: follower minus leader, world frame.
+    A rejected fix has ``valid`` False and says why in ``reason``."""
+    uav_id: int = field(metadata=_ID)
+    leader_id: int = field(metadata=_ID)
+    t_s: float
+    rel_north_m: float
+    rel_east_m: float
+    rel_down_m: float
+    matches: int = field(metadata={"min": 0})
+    inliers: int = field(metadata={"min": 0})
+    valid: bool
+    reason: str = ""
+    yaw_correction_deg: float = 0.0
+
+
 CATALOGUE = (UavState, PredictedTrajectory, MissionPlan, PlanAck, MissionCommand, CommandAck,
-             CaptureOrder, MissionEvent, AgentStatus, BatterySwapAck, UwbRange, DownwardFrame, FeatureSet)
+             CaptureOrder, MissionEvent, AgentStatus, BatterySwapAck, UwbRange, DownwardFrame, FeatureSet,
+             RelativeFixReport)

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 from .bus import DEFAULT_ROUTER, Bus, ZenohOptions, zenoh_config
@@ -40,6 +42,48 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--duration", type=float, metavar="S",
                    help="stop by itself after S seconds of wall time")
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+
+def run_below_others(nice: int, own_session: bool = False) -> None:
+    """This process below the others for the kernel's scheduler, called before it starts
+    threads (they inherit it): the calling thread at niceness ``nice``, and the scheduler
+    group of its session (Linux's autogroup) too if it leads that session
+    (``own_session``: it makes one first). Linux weighs the processes of different
+    sessions by their groups, so a niceness alone does not put one below another
+    session's. Never raises a priority; where there are no autogroups, the niceness
+    alone orders the threads."""
+    if own_session:
+        try:
+            os.setsid()
+        except OSError:                          # already a process group leader
+            pass
+    group = Path("/proc/self/autogroup")
+    if os.getsid(0) == os.getpid() and group.exists():
+        try:
+            now = int(group.read_text().split()[-1])
+            group.write_text(f"{max(now, nice)}\n")
+        except (OSError, ValueError):
+            pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, max(os.getpriority(os.PRIO_PROCESS, 0), nice))
+    except OSError:
+        pass
+
+
+def helper_options(args: argparse.Namespace) -> list[str]:
+    """The common options of a helper process started by this one: the same fleet,
+    settings, zenoh configuration and log level, connected where this process connects
+    (or, with no --connect, to where it listens: it cannot listen there too)."""
+    out = []
+    for flag, value in (("--fleet", args.fleet), ("--config", args.config), ("--zenoh-config", args.zenoh_config),
+                        ("--preset", args.preset), ("--log-level", args.log_level)):
+        if value:
+            out += [flag, value]
+    for endpoint in args.connect or args.listen:
+        out += ["--connect", endpoint]
+    if args.mode in ("peer", "client"):
+        out += ["--mode", args.mode]
+    return out
 
 
 @dataclass

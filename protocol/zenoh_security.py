@@ -65,20 +65,20 @@ def acl(fleet: str, agents: list[int]) -> dict:
         own = f"{r}/uav/{i}"
         mine = [
             _allow(f"uav{i}-speaks", "ingress", ["put"], [f"{own}/state", f"{own}/status", f"{own}/prediction",
-                                                         f"{own}/features", f"{r}/mission/events",
-                                                         f"{r}/mission/capture"]),
+                                                         f"{own}/features", f"{own}/relative_fix",
+                                                         f"{r}/mission/events", f"{r}/mission/capture"]),
             _allow(f"uav{i}-serves", "ingress", ["declare_queryable", "reply"],
                    [f"{own}/plan", f"{own}/command", f"{own}/history"]),
             _allow(f"uav{i}-asked", "egress", ["query"], [f"{own}/plan", f"{own}/command", f"{own}/history"]),
             _allow(f"uav{i}-listens", "ingress", ["declare_subscriber"],
                    [f"{r}/uav/*/state", f"{r}/uav/*/prediction", f"{r}/uav/*/features", f"{r}/mission/capture",
-                    f"{r}/sim/uav/{i}/**"]),
+                    f"{own}/relative_fix", f"{r}/sim/uav/{i}/**"]),
             _allow(f"uav{i}-hears", "egress", ["put"],
                    [f"{r}/uav/*/state", f"{r}/uav/*/prediction", f"{r}/uav/*/features", f"{r}/mission/capture",
-                    f"{r}/sim/uav/{i}/**"]),
+                    f"{own}/relative_fix", f"{r}/sim/uav/{i}/**"]),
             _allow(f"uav{i}-asks", "ingress", ["query"], agent_queries),      # a mission handed to a peer
             _allow(f"uav{i}-answered", "egress", ["reply"], agent_queries),
-            _allow(f"uav{i}-alive", "ingress", ["liveliness_token"], [f"{r}/alive/agent/{i}"]),
+            _allow(f"uav{i}-alive", "ingress", ["liveliness_token"], [f"{r}/alive/agent/{i}", f"{r}/alive/vision/{i}"]),
         ]
         rules += mine
         subjects.append({"id": f"uav{i}", "usernames": [f"uav{i}"]})

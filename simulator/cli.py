@@ -13,7 +13,7 @@ from protocol.errors import ConfigError
 from protocol.geodesy import PX4_SITL_HOME
 from protocol.keys import Keys
 from protocol.mavlink_signing import load_signing_key
-from protocol.shell import ProcessContext, add_common_options, run_process
+from protocol.shell import ProcessContext, add_common_options, run_below_others, run_process
 
 from .battery import BatterySpec
 from .parameters import ParamError, Parameters, parse_assignments
@@ -21,6 +21,7 @@ from .sensors import NoiseSettings
 from .world import SimConfig, World
 
 log = logging.getLogger(__name__)
+REAL_TIME_NICE = 5       # at real time the simulator runs below the agents (their computers are not the world's)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -148,6 +149,8 @@ def _swap(world: World, i: int) -> bytes:
 
 def serve(ctx: ProcessContext) -> int:
     cfg = sim_config(ctx.args, ctx.settings.mavlink.signing_key_file)
+    if not cfg.lockstep:         # the world yields to the vehicles' computers (in lockstep it waits for them)
+        run_below_others(REAL_TIME_NICE)
     keys = fleet_keys(ctx, len(cfg.start_ne))
     world = World(cfg)
     bus_holder: list = []

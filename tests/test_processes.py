@@ -1,13 +1,18 @@
 """The real executables over a real router: messages both ways, liveliness, shutdown."""
+import os
 import signal
+import sys
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import DATA, exe, wait_for
 
 from protocol import codec
 from protocol.keys import Keys
-from protocol.messages import PlanAck, UavState, UwbRange
+from protocol.messages import DownwardFrame, FeatureSet, PlanAck, RelativeFixReport, UavState, UwbRange
+from uav_agent.vision_process import RESTARTS, VisionProcess
 
 pytestmark = pytest.mark.process
 
@@ -63,3 +68,90 @@ def test_bad_arguments_and_config_are_clear_errors(popen, tmp_path):
     p = popen([exe("mc-router"), "--listen", "tcp/10.1.2.3:7447"])
     out = p.communicate(timeout=20)[0].decode()
     assert p.returncode == 2 and "127.0.0.1" in out
+
+
+class Frames:
+    """Downward frames of both UAVs 50 m up and 6 m apart, and their UWB range, sent as
+    the simulator would (it renders none on the ground)."""
+
+    def __init__(self, bus, keys: Keys) -> None:
+        from protocol.downward_camera import DownwardCamera
+        from simulator.camera import GroundRenderer
+        cam = DownwardCamera()
+        renderer = GroundRenderer(cam)
+        self.keys, self.t_s = keys, 100.0
+        self.frame_pubs = {u: bus.publisher(keys.camera(u), DownwardFrame) for u in (1, 2)}
+        self.range_pub = bus.publisher(keys.uwb(2), UwbRange)
+        self.images = {u: renderer.render(np.array([0.0, 6.0 * (u - 1), -50.0]), np.zeros(3)).tobytes()
+                       for u in (1, 2)}
+        self.cam = cam
+
+    def send(self) -> bool:
+        self.t_s += 0.2
+        self.range_pub.put(UwbRange(t_s=self.t_s, uav_a=1, uav_b=2, range_m=6.0))
+        for u, pub in self.frame_pubs.items():
+            pub.put(DownwardFrame(uav_id=u, t_s=self.t_s, width_px=self.cam.width_px, height_px=self.cam.height_px,
+                                  hfov_deg=self.cam.hfov_deg, roll_deg=0.0, pitch_deg=0.0, yaw_deg=0.0,
+                                  image=self.images[u]))
+        return True
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.timeout(90)
+def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
+    """The leader's features and the follower's fixes come from the agents' vision
+    processes (below the agents' priority); one that dies is started again, and one
+    whose agent is killed ends by itself."""
+    keys = Keys(stack.fleet)
+    stack.start_sim(SCENE, ["--no-capture-images", "--speed", "1"])
+    stack.start_agent(1, "leader")
+    stack.start_agent(2, "follower")
+    features, fixes, alive = [], [], {}
+    bus.subscribe(keys.features(1), FeatureSet, features.append)
+    bus.subscribe(keys.relative_fix(2), RelativeFixReport, fixes.append)
+    bus.watch_liveliness(keys.root + "/alive/vision/*", lambda k, a: alive.__setitem__(Keys.alive_id(k)[1], a))
+    frames = Frames(bus, keys)
+    assert wait_for(lambda: frames.send() and features and fixes, 40.0, step_s=0.2), \
+        "the leader's features and the follower's fixes arrive"
+    assert fixes[-1].uav_id == 2 and fixes[-1].leader_id == 1 and fixes[-1].valid
+    agents = {u: stack.procs[f"agent{u}"].pid for u in (1, 2)}
+    vision = {u: _children(pid) for u, pid in agents.items()}
+    assert all(len(v) == 1 for v in vision.values()), vision
+    assert all(os.getpriority(os.PRIO_PROCESS, v[0]) >= os.getpriority(os.PRIO_PROCESS, agents[u]) + 10
+               for u, v in vision.items()), "the vision runs below its agent"
+
+    os.kill(vision[1][0], signal.SIGKILL)
+    assert wait_for(lambda: _children(agents[1]) and _children(agents[1]) != vision[1], 5.0), "started again"
+    assert wait_for(lambda: alive.get("1"), 15.0)
+    n = len(features)
+    assert wait_for(lambda: frames.send() and len(features) > n + 2, 15.0, step_s=0.2), "its features flow again"
+
+    os.kill(agents[2], signal.SIGKILL)                   # the agent alone, not its process group
+    assert wait_for(lambda: not Path(f"/proc/{vision[2][0]}").exists() or
+                    Path(f"/proc/{vision[2][0]}/stat").read_text().split(")")[1].split()[0] == "Z", 3.0), \
+        "the vision of a killed agent ends by itself"
+    log = (stack.out_dir / "logs" / "agent1.log").read_text()
+    assert "vision process ended (exit code -9): restarted" in log
+
+
+@pytest.mark.timeout(30)
+def test_a_vision_process_that_keeps_dying_is_given_up_after_its_restarts():
+    vision = VisionProcess([sys.executable, "-c", "raise SystemExit(3)"])
+    news = []
+    assert wait_for(lambda: news.append(vision.check()) or any(n and "not restarted" in n for n in news), 20.0)
+    restarted = [n for n in news if n and "restarted" in n and "not" not in n]
+    assert len(restarted) == RESTARTS and "exit code 3" in restarted[0]
+    assert vision.check() is None, "said once"
+    vision.close()

@@ -1,5 +1,6 @@
-"""uav_agent/relative_localization.py: leader features and follower fixes, in process on a
-stand-in bus (rendered frames, a UWB range, the leader's state)."""
+"""uav_agent/vision.py and relative_localization.py: the leader's features, the follower's
+fixes and their filter, in process on a stand-in bus (rendered frames, a UWB range, the
+leader's state)."""
 import math
 import time
 
@@ -10,7 +11,8 @@ from protocol.downward_camera import DownwardCamera
 from protocol.keys import Keys
 from protocol.messages import DownwardFrame, UavState, UwbRange
 from simulator.camera import GroundRenderer
-from uav_agent.relative_localization import FollowerLocalizer, LeaderFeatures
+from uav_agent.relative_localization import FollowerLocalizer
+from uav_agent.vision import FollowerFixes, LeaderFeatures
 
 from conftest import wait_for
 
@@ -51,11 +53,11 @@ def _frame(renderer, uav_id, t_s, pos, euler):
 @pytest.fixture
 def pair(tmp_path):
     bus = StandInBus()
-    leader = LeaderFeatures(bus, KEYS, 1)
+    leader, fixes = LeaderFeatures(bus, KEYS, 1), FollowerFixes(bus, KEYS, 2, 1)
     follower = FollowerLocalizer(bus, KEYS, 2, 1, str(tmp_path))
     yield bus, leader, follower
-    leader.close()
-    follower.close()
+    for part in (leader, fixes, follower):
+        part.close()
 
 
 def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
@@ -71,6 +73,7 @@ def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
         time.sleep(0.3)
     assert wait_for(lambda: len(follower.fixes) >= 2, 5.0), "a fix from each pair of frames"
     assert KEYS.features(1) in bus.published, "the leader published its features"
+    assert all(f.uav_id == 2 and f.leader_id == 1 for f in bus.published[KEYS.relative_fix(2)])
     follower.note_leader_state(UavState(uav_id=1, t_s=10.4, north_m=lead_pos[0], east_m=lead_pos[1], down_m=-50.0,
                                         vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, yaw_deg=90.0, step=0, phase="holding",
                                         pose_error_m=0.0, localization="gnss"))

@@ -38,9 +38,11 @@ from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExe
 from .lockstep_gate import LockstepGate
 from .plan_handover import AcceptedPlan, PlanDesk
 from .position_source import PositionSource
-from .relative_localization import FollowerLocalizer, LeaderFeatures
+from .relative_localization import FollowerLocalizer
 from .step_timing import StepTimes
 from .vehicle_frame import VehicleClock, VehicleFrame
+from .vision import start_vision
+from .vision_process import VisionProcess
 
 log = logging.getLogger(__name__)
 HISTORY_EVENTS = 5000
@@ -64,12 +66,15 @@ class Peer:
 class Agent:
     def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_ids: tuple[int, ...], mavlink_url: str,
                  relloc: bool = True, out_dir: str | None = None, lockstep: bool = False,
-                 per_uav_files: bool = False) -> None:
+                 per_uav_files: bool = False, vision: str = "process") -> None:
         """``peer_ids``: a leader's followers, or a follower's leader. ``per_uav_files``: run
-        files named per UAV (``relloc_uav<N>.csv``), for teams other than one pair."""
+        files named per UAV (``relloc_uav<N>.csv``), for teams other than one pair.
+        ``vision``: relative localization's image work in a process of its own, or on
+        threads of this one (``thread``)."""
         self.ctx, self.id, self.role, self.peer_ids = ctx, uav_id, Role(role), tuple(peer_ids)
         self.lockstep = LockstepGate() if lockstep and self.role == Role.FOLLOWER else None
-        self.relloc, self.out_dir = relloc, out_dir
+        self.relloc, self.out_dir, self.vision_mode = relloc, out_dir, vision
+        self.vision = None                      # the image work: a VisionProcess, or its parts on threads here
         self.file_suffix = f"_uav{uav_id}" if per_uav_files else ""
         self.formation_log = (CsvLog(Path(out_dir) / f"formation{self.file_suffix}.csv", FORMATION_COLUMNS)
                               if out_dir and self.role == Role.LEADER else None)
@@ -117,10 +122,13 @@ class Agent:
         self.bus = bus
         self.plan_desk = PlanDesk(self.id, self.role, self.peer_ids, k, bus.request, self._home_ne)
         self.pubs = wire(bus, k, self.id, self.role, self.peer_ids, self)
-        if self.relloc and self.role == Role.LEADER:
-            self.localizer = LeaderFeatures(bus, k, self.id)
-        elif self.relloc:
-            self.localizer = FollowerLocalizer(bus, k, self.id, self.peer_ids[0], self.out_dir, self.file_suffix)
+        if not self.relloc:
+            return
+        leader = self.peer_ids[0] if self.role == Role.FOLLOWER else None
+        self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader) if self.vision_mode == "process"
+                       else start_vision(bus, k, self.id, self.role, leader))
+        if self.role == Role.FOLLOWER:
+            self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.out_dir, self.file_suffix)
             self.position_source = PositionSource(self.localizer)
 
     def _home_ne(self, origin) -> np.ndarray | None:
@@ -227,12 +235,19 @@ class Agent:
         if time.monotonic() - self._asked_wall <= ASK_EVERY_S:
             return
         self._asked_wall = time.monotonic()
+        self._check_vision()
         c.timesync()
         missing = [m for m, have in ((mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, c.ekf_origin),
                                      (mav.MAVLINK_MSG_ID_HOME_POSITION, c.home),
                                      (mav.MAVLINK_MSG_ID_SYSTEM_TIME, c.system_time)) if have is None]
         if missing:
             c.request_message(missing[0])
+
+    def _check_vision(self) -> None:
+        news = self.vision.check() if isinstance(self.vision, VisionProcess) else None
+        if news:
+            log.error("%s", news)
+            self._event(EventKind.WARNING, -1, news)
 
     def _flying_with_peer(self) -> bool:
         return self.executor is not None and self.executor.phase.flying_mission and self.peers[self.peer_ids[0]].alive

@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--relloc", choices=("on", "off"), default="on",
                    help="relative localization from the downward cameras and UWB (default on; off: the follower "
                         "flies on its own GNSS, and the formation is off by the two GNSS errors' difference)")
+    p.add_argument("--vision", choices=("process", "thread"), default="process",
+                   help="relative localization's image work in a process of its own beside the agent, at a lower "
+                        "priority (default), or on threads of the agent's process")
     p.add_argument("--out", help="run folder: the follower writes relloc.csv there")
     p.add_argument("--per-uav-files", action="store_true",
                    help="name run files per UAV (relloc_uav<N>.csv, localization_uav<N>.csv, formation_uav<N>.csv), "
@@ -59,7 +62,7 @@ def serve(ctx: ProcessContext) -> int:
         return 2
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
     agent = Agent(ctx, a.id, a.role, peers, url, relloc=a.relloc == "on", out_dir=a.out,
-                  lockstep=a.lockstep, per_uav_files=a.per_uav_files)
+                  lockstep=a.lockstep, per_uav_files=a.per_uav_files, vision=a.vision)
     bus = ctx.open_bus()
     if bus is None:
         return 0
@@ -78,8 +81,9 @@ def serve(ctx: ProcessContext) -> int:
             log.info("lockstep: waited for the leader's prediction %d steps, missed it %d", agent.lockstep.waited,
                      agent.lockstep.missed)
         agent.client.close()
-        if agent.localizer is not None:
-            agent.localizer.close()
+        for part in (agent.vision, agent.localizer):
+            if part is not None:
+                part.close()
         if agent.formation_log is not None:
             agent.formation_log.close()
         bus.close()
