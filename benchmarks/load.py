@@ -81,9 +81,10 @@ def rss_mb(pid: int) -> float:
 
 
 class LoadRun:
-    def __init__(self, pairs: int, sim_seconds: float, relloc: list[str], scene: Path, timing: list[str]) -> None:
+    def __init__(self, pairs: int, sim_seconds: float, agent_options: list[str], scene: Path,
+                 timing: list[str]) -> None:
         self.out = Path(tempfile.mkdtemp(prefix=f"mc-load{pairs}-"))
-        self.sim_seconds, self.relloc, self.timing = sim_seconds, relloc, timing
+        self.sim_seconds, self.agent_options, self.timing = sim_seconds, agent_options, timing
         tag = time.monotonic_ns() % 100000
         self.fleets, self.scenes = [], []
         for k in range(pairs):
@@ -107,7 +108,7 @@ class LoadRun:
         for f in self.fleets:
             (self.out / f.name).mkdir()
             for uav, role, peer in ((f.leader, "leader", f.follower), (f.follower, "follower", f.leader)):
-                s.start_agent(uav, role, ["--peer", str(peer), *self.relloc], fleet=f.name,
+                s.start_agent(uav, role, ["--peer", str(peer), *self.agent_options], fleet=f.name,
                               out_dir=self.out / f.name)
         self.bus = Bus(zenoh_config(ZenohOptions(connect=(s.endpoint,))))
         for f in self.fleets:
@@ -201,8 +202,8 @@ class LoadRun:
         return out
 
 
-def measure(pairs: int, sim_seconds: float, relloc: list[str], scene: Path, timing: list[str]) -> dict:
-    run = LoadRun(pairs, sim_seconds, relloc, scene, timing)
+def measure(pairs: int, sim_seconds: float, agent_options: list[str], scene: Path, timing: list[str]) -> dict:
+    run = LoadRun(pairs, sim_seconds, agent_options, scene, timing)
     wall0 = time.monotonic()
     run.start()
     try:
@@ -244,10 +245,10 @@ def main() -> None:
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     args = p.parse_args()
     timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
-    relloc = ["--relloc", args.relloc, "--vision", args.vision]
-    base = measure(1, 0.0, relloc, Path(args.scene), timing)
+    agent_options = ["--relloc", args.relloc, "--vision", args.vision]
+    base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
-    load = measure(args.pairs, args.sim_seconds, relloc, Path(args.scene), timing)
+    load = measure(args.pairs, args.sim_seconds, agent_options, Path(args.scene), timing)
     report(load)
     print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
           f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")

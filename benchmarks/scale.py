@@ -77,7 +77,8 @@ def main() -> None:
         per = r["time_s"] / r["constellations"]
         base = base or per
         print(f"  ~{n}: {r['buildings']} buildings, {r['constellations']} constellations in {r['time_s']:.1f} s, "
-              f"peak {r['peak_rss_mb']:.0f} MB (each worker at most {r['worker_peak_rss_mb']:.0f} MB), tour {r['tour_gap'] * 100:.0f} % over its spanning-tree bound; "
+              f"peak {r['peak_rss_mb']:.0f} MB (each worker at most {r['worker_peak_rss_mb']:.0f} MB), "
+              f"tour {r['tour_gap'] * 100:.0f} % over its spanning-tree bound; "
               f"ratio {per / base:.2f}")
     print("  targets: 20,000 constellations in <= 2 min and <= 2 GB")
 

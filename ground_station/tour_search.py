@@ -236,11 +236,10 @@ def _double_bridge(p: OpenPath, rng: np.random.Generator) -> list[int]:
         w = min(KICK_WINDOW, n - 2)
         start = int(rng.integers(1, n - w)) if n - w > 1 else 1
         a, b, c = sorted(rng.choice(np.arange(start, start + w), 3, replace=False))
-    mid = a + c - b
-    cuts = (a, mid, c) if c < n else (a, mid)                 # only the legs at the cuts change
-    old = p.edge(a) + p.edge(b) + p.edge(c)
+    mid = a + c - b                                           # c < n: every cut has a leg into it
+    old = p.edge(a) + p.edge(b) + p.edge(c)                   # only the legs at the cuts change
     p.path = np.concatenate([p.path[:a], p.path[b:c], p.path[a:b], p.path[c:]])
-    p.cost += sum(p.edge(i) for i in cuts) - old
+    p.cost += p.edge(a) + p.edge(mid) + p.edge(c) - old
     p.pos[p.path[a:c]] = np.arange(a, c)
-    ends = {a - 1, a, mid - 1, mid, c - 1, min(c, n - 1)}
+    ends = {a - 1, a, mid - 1, mid, c - 1, c}
     return [int(p.path[i]) for i in sorted(ends) if i >= 1]

@@ -41,6 +41,7 @@ class FollowerLocalizer:
         self._estimated_down: deque[tuple[float, float]] = deque(maxlen=200)   # (t, follower - leader by estimates)
         self._step_lead: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (-1.0, None)
         self._lock = threading.Lock()
+        self._fix_rows: list[tuple] = []              # relloc.csv rows of this step's fixes, written after it
         out = Path(out_dir) if out_dir else None
         self._fixes_log = CsvLog(out / f"relloc{file_suffix}.csv", RELLOC_COLUMNS, 1) if out else None
         self._fused_log = CsvLog(out / f"localization{file_suffix}.csv", FUSED_COLUMNS) if out else None
@@ -98,7 +99,7 @@ class FollowerLocalizer:
                 self._fold_height(fix.t_s, fix.rel_down_m)
             used = fix.valid and self.filter.fix(fix.t_s, horizontal_fix(rel, self.down_m))   # gate: jumps
             if self._fixes_log:
-                self._fixes_log.row(f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used))
+                self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used)))
         return self.filter.state(t_s) if lead is not None else "gnss"
 
     def leader_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -122,8 +123,10 @@ class FollowerLocalizer:
         return None if lead is None or self.filter.r is None else lead[0] + self.filter.r
 
     def record_fused(self, t_s: float, own_ne: np.ndarray, source: str) -> None:
-        """The relative position the controller flies on: own estimate minus the
-        leader's, both at t_s."""
+        """The relative position the controller flies on (own estimate minus the
+        leader's, both at t_s), and the fixes this step folded in: the logs, written
+        after the step's setpoint."""
+        self._write_fix_rows()
         lead = self._lead_of_step(t_s)
         if self._fused_log is None or lead is None:
             return
@@ -138,7 +141,13 @@ class FollowerLocalizer:
         cached_t, lead = self._step_lead
         return lead if cached_t == t_s else self.leader_at(t_s)
 
+    def _write_fix_rows(self) -> None:
+        rows, self._fix_rows = self._fix_rows, []
+        for row in rows:
+            self._fixes_log.row(*row)
+
     def close(self) -> None:
+        self._write_fix_rows()
         for log_file in (self._fixes_log, self._fused_log):
             if log_file:
                 log_file.close()
