@@ -1,6 +1,7 @@
 """uav_agent/vision.py and relative_localization.py: the leader's features, the follower's
 fixes and their filter, in process on a stand-in bus (rendered frames, a UWB range, the
 leader's state)."""
+import dataclasses
 import math
 import time
 
@@ -9,7 +10,7 @@ import pytest
 
 from protocol.downward_camera import DownwardCamera
 from protocol.keys import Keys
-from protocol.messages import DownwardFrame, UavState, UwbRange
+from protocol.messages import DownwardFrame, RelativeFixReport, UavState, UwbRange
 from simulator.camera import GroundRenderer
 from uav_agent.relative_localization import FollowerLocalizer
 from uav_agent.vision import FollowerFixes, LeaderFeatures
@@ -113,3 +114,51 @@ def test_the_height_bias_compares_estimates_and_images_at_each_fixs_own_time(pai
             follower._fold_height(t - 0.3, true_down(t - 0.3) + 30.0)
             biases.append(follower.height_bias_m)
     assert len(biases) > 30 and max(abs(b - 0.4) for b in biases) < 0.01
+
+
+def test_a_climb_between_rare_fixes_does_not_bend_their_horizontal_part(pair):
+    """The follower climbs 0.4 m towards the leader's height while a fix comes once a
+    second, 0.3 s late, and its altitude estimate reads 0.4 m low: the height
+    difference the fixes are taken with follows the climb, so their horizontal part
+    stays the true 2.2 m."""
+    bus, _, follower = pair
+    rel_down = lambda t: -0.6 + 0.1 * min(max(t - 2.0, 0.0), 4.0)
+    lead = UavState(uav_id=1, t_s=0.0, north_m=0.0, east_m=0.0, down_m=-20.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0,
+                    yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0, localization="gnss")
+    for k in range(200):
+        t = 0.05 * k
+        follower.note_leader_state(dataclasses.replace(lead, t_s=t))
+        follower.note_own_height(t, -20.0 + rel_down(t) + 0.4)
+        if k % 20 == 6:
+            t_fix = t - 0.3
+            bus.deliver(KEYS.relative_fix(2), RelativeFixReport(
+                uav_id=2, leader_id=1, t_s=t_fix, rel_north_m=0.0, rel_east_m=-2.2, rel_down_m=rel_down(t_fix),
+                matches=500, inliers=400, valid=True))
+        follower.update(t, np.zeros(2))
+    assert follower.filter.accepted == 10
+    assert abs(follower.height_difference_at(t) - rel_down(t)) < 0.01
+    assert np.linalg.norm(follower.position(t) - np.array([0.0, -2.2])) < 0.01
+
+
+def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
+    """A fix that passed its image checks but puts the follower 5.5 m below the leader
+    while both altitude estimates say they fly level: rejected, so it neither starts
+    the filter nor enters the height difference; the true fixes after it do."""
+    bus, _, follower = pair
+    lead = UavState(uav_id=1, t_s=0.0, north_m=0.0, east_m=0.0, down_m=-8.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0,
+                    yaw_deg=0.0, step=0, phase="takeoff", pose_error_m=0.0, localization="gnss")
+    fixes = {20: (1.79, -1.43, 5.54), 30: (0.0, 6.0, -0.15), 40: (0.0, 6.0, -0.15), 50: (0.0, 6.0, -0.15)}
+    for k in range(60):
+        t = 0.05 * k
+        follower.note_leader_state(dataclasses.replace(lead, t_s=t))
+        follower.note_own_height(t, -8.15)
+        if k in fixes:
+            n, e, d = fixes[k]
+            bus.deliver(KEYS.relative_fix(2), RelativeFixReport(uav_id=2, leader_id=1, t_s=t, rel_north_m=n,
+                                                                rel_east_m=e, rel_down_m=d, matches=63, inliers=34,
+                                                                valid=True))
+        follower.update(t, np.zeros(2))
+    follower.close()
+    assert follower.filter.accepted == 3 and follower.down_m == pytest.approx(-0.15)
+    assert np.linalg.norm(follower.position(t) - np.array([0.0, 6.0])) < 0.01
+    assert [r.split(",")[-1] for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]] == ["0", "1", "1", "1"]

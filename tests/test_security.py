@@ -7,8 +7,10 @@ import threading
 import time
 
 import pytest
+import yaml
 from conftest import exe
 
+from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.errors import ConfigError
 from protocol.mavlink_signing import load_signing_key, write_signing_key
 from protocol.zenoh_security import read_password, write_fleet_security
@@ -76,10 +78,7 @@ def _state(uav_id):
                     vd_m_s=0.0, yaw_deg=0.0, step=0, phase="idle", pose_error_m=0.0, localization="gnss")
 
 
-def _bus(endpoint: str, paths: dict, user: str | None) -> "Bus":
-    import yaml
-
-    from protocol.bus import Bus, ZenohOptions, zenoh_config
+def _bus(endpoint: str, paths: dict, user: str | None) -> Bus:
     if user is None:
         return Bus(zenoh_config(ZenohOptions(connect=(endpoint,))))
     bus = yaml.safe_load(paths[user].read_text())["bus"]

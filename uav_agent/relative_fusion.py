@@ -27,7 +27,8 @@ class FusionSettings:
     degraded_after_s: float = 2.0
     fallback_after_s: float = 30.0
     restart_after_rejections: int = 8
-    down_gain: float = 0.05                # per fix, low-pass of the fixes' height difference
+    height_window: int = 40                # fixes whose median height difference (and bias) is taken
+    height_gate_m: float = 3.0             # a fix's height difference against the altitude estimates'
 
 
 def horizontal_fix(rel_ned_m: np.ndarray, down_m: float) -> np.ndarray:

@@ -36,8 +36,10 @@ class FollowerLocalizer:
         self.leader_prediction: PredictedTrajectory | None = None
         self.fixes: deque[RelativeFixReport] = deque(maxlen=100)
         self.fusion, self.filter = fusion, RelativeFilter(fusion)
-        self.down_m: float | None = None              # filtered height difference, follower - leader
+        self.down_m: float | None = None              # measured height difference, follower - leader (median)
         self.height_bias_m: float | None = None       # the estimates' height difference less the measured one
+        self._measured_downs: deque[float] = deque(maxlen=fusion.height_window)
+        self._bias_samples: deque[float] = deque(maxlen=fusion.height_window)
         self._estimated_down: deque[tuple[float, float]] = deque(maxlen=200)   # (t, follower - leader by estimates)
         self._step_lead: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (-1.0, None)
         self._lock = threading.Lock()
@@ -69,16 +71,30 @@ class FollowerLocalizer:
             return None
         return float(np.interp(t_s, [t for t, _ in h], [d for _, d in h]))
 
-    def _fold_height(self, t_fix: float, measured_down_m: float) -> None:
-        """The measured height difference low-passed, and the estimates' bias against it
-        taken at the fix's own time (a bias drifts slowly; the UAVs' climbs do not enter it)."""
-        g = self.fusion.down_gain
-        self.down_m = measured_down_m if self.down_m is None else self.down_m + g * (measured_down_m - self.down_m)
+    def _fold_height(self, t_fix: float, measured_down_m: float) -> bool:
+        """Whether a fix's height difference is plausible: within the gate of the altitude
+        estimates' difference at the fix's own time (a fix both estimates contradict is
+        wrong, whatever its checks said). A plausible one enters the medians of the
+        measured difference and of the estimates' bias against it (a bias drifts slowly;
+        the UAVs' climbs do not enter it)."""
         estimated = self._estimated_down_at(t_fix)
+        if estimated is not None and abs(estimated - measured_down_m) > self.fusion.height_gate_m:
+            return False
+        self._measured_downs.append(measured_down_m)
+        self.down_m = float(np.median(self._measured_downs))
         if estimated is not None:
-            sample = estimated - measured_down_m
-            b = self.height_bias_m
-            self.height_bias_m = sample if b is None else b + g * (sample - b)
+            self._bias_samples.append(estimated - measured_down_m)
+            self.height_bias_m = float(np.median(self._bias_samples))
+        return True
+
+    def height_difference_at(self, t_s: float) -> float | None:
+        """Follower minus leader, down: the estimates' difference at t_s less its bias,
+        which follows the UAVs' climbs at once whatever the fixes' rate; the fixes'
+        median until the bias is known."""
+        estimated = self._estimated_down_at(t_s)
+        if estimated is None or self.height_bias_m is None:
+            return self.down_m
+        return estimated - self.height_bias_m
 
     def note_leader_prediction(self, p: PredictedTrajectory) -> None:
         self.leader_prediction = p
@@ -95,9 +111,8 @@ class FollowerLocalizer:
             fixes, self.fixes = list(self.fixes), deque()
         for fix in fixes:
             rel = np.array([fix.rel_north_m, fix.rel_east_m, fix.rel_down_m])
-            if fix.valid:
-                self._fold_height(fix.t_s, fix.rel_down_m)
-            used = fix.valid and self.filter.fix(fix.t_s, horizontal_fix(rel, self.down_m))   # gate: jumps
+            plausible = fix.valid and self._fold_height(fix.t_s, fix.rel_down_m)
+            used = plausible and self.filter.fix(fix.t_s, horizontal_fix(rel, self.height_difference_at(fix.t_s)))
             if self._fixes_log:
                 self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used)))
         return self.filter.state(t_s) if lead is not None else "gnss"
@@ -131,7 +146,8 @@ class FollowerLocalizer:
         if self._fused_log is None or lead is None:
             return
         rel = own_ne - lead[0]
-        down = math.nan if self.down_m is None else float(self.down_m)
+        down = self.height_difference_at(t_s)
+        down = math.nan if down is None else float(down)
         pair = {self.uav_id, self.leader_id}
         recent = [r.range_m for r in list(self.ranges) if {r.uav_a, r.uav_b} == pair and 0 <= t_s - r.t_s <= UWB_WINDOW_S]
         uwb = float(np.mean(recent)) if recent else math.nan
