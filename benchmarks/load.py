@@ -9,7 +9,7 @@ The simulator runs at real time (as the vehicles would fly; ``--lockstep``: as f
 the two cores allow, which saturates them by design).
 
 Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--vision process]
-     [--lockstep]
+     [--lockstep] [--streams phased|aligned|both]
 """
 from __future__ import annotations
 
@@ -243,16 +243,21 @@ def main() -> None:
                    help="the agents' image work in its own process (default) or on their threads")
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
+    p.add_argument("--streams", choices=("phased", "aligned", "both"), default="phased",
+                   help="the fleets' telemetry each on its own phase (the simulator's default), all aligned "
+                        "(mc-sim --aligned-streams), or both one after the other")
     args = p.parse_args()
     timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
     agent_options = ["--relloc", args.relloc, "--vision", args.vision]
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
-    load = measure(args.pairs, args.sim_seconds, agent_options, Path(args.scene), timing)
-    report(load)
-    print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
-          f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")
-
+    for streams in (("phased", "aligned") if args.streams == "both" else (args.streams,)):
+        print(f"{args.pairs} pairs, each fleet's streams {'on its own phase' if streams == 'phased' else 'aligned'}:")
+        sim = timing + (["--aligned-streams"] if streams == "aligned" else [])
+        load = measure(args.pairs, args.sim_seconds, agent_options, Path(args.scene), sim)
+        report(load)
+        print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
+              f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")
 
 if __name__ == "__main__":
     main()

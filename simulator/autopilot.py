@@ -38,6 +38,7 @@ DEFAULT_INTERVALS_S = {
     "offboard": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0, 147: 1.0},
     "gcs": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0, 49: 10.0, 147: 1.0},
 }
+FASTEST_STREAM_S = min(DEFAULT_INTERVALS_S["offboard"].values())     # the control loop's telemetry
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,7 @@ class Autopilot:
         self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
                            for link in links}
         self._next_due: dict[tuple[str, int], float] = {}
+        self.stream_phase_s = 0.0                # every stream's instants, past the world clock's multiples
         self._pending: list[tuple[UdpLink, object]] = []
 
     # ---------------------------------------------------------------- input
@@ -495,12 +497,18 @@ class Autopilot:
         for link in self.links:
             for msg_id, interval in self._intervals[link.name].items():
                 key = (link.name, msg_id)
-                due = self._next_due.get(key, math.ceil(view.t_s / interval - 1e-9) * interval)
+                phase = self.stream_phase_s
+                due = self._next_due.get(key, math.ceil((view.t_s - phase) / interval - 1e-9) * interval + phase)
                 if view.t_s + 1e-9 >= due:
                     msg = self._message(msg_id, link, view)
                     if msg is not None:
                         link.send(msg)
                     self._next_due[key] = due + interval if view.t_s - due < interval else view.t_s + interval
+
+    def set_stream_phase(self, phase_s: float) -> None:
+        """Stream at the world clock's multiples of each interval plus ``phase_s``."""
+        self.stream_phase_s = phase_s
+        self._next_due.clear()
 
     def _statustext(self, text: str) -> None:
         for link in self.links:

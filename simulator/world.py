@@ -18,7 +18,7 @@ from protocol.geodesy import PX4_SITL_HOME, LocalFrame, origin_at
 from protocol.scene import Origin, Scene
 from protocol.messages import DownwardFrame, UwbRange
 
-from .autopilot import Autopilot, AutopilotSettings, Capture, VehicleView
+from .autopilot import FASTEST_STREAM_S, Autopilot, AutopilotSettings, Capture, VehicleView
 from .battery import Batteries, BatterySpec
 from .camera import GroundRenderer
 from .capture_camera import CaptureWriter
@@ -56,6 +56,7 @@ class SimConfig:
     signing_key: bytes | None = None     # MAVLink 2 signing on every link
     origin: Origin = PX4_SITL_HOME       # the mission frame's origin on the ground (the scene's origin)
     boot_stagger_s: float = 3.0          # vehicle N booted (N - 1) x this before the world's clock started
+    fleet_phases: bool = True            # each fleet's streams on a phase of its own (False: all aligned)
     pad_heights_m: tuple[float, ...] = ()   # each vehicle's take-off pad above the ground (default 0)
     team_size: int = 2                   # the scene's views: UWB ranges within consecutive teams of this many
     battery: BatterySpec = field(default_factory=BatterySpec)
@@ -94,11 +95,12 @@ class World:
         self.lockstep_misses = 0
         self.lockstep_waits = 0
         self._local_views: list[VehicleView] = []
-        self._next = {"truth": 0.0, "uwb": 0.0, "camera": 0.0, "lockstep": 0.0, "battery": 0.0}
+        self._next = {"truth": 0.0, "uwb": 0.0, "lockstep": 0.0, "battery": 0.0}
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
         self._renderer = None
         self._marks: dict[int, int] = {}
         self._cam_pubs, self._uwb_pubs, self._team_of = [], [], []
+        self._frame_groups: list[list[int]] = []
         self._update_views()
 
     def attach_bus(self, bus, keys_of_vehicle: list) -> None:
@@ -107,8 +109,24 @@ class World:
         fleet's vehicles in consecutive teams of the scene's views)."""
         fleets = [k.fleet for k in keys_of_vehicle]
         self._team_of = [(f, fleets[:i].count(f) // self.cfg.team_size) for i, f in enumerate(fleets)]
+        self._phase_fleets(fleets)
         self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
         self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
+
+    def _phase_fleets(self, fleets: list[str]) -> None:
+        """Each fleet's vehicles stream telemetry and frames on a phase of its own, spread
+        over the period (independent autopilots are not aligned, and agents sharing the
+        cores then do not all wake in the same tick); within a fleet they stay on one
+        instant, which keeps a team's images and captures together."""
+        names = list(dict.fromkeys(fleets))
+        phases = len(names) if self.cfg.fleet_phases else 1
+        tick, frame_period = self.cfg.tick_s, 1.0 / max(self.cfg.camera_rate_hz, 1e-9)
+        spread = lambda period, g: round(g % phases * period / phases / tick) * tick
+        self._frame_groups = [[i for i, f in enumerate(fleets) if f == name] for name in names]
+        for g, name in enumerate(names):
+            self._next[f"camera{g}"] = self.t_s + spread(frame_period, g)
+            for i in self._frame_groups[g]:
+                self.autopilots[i].set_stream_phase(spread(FASTEST_STREAM_S, g))
 
     def _autopilot(self, i: int) -> Autopilot:
         c, host = self.cfg, "127.0.0.1"
@@ -202,12 +220,14 @@ class World:
                 msg = UwbRange(t_s=self.t_s, uav_a=i + 1, uav_b=j + 1, range_m=r)
                 self._uwb_pubs[i].put(msg)
                 self._uwb_pubs[j].put(msg)
-        if self._cam_pubs and self._due("camera", self.cfg.camera_rate_hz):
-            self._publish_frames()
+        for g, vehicles in enumerate(self._frame_groups):
+            if self._cam_pubs and self._due(f"camera{g}", self.cfg.camera_rate_hz):
+                self._publish_frames(vehicles)
 
-    def _publish_frames(self) -> None:
+    def _publish_frames(self, vehicles: list[int]) -> None:
         s = self.quads.state
-        for i, pub in enumerate(self._cam_pubs):
+        for i in vehicles:
+            pub = self._cam_pubs[i]
             if not pub.has_subscribers or s.pos[i, 2] > -2.0:
                 continue
             if self._renderer is None:

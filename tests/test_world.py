@@ -67,3 +67,22 @@ def test_uwb_ranges_stay_within_a_team(tmp_path):
     w.run(threading.Event(), sim_duration_s=1.0)
     w.close()
     assert {(m.uav_a, m.uav_b) for k, m in bus.sent if "uwb" in k} == {(1, 2), (3, 4)}, "teams of two"
+
+
+def test_each_fleet_streams_on_its_own_phase_and_a_fleet_on_one_instant(world):
+    """Telemetry and frames of fleet b come half a period after fleet a's; fleet a's two
+    vehicles stay on the same instants."""
+    world.attach_bus(StandInBus(), [Keys("a"), Keys("a"), Keys("b")])
+    sent, frames = {1: [], 2: [], 3: []}, []
+    for ap in world.autopilots:
+        ap.links[0].send = lambda msg, uav=ap.sysid: sent[uav].append((world.t_s, msg.get_type()))
+    world._publish_frames = lambda vehicles: frames.append((world.t_s, tuple(vehicles)))
+    world.run(threading.Event(), sim_duration_s=1.0)
+    position_times = {u: np.array([t for t, kind in sent[u] if kind == "LOCAL_POSITION_NED"]) for u in sent}
+    frame_times = {v: np.array([t for t, vehicles in frames if vehicles == v][1:]) for v in ((0, 1), (2,))}
+    past = lambda times, period: (times + 1e-6) % period
+    assert len(position_times[1]) == 20 and np.array_equal(position_times[1], position_times[2])
+    assert np.allclose(past(position_times[1], 0.05), 0.0, atol=1e-5) and len(position_times[3]) == 20
+    assert np.allclose(past(position_times[3], 0.05), 0.02, atol=1e-5), "0.05 s / 2 fleets, on the 0.01 s tick"
+    assert len(frame_times[(0, 1)]) >= 4 and np.allclose(past(frame_times[(0, 1)], 0.2), 0.0, atol=1e-5)
+    assert len(frame_times[(2,)]) >= 4 and np.allclose(past(frame_times[(2,)], 0.2), 0.1, atol=1e-5)
