@@ -90,6 +90,25 @@ def test_a_follower_does_not_take_an_order_that_came_too_late_to_acknowledge():
     assert ex.decide(ob(order(10.6))).phase == "capturing", "an order with time enough is taken"
 
 
+def test_a_follower_leaves_the_margin_of_its_leaders_recent_stalls_for_its_word():
+    """Heard 0.1 s late now, but 0.9 s late in a stall 10 s ago: an order with 0.5 s left
+    could not be acknowledged in time through another such stall, so it is not taken."""
+    from protocol.messages import CaptureOrder, PredictedTrajectory
+    plan = make_plan(load_scene(DATA / "one_building.yaml"))
+    ex = MissionExecutor("follower", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
+                                                                  TransitionLimits()))
+    ex.phase = "transit"
+    order = lambda t: CaptureOrder(mission_id="m1", step=0, constellation=plan.order[0], capture_t_s=t)
+    phases = []
+    for t, age, o in ((10.0, 0.9, None), (15.0, 0.1, None), (20.0, 0.1, order(20.5)), (31.0, 0.1, order(31.5))):
+        pred = PredictedTrajectory(uav_id=1, t0_s=t - age, dt_s=0.05, step=0, down_m=-30.0, yaw_deg=0.0,
+                                   states=np.zeros((10, 6)), formation=np.zeros((10, 3)))
+        phases.append(ex.decide(Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, leader_prediction=pred,
+                                            capture_order=o)).phase)
+    assert phases[2] != "capturing", "not taken"
+    assert phases[3] == "capturing", "taken once the stall is 20 s past"
+
+
 def test_the_executor_flies_the_planned_dip():
     from conftest import DATA
 

@@ -33,6 +33,7 @@ class HorizontalKalman:
         self.R = np.diag([cfg.position_noise_m ** 2, cfg.velocity_noise_m_s ** 2] * 2)
         self.x: np.ndarray | None = None
         self.P = np.eye(6)
+        self._I = np.eye(6)
         self.t_s: float | None = None
 
     def forget(self) -> None:
@@ -63,7 +64,7 @@ class HorizontalKalman:
         S = self.H @ self.P @ self.H.T + R
         K = self.P @ self.H.T @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        self.P = (np.eye(6) - K @ self.H) @ self.P
+        self.P = (self._I - K @ self.H) @ self.P
         return self.x.copy()
 
 

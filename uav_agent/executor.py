@@ -25,7 +25,7 @@ from protocol.transition import Transition, wrap_rad
 
 from . import trajectory
 
-AGE_WINDOW_S = 5.0             # the follower state's recent ages, for the capture lead
+AGE_WINDOW_S = 20.0            # the peers' recent message ages, for the capture lead and an order's margin
 FRESH_S = 0.5                  # the follower is holding only on a state younger than this (or
                                # twice its worst recent age, on a slower link)
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
@@ -41,6 +41,25 @@ HOME_WAIT_S = 20.0             # the leader lands without a follower's word afte
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 
+
+
+class RecentAges:
+    """The worst age of a peer's messages on arrival over the last AGE_WINDOW_S: its
+    delay plus its period, and the stalls of a lossy link (a lost packet's
+    retransmission holds up all behind it). Ages of LEAD_MAX_S / 2 and more are an
+    outage, not a delay."""
+
+    def __init__(self) -> None:
+        self._ages: deque[tuple[float, float]] = deque()
+
+    def note(self, t_s: float, age_s: float) -> None:
+        if age_s < LEAD_MAX_S / 2:
+            self._ages.append((t_s, age_s))
+        while self._ages and t_s - self._ages[0][0] > AGE_WINDOW_S:
+            self._ages.popleft()
+
+    def worst_s(self) -> float:
+        return max((age for _, age in self._ages), default=0.0)
 
 @dataclass
 class Observation:
@@ -143,7 +162,8 @@ class MissionExecutor:
         self.fence_hold: np.ndarray | None = None   # where it holds at the fence
         self.leg: Transition | None = None
         self.leg_step = -1
-        self.follower_ages: deque[tuple[float, float]] = deque()
+        self.follower_ages = RecentAges()             # leader: its followers' states
+        self.leader_ages = RecentAges()               # follower: its leader's predictions
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
@@ -567,9 +587,7 @@ class MissionExecutor:
         """How old the followers' states are on arrival: their delay plus their period."""
         ages = [ob.t_s - f.t_s for f in self._followers(ob) if f is not None and ob.t_s - f.t_s < LEAD_MAX_S / 2]
         if ages:
-            self.follower_ages.append((ob.t_s, max(ages)))
-        while self.follower_ages and ob.t_s - self.follower_ages[0][0] > AGE_WINDOW_S:
-            self.follower_ages.popleft()
+            self.follower_ages.note(ob.t_s, max(ages))
 
     def _capture_lead_s(self) -> float:
         """Agree the capture moment far enough ahead for the order to reach the
@@ -578,7 +596,7 @@ class MissionExecutor:
         return max(self.cfg.mission.capture_lead_s, 2.0 * self._worst_follower_age_s())
 
     def _worst_follower_age_s(self) -> float:
-        return max((age for _, age in self.follower_ages), default=0.0)
+        return self.follower_ages.worst_s()
 
     def _fresh_s(self) -> float:
         """How old the follower's state may be and still count: a lost packet on a
@@ -642,12 +660,11 @@ class MissionExecutor:
         return (error_m < m.capture_position_tol_m - m.capture_position_margin_m
                 and speed_m_s < m.capture_speed_tol_m_s - m.capture_speed_margin_m_s)
 
-    @staticmethod
-    def _in_time(order: CaptureOrder, ob: Observation, pred: PredictedTrajectory | None) -> bool:
+    def _in_time(self, order: CaptureOrder, ob: Observation) -> bool:
         """An order is taken only with time left for the word that it is (this UAV's
-        state) to reach the leader before the moment: about the leader's delay to here."""
-        delay = max(ob.t_s - pred.t0_s, 0.0) if pred is not None else 0.0
-        return order.capture_t_s - ob.t_s > delay - 1e-9
+        state) to reach the leader before the moment: the leader's worst recent delay
+        to here, stalls included."""
+        return order.capture_t_s - ob.t_s > self.leader_ages.worst_s() - 1e-9
 
     def _for_this_team(self, order: CaptureOrder) -> bool:
         """An order of this mission for a step of this team (teams share the capture key)."""
@@ -678,8 +695,10 @@ class MissionExecutor:
     def _follower(self, ob: Observation, d: Decision) -> None:
         pred, lead = ob.leader_prediction, ob.leader_state
         order = ob.capture_order
+        if pred is not None:
+            self.leader_ages.note(ob.t_s, max(ob.t_s - pred.t0_s, 0.0))
         if order is not None and self._for_this_team(order) and order.step not in self.capture_done \
-                and self._in_time(order, ob, pred):
+                and self._in_time(order, ob):
             self.last_order = order
         if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
             o = self.last_order
@@ -709,8 +728,7 @@ class MissionExecutor:
                 pred.t0_s, pred.dt_s, pred.states, ob.t_s, self.cfg.period_s, self.cfg.horizon,
                 rows[:, :2] if rows is not None else offset)
         if rows is not None:
-            t_rows = pred.t0_s + pred.dt_s * np.arange(1, len(rows) + 1)
-            d.yaw_rad = wrap_rad(float(np.interp(ob.t_s, t_rows, np.unwrap(np.radians(rows[:, 2])))))
+            d.yaw_rad = trajectory.heading_at(pred.t0_s, pred.dt_s, rows[:, 2], ob.t_s)
         else:
             _, d.yaw_rad = self.pose()
         if lead is not None:

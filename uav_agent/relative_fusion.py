@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CHI2_GATE_2DOF = 11.8           # 99.7 %
+_I2 = np.eye(2)
 
 
 @dataclass(frozen=True)
@@ -53,17 +54,18 @@ class RelativeFilter:
         self.last_fix_t = -1e9
         self.rejected_in_row = 0
         self.accepted = self.rejected = 0
-        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)
+        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)   # (t, r less the corrections then)
+        self._corrections = np.zeros(2)               # the fixes' corrections since the record began
 
     def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> None:
         """Move the estimate to t_s with the relative velocity (follower minus leader)."""
         if self.r is not None and self.t_s is not None and t_s > self.t_s:
             dt = t_s - self.t_s
             self.r = self.r + np.asarray(rel_velocity_ne, float) * dt
-            self.P = self.P + np.eye(2) * self.cfg.velocity_sigma_m_s ** 2 * dt
+            self.P = self.P + _I2 * self.cfg.velocity_sigma_m_s ** 2 * dt
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
         if self.r is not None:
-            self._history.append((self.t_s, self.r.copy()))
+            self._history.append((self.t_s, self.r - self._corrections))
 
     def fix(self, t_fix_s: float, rel_ne: np.ndarray) -> bool:
         """Fold in a relative fix of time t_fix_s; whether it was accepted."""
@@ -73,7 +75,7 @@ class RelativeFilter:
             return True
         then = self._at(t_fix_s)
         innovation = rel_ne - then
-        S = self.P + np.eye(2) * self.cfg.fix_sigma_m ** 2
+        S = self.P + _I2 * self.cfg.fix_sigma_m ** 2
         if float(innovation @ np.linalg.solve(S, innovation)) > CHI2_GATE_2DOF:
             self.rejected += 1
             self.rejected_in_row += 1
@@ -81,9 +83,10 @@ class RelativeFilter:
                 self._restart(t_fix_s, rel_ne + (self.r - then))
             return False
         K = self.P @ np.linalg.inv(S)
-        self.r = self.r + K @ innovation
-        self.P = (np.eye(2) - K) @ self.P
-        self._history = deque(((t, r + K @ innovation) for t, r in self._history), maxlen=self._history.maxlen)
+        correction = K @ innovation
+        self.r = self.r + correction
+        self.P = (_I2 - K) @ self.P
+        self._corrections = self._corrections + correction     # the record moves with it
         self.last_fix_t = max(self.last_fix_t, t_fix_s)
         self.rejected_in_row = 0
         self.accepted += 1
@@ -99,17 +102,22 @@ class RelativeFilter:
 
     def _restart(self, t_fix_s: float, rel_ne: np.ndarray) -> None:
         self.r = rel_ne.copy()
-        self.P = np.eye(2) * self.cfg.fix_sigma_m ** 2
+        self.P = _I2 * self.cfg.fix_sigma_m ** 2
         self._history.clear()
+        self._corrections = np.zeros(2)
         self.t_s = max(self.t_s or t_fix_s, t_fix_s)
         self.last_fix_t = t_fix_s
         self.rejected_in_row = 0
         self.accepted += 1
 
     def _at(self, t_s: float) -> np.ndarray:
-        """The estimate as it was at t_s (the oldest or newest one outside the record)."""
+        """The estimate as it was at t_s, corrected since (the first one recorded at or
+        after t_s; the oldest or the present one outside the record)."""
         if not self._history or t_s >= self._history[-1][0]:
             return self.r
-        times = np.array([t for t, _ in self._history])
-        k = int(np.clip(np.searchsorted(times, t_s), 0, len(times) - 1))
-        return self._history[k][1]
+        then = self._history[0][1]
+        for t, r in reversed(self._history):           # a fix is a fraction of a second old
+            if t < t_s:
+                break
+            then = r
+        return then + self._corrections

@@ -66,10 +66,19 @@ class FollowerLocalizer:
             self._estimated_down.append((t_s, down_m - (s.down_m + s.vd_m_s * (t_s - s.t_s))))
 
     def _estimated_down_at(self, t_s: float) -> float | None:
+        """The estimates' height difference at t_s, interpolated (held beyond the
+        record, None more than 0.1 s outside it)."""
         h = self._estimated_down
         if not h or not h[0][0] - 0.1 <= t_s <= h[-1][0] + 0.1:
             return None
-        return float(np.interp(t_s, [t for t, _ in h], [d for _, d in h]))
+        later = None
+        for t, d in reversed(h):                       # t_s is this step's or a recent fix's
+            if t <= t_s:
+                if later is None or later[0] <= t:
+                    return d
+                return d + (later[1] - d) * (t_s - t) / (later[0] - t)
+            later = (t, d)
+        return h[0][1]
 
     def _fold_height(self, t_fix: float, measured_down_m: float) -> bool:
         """Whether a fix's height difference is plausible: within the gate of the altitude
@@ -150,7 +159,7 @@ class FollowerLocalizer:
         down = math.nan if down is None else float(down)
         pair = {self.uav_id, self.leader_id}
         recent = [r.range_m for r in list(self.ranges) if {r.uav_a, r.uav_b} == pair and 0 <= t_s - r.t_s <= UWB_WINDOW_S]
-        uwb = float(np.mean(recent)) if recent else math.nan
+        uwb = sum(recent) / len(recent) if recent else math.nan
         self._fused_log.row(f"{t_s:.3f}", float(rel[0]), float(rel[1]), LOCALIZATION.index(source), down, uwb)
 
     def _lead_of_step(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:

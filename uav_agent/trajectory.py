@@ -9,8 +9,11 @@
 """
 from __future__ import annotations
 
+import math
 
 import numpy as np
+
+from protocol.transition import wrap_rad
 
 
 def straight_line(pos_ne: np.ndarray, target_ne: np.ndarray, speed_m_s: float, period_s: float,
@@ -59,6 +62,17 @@ def prediction_at(t0_s: float, dt_s: float, states: np.ndarray, t_s: float) -> t
             states[0, 2:4] - states[0, 4:6] * back
     return (np.array([np.interp(t_s, t_rows, states[:, c]) for c in (0, 1)]),
             np.array([np.interp(t_s, t_rows, states[:, c]) for c in (2, 3)]))
+
+
+def heading_at(t0_s: float, dt_s: float, headings_deg: np.ndarray, t_s: float) -> float:
+    """A heading (rad, wrapped) of rows at t0 + k dt, k = 1.., at t_s: linear between
+    the two rows around it the shorter way round (the first and last held outside)."""
+    u = min(max((t_s - t0_s) / dt_s - 1.0, 0.0), len(headings_deg) - 1.0)
+    i = min(int(u), len(headings_deg) - 2) if len(headings_deg) > 1 else 0
+    a = math.radians(float(headings_deg[i]))
+    if len(headings_deg) == 1:
+        return wrap_rad(a)
+    return wrap_rad(a + (u - i) * wrap_rad(math.radians(float(headings_deg[i + 1])) - a))
 
 
 def hold_reference(target_ne: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
