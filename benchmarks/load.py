@@ -244,7 +244,7 @@ def main() -> None:
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     p.add_argument("--streams", choices=("phased", "aligned", "both"), default="phased",
-                   help="the fleets' telemetry each on its own phase (the simulator's default), all aligned "
+                   help="each team's telemetry on its own phase (the simulator's default), all aligned "
                         "(mc-sim --aligned-streams), or both one after the other")
     args = p.parse_args()
     timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
@@ -252,7 +252,7 @@ def main() -> None:
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
     for streams in (("phased", "aligned") if args.streams == "both" else (args.streams,)):
-        print(f"{args.pairs} pairs, each fleet's streams {'on its own phase' if streams == 'phased' else 'aligned'}:")
+        print(f"{args.pairs} pairs, each team's streams {'on its own phase' if streams == 'phased' else 'aligned'}:")
         sim = timing + (["--aligned-streams"] if streams == "aligned" else [])
         load = measure(args.pairs, args.sim_seconds, agent_options, Path(args.scene), sim)
         report(load)

@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a PX4 parameter's value at boot, on every vehicle (repeatable; docs/mavlink.md lists them)")
     p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ", help="downward-camera frame rate")
     p.add_argument("--aligned-streams", action="store_true",
-                   help="every fleet's telemetry and frames on the same instants (default: each fleet on a phase "
+                   help="every team's telemetry and frames on the same instants (default: each team on a phase "
                         "of its own, spread over the period)")
     p.add_argument("--boot-stagger", type=float, default=3.0, metavar="S",
                    help="vehicle N booted (N - 1) x S before the simulation started: each has its own time_boot_ms "
@@ -102,7 +102,7 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,
-                    boot_stagger_s=args.boot_stagger, fleet_phases=not args.aligned_streams,
+                    boot_stagger_s=args.boot_stagger, team_phases=not args.aligned_streams,
                     pad_heights_m=_pad_heights(args.pad_heights), team_size=views,
                     battery=battery, battery_charge=args.battery_charge, scene=scene)
     try:

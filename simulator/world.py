@@ -56,7 +56,7 @@ class SimConfig:
     signing_key: bytes | None = None     # MAVLink 2 signing on every link
     origin: Origin = PX4_SITL_HOME       # the mission frame's origin on the ground (the scene's origin)
     boot_stagger_s: float = 3.0          # vehicle N booted (N - 1) x this before the world's clock started
-    fleet_phases: bool = True            # each fleet's streams on a phase of its own (False: all aligned)
+    team_phases: bool = True             # each team's streams on a phase of its own (False: all aligned)
     pad_heights_m: tuple[float, ...] = ()   # each vehicle's take-off pad above the ground (default 0)
     team_size: int = 2                   # the scene's views: UWB ranges within consecutive teams of this many
     battery: BatterySpec = field(default_factory=BatterySpec)
@@ -106,26 +106,29 @@ class World:
     def attach_bus(self, bus, keys_of_vehicle: list) -> None:
         """Start publishing UWB ranges and camera frames on ``bus`` (may come late),
         each vehicle's under its own fleet's keys; UWB ranges only within a team (each
-        fleet's vehicles in consecutive teams of the scene's views)."""
+        fleet's vehicles in consecutive teams of the scene's views), each team's streams
+        on its own phase."""
         fleets = [k.fleet for k in keys_of_vehicle]
         self._team_of = [(f, fleets[:i].count(f) // self.cfg.team_size) for i, f in enumerate(fleets)]
-        self._phase_fleets(fleets)
+        self._phase_teams()
         self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
         self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
 
-    def _phase_fleets(self, fleets: list[str]) -> None:
-        """Each fleet's vehicles stream telemetry and frames on a phase of its own, spread
+    def _phase_teams(self) -> None:
+        """Each team's vehicles stream telemetry and frames on a phase of its own, spread
         over the period (independent autopilots are not aligned, and agents sharing the
-        cores then do not all wake in the same tick); within a fleet they stay on one
-        instant, which keeps a team's images and captures together."""
-        names = list(dict.fromkeys(fleets))
-        phases = len(names) if self.cfg.fleet_phases else 1
+        cores then do not all wake in the same tick); within a team they stay on one
+        instant, which keeps its images and captures together. In lockstep all are
+        aligned: the world waits for every agent at each period's boundary anyway, and a
+        setpoint must come back before the world goes on."""
+        teams = list(dict.fromkeys(self._team_of))
+        phases = len(teams) if self.cfg.team_phases and not self.cfg.lockstep else 1
         tick, frame_period = self.cfg.tick_s, 1.0 / max(self.cfg.camera_rate_hz, 1e-9)
         spread = lambda period, g: round(g % phases * period / phases / tick) * tick
-        self._frame_groups = [[i for i, f in enumerate(fleets) if f == name] for name in names]
-        for g, name in enumerate(names):
+        self._frame_groups = [[i for i, t in enumerate(self._team_of) if t == team] for team in teams]
+        for g, vehicles in enumerate(self._frame_groups):
             self._next[f"camera{g}"] = self.t_s + spread(frame_period, g)
-            for i in self._frame_groups[g]:
+            for i in vehicles:
                 self.autopilots[i].set_stream_phase(spread(FASTEST_STREAM_S, g))
 
     def _autopilot(self, i: int) -> Autopilot:

@@ -69,9 +69,9 @@ def test_uwb_ranges_stay_within_a_team(tmp_path):
     assert {(m.uav_a, m.uav_b) for k, m in bus.sent if "uwb" in k} == {(1, 2), (3, 4)}, "teams of two"
 
 
-def test_each_fleet_streams_on_its_own_phase_and_a_fleet_on_one_instant(world):
-    """Telemetry and frames of fleet b come half a period after fleet a's; fleet a's two
-    vehicles stay on the same instants."""
+def test_each_team_streams_on_its_own_phase_and_a_team_on_one_instant(world):
+    """Telemetry and frames of fleet b's team come half a period after fleet a's; that
+    team's two vehicles stay on the same instants."""
     world.attach_bus(StandInBus(), [Keys("a"), Keys("a"), Keys("b")])
     sent, frames = {1: [], 2: [], 3: []}, []
     for ap in world.autopilots:
@@ -86,3 +86,19 @@ def test_each_fleet_streams_on_its_own_phase_and_a_fleet_on_one_instant(world):
     assert np.allclose(past(position_times[3], 0.05), 0.02, atol=1e-5), "0.05 s / 2 fleets, on the 0.01 s tick"
     assert len(frame_times[(0, 1)]) >= 4 and np.allclose(past(frame_times[(0, 1)], 0.2), 0.0, atol=1e-5)
     assert len(frame_times[(2,)]) >= 4 and np.allclose(past(frame_times[(2,)], 0.2), 0.1, atol=1e-5)
+
+
+def test_the_teams_of_one_fleet_stream_on_phases_of_their_own(tmp_path):
+    w = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0), (0.0, 20.0), (0.0, 30.0)), team_size=2,
+                        port_offset=free_tcp_port() % 2000 + 7000, gcs_link=False, speed=200.0,
+                        noise=NoiseSettings.off(), out_dir=str(tmp_path)))
+    w.attach_bus(StandInBus(), [Keys("a")] * 4)
+    phases = [ap.stream_phase_s for ap in w.autopilots]
+    w.close()
+    assert phases[0] == phases[1] == 0.0 and phases[2] == phases[3] == pytest.approx(0.02)
+    lockstep = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0), (0.0, 20.0), (0.0, 30.0)), team_size=2,
+                               lockstep=True, port_offset=free_tcp_port() % 2000 + 9000, gcs_link=False,
+                               noise=NoiseSettings.off(), out_dir=str(tmp_path)))
+    lockstep.attach_bus(StandInBus(), [Keys("a")] * 4)
+    assert [ap.stream_phase_s for ap in lockstep.autopilots] == [0.0] * 4, "in lockstep all on the boundaries"
+    lockstep.close()
