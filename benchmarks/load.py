@@ -9,7 +9,7 @@ The simulator runs at real time (as the vehicles would fly; ``--lockstep``: as f
 the two cores allow, which saturates them by design).
 
 Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--vision process]
-     [--lockstep] [--streams phased|aligned|both]
+     [--lockstep] [--streams phased|aligned|both] [--cpu-latency-us US]
 """
 from __future__ import annotations
 
@@ -243,12 +243,15 @@ def main() -> None:
                    help="the agents' image work in its own process (default) or on their threads")
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
+    p.add_argument("--cpu-latency-us", type=int, metavar="US", help="mc-agent --cpu-latency-us")
     p.add_argument("--streams", choices=("phased", "aligned", "both"), default="phased",
                    help="each team's telemetry on its own phase (the simulator's default), all aligned "
                         "(mc-sim --aligned-streams), or both one after the other")
     args = p.parse_args()
     timing = ["--lockstep"] if args.lockstep else ["--speed", "1"]
     agent_options = ["--relloc", args.relloc, "--vision", args.vision]
+    if args.cpu_latency_us is not None:
+        agent_options += ["--cpu-latency-us", str(args.cpu_latency_us)]
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
     for streams in (("phased", "aligned") if args.streams == "both" else (args.streams,)):

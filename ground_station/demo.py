@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--relloc", choices=("on", "off"), default="on",
                    help="the follower's relative localization: downward cameras + UWB (default on; off: the "
                         "follower flies on its own GNSS and the formation is off by the bias difference)")
+    p.add_argument("--cpu-latency-us", type=int, metavar="US",
+                   help="the agents keep the CPUs' wake-up latency under US microseconds while they run "
+                        "(mc-agent --cpu-latency-us)")
     p.add_argument("--capture-images", choices=("on", "off"), default="on",
                    help="render the capture camera's images and assess them (mc-gs assess; default on)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
@@ -116,7 +119,8 @@ def run_demo(args: argparse.Namespace) -> int:
     try:
         stack.start_router()
         stack.start_sim(str(args.scene), sim_args)
-        stack.start_agents(plan, ["--relloc", args.relloc])
+        latency = [] if args.cpu_latency_us is None else ["--cpu-latency-us", str(args.cpu_latency_us)]
+        stack.start_agents(plan, ["--relloc", args.relloc, *latency])
         bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)

@@ -70,6 +70,26 @@ def run_below_others(nice: int, own_session: bool = False) -> None:
         pass
 
 
+CPU_LATENCY_FILE = Path("/dev/cpu_dma_latency")
+
+
+def hold_cpu_latency(latency_us: int, path: Path = CPU_LATENCY_FILE):
+    """Ask Linux to keep every CPU's wake-up latency under ``latency_us`` (its PM QoS
+    request: no idle state deeper than that) for as long as the returned file stays
+    open, None where that cannot be done (said in the log). An idle CPU then wakes
+    at once for a control step, at the cost of the power its deeper idle states
+    would have saved."""
+    try:
+        held = open(path, "wb", buffering=0)
+        held.write(int(latency_us).to_bytes(4, sys.byteorder, signed=True))
+    except OSError as exc:
+        log.warning("CPU wake-up latency not held: %s: %s (the CPUs keep their idle states)", path,
+                    exc.strerror or exc)
+        return None
+    log.info("CPU wake-up latency held at %d us (%s)", latency_us, path)
+    return held
+
+
 def helper_options(args: argparse.Namespace) -> list[str]:
     """The common options of a helper process started by this one: the same fleet,
     settings, zenoh configuration and log level, connected where this process connects

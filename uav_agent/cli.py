@@ -6,7 +6,7 @@ import logging
 import sys
 
 from protocol import px4
-from protocol.shell import ProcessContext, add_common_options, run_process
+from protocol.shell import ProcessContext, add_common_options, hold_cpu_latency, run_process
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true",
                    help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
                         "prediction of the same instant before it commands")
+    p.add_argument("--cpu-latency-us", type=int, metavar="US",
+                   help="while it runs, keep the CPUs' wake-up latency under US microseconds (/dev/cpu_dma_latency, "
+                        "root or a udev rule; 0: no idle states): steady control steps for power")
     add_common_options(p)
     return p
 
@@ -66,6 +69,7 @@ def serve(ctx: ProcessContext) -> int:
     bus = ctx.open_bus()
     if bus is None:
         return 0
+    latency = hold_cpu_latency(a.cpu_latency_us) if a.cpu_latency_us is not None else None
     try:
         agent.attach(bus)
         return agent.run()
@@ -86,6 +90,8 @@ def serve(ctx: ProcessContext) -> int:
                 part.close()
         if agent.formation_log is not None:
             agent.formation_log.close()
+        if latency is not None:
+            latency.close()
         bus.close()
 
 
