@@ -79,10 +79,13 @@ def hold_cpu_latency(latency_us: int, path: Path = CPU_LATENCY_FILE):
     open, None where that cannot be done (said in the log). An idle CPU then wakes
     at once for a control step, at the cost of the power its deeper idle states
     would have saved."""
+    held = None
     try:
         held = open(path, "wb", buffering=0)
         held.write(int(latency_us).to_bytes(4, sys.byteorder, signed=True))
     except OSError as exc:
+        if held is not None:
+            held.close()
         log.warning("CPU wake-up latency not held: %s: %s (the CPUs keep their idle states)", path,
                     exc.strerror or exc)
         return None

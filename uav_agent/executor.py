@@ -42,7 +42,6 @@ LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and 
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 
 
-
 class RecentAges:
     """The worst age of a peer's messages on arrival over the last AGE_WINDOW_S: its
     delay plus its period, and the stalls of a lossy link (a lost packet's
@@ -60,6 +59,7 @@ class RecentAges:
 
     def worst_s(self) -> float:
         return max((age for _, age in self._ages), default=0.0)
+
 
 @dataclass
 class Observation:
