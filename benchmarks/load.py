@@ -255,12 +255,14 @@ def main() -> None:
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
     for streams in (("phased", "aligned") if args.streams == "both" else (args.streams,)):
-        print(f"{args.pairs} pairs, each team's streams {'on its own phase' if streams == 'phased' else 'aligned'}:")
+        how = "on its own phase" if streams == "phased" else "aligned"
+        print(f"{args.pairs} pairs, each team's streams {how}:")
         sim = timing + (["--aligned-streams"] if streams == "aligned" else [])
         load = measure(args.pairs, args.sim_seconds, agent_options, Path(args.scene), sim)
         report(load)
         print(f"ratio {args.pairs} pairs / 1 pair: control step p99 {load['step_p99_ms'] / base['step_p99_ms']:.2f}, "
               f"median {load['step_median_ms'] / base['step_median_ms']:.2f}")
+
 
 if __name__ == "__main__":
     main()

@@ -15,7 +15,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import BinaryIO, Callable
 
 from .bus import DEFAULT_ROUTER, Bus, ZenohOptions, zenoh_config
 from .config import Settings, load_settings
@@ -73,7 +73,7 @@ def run_below_others(nice: int, own_session: bool = False) -> None:
 CPU_LATENCY_FILE = Path("/dev/cpu_dma_latency")
 
 
-def hold_cpu_latency(latency_us: int, path: Path = CPU_LATENCY_FILE):
+def hold_cpu_latency(latency_us: int, path: Path = CPU_LATENCY_FILE) -> BinaryIO | None:
     """Ask Linux to keep every CPU's wake-up latency under ``latency_us`` (its PM QoS
     request: no idle state deeper than that) for as long as the returned file stays
     open, None where that cannot be done (said in the log). An idle CPU then wakes

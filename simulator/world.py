@@ -224,7 +224,7 @@ class World:
                 self._uwb_pubs[i].put(msg)
                 self._uwb_pubs[j].put(msg)
         for g, vehicles in enumerate(self._frame_groups):
-            if self._cam_pubs and self._due(f"camera{g}", self.cfg.camera_rate_hz):
+            if self._due(f"camera{g}", self.cfg.camera_rate_hz):          # groups come with the bus
                 self._publish_frames(vehicles)
 
     def _publish_frames(self, vehicles: list[int]) -> None:

@@ -51,8 +51,9 @@ class RecentAges:
     def __init__(self) -> None:
         self._ages: deque[tuple[float, float]] = deque()
 
-    def note(self, t_s: float, age_s: float) -> None:
-        if age_s < LEAD_MAX_S / 2:
+    def note(self, t_s: float, age_s: float | None) -> None:
+        """An age heard at t_s (None: none heard); the window moves on either way."""
+        if age_s is not None and age_s < LEAD_MAX_S / 2:
             self._ages.append((t_s, age_s))
         while self._ages and t_s - self._ages[0][0] > AGE_WINDOW_S:
             self._ages.popleft()
@@ -586,8 +587,7 @@ class MissionExecutor:
     def _note_follower_age(self, ob: Observation) -> None:
         """How old the followers' states are on arrival: their delay plus their period."""
         ages = [ob.t_s - f.t_s for f in self._followers(ob) if f is not None and ob.t_s - f.t_s < LEAD_MAX_S / 2]
-        if ages:
-            self.follower_ages.note(ob.t_s, max(ages))
+        self.follower_ages.note(ob.t_s, max(ages, default=None))
 
     def _capture_lead_s(self) -> float:
         """Agree the capture moment far enough ahead for the order to reach the
@@ -695,8 +695,7 @@ class MissionExecutor:
     def _follower(self, ob: Observation, d: Decision) -> None:
         pred, lead = ob.leader_prediction, ob.leader_state
         order = ob.capture_order
-        if pred is not None:
-            self.leader_ages.note(ob.t_s, max(ob.t_s - pred.t0_s, 0.0))
+        self.leader_ages.note(ob.t_s, max(ob.t_s - pred.t0_s, 0.0) if pred is not None else None)
         if order is not None and self._for_this_team(order) and order.step not in self.capture_done \
                 and self._in_time(order, ob):
             self.last_order = order

@@ -80,21 +80,23 @@ class FollowerLocalizer:
             later = (t, d)
         return h[0][1]
 
-    def _fold_height(self, t_fix: float, measured_down_m: float) -> bool:
-        """Whether a fix's height difference is plausible: within the gate of the altitude
-        estimates' difference at the fix's own time (a fix both estimates contradict is
-        wrong, whatever its checks said). A plausible one enters the medians of the
-        measured difference and of the estimates' bias against it (a bias drifts slowly;
-        the UAVs' climbs do not enter it)."""
+    def _fold_height(self, t_fix: float, measured_down_m: float) -> float | None:
+        """The height difference to take a fix with, or None if the fix's own is not
+        plausible: farther than the gate from the altitude estimates' difference at the
+        fix's time (a fix both estimates contradict is wrong, whatever its checks said).
+        A plausible one enters the medians of the measured difference and of the
+        estimates' bias against it (a bias drifts slowly; the UAVs' climbs do not enter
+        it); see :meth:`height_difference_at`."""
         estimated = self._estimated_down_at(t_fix)
         if estimated is not None and abs(estimated - measured_down_m) > self.fusion.height_gate_m:
-            return False
+            return None
         self._measured_downs.append(measured_down_m)
         self.down_m = float(np.median(self._measured_downs))
-        if estimated is not None:
-            self._bias_samples.append(estimated - measured_down_m)
-            self.height_bias_m = float(np.median(self._bias_samples))
-        return True
+        if estimated is None:                         # no estimates then: the fixes' median
+            return self.down_m
+        self._bias_samples.append(estimated - measured_down_m)
+        self.height_bias_m = float(np.median(self._bias_samples))
+        return estimated - self.height_bias_m
 
     def height_difference_at(self, t_s: float) -> float | None:
         """Follower minus leader, down: the estimates' difference at t_s less its bias,
@@ -120,8 +122,8 @@ class FollowerLocalizer:
             fixes, self.fixes = list(self.fixes), deque()
         for fix in fixes:
             rel = np.array([fix.rel_north_m, fix.rel_east_m, fix.rel_down_m])
-            plausible = fix.valid and self._fold_height(fix.t_s, fix.rel_down_m)
-            used = plausible and self.filter.fix(fix.t_s, horizontal_fix(rel, self.height_difference_at(fix.t_s)))
+            down = self._fold_height(fix.t_s, fix.rel_down_m) if fix.valid else None
+            used = down is not None and self.filter.fix(fix.t_s, horizontal_fix(rel, down))
             if self._fixes_log:
                 self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used)))
         return self.filter.state(t_s) if lead is not None else "gnss"
