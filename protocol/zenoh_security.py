@@ -56,11 +56,14 @@ def acl(fleet: str, agents: list[int]) -> dict:
         # the simulator: speaks only for the sensors it simulates
         _allow("sim-speaks", "ingress", ["put"], [f"{r}/sim/**"]),
         _allow("sim-alive", "ingress", ["liveliness_token"], [f"{r}/alive/sim/**"]),
+        # ... and, in lockstep, waits for the visions' answers to its frames
+        _allow("sim-awaits", "ingress", ["declare_subscriber"], [f"{r}/uav/*/features", f"{r}/uav/*/relative_fix"]),
+        _allow("sim-answered", "egress", ["put"], [f"{r}/uav/*/features", f"{r}/uav/*/relative_fix"]),
     ]
     subjects = [{"id": "gs", "usernames": ["gs"]}, {"id": "sim", "usernames": ["sim"]}]
     shared = ["see-declarations", "watch-liveliness", "hear-liveliness"]
     policies = [{"rules": shared + [x["id"] for x in rules if x["id"].startswith("gs-")], "subjects": ["gs"]},
-                {"rules": shared + ["sim-speaks", "sim-alive"], "subjects": ["sim"]}]
+                {"rules": shared + [x["id"] for x in rules if x["id"].startswith("sim-")], "subjects": ["sim"]}]
     for i in agents:
         own = f"{r}/uav/{i}"
         mine = [

@@ -16,7 +16,7 @@ from protocol import px4
 from protocol.downward_camera import DownwardCamera
 from protocol.geodesy import PX4_SITL_HOME, LocalFrame, origin_at
 from protocol.scene import Origin, Scene
-from protocol.messages import DownwardFrame, UwbRange
+from protocol.messages import DownwardFrame, FeatureSet, RelativeFixReport, UwbRange
 
 from .autopilot import FASTEST_STREAM_S, Autopilot, AutopilotSettings, Capture, VehicleView
 from .battery import Batteries, BatterySpec
@@ -94,6 +94,10 @@ class World:
         self.captures = CaptureWriter(cfg.out_dir, cfg.scene, cfg.seed) if cfg.out_dir and cfg.scene else None
         self.lockstep_misses = 0
         self.lockstep_waits = 0
+        self.vision_misses = 0
+        self._vision_answered: dict[int, float] = {}       # vehicle index: its vision's newest frame answered
+        self._vision_heard = Event()
+        self._frames_out: dict[int, tuple[float, list[int]]] = {}   # team: the frames' time and vehicles
         self._local_views: list[VehicleView] = []
         self._next = {"truth": 0.0, "uwb": 0.0, "lockstep": 0.0, "battery": 0.0}
         self._bias_history: deque[np.ndarray] = deque(maxlen=int(BIAS_WINDOW_S * cfg.truth_rate_hz))
@@ -113,6 +117,11 @@ class World:
         self._phase_teams()
         self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
         self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
+        if self.cfg.lockstep:
+            for i, k in enumerate(keys_of_vehicle):
+                heard = lambda msg, i=i: self._on_vision_answer(i, msg.t_s)
+                bus.subscribe(k.features(i + 1), FeatureSet, heard, inline=True)
+                bus.subscribe(k.relative_fix(i + 1), RelativeFixReport, heard, inline=True)
 
     def _phase_teams(self) -> None:
         """Each team's vehicles stream telemetry and frames on a phase of its own, spread
@@ -225,14 +234,21 @@ class World:
                 self._uwb_pubs[j].put(msg)
         for g, vehicles in enumerate(self._frame_groups):
             if self._due(f"camera{g}", self.cfg.camera_rate_hz):          # groups come with the bus
-                self._publish_frames(vehicles)
+                if self.cfg.lockstep:
+                    self._await_vision(g)
+                sent = self._publish_frames(vehicles)
+                if sent == vehicles:
+                    self._frames_out[g] = (self.t_s, sent)
 
-    def _publish_frames(self, vehicles: list[int]) -> None:
-        s = self.quads.state
+    def _publish_frames(self, vehicles: list[int]) -> list[int]:
+        """Render and publish the vehicles' downward frames (those subscribed to and
+        above 2 m); the vehicles sent one."""
+        s, sent = self.quads.state, []
         for i in vehicles:
             pub = self._cam_pubs[i]
             if not pub.has_subscribers or s.pos[i, 2] > -2.0:
                 continue
+            sent.append(i)
             if self._renderer is None:
                 self._renderer = GroundRenderer(self.cfg.camera, seed=self.cfg.seed)
             image = self._renderer.render(s.pos[i], self._euler[i])
@@ -244,6 +260,30 @@ class World:
             if self.log:
                 deg = np.degrees(self._euler[i])
                 self.log.camera.write([self.t_s, i + 1, *s.pos[i].tolist(), *map(float, deg)])
+        return sent
+
+    def _on_vision_answer(self, i: int, t_s: float) -> None:
+        self._vision_answered[i] = max(t_s, self._vision_answered.get(i, -math.inf))
+        self._vision_heard.set()
+
+    def _await_vision(self, g: int) -> None:
+        """Lockstep: before team ``g``'s next frames, wait until every vision it sent
+        the last ones to (the whole team) answered them: the leader's features, each
+        follower's fix. The visions are part of the vehicles' computers, which the world
+        waits for, so their fixes keep the rate they have in real time however busy the
+        machine. Bounded by the lockstep wait; a miss is counted."""
+        sent = self._frames_out.pop(g, None)
+        if sent is None:
+            return
+        t_s, vehicles = sent
+        deadline = time.monotonic() + self.cfg.lockstep_wait_s
+        while any(self._vision_answered.get(i, -math.inf) < t_s - 1e-9 for i in vehicles):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self.vision_misses += 1
+                return
+            self._vision_heard.wait(min(left, 0.01))
+            self._vision_heard.clear()
 
     def swap_refusal(self, i: int) -> str:
         """Why vehicle ``i``'s pack cannot be swapped now ('' if it can): only on the ground, disarmed."""
@@ -320,6 +360,7 @@ class World:
 
     def stats(self) -> dict:
         return {"t_s": self.t_s, "lockstep_waits": self.lockstep_waits, "lockstep_misses": self.lockstep_misses,
+                "vision_misses": self.vision_misses,
                 "rejected": {ap.sysid: dict(ap.rejected) for ap in self.autopilots},
                 "bad_packets": {ap.sysid: sum(l.bad_packets for l in ap.links) for ap in self.autopilots},
                 "unsigned_rejected": {ap.sysid: sum(l.unsigned_rejected for l in ap.links)

@@ -3,6 +3,7 @@ fixes and their filter, in process on a stand-in bus (rendered frames, a UWB ran
 leader's state)."""
 import dataclasses
 import math
+import threading
 import time
 
 import numpy as np
@@ -13,7 +14,7 @@ from protocol.keys import Keys
 from protocol.messages import DownwardFrame, RelativeFixReport, UavState, UwbRange
 from simulator.camera import GroundRenderer
 from uav_agent.relative_localization import FollowerLocalizer
-from uav_agent.vision import FollowerFixes, LeaderFeatures
+from uav_agent.vision import FollowerFixes, LatestWorker, LeaderFeatures
 
 from conftest import wait_for
 
@@ -88,13 +89,15 @@ def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
     assert (tmp_path / "localization.csv").read_text().splitlines()[1].split(",")[3] == "1", "state index of relative"
 
 
-def test_without_a_range_there_is_no_fix_and_without_the_leader_no_position(pair):
+def test_without_a_range_the_fix_is_refused_and_without_the_leader_no_position(pair):
+    """The frame is answered all the same (a lockstep world waits for the answer)."""
     bus, leader, follower = pair
     renderer = GroundRenderer(CAM)
     bus.deliver(KEYS.camera(2), _frame(renderer, 2, 5.0, np.array([0.0, 6.0, -50.0]), np.zeros(3)))
     bus.deliver(KEYS.camera(1), _frame(renderer, 1, 5.0, np.array([0.0, 0.0, -50.0]), np.zeros(3)))
-    time.sleep(0.5)
-    assert not follower.fixes
+    assert wait_for(lambda: len(follower.fixes) == 1, 5.0)
+    fix = follower.fixes[0]
+    assert fix.t_s == 5.0 and not fix.valid and "no UWB range" in fix.reason
     assert follower.update(5.0, np.zeros(2)) == "gnss" and follower.position(5.0) is None
 
 
@@ -162,3 +165,19 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
     assert follower.filter.accepted == 3 and follower.down_m == pytest.approx(-0.15)
     assert np.linalg.norm(follower.position(t) - np.array([0.0, 6.0])) < 0.01
     assert [r.split(",")[-1] for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]] == ["0", "1", "1", "1"]
+
+
+def test_a_busy_worker_keeps_the_newest_item_of_each_slot():
+    """An own frame waiting behind a busy worker is not replaced by the leader's features
+    that came after it; a newer frame does replace it."""
+    busy, done = threading.Event(), []
+    worker = LatestWorker("test", lambda item: (busy.wait(2.0) if item == "first" else None, done.append(item)))
+    worker.put("first", "frame")
+    time.sleep(0.05)
+    worker.put("old frame", "frame")
+    worker.put("new frame", "frame")
+    worker.put("features", "leader")
+    busy.set()
+    assert wait_for(lambda: len(done) == 3, 2.0)
+    worker.stop()
+    assert done == ["first", "new frame", "features"]

@@ -4,7 +4,7 @@ import pytest
 
 from protocol.downward_camera import DownwardCamera
 from simulator.camera import GroundRenderer
-from uav_agent.relative_pose import extract, match, relative_position
+from uav_agent.relative_pose import _epipolar_cost, _epipolar_costs, _turned, extract, match, relative_position
 
 pytestmark = pytest.mark.unit
 
@@ -73,3 +73,12 @@ def test_degenerate_cases_are_rejected(renderer):
     assert not near.valid and "baseline" in near.reason                        # near-zero baseline
     ok = fix_for(renderer, pl, np.array([6.0, 0.0, 0.0]), level, level, rng)
     assert ok.valid                          # jumps: tests/test_relative_fusion.py (the filter's gate)
+
+
+def test_the_heading_search_costs_all_turns_at_once_as_one_at_a_time():
+    rng = np.random.default_rng(4)
+    unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)
+    r1, r2 = unit(rng.normal(size=(200, 3)) + [0, 0, 3]), unit(rng.normal(size=(200, 3)) + [0, 0, 3])
+    yaws = np.radians(np.arange(-10.0, 10.5, 1.0))
+    one_by_one = [_epipolar_cost(np.cross(r1, _turned(r2, y))) for y in yaws]
+    assert np.allclose(_epipolar_costs(r1, r2, yaws), one_by_one, rtol=1e-9, atol=1e-15)

@@ -264,5 +264,8 @@ def test_a_whole_mission_flies_on_the_fleets_allow_list(stack):
         assert sorted(e.constellation for e in captures if e.uav_id == 1) == sorted(plan.order)
         assert any("localization relative" in e.detail for e in events if e.uav_id == 2), \
             "the follower's features, frames and ranges flowed: it flew on relative localization"
+        stack.stop("sim")
+        sim = json.loads((stack.out_dir / "sim.json").read_text())
+        assert sim["vision_misses"] <= 2, "the simulator heard the visions' answers to its frames"
     finally:
         gs_bus.close()

@@ -1,6 +1,8 @@
 """simulator/world.py: the world loop in process (no agents): truth at its rate, UWB
 within a fleet, frames only for vehicles in the air and subscribed to."""
 import csv
+import time
+import types
 import threading
 
 import numpy as np
@@ -28,6 +30,9 @@ class StandInBus:
 
     def publisher(self, key, cls):
         return Recorder(key, self.sent)
+
+    def subscribe(self, key, cls, handler, inline=False):
+        pass
 
 
 @pytest.fixture
@@ -102,3 +107,44 @@ def test_the_teams_of_one_fleet_stream_on_phases_of_their_own(tmp_path):
     lockstep.attach_bus(StandInBus(), [Keys("a")] * 4)
     assert [ap.stream_phase_s for ap in lockstep.autopilots] == [0.0] * 4, "in lockstep all on the boundaries"
     lockstep.close()
+
+
+class AnsweringBus(StandInBus):
+    """Visions that answer each frame ``delay_s`` after it (or never: None)."""
+    def __init__(self, delay_s):
+        super().__init__()
+        self.delay_s, self.handlers, self.instants = delay_s, {}, 0
+
+    def subscribe(self, key, cls, handler, inline=False):
+        self.handlers[key] = handler
+
+    def frames(self, world, vehicles):
+        t = world.t_s
+        self.instants += 1
+        for i in vehicles:
+            if self.delay_s is not None:
+                answer = lambda i=i: self.handlers[Keys("a").features(i + 1)](types.SimpleNamespace(t_s=t))
+                threading.Timer(self.delay_s, answer).start()
+        return list(vehicles)
+
+
+@pytest.mark.parametrize("delay_s", [0.03, None])
+def test_in_lockstep_the_world_waits_for_the_visions_answers(tmp_path, delay_s):
+    """Before a team's next frames the world waits (bounded) until every vision answered
+    the last ones; a vision that never answers costs one bounded wait per frame."""
+    w = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0)), lockstep=True, lockstep_wait_s=0.1,
+                        port_offset=free_tcp_port() % 2000 + 11000, gcs_link=False, noise=NoiseSettings.off(),
+                        out_dir=str(tmp_path)))
+    bus = AnsweringBus(delay_s)
+    w.attach_bus(bus, [Keys("a")] * 2)
+    w._publish_frames = lambda vehicles: bus.frames(w, vehicles)
+    t0 = time.monotonic()
+    w.run(threading.Event(), sim_duration_s=1.0)
+    wall_s = time.monotonic() - t0
+    w.close()
+    waits = bus.instants - 1
+    assert waits >= 4, "frames every 0.2 s"
+    if delay_s is None:
+        assert w.vision_misses == waits and wall_s >= waits * 0.1, "each frame after the first waited its bound"
+    else:
+        assert w.vision_misses == 0 and wall_s >= waits * delay_s, "each frame after the first waited for the answer"

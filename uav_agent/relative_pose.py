@@ -118,9 +118,11 @@ def _signed_direction(r1: np.ndarray, r2: np.ndarray, normals: np.ndarray) -> tu
     keep = residual < np.sin(np.radians(MAX_RESIDUAL_DEG)) + np.median(residual) * 3
     if keep.sum() >= MIN_INLIERS:
         t = _direction(normals[keep])
-    lam = np.array([np.linalg.lstsq(np.column_stack([a, -b]), t, rcond=None)[0] for a, b in
-                    zip(r1[keep][:50], r2[keep][:50])])
-    return (-t if np.median(np.sign(lam[:, 0])) < 0 else t), int(keep.sum())
+    a, b = r1[keep], r2[keep]
+    # the leader's ray length in the least-squares fit of t = l1 a - l2 b (unit rays)
+    c = np.einsum("ij,ij->i", a, b)
+    leader_length = (a @ t - c * (b @ t)) / np.maximum(1.0 - c * c, 1e-12)
+    return (-t if np.median(np.sign(leader_length)) < 0 else t), int(keep.sum())
 
 
 def _turned(rays: np.ndarray, yaw: float) -> np.ndarray:
@@ -133,10 +135,20 @@ def _heading_error(r1: np.ndarray, r2: np.ndarray) -> float:
     the epipolar constraint: a coarse search, then a bounded refinement."""
     cost = lambda yaw: _epipolar_cost(np.cross(r1, _turned(r2, yaw)))
     step = np.radians(1.0)
-    grid = np.arange(-YAW_SEARCH_DEG, YAW_SEARCH_DEG + 0.5, 1.0)
-    best = float(np.radians(grid[int(np.argmin([cost(g) for g in np.radians(grid)]))]))
+    grid = np.radians(np.arange(-YAW_SEARCH_DEG, YAW_SEARCH_DEG + 0.5, 1.0))
+    best = float(grid[int(np.argmin(_epipolar_costs(r1, r2, grid)))])
     return float(minimize_scalar(cost, bounds=(best - step, best + step), method="bounded",
                                  options={"xatol": 1e-5}).x)
+
+
+def _epipolar_costs(r1: np.ndarray, r2: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """``_epipolar_cost`` with the follower's rays turned by each of ``yaws`` at once:
+    the smallest eigenvalue of each set of unit normals' scatter matrix."""
+    c, s = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+    turned = np.stack([c * r2[:, 0] - s * r2[:, 1], s * r2[:, 0] + c * r2[:, 1],
+                       np.broadcast_to(r2[:, 2], (len(yaws), len(r2)))], axis=-1)
+    normals = _unit_rows(np.cross(r1, turned))
+    return np.linalg.eigvalsh(np.einsum("gni,gnj->gij", normals, normals))[:, 0]
 
 
 def _epipolar_cost(normals: np.ndarray) -> float:
@@ -146,7 +158,7 @@ def _epipolar_cost(normals: np.ndarray) -> float:
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
 def _direction(normals: np.ndarray) -> np.ndarray:

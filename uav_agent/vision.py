@@ -39,32 +39,35 @@ def background_priority() -> None:
 
 
 class LatestWorker:
-    """A thread that processes only the newest item handed to it."""
+    """A thread that processes only the newest item handed to it on each slot (a
+    follower's own frame does not give way to the leader's features that came after
+    it); slots are taken in the order they were first used."""
 
     def __init__(self, name: str, fn) -> None:
-        self._fn, self._item, self._cv = fn, None, threading.Condition()
+        self._fn, self._items, self._cv = fn, {}, threading.Condition()
         self._stop = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def put(self, item) -> None:
+    def put(self, item, slot: str = "") -> None:
         with self._cv:
-            self._item = item
+            self._items[slot] = item
             self._cv.notify()
 
     def _run(self) -> None:
         background_priority()
         while True:
             with self._cv:
-                while self._item is None and not self._stop:
+                while not self._items and not self._stop:
                     self._cv.wait(0.5)
                 if self._stop:
                     return
-                item, self._item = self._item, None
-            try:
-                self._fn(item)
-            except Exception:
-                log.exception("%s failed on one item", self._thread.name)
+                items, self._items = list(self._items.values()), {}
+            for item in items:
+                try:
+                    self._fn(item)
+                except Exception:
+                    log.exception("%s failed on one item", self._thread.name)
 
     def stop(self) -> None:
         with self._cv:
@@ -110,14 +113,14 @@ class FollowerFixes:
         self.cam: DownwardCamera | None = None
         self.pub = bus.publisher(keys.relative_fix(uav_id), RelativeFixReport)
         self.worker = LatestWorker("relloc", self._process)
-        bus.subscribe(keys.camera(uav_id), DownwardFrame, self.worker.put, inline=True)
+        bus.subscribe(keys.camera(uav_id), DownwardFrame, lambda f: self.worker.put(f, "frame"), inline=True)
         bus.subscribe(keys.features(leader_id), FeatureSet, self._on_leader_set, inline=True)
         bus.subscribe(keys.uwb(uav_id), UwbRange, self.ranges.append, inline=True)
 
     def _on_leader_set(self, s: FeatureSet) -> None:
         if s.uav_id == self.leader_id:
             self.leader_sets.append(s)
-            self.worker.put(s)                     # pair it with an own frame already processed
+            self.worker.put(s, "leader")           # pair it with an own frame already processed
 
     def _process(self, item: DownwardFrame | FeatureSet) -> None:
         """An own frame (extract, then pair) or a leader feature set (pair): whichever
@@ -139,6 +142,8 @@ class FollowerFixes:
         rng = min((r for r in self.ranges if {r.uav_a, r.uav_b} == {self.uav_id, self.leader_id}),
                   key=lambda r: abs(r.t_s - t_s), default=None)
         if rng is None or abs(rng.t_s - t_s) > RANGE_TOLERANCE_S:
+            no_range = RelativeFix(np.zeros(3), 0, 0, False, f"no UWB range within {RANGE_TOLERANCE_S:g} s")
+            self.pub.put(fix_report(self.uav_id, self.leader_id, t_s, no_range))
             return
         lf = Features(leader.keypoints_px, np.frombuffer(leader.descriptors, np.uint8).reshape(-1, 32))
         a, b = match(lf, mine)
