@@ -41,7 +41,7 @@ def background_priority() -> None:
 class LatestWorker:
     """A thread that processes only the newest item handed to it on each slot (a
     follower's own frame does not give way to the leader's features that came after
-    it); slots are taken in the order they were first used."""
+    it), in the order they were handed in."""
 
     def __init__(self, name: str, fn) -> None:
         self._fn, self._items, self._cv = fn, {}, threading.Condition()
