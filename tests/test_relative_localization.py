@@ -79,6 +79,7 @@ def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
     follower.note_leader_state(UavState(uav_id=1, t_s=10.4, north_m=lead_pos[0], east_m=lead_pos[1], down_m=-50.0,
                                         vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, yaw_deg=90.0, step=0, phase="holding",
                                         pose_error_m=0.0, localization="gnss"))
+    follower.fold_fixes()                          # after the last step's setpoint
     state = follower.update(10.4, np.zeros(2))
     assert state == "relative"
     assert np.linalg.norm(follower.position(10.4) - (lead_pos[:2] + offset[:2])) < 0.3
@@ -98,6 +99,7 @@ def test_without_a_range_the_fix_is_refused_and_without_the_leader_no_position(p
     assert wait_for(lambda: len(follower.fixes) == 1, 5.0)
     fix = follower.fixes[0]
     assert fix.t_s == 5.0 and not fix.valid and "no UWB range" in fix.reason
+    follower.fold_fixes()
     assert follower.update(5.0, np.zeros(2)) == "gnss" and follower.position(5.0) is None
 
 
@@ -138,6 +140,7 @@ def test_a_climb_between_rare_fixes_does_not_bend_their_horizontal_part(pair):
                 uav_id=2, leader_id=1, t_s=t_fix, rel_north_m=0.0, rel_east_m=-2.2, rel_down_m=rel_down(t_fix),
                 matches=500, inliers=400, valid=True))
         follower.update(t, np.zeros(2))
+        follower.fold_fixes()                      # after the step's setpoint, as the agent does
     assert follower.filter.accepted == 10
     assert abs(follower.height_difference_at(t) - rel_down(t)) < 0.01
     assert np.linalg.norm(follower.position(t) - np.array([0.0, -2.2])) < 0.01
@@ -161,6 +164,7 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
                                                                 rel_east_m=e, rel_down_m=d, matches=63, inliers=34,
                                                                 valid=True))
         follower.update(t, np.zeros(2))
+        follower.fold_fixes()                      # after the step's setpoint, as the agent does
     follower.close()
     assert follower.filter.accepted == 3 and follower.down_m == pytest.approx(-0.15)
     assert np.linalg.norm(follower.position(t) - np.array([0.0, 6.0])) < 0.01

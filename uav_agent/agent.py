@@ -321,7 +321,8 @@ class Agent:
             self._publish_state(tel, r.state, yaw, Phase.IDLE, -1, 0.0)
         else:
             self._carry_out(r, tel, yaw)
-        if isinstance(self.localizer, FollowerLocalizer):                 # after the setpoint: it waits for no log
+        if isinstance(self.localizer, FollowerLocalizer):   # after the setpoint: it waits for no fix and no log
+            self.localizer.fold_fixes()
             self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
 
     def _other_teams(self, t_s: float) -> tuple[UavState, ...]:

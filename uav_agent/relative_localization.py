@@ -111,13 +111,19 @@ class FollowerLocalizer:
         self.leader_prediction = p
 
     def update(self, t_s: float, own_velocity_ne: np.ndarray) -> str:
-        """Move the relative filter to t_s and fold in the new fixes; the
-        localization state. The leader's kinematics at t_s are kept for the step's
-        ``position`` and ``record_fused`` (one lookup, one consistent value)."""
+        """Move the relative filter to t_s; the localization state. The fixes that came
+        in are folded in by ``fold_fixes``, after the step's setpoint. The leader's
+        kinematics at t_s are kept for the step's ``position`` and ``record_fused`` (one
+        lookup, one consistent value)."""
         lead = self.leader_at(t_s)
         self._step_lead = (t_s, lead)
         if lead is not None:
             self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
+        return self.filter.state(t_s) if lead is not None else "gnss"
+
+    def fold_fixes(self) -> None:
+        """Fold the fixes that came in into the filter (each at its own time: a fix
+        folded a step later gives the same estimate from then on)."""
         with self._lock:
             fixes, self.fixes = list(self.fixes), deque()
         for fix in fixes:
@@ -126,7 +132,6 @@ class FollowerLocalizer:
             used = down is not None and self.filter.fix(fix.t_s, horizontal_fix(rel, down))
             if self._fixes_log:
                 self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used)))
-        return self.filter.state(t_s) if lead is not None else "gnss"
 
     def leader_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The leader's estimated position and velocity at t_s: from its prediction
