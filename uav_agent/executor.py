@@ -593,15 +593,12 @@ class MissionExecutor:
         """Agree the capture moment far enough ahead for the order to reach the
         follower in time over a slow or lossy link (twice the follower state's worst
         recent age: a lost packet's retransmission delays the order as much)."""
-        return max(self.cfg.mission.capture_lead_s, 2.0 * self._worst_follower_age_s())
-
-    def _worst_follower_age_s(self) -> float:
-        return self.follower_ages.worst_s()
+        return max(self.cfg.mission.capture_lead_s, 2.0 * self.follower_ages.worst_s())
 
     def _fresh_s(self) -> float:
         """How old the follower's state may be and still count: a lost packet on a
         slow link stalls its stream for a while, which must not restart the hold."""
-        return min(LEAD_MAX_S / 2, max(FRESH_S, 2.0 * self._worst_follower_age_s()))
+        return min(LEAD_MAX_S / 2, max(FRESH_S, 2.0 * self.follower_ages.worst_s()))
 
     def _smooth_reference(self, ob: Observation, d: Decision, pos: np.ndarray) -> None:
         if (self.leg is None or self.leg_step != self.step) and not self._climbed(ob):

@@ -67,11 +67,11 @@ def prediction_at(t0_s: float, dt_s: float, states: np.ndarray, t_s: float) -> t
 def heading_at(t0_s: float, dt_s: float, headings_deg: np.ndarray, t_s: float) -> float:
     """A heading (rad, wrapped) of rows at t0 + k dt, k = 1.., at t_s: linear between
     the two rows around it the shorter way round (the first and last held outside)."""
-    u = min(max((t_s - t0_s) / dt_s - 1.0, 0.0), len(headings_deg) - 1.0)
-    i = min(int(u), len(headings_deg) - 2) if len(headings_deg) > 1 else 0
-    a = math.radians(float(headings_deg[i]))
     if len(headings_deg) == 1:
-        return wrap_rad(a)
+        return wrap_rad(math.radians(float(headings_deg[0])))
+    u = min(max((t_s - t0_s) / dt_s - 1.0, 0.0), len(headings_deg) - 1.0)
+    i = min(int(u), len(headings_deg) - 2)
+    a = math.radians(float(headings_deg[i]))
     return wrap_rad(a + (u - i) * wrap_rad(math.radians(float(headings_deg[i + 1])) - a))
 
 
