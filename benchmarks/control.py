@@ -49,7 +49,7 @@ def solve_times(h: int, steps: int = 600) -> dict:
         for _ in range(steps // 3):
             rp, rv = trajectory.straight_line(x[[0, 3]], target, 4.5, 0.05, h)
             r = default.solve(x, rp, rv)
-            loop.append((x, rp, rv, r, default._last_q, default._last_bounds))
+            loop.append((x, rp, rv, r, *default.last_qp()))
             x = default.Ad @ x + default.Bd @ r.input_m_s
     others = [sparse.solve(x0, rp, rv) for x0, rp, rv, *_ in loop]
     P, A, _, _ = sparse.qp()

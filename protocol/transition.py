@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -17,15 +18,15 @@ class Trapezoid:
     speed_m_s: float
     accel_m_s2: float
 
-    @property
+    @cached_property
     def ramp_s(self) -> float:
         return min(self.speed_m_s / self.accel_m_s2, math.sqrt(self.length_m / self.accel_m_s2))
 
-    @property
+    @cached_property
     def peak_m_s(self) -> float:
         return self.accel_m_s2 * self.ramp_s
 
-    @property
+    @cached_property
     def duration_s(self) -> float:
         return float(trapezoid_duration_s(self.length_m, self.speed_m_s, self.accel_m_s2))
 
@@ -149,11 +150,11 @@ class Transition:
         return cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2), scale, offset_from, offset_to,
                    tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s, baseline_dip)
 
-    @property
+    @cached_property
     def turn_s(self) -> float:
         return max(self.profile.duration_s, float(turn_duration_s(self.yaw_from, self.yaw_to, self.yaw_rate_rad_s)))
 
-    @property
+    @cached_property
     def duration_s(self) -> float:
         return max(self.profile.duration_s, self.turn_s)
 

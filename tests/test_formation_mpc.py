@@ -63,11 +63,11 @@ def _exact_first_input(mpc):
     """The QP the MPC just solved, solved again by the active-set solver daqp."""
     daqp = pytest.importorskip("daqp")
     P, A, _, _ = mpc.qp()
-    lo, hi = mpc._last_bounds
+    q, (lo, hi) = mpc.last_qp()
     H = (P + sp.triu(P, 1).T).toarray()
     lo, hi = np.maximum(lo, -1e9), np.minimum(hi, 1e9)
     sense = np.where(np.isclose(lo, hi), 5, 0).astype(np.int32)     # 5: an equality row
-    x, _, exitflag, _ = daqp.solve(H, mpc._last_q, A.toarray(), hi, lo, sense)
+    x, _, exitflag, _ = daqp.solve(H, q, A.toarray(), hi, lo, sense)
     assert exitflag >= 1
     h = mpc.s.horizon
     return x[h * 6:h * 6 + 2]

@@ -38,7 +38,8 @@ class CondensedQp:
 
     def __init__(self, Ad: np.ndarray, Bd: np.ndarray, horizon: int, q_state: np.ndarray, P_u: np.ndarray,
                  faces_v: np.ndarray, faces_a: np.ndarray, faces_u: np.ndarray, limits: tuple[float, float],
-                 slack_weights: tuple[float, float], time_limit_s: float) -> None:
+                 slack_weights: tuple[float, float], time_limit_s: float,
+                 input_weights: tuple[float, float]) -> None:
         h = self.h = horizon
         self.Phi = np.vstack([np.linalg.matrix_power(Ad, k + 1) for k in range(h)])
         powers = [np.linalg.matrix_power(Ad, k) @ Bd for k in range(h)]
@@ -47,10 +48,14 @@ class CondensedQp:
             for j in range(k + 1):
                 self.Gamma[k * NX:(k + 1) * NX, j * NU:(j + 1) * NU] = powers[k - j]
         self.q_state, self.limits = q_state, limits
+        self._tracking = self._tracking_map(q_state, input_weights[0])
+        self._rate_weight = 2 * input_weights[1]
         H = 2 * (self.Gamma.T @ (q_state[:, None] * self.Gamma) + P_u)
         eye = np.eye(h)
         rows_v, rows_a = np.kron(eye, faces_v), np.kron(eye, faces_a)
-        self.Cv, self.Ca = rows_v @ self.Phi, rows_a @ self.Phi
+        v, a = limits
+        self._faces = np.vstack([rows_v @ self.Phi, rows_a @ self.Phi])      # the soft rows' part in x_0
+        self._upper = np.concatenate([np.full(4 * h, v), np.full(4 * h, a), np.full(4 * h, v)])
         A = np.vstack([rows_v @ self.Gamma, rows_a @ self.Gamma, np.kron(eye, faces_u)])
         sense = np.concatenate([np.full(8 * h, SOFT), np.zeros(4 * h)]).astype(np.int32)
         up, lo = self.bounds(np.zeros(NX))
@@ -66,20 +71,32 @@ class CondensedQp:
         self._model.settings = settings
 
     def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        (v, a), h = self.limits, self.h
-        cv, ca = self.Cv @ x0, self.Ca @ x0
-        return (np.concatenate([v - cv, a - ca, np.full(4 * h, v)]),
-                np.concatenate([-v - cv, -a - ca, np.full(4 * h, -v)]))
+        moved = self._faces @ x0
+        up, lo = self._upper.copy(), -self._upper
+        up[:len(moved)] -= moved
+        lo[:len(moved)] -= moved
+        return up, lo
 
-    def cost(self, x0: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """The condensed linear cost from the sparse form's ``q`` (states, inputs, then slacks)."""
+    def _tracking_map(self, q_state: np.ndarray, weight_input: float) -> np.ndarray:
+        """The linear cost's map from (x_0, the reference positions and velocities): the
+        states' weighted error Gamma^T 2 Q (Phi x_0 - x_ref) and the inputs' pull to the
+        reference velocity -2 w_u v_ref, one matrix for the three."""
         h = self.h
-        q_x, q_u = q[:h * NX], q[h * NX:h * (NX + NU)]
-        return self.Gamma.T @ (2 * self.q_state * (self.Phi @ x0) + q_x) + q_u
+        weighted = self.Gamma.T * (2 * q_state)
+        by_step = weighted.reshape(h * NU, h, NX)
+        rows = lambda axes: by_step[:, :, list(axes)].reshape(h * NU, 2 * h)
+        return np.hstack([weighted @ self.Phi, -rows((0, 3)), -rows((1, 4)) - 2 * weight_input * np.eye(h * NU)])
 
-    def solve(self, x0: np.ndarray, q: np.ndarray) -> CondensedSolve:
+    def cost(self, x0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The condensed linear cost: tracking ``ref_pos`` / ``ref_vel`` (h, 2) from ``x0``,
+        the first input's change from ``u_prev`` penalised."""
+        f = self._tracking @ np.concatenate([x0, ref_pos.ravel(), ref_vel.ravel()])
+        f[:NU] -= self._rate_weight * u_prev
+        return f
+
+    def solve(self, x0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, u_prev: np.ndarray) -> CondensedSolve:
         up, lo = self.bounds(x0)
-        f = self.cost(x0, q)
+        f = self.cost(x0, ref_pos, ref_vel, u_prev)
         t0 = time.perf_counter()
         self._model.update(f=f, bupper=up, blower=lo)
         u, _, flag, info = self._model.solve()

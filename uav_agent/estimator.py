@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from protocol.model import UavModel
 
@@ -22,7 +23,7 @@ class EstimatorSettings:
 
 class HorizontalKalman:
     def __init__(self, model: UavModel, period_s: float, cfg: EstimatorSettings = EstimatorSettings()) -> None:
-        self.Ad, self.Bd = model.discrete(period_s)
+        self.Ad, self.Bd = (np.ascontiguousarray(m) for m in model.discrete(period_s))
         self.period_s = period_s
         self.cfg = cfg
         g = np.zeros((6, 2))
@@ -52,20 +53,59 @@ class HorizontalKalman:
             self.reset(pos_ne, vel_ne, t_s)
             return self.x.copy()
         steps = int(round((t_s - self.t_s) / self.period_s))
-        for _ in range(max(steps, 0)):
-            self.x = self.Ad @ self.x + self.Bd @ u_prev
-            self.P = self.Ad @ self.P @ self.Ad.T + self.Q
         self.t_s = t_s
-        z = np.array([pos_ne[0], vel_ne[0], pos_ne[1], vel_ne[1]])
-        R = self.R.copy()
-        if pos_noise_m is not None:
-            R[0, 0] = R[2, 2] = pos_noise_m ** 2
-        y = z - self.H @ self.x
-        S = self.H @ self.P @ self.H.T + R
-        K = self.P @ self.H.T @ np.linalg.inv(S)
-        self.x = self.x + K @ y
-        self.P = (self._I - K @ self.H) @ self.P
+        noise = self.cfg.position_noise_m if pos_noise_m is None else pos_noise_m
+        _kalman_step(self.x, self.P, self.Ad, self.Bd, self.Q, np.asarray(u_prev, float), max(steps, 0),
+                     float(pos_ne[0]), float(vel_ne[0]), float(pos_ne[1]), float(vel_ne[1]), noise ** 2,
+                     self.cfg.velocity_noise_m_s ** 2)
         return self.x.copy()
+
+
+@njit(cache=True)
+def _times(M, v):  # pragma: no cover (compiled)
+    out = np.zeros(M.shape[0])
+    for r in range(M.shape[0]):
+        for k in range(M.shape[1]):
+            out[r] += M[r, k] * v[k]
+    return out
+
+
+@njit(cache=True)
+def _kalman_step(x, P, Ad, Bd, Q, u, steps, pn, vn, pe, ve, r_pos, r_vel):  # pragma: no cover (compiled)
+    """In place: ``steps`` predictions, then the correction by position and velocity on
+    each axis (rows 0-2 north, 3-5 east). The model, its noise and the measurements are
+    per axis, so P stays block diagonal and each axis's 2x2 innovation is inverted in
+    closed form."""
+    n = len(x)
+    for _ in range(steps):
+        x[:] = _times(Ad, x) + _times(Bd, u)
+        AP = np.zeros((n, n))
+        for r in range(n):
+            for k in range(n):
+                for c in range(n):
+                    AP[r, c] += Ad[r, k] * P[k, c]
+        for r in range(n):
+            for c in range(n):
+                acc = Q[r, c]
+                for k in range(n):
+                    acc += AP[r, k] * Ad[c, k]
+                P[r, c] = acc
+    for i, p_meas, v_meas in ((0, pn, vn), (3, pe, ve)):
+        s00, s01 = P[i, i] + r_pos, P[i, i + 1]
+        s10, s11 = P[i + 1, i], P[i + 1, i + 1] + r_vel
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        y0, y1 = p_meas - x[i], v_meas - x[i + 1]
+        k = np.empty((3, 2))
+        for r in range(3):
+            a, b = P[i + r, i], P[i + r, i + 1]
+            k[r, 0], k[r, 1] = a * i00 + b * i10, a * i01 + b * i11
+        for r in range(3):
+            x[i + r] += k[r, 0] * y0 + k[r, 1] * y1
+        block = P[i:i + 3, i:i + 3].copy()
+        for r in range(3):
+            for c in range(3):
+                P[i + r, i + c] = block[r, c] - k[r, 0] * block[0, c] - k[r, 1] * block[1, c]
 
 
 class VerticalFilter:

@@ -153,30 +153,20 @@ class FormationMpc:
         faces = lambda axes: OCTAGON @ np.eye(NX)[list(axes)]
         return CondensedQp(self.Ad, self.Bd, s.horizon, self._q_state, self._P_u, faces(VEL), faces(ACC), OCTAGON,
                            (s.speed_max_m_s * OCTAGON_SCALE, s.accel_max_m_s2 * OCTAGON_SCALE),
-                           (s.weight_slack, s.weight_slack_linear), s.time_limit_s)
+                           (s.weight_slack, s.weight_slack_linear), s.time_limit_s,
+                           (s.weight_input, s.weight_input_rate))
 
     # ------------------------------------------------------------ per step
     def solve(self, x0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray) -> MpcResult:
         """Track ``ref_pos`` / ``ref_vel`` ((h, 2) each: north, east at steps 1..h)
         from the current state ``x0`` (6: p, v, a north; p, v, a east)."""
-        s, h = self.s, self.s.horizon
         origin = np.array([x0[POS[0]], x0[POS[1]]])
         rel0 = x0.copy()
         rel0[list(POS)] = 0.0
-        rp = ref_pos - origin
-        target = np.zeros((h, NX))
-        target[:, list(POS)] = rp
-        target[:, list(VEL)] = ref_vel
-        q_x = -2 * self._q_state * target.ravel()
-        q_u = -2 * s.weight_input * ref_vel.ravel()
-        q_u[:NU] += -2 * s.weight_input_rate * self._u_prev
-        q = np.concatenate([q_x, q_u, self._q_slack])
-        b0 = -self.Ad @ rel0
-        l, u = self._l.copy(), self._u.copy()
-        l[:NX], u[:NX] = b0, b0
-        self._last_q, self._last_bounds = q, (l, u)
+        self._last = (rel0, ref_pos - origin, ref_vel, self._u_prev.copy())
         if self.condensed is not None:
-            return self._solve_condensed(x0, rel0, origin, ref_vel, q)
+            return self._solve_condensed(x0, origin, *self._last)
+        q, (l, u) = self.last_qp()
         self._solver.update(q=q, l=l, u=u)
         if self._prev is not None:
             self._solver.warm_start(x=self._prev, y=self._prev_y)
@@ -185,10 +175,10 @@ class FormationMpc:
         elapsed = time.perf_counter() - t0
         status = str(res.info.status)
         ok = res.x is not None and np.isfinite(res.x).all() and (
-            res.info.status_val in SOLVED or (res.info.status_val in CUT_SHORT and res.info.prim_res < s.accept_residual))
+            res.info.status_val in SOLVED or (res.info.status_val in CUT_SHORT and res.info.prim_res < self.s.accept_residual))
         if not ok:
             return self._fallback(x0, origin, ref_vel, status, int(res.info.iter), elapsed)
-        z = res.x
+        h, z = self.s.horizon, res.x
         self._prev = self._shift(z)
         self._prev_y = self._shift_duals(res.y)
         states = z[:h * NX].reshape(h, NX).copy()
@@ -197,8 +187,24 @@ class FormationMpc:
         self._u_prev = inputs[0].copy()
         return MpcResult(inputs[0].copy(), states, inputs, True, status, int(res.info.iter), elapsed)
 
-    def _solve_condensed(self, x0, rel0, origin, ref_vel, q) -> MpcResult:
-        r = self.condensed.solve(rel0, q)
+    def last_qp(self) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """The last solve's problem in the sparse form: its linear cost and bounds (with
+        :meth:`qp`'s matrices, what either solver answered)."""
+        s, h = self.s, self.s.horizon
+        rel0, rp, ref_vel, u_prev = self._last
+        target = np.zeros((h, NX))
+        target[:, list(POS)] = rp
+        target[:, list(VEL)] = ref_vel
+        q_u = -2 * s.weight_input * ref_vel.ravel()
+        q_u[:NU] += -2 * s.weight_input_rate * u_prev
+        q = np.concatenate([-2 * self._q_state * target.ravel(), q_u, self._q_slack])
+        b0 = -self.Ad @ rel0
+        l, u = self._l.copy(), self._u.copy()
+        l[:NX], u[:NX] = b0, b0
+        return q, (l, u)
+
+    def _solve_condensed(self, x0, origin, rel0, rp, ref_vel, u_prev) -> MpcResult:
+        r = self.condensed.solve(rel0, rp, ref_vel, u_prev)
         if not r.ok:
             return self._fallback(x0, origin, ref_vel, r.status, r.iterations, r.solve_time_s)
         states = r.states.copy()
