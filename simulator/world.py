@@ -114,7 +114,6 @@ class World:
         on its own phase."""
         fleets = [k.fleet for k in keys_of_vehicle]
         self._team_of = [(f, fleets[:i].count(f) // self.cfg.team_size) for i, f in enumerate(fleets)]
-        self._phase_teams()
         self._cam_pubs = [bus.publisher(k.camera(i + 1), DownwardFrame) for i, k in enumerate(keys_of_vehicle)]
         self._uwb_pubs = [bus.publisher(k.uwb(i + 1), UwbRange) for i, k in enumerate(keys_of_vehicle)]
         if self.cfg.lockstep:
@@ -122,6 +121,7 @@ class World:
                 heard = lambda msg, i=i: self._on_vision_answer(i, msg.t_s)
                 bus.subscribe(k.features(i + 1), FeatureSet, heard, inline=True)
                 bus.subscribe(k.relative_fix(i + 1), RelativeFixReport, heard, inline=True)
+        self._phase_teams()           # last: the world's thread streams a team's frames once its group is there
 
     def _phase_teams(self) -> None:
         """Each team's vehicles stream telemetry and frames on a phase of its own, spread

@@ -109,6 +109,19 @@ def test_the_teams_of_one_fleet_stream_on_phases_of_their_own(tmp_path):
     lockstep.close()
 
 
+def test_a_tick_while_the_bus_is_being_attached_finds_nothing_half_made(world):
+    """attach_bus runs beside the world's thread, and each publisher it declares can take
+    long (the router across a slow link): the world's ticks in between go on."""
+    class DeclaringSlowly(StandInBus):
+        def publisher(self, key, cls):
+            world._periodic()
+            return super().publisher(key, cls)
+    bus = DeclaringSlowly()
+    world.attach_bus(bus, [Keys("a")] * 3)
+    world.run(threading.Event(), sim_duration_s=0.5)
+    assert any(key == Keys("a").uwb(1) for key, _ in bus.sent), "then it streams"
+
+
 class AnsweringBus(StandInBus):
     """Visions that answer each frame ``delay_s`` after it (or never: None)."""
     def __init__(self, delay_s):
