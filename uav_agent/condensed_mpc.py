@@ -47,7 +47,6 @@ class CondensedQp:
         for k in range(h):
             for j in range(k + 1):
                 self.Gamma[k * NX:(k + 1) * NX, j * NU:(j + 1) * NU] = powers[k - j]
-        self.q_state, self.limits = q_state, limits
         self._tracking = self._tracking_map(q_state, input_weights[0])
         self._rate_weight = 2 * input_weights[1]
         H = 2 * (self.Gamma.T @ (q_state[:, None] * self.Gamma) + P_u)

@@ -2,7 +2,8 @@
 
 State per axis (north, east): position, velocity, acceleration. The commanded
 reference velocity is the model's input; LOCAL_POSITION_NED's position and velocity
-are the measurements (the acceleration is only estimated).
+are the measurements (the acceleration is only estimated). The filter's step is
+compiled (numba): it runs in every control step.
 """
 from __future__ import annotations
 
@@ -29,13 +30,11 @@ class HorizontalKalman:
         g = np.zeros((6, 2))
         g[2, 0] = g[5, 1] = 1.0
         self.Q = g @ g.T * cfg.accel_process_m_s2 ** 2 * period_s + np.eye(6) * 1e-6
-        self.H = np.zeros((4, 6))
-        self.H[0, 0] = self.H[1, 1] = self.H[2, 3] = self.H[3, 4] = 1.0
-        self.R = np.diag([cfg.position_noise_m ** 2, cfg.velocity_noise_m_s ** 2] * 2)
         self.x: np.ndarray | None = None
         self.P = np.eye(6)
-        self._I = np.eye(6)
         self.t_s: float | None = None
+        _kalman_step(np.zeros(6), np.eye(6), self.Ad, self.Bd, self.Q, np.zeros(2), 1, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+        # ^ compiled (or loaded from numba's cache) now, not in the first control step
 
     def forget(self) -> None:
         """Start again from the next measurement (its frame moved)."""
@@ -62,7 +61,7 @@ class HorizontalKalman:
 
 
 @njit(cache=True)
-def _times(M, v):  # pragma: no cover (compiled)
+def _times(M, v):
     out = np.zeros(M.shape[0])
     for r in range(M.shape[0]):
         for k in range(M.shape[1]):
@@ -71,7 +70,7 @@ def _times(M, v):  # pragma: no cover (compiled)
 
 
 @njit(cache=True)
-def _kalman_step(x, P, Ad, Bd, Q, u, steps, pn, vn, pe, ve, r_pos, r_vel):  # pragma: no cover (compiled)
+def _kalman_step(x, P, Ad, Bd, Q, u, steps, pn, vn, pe, ve, r_pos, r_vel):
     """In place: ``steps`` predictions, then the correction by position and velocity on
     each axis (rows 0-2 north, 3-5 east). The model, its noise and the measurements are
     per axis, so P stays block diagonal and each axis's 2x2 innovation is inverted in
