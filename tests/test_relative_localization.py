@@ -174,10 +174,11 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
 def test_a_busy_worker_keeps_the_newest_item_of_each_slot():
     """An own frame waiting behind a busy worker is not replaced by the leader's features
     that came after it; a newer frame does replace it."""
-    busy, done = threading.Event(), []
-    worker = LatestWorker("test", lambda item: (busy.wait(2.0) if item == "first" else None, done.append(item)))
+    started, busy, done = threading.Event(), threading.Event(), []
+    worker = LatestWorker("test", lambda item: (item == "first" and (started.set(), busy.wait(2.0)),
+                                                done.append(item)))
     worker.put("first", "frame")
-    time.sleep(0.05)
+    assert started.wait(2.0), "the worker took the first item"
     worker.put("old frame", "frame")
     worker.put("new frame", "frame")
     worker.put("features", "leader")

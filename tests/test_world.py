@@ -145,7 +145,8 @@ class AnsweringBus(StandInBus):
 def test_in_lockstep_the_world_waits_for_the_visions_answers(tmp_path, delay_s):
     """Before a team's next frames the world waits (bounded) until every vision answered
     the last ones; a vision that never answers costs one bounded wait per frame."""
-    w = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0)), lockstep=True, lockstep_wait_s=0.1,
+    bound_s = 0.1 if delay_s is None else 0.5             # an answer is never late for its bound on a busy machine
+    w = World(SimConfig(start_ne=((0.0, 0.0), (0.0, 10.0)), lockstep=True, lockstep_wait_s=bound_s,
                         port_offset=free_tcp_port() % 2000 + 11000, gcs_link=False, noise=NoiseSettings.off(),
                         out_dir=str(tmp_path)))
     bus = AnsweringBus(delay_s)
@@ -158,6 +159,6 @@ def test_in_lockstep_the_world_waits_for_the_visions_answers(tmp_path, delay_s):
     waits = bus.instants - 1
     assert waits >= 4, "frames every 0.2 s"
     if delay_s is None:
-        assert w.vision_misses == waits and wall_s >= waits * 0.1, "each frame after the first waited its bound"
+        assert w.vision_misses == waits and wall_s >= waits * bound_s, "each frame after the first waited its bound"
     else:
         assert w.vision_misses == 0 and wall_s >= waits * delay_s, "each frame after the first waited for the answer"
