@@ -9,14 +9,14 @@ The simulator runs at real time (as the vehicles would fly; ``--lockstep``: as f
 the two cores allow, which saturates them by design).
 
 Run: .venv/bin/python benchmarks/load.py [--pairs 4] [--sim-seconds 600] [--relloc on] [--vision process]
-     [--lockstep] [--streams phased|aligned|both] [--cpu-latency-us US]
+     [--lockstep] [--streams phased|aligned|both] [--cpu-latency-us US] [--rt-priority P]
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import queue
-import re
 import sys
 import tempfile
 import time
@@ -163,15 +163,15 @@ class LoadRun:
         self.bus.close()
         self.stack.stop()
 
-    def step_times_ms(self) -> list[tuple[float, float]]:
-        """(median, p99) of every agent's control step, from its log."""
+    def step_times_ms(self) -> list[tuple[float, float, float]]:
+        """(median, p99, max) of every agent's control step, from its timing_uav<N>.json."""
         out = []
         for f in self.fleets:
             for uav in (f.leader, f.follower):
-                text = (self.out / "logs" / f"agent{uav}.log").read_text()
-                m = re.search(r"control steps: \d+, median ([\d.]+) ms, p99 ([\d.]+) ms", text)
-                if m:
-                    out.append((float(m.group(1)), float(m.group(2))))
+                path = self.out / f.name / f"timing_uav{uav}.json"
+                if path.exists():
+                    t = json.loads(path.read_text())["control_step_ms"]
+                    out.append((t["median"], t["p99"], t["max"]))
         return out
 
     def judge_captures(self) -> tuple[int, int, int, float]:
@@ -217,7 +217,8 @@ def measure(pairs: int, sim_seconds: float, agent_options: list[str], scene: Pat
             "missions": sum(len(f.completed) for f in run.fleets),
             "expected_captures": sum(len(f.completed) * len(f.plan.order) for f in run.fleets),
             "captures": total, "captures_ok": ok, "twice": twice, "worst_m": worst,
-            "step_median_ms": max(m for m, _ in steps), "step_p99_ms": max(p for _, p in steps),
+            "step_median_ms": max(s[0] for s in steps), "step_p99_ms": max(s[1] for s in steps),
+            "step_max_ms": max(s[2] for s in steps),
             "agents_reporting": len(steps), "memory": run.memory_growth_mb(), "dropped": run.dropped}
 
 
@@ -227,7 +228,7 @@ def report(r: dict) -> None:
     print(f"  captures {r['captures']} (expected {r['expected_captures']}), {r['captures_ok']} within "
           f"{FORMATION_TOL_M} m from truth, worst {r['worst_m']:.3f} m, recorded twice {r['twice']}")
     print(f"  control step, worst agent of {r['agents_reporting']}: median {r['step_median_ms']:.2f} ms, "
-          f"p99 {r['step_p99_ms']:.2f} ms; messages dropped {r['dropped']}")
+          f"p99 {r['step_p99_ms']:.2f} ms, max {r['step_max_ms']:.2f} ms; messages dropped {r['dropped']}")
     for name, (early, late) in sorted(r["memory"].items()):
         print(f"  {name:8s} RSS {early:7.1f} MB after the first fifth, {late:7.1f} MB at the end "
               f"({late - early:+.1f} MB)")
@@ -244,6 +245,8 @@ def main() -> None:
     p.add_argument("--scene", default=str(ROOT / "scenes" / "paper.yaml"))
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     p.add_argument("--cpu-latency-us", type=int, metavar="US", help="mc-agent --cpu-latency-us")
+    p.add_argument("--rt-priority", type=int, metavar="P",
+                   help="mc-agent --rt-priority P; the one pair is then also measured without it, first")
     p.add_argument("--streams", choices=("phased", "aligned", "both"), default="phased",
                    help="each team's telemetry on its own phase (the simulator's default), all aligned "
                         "(mc-sim --aligned-streams), or both one after the other")
@@ -252,8 +255,18 @@ def main() -> None:
     agent_options = ["--relloc", args.relloc, "--vision", args.vision]
     if args.cpu_latency_us is not None:
         agent_options += ["--cpu-latency-us", str(args.cpu_latency_us)]
+    if args.rt_priority is not None:
+        print("1 pair, the control loops in the ordinary class:")
+        ordinary = measure(1, 0.0, agent_options, Path(args.scene), timing)
+        report(ordinary)
+        agent_options += ["--rt-priority", str(args.rt_priority)]
+        print(f"1 pair, the control loops in the real-time class (priority {args.rt_priority}):")
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
+    if args.rt_priority is not None:
+        print(f"ratio real-time / ordinary class, 1 pair: control step p99 "
+              f"{base['step_p99_ms'] / ordinary['step_p99_ms']:.2f}, "
+              f"max {base['step_max_ms'] / ordinary['step_max_ms']:.2f}")
     for streams in (("phased", "aligned") if args.streams == "both" else (args.streams,)):
         how = "on its own phase" if streams == "phased" else "aligned"
         print(f"{args.pairs} pairs, each team's streams {how}:")

@@ -7,6 +7,10 @@ x-common: &common
   build: {context: .., dockerfile: docker/Dockerfile}
   network_mode: host
   restart: unless-stopped
+x-agent: &agent                 # the control loop in the real-time class: a user needs an rtprio limit for it
+  <<: *common
+  ulimits: {rtprio: 20}
+  depends_on: [router, sim]
 services:
   router:
     <<: *common
@@ -17,13 +21,12 @@ services:
               "--connect", "tcp/127.0.0.1:7447"]
     depends_on: [router]
   leader:
-    <<: *common
-    command: ["mc-agent", "--id", "1", "--role", "leader", "--connect", "tcp/127.0.0.1:7447"]
-    depends_on: [router, sim]
+    <<: *agent
+    command: ["mc-agent", "--id", "1", "--role", "leader", "--rt-priority", "20", "--connect", "tcp/127.0.0.1:7447"]
   follower:
-    <<: *common
-    command: ["mc-agent", "--id", "2", "--role", "follower", "--connect", "tcp/127.0.0.1:7447"]
-    depends_on: [router, sim]
+    <<: *agent
+    command: ["mc-agent", "--id", "2", "--role", "follower", "--rt-priority", "20", "--connect",
+              "tcp/127.0.0.1:7447"]
   gs:
     <<: *common
     command: ["mc-gs", "status", "--follow", "--connect", "tcp/127.0.0.1:7447"]

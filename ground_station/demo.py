@@ -26,6 +26,7 @@ from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
 from protocol.messages import MissionEvent
 from protocol.scene import load_scene
+from protocol.shell import rt_priority
 
 from .battery_crew import BatteryCrew
 from .figures import plot_plan, plot_run
@@ -57,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cpu-latency-us", type=int, metavar="US",
                    help="the agents keep the CPUs' wake-up latency under US microseconds while they run "
                         "(mc-agent --cpu-latency-us)")
+    p.add_argument("--rt-priority", type=rt_priority, metavar="P",
+                   help="the agents' control loops in Linux's real-time class at priority P (mc-agent --rt-priority)")
     p.add_argument("--capture-images", choices=("on", "off"), default="on",
                    help="render the capture camera's images and assess them (mc-gs assess; default on)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
@@ -119,8 +122,7 @@ def run_demo(args: argparse.Namespace) -> int:
     try:
         stack.start_router()
         stack.start_sim(str(args.scene), sim_args)
-        latency = [] if args.cpu_latency_us is None else ["--cpu-latency-us", str(args.cpu_latency_us)]
-        stack.start_agents(plan, ["--relloc", args.relloc, *latency])
+        stack.start_agents(plan, ["--relloc", args.relloc, *_real_time_options(args)])
         bus = Bus(zenoh_config(ZenohOptions(connect=(stack.endpoint,))))
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)
@@ -183,6 +185,12 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"processes that did not stop cleanly: {bad}", file=sys.stderr)
     wall = time.monotonic() - wall0
     return report(out, plan, wall, args)
+
+
+def _real_time_options(args: argparse.Namespace) -> list[str]:
+    """The agents' options for the CPUs' wake-up latency and the control loop's class."""
+    out = [] if args.cpu_latency_us is None else ["--cpu-latency-us", str(args.cpu_latency_us)]
+    return out + ([] if args.rt_priority is None else ["--rt-priority", str(args.rt_priority)])
 
 
 def _finished(plan, complete: dict[int, float], home: dict[int, float]) -> bool:

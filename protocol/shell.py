@@ -93,6 +93,41 @@ def hold_cpu_latency(latency_us: int, path: Path = CPU_LATENCY_FILE) -> BinaryIO
     return held
 
 
+RT_PRIORITIES = range(1, 100)                   # Linux's SCHED_FIFO priorities
+
+
+def rt_priority(text: str) -> int:
+    """An argparse type: a SCHED_FIFO priority."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: a SCHED_FIFO priority is a whole number 1..99") from None
+    if value not in RT_PRIORITIES:
+        raise argparse.ArgumentTypeError(f"{value}: a SCHED_FIFO priority is 1..99")
+    return value
+
+
+def run_thread_real_time(priority: int) -> bool:
+    """The calling thread in Linux's real-time class (SCHED_FIFO at ``priority``, 1-99):
+    from then on it runs the moment it wakes, ahead of every thread of the ordinary
+    class, until it sleeps again. Threads and processes it starts later begin in the
+    ordinary class (SCHED_RESET_ON_FORK). It needs root, CAP_SYS_NICE or an
+    RLIMIT_RTPRIO of at least ``priority`` (limits.conf's ``rtprio``); without it the
+    thread stays as it was, the log says so, and the answer is False. The kernel's
+    real-time throttling (sched_rt_runtime_us, 95 % of each second by default) keeps a
+    thread that never sleeps from taking a CPU whole."""
+    if priority not in RT_PRIORITIES:
+        raise ValueError(f"real-time priority {priority}: must be 1..99")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+    except OSError as exc:
+        log.warning("real-time priority %d not granted: %s (root, CAP_SYS_NICE or an rtprio limit needed; "
+                    "the thread stays in the ordinary class)", priority, exc.strerror or exc)
+        return False
+    log.info("control loop in the real-time class (SCHED_FIFO, priority %d)", priority)
+    return True
+
+
 def helper_options(args: argparse.Namespace) -> list[str]:
     """The common options of a helper process started by this one: the same fleet,
     settings, zenoh configuration and log level, connected where this process connects

@@ -39,6 +39,9 @@ def test_compose_services_run_installed_entry_points_with_valid_arguments():
         for arg in cmd:
             if arg.startswith("scenes/"):
                 assert (ROOT / arg).exists()
+        if "--rt-priority" in cmd:                    # a container's user gets the real-time class by its limit
+            wanted = int(cmd[cmd.index("--rt-priority") + 1])
+            assert svc.get("ulimits", {}).get("rtprio", 0) >= wanted, f"{name}: an rtprio limit of {wanted}"
 
 
 def test_dockerfile_installs_the_package_and_copies_every_top_level_package():

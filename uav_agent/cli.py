@@ -6,7 +6,8 @@ import logging
 import sys
 
 from protocol import px4
-from protocol.shell import ProcessContext, add_common_options, hold_cpu_latency, run_process
+from protocol.shell import (ProcessContext, add_common_options, hold_cpu_latency, rt_priority, run_process,
+                            run_thread_real_time)
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cpu-latency-us", type=int, metavar="US",
                    help="while it runs, keep the CPUs' wake-up latency under US microseconds (/dev/cpu_dma_latency, "
                         "root or a udev rule; 0: no idle states): steady control steps for power")
+    p.add_argument("--rt-priority", type=rt_priority, metavar="P",
+                   help="run the control loop in Linux's real-time class (SCHED_FIFO at priority P, 1-99; root, "
+                        "CAP_SYS_NICE or an rtprio limit): it steps the moment telemetry comes in, ahead of "
+                        "every ordinary process")
     add_common_options(p)
     return p
 
@@ -72,6 +77,8 @@ def serve(ctx: ProcessContext) -> int:
     latency = hold_cpu_latency(a.cpu_latency_us) if a.cpu_latency_us is not None else None
     try:
         agent.attach(bus)
+        if a.rt_priority is not None:
+            run_thread_real_time(a.rt_priority)        # this thread runs the loop; the bus's are already started
         return agent.run()
     finally:
         for what, times in (("control steps", agent.step_times), ("of which MPC solves", agent.solve_times)):
