@@ -130,17 +130,23 @@ class Subscription(Generic[M]):
         self.key, self.cls, self.handler = key, cls, handler
         self.received = 0
         self.dropped = 0
+        self.shared = 0                   # of the samples, those that came through zenoh's shared memory
         self._bus = bus
         self._sub = bus.session.declare_subscriber(key, self._on_inline if inline else self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._bus._enqueue(self, sample.payload.to_bytes())
+        self._bus._enqueue(self, self._bytes(sample))
 
     def _on_inline(self, sample: zenoh.Sample) -> None:
         try:
-            self.deliver(sample.payload.to_bytes())
+            self.deliver(self._bytes(sample))
         except Exception:
             log.exception("an inline handler on %s failed", self.key)
+
+    def _bytes(self, sample: zenoh.Sample) -> bytes:
+        if sample.payload.as_shm() is not None:
+            self.shared += 1
+        return sample.payload.to_bytes()
 
     def deliver(self, payload: bytes) -> None:
         try:
@@ -183,6 +189,7 @@ class Bus:
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()     # C-level: wakes the thread fast
         self._queue_size = queue_size
         self._owned: list[Any] = []
+        self.subscriptions: list[Subscription] = []
         self._thread = threading.Thread(target=self._run, name="bus", daemon=True)
         self._thread.start()
 
@@ -199,6 +206,7 @@ class Bus:
         hop; only for handlers that take microseconds (storing the latest value)."""
         sub = Subscription(self, key, cls, handler, inline)
         self._owned.append(sub._sub)
+        self.subscriptions.append(sub)
         return sub
 
     def declare_token(self, key: str) -> Any:

@@ -60,6 +60,8 @@ def serve(ctx: ProcessContext) -> int:
         return 0
     finally:
         part.close()
+        for sub in bus.subscriptions:
+            log.info("%s: %d messages, %d of them through zenoh's shared memory", sub.key, sub.received, sub.shared)
         bus.close()
 
 
