@@ -246,7 +246,8 @@ def main() -> None:
     p.add_argument("--lockstep", action="store_true", help="as fast as it goes instead of real time")
     p.add_argument("--cpu-latency-us", type=int, metavar="US", help="mc-agent --cpu-latency-us")
     p.add_argument("--rt-priority", type=int, metavar="P",
-                   help="mc-agent --rt-priority P; the one pair is then also measured without it, first")
+                   help="mc-agent --rt-priority P (default: the agents' own, 20 at real time); with P > 0 the "
+                        "one pair is also measured in the ordinary class (0), first")
     p.add_argument("--streams", choices=("phased", "aligned", "both"), default="phased",
                    help="each team's telemetry on its own phase (the simulator's default), all aligned "
                         "(mc-sim --aligned-streams), or both one after the other")
@@ -255,15 +256,16 @@ def main() -> None:
     agent_options = ["--relloc", args.relloc, "--vision", args.vision]
     if args.cpu_latency_us is not None:
         agent_options += ["--cpu-latency-us", str(args.cpu_latency_us)]
-    if args.rt_priority is not None:
+    if args.rt_priority:
         print("1 pair, the control loops in the ordinary class:")
-        ordinary = measure(1, 0.0, agent_options, Path(args.scene), timing)
+        ordinary = measure(1, 0.0, agent_options + ["--rt-priority", "0"], Path(args.scene), timing)
         report(ordinary)
-        agent_options += ["--rt-priority", str(args.rt_priority)]
         print(f"1 pair, the control loops in the real-time class (priority {args.rt_priority}):")
+    if args.rt_priority is not None:
+        agent_options += ["--rt-priority", str(args.rt_priority)]
     base = measure(1, 0.0, agent_options, Path(args.scene), timing)
     report(base)
-    if args.rt_priority is not None:
+    if args.rt_priority:
         print(f"ratio real-time / ordinary class, 1 pair: control step p99 "
               f"{base['step_p99_ms'] / ordinary['step_p99_ms']:.2f}, "
               f"max {base['step_max_ms'] / ordinary['step_max_ms']:.2f}")

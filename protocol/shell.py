@@ -97,13 +97,14 @@ RT_PRIORITIES = range(1, 100)                   # Linux's SCHED_FIFO priorities
 
 
 def rt_priority(text: str) -> int:
-    """An argparse type: a SCHED_FIFO priority."""
+    """An argparse type: a SCHED_FIFO priority (1-99), or 0 for the ordinary class."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: a SCHED_FIFO priority is a whole number 1..99") from None
-    if value not in RT_PRIORITIES:
-        raise argparse.ArgumentTypeError(f"{value}: a SCHED_FIFO priority is 1..99")
+        raise argparse.ArgumentTypeError(f"{text!r}: a real-time priority is a whole number 1..99 "
+                                         "(0: the ordinary class)") from None
+    if value != 0 and value not in RT_PRIORITIES:
+        raise argparse.ArgumentTypeError(f"{value}: a real-time priority is 1..99 (0: the ordinary class)")
     return value
 
 

@@ -116,7 +116,7 @@ def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
     whose agent is killed ends by itself."""
     keys = Keys(stack.fleet)
     stack.start_sim(SCENE, ["--no-capture-images", "--speed", "1"])
-    stack.start_agent(1, "leader", ["--rt-priority", "10"])
+    stack.start_agent(1, "leader", ["--rt-priority", "10"])       # the follower at its default
     stack.start_agent(2, "follower")
     features, fixes, alive = [], [], {}
     bus.subscribe(keys.features(1), FeatureSet, features.append)
@@ -132,6 +132,7 @@ def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
     assert all(os.getpriority(os.PRIO_PROCESS, v[0]) >= os.getpriority(os.PRIO_PROCESS, agents[u]) + 10
                for u, v in vision.items()), "the vision runs below its agent"
     _the_control_loop_alone_is_real_time(stack, agents[1])
+    _the_control_loop_alone_is_real_time(stack, agents[2], 20)   # by default, at real time
 
     os.kill(vision[1][0], signal.SIGKILL)
     assert wait_for(lambda: _children(agents[1]) and _children(agents[1]) != vision[1], 5.0), "started again"
@@ -152,15 +153,16 @@ def _policy(tid: int) -> int:
     return os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
 
 
-def _the_control_loop_alone_is_real_time(stack, agent: int) -> None:
-    """--rt-priority: the agent's main thread (its control loop) in SCHED_FIFO; its other
-    threads and its vision process in the ordinary class (or, without the privilege,
-    the log says why not)."""
+def _the_control_loop_alone_is_real_time(stack, agent: int, priority: int = 10) -> None:
+    """The agent's main thread (its control loop) in SCHED_FIFO; its other threads and
+    its vision process in the ordinary class (or, without the privilege, the log says
+    why not)."""
     if os.geteuid() != 0:
-        assert "real-time priority 10 not granted" in (stack.out_dir / "logs" / "agent1.log").read_text()
+        logs = "".join(p.read_text() for p in (stack.out_dir / "logs").glob("agent*.log"))
+        assert f"real-time priority {priority} not granted" in logs
         return
     assert wait_for(lambda: _policy(agent) == os.SCHED_FIFO, 5.0), "the control loop is real-time"
-    assert os.sched_getparam(agent).sched_priority == 10
+    assert os.sched_getparam(agent).sched_priority == priority
     others = [int(t.name) for t in Path(f"/proc/{agent}/task").iterdir() if int(t.name) != agent]
     assert others and all(_policy(t) == os.SCHED_OTHER for t in others), "the bus's threads are not"
     assert all(_policy(v) == os.SCHED_OTHER for v in _children(agent)), "nor is the vision process"

@@ -60,11 +60,22 @@ def test_without_the_privilege_it_says_so_and_goes_on(monkeypatch, caplog):
     assert "real-time priority 20 not granted: Operation not permitted" in caplog.text
 
 
-@pytest.mark.parametrize("text", ["0", "100", "-3", "high"])
-def test_a_priority_outside_1_to_99_is_a_clear_error(text):
+@pytest.mark.parametrize("text", ["100", "-3", "high"])
+def test_a_priority_outside_0_to_99_is_a_clear_error(text):
     with pytest.raises(argparse.ArgumentTypeError, match="1..99"):
         rt_priority(text)
     if text.lstrip("-").isdigit():
         with pytest.raises(ValueError, match="1..99"):
             run_thread_real_time(int(text))
-    assert rt_priority("99") == 99
+    assert rt_priority("99") == 99 and rt_priority("0") == 0, "0: the ordinary class"
+    with pytest.raises(ValueError, match="1..99"):
+        run_thread_real_time(0)
+
+
+def test_the_control_loop_is_real_time_by_default_at_real_time_and_ordinary_in_lockstep():
+    from uav_agent.cli import CONTROL_RT_PRIORITY, build_parser, control_priority
+    parse = build_parser().parse_args
+    assert control_priority(parse(["--id", "1", "--role", "leader"])) == CONTROL_RT_PRIORITY == 20
+    assert control_priority(parse(["--id", "1", "--role", "leader", "--lockstep"])) == 0
+    assert control_priority(parse(["--id", "1", "--role", "leader", "--rt-priority", "0"])) == 0
+    assert control_priority(parse(["--id", "1", "--role", "leader", "--lockstep", "--rt-priority", "5"])) == 5

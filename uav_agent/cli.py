@@ -22,6 +22,9 @@ def _ids(text: str) -> tuple[int, ...]:
     return ids
 
 
+CONTROL_RT_PRIORITY = 20     # the control loop's, at real time: below the kernel's threaded interrupt handlers (50)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mc-agent", description=__doc__.splitlines()[0])
     p.add_argument("--id", type=int, required=True, help="this UAV's MAVLink system id (1 = leader)")
@@ -49,9 +52,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rt-priority", type=rt_priority, metavar="P",
                    help="run the control loop in Linux's real-time class (SCHED_FIFO at priority P, 1-99; root, "
                         "CAP_SYS_NICE or an rtprio limit): it steps the moment telemetry comes in, ahead of "
-                        "every ordinary process")
+                        "every ordinary process (default: %d at real time, the ordinary class in lockstep; "
+                        "0: the ordinary class)" % CONTROL_RT_PRIORITY)
     add_common_options(p)
     return p
+
+
+def control_priority(a: argparse.Namespace) -> int:
+    """The control loop's real-time priority, 0 for the ordinary class: ``--rt-priority``,
+    else CONTROL_RT_PRIORITY at real time and the ordinary class in lockstep."""
+    if a.rt_priority is not None:
+        return a.rt_priority
+    return 0 if a.lockstep else CONTROL_RT_PRIORITY
 
 
 GIL_SWITCH_S = 0.001     # a thread holding the GIL hands it to the control loop within this
@@ -77,8 +89,8 @@ def serve(ctx: ProcessContext) -> int:
     latency = hold_cpu_latency(a.cpu_latency_us) if a.cpu_latency_us is not None else None
     try:
         agent.attach(bus)
-        if a.rt_priority is not None:
-            run_thread_real_time(a.rt_priority)        # this thread runs the loop; the bus's are already started
+        if control_priority(a):
+            run_thread_real_time(control_priority(a))      # this thread runs the loop; the bus's are already started
         return agent.run()
     finally:
         for what, times in (("control steps", agent.step_times), ("of which MPC solves", agent.solve_times)):
