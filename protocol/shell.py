@@ -125,7 +125,6 @@ def run_thread_real_time(priority: int) -> bool:
         log.warning("real-time priority %d not granted: %s (root, CAP_SYS_NICE or an rtprio limit needed; "
                     "the thread stays in the ordinary class)", priority, exc.strerror or exc)
         return False
-    log.info("control loop in the real-time class (SCHED_FIFO, priority %d)", priority)
     return True
 
 
