@@ -59,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the agents keep the CPUs' wake-up latency under US microseconds while they run "
                         "(mc-agent --cpu-latency-us)")
     p.add_argument("--rt-priority", type=rt_priority, metavar="P",
-                   help="the agents' control loops in Linux's real-time class at priority P (mc-agent --rt-priority)")
+                   help="the agents' control loops in Linux's real-time class at priority P, 0: the ordinary class "
+                        "(mc-agent --rt-priority; default: 20 at real time, the ordinary class in lockstep)")
     p.add_argument("--capture-images", choices=("on", "off"), default="on",
                    help="render the capture camera's images and assess them (mc-gs assess; default on)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S seconds of wall time")
