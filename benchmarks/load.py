@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import queue
 import sys
 import tempfile
@@ -34,6 +33,7 @@ from ground_station.demo import signed_settings  # noqa: E402
 from ground_station.launcher import Stack  # noqa: E402
 from ground_station.operations import GroundStation, new_mission_id  # noqa: E402
 from ground_station.planner import make_plan  # noqa: E402
+from ground_station.run_report import agent_timing  # noqa: E402
 from protocol.plan import Plan  # noqa: E402
 from protocol.scene import load_scene  # noqa: E402
 from protocol.bus import Bus, ZenohOptions, zenoh_config  # noqa: E402
@@ -164,15 +164,9 @@ class LoadRun:
         self.stack.stop()
 
     def step_times_ms(self) -> list[tuple[float, float, float]]:
-        """(median, p99, max) of every agent's control step, from its timing_uav<N>.json."""
-        out = []
-        for f in self.fleets:
-            for uav in (f.leader, f.follower):
-                path = self.out / f.name / f"timing_uav{uav}.json"
-                if path.exists():
-                    t = json.loads(path.read_text())["control_step_ms"]
-                    out.append((t["median"], t["p99"], t["max"]))
-        return out
+        """(median, p99, max) of every agent's control step (its timing_uav<N>.json)."""
+        return [(t["median"], t["p99"], t["max"]) for f in self.fleets
+                for t in agent_timing(self.out / f.name, f.plan)["control_step_ms"].values()]
 
     def judge_captures(self) -> tuple[int, int, int, float]:
         """(captures, within tolerance, recorded more than once, worst formation error m)

@@ -144,9 +144,10 @@ class Subscription(Generic[M]):
             log.exception("an inline handler on %s failed", self.key)
 
     def _bytes(self, sample: zenoh.Sample) -> bytes:
-        if sample.payload.as_shm() is not None:
+        payload = sample.payload
+        if payload.as_shm() is not None:
             self.shared += 1
-        return sample.payload.to_bytes()
+        return payload.to_bytes()
 
     def deliver(self, payload: bytes) -> None:
         try:

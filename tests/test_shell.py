@@ -67,6 +67,9 @@ def test_a_priority_outside_0_to_99_is_a_clear_error(text):
     if text.lstrip("-").isdigit():
         with pytest.raises(ValueError, match="1..99"):
             run_thread_real_time(int(text))
+
+
+def test_0_is_the_ordinary_class_for_the_option_and_no_priority_for_the_thread():
     assert rt_priority("99") == 99 and rt_priority("0") == 0, "0: the ordinary class"
     with pytest.raises(ValueError, match="1..99"):
         run_thread_real_time(0)

@@ -89,8 +89,9 @@ def serve(ctx: ProcessContext) -> int:
     latency = hold_cpu_latency(a.cpu_latency_us) if a.cpu_latency_us is not None else None
     try:
         agent.attach(bus)
-        if control_priority(a) and run_thread_real_time(control_priority(a)):   # this thread runs the loop
-            log.info("control loop in the real-time class (SCHED_FIFO, priority %d)", control_priority(a))
+        priority = control_priority(a)
+        if priority and run_thread_real_time(priority):       # this thread runs the loop
+            log.info("control loop in the real-time class (SCHED_FIFO, priority %d)", priority)
         return agent.run()
     finally:
         for what, times in (("control steps", agent.step_times), ("of which MPC solves", agent.solve_times)):
