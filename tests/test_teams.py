@@ -84,10 +84,13 @@ def test_two_teams_fly_at_once_within_tolerance_and_never_meet(tmp_path):
     assert set(summary["captures_by_team"]) == {"0", "1"}
     truth = truth_by_uav(run)
     n = min(len(v) for v in truth.values())
-    least = min(float(np.linalg.norm(truth[a][:n, 1:4] - truth[b][:n, 1:4], axis=1).min())
-                for a in plan.teams[0].uavs for b in plan.teams[1].uavs)
+    gap = np.min([np.linalg.norm(truth[a][:n, 1:4] - truth[b][:n, 1:4], axis=1)
+                  for a in plan.teams[0].uavs for b in plan.teams[1].uavs], axis=0)
+    least = float(gap.min())          # the whole run, the pads included (the report's window is the mission's)
     assert least >= plan.min_team_separation_m - 1.0, f"teams {least:.1f} m apart"
-    assert abs(least - summary["min_team_distance_m"]) < 0.05
+    reported = summary["min_team_distance_m"]
+    assert reported >= least - 1e-3 and np.abs(gap - reported).min() < 0.05, \
+        f"the report's {reported} m is a true distance of the run (least {least:.3f} m)"
     first_caps = [min(float(c["t_s"]) for c in rows(run / "captures.csv") if int(c["uav"]) == t.uavs[0])
                   for t in plan.teams]
     assert abs(first_caps[0] - first_caps[1]) < 10.0, "both teams at work at once"
