@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ground_station.launcher import free_tcp_port  # noqa: E402
+from ground_station.operations.launcher import free_tcp_port  # noqa: E402
 from protocol import codec  # noqa: E402
 from protocol.bus import Bus, ZenohOptions, zenoh_config  # noqa: E402
 from protocol.messages import PredictedTrajectory  # noqa: E402

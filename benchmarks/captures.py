@@ -33,10 +33,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ground_station.assess import WallRow, pair_points  # noqa: E402
-from ground_station.planner import make_plan  # noqa: E402
-from ground_station.wall_rows import depth_cost  # noqa: E402
-from ground_station.capture_poses import CameraPose, CaptureImage  # noqa: E402
+from ground_station.assessment.assess import WallRow, pair_points  # noqa: E402
+from ground_station.planning.planner import make_plan  # noqa: E402
+from ground_station.planning.wall_rows import depth_cost  # noqa: E402
+from ground_station.assessment.capture_poses import CameraPose, CaptureImage  # noqa: E402
 from protocol.plan import Segment  # noqa: E402
 from protocol.scene import load_scene, parse_scene  # noqa: E402
 from simulator.capture_camera import K, SceneRenderer, camera_attitudes  # noqa: E402
@@ -135,7 +135,7 @@ def missions() -> None:
     walls = {"off": [], "on": []}
     for flag in ("off", "on", "off", "on"):
         with tempfile.TemporaryDirectory() as out:
-            subprocess.run([sys.executable, "-m", "ground_station.demo", "--lockstep", "--out", out,
+            subprocess.run([sys.executable, "-m", "ground_station.operations.demo", "--lockstep", "--out", out,
                             "--capture-images", flag], cwd=ROOT, capture_output=True)
             s = json.loads((Path(out) / "summary.json").read_text())
             walls[flag].append(s["wall_time_s"])

@@ -29,11 +29,11 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ground_station.demo import signed_settings  # noqa: E402
-from ground_station.launcher import Stack  # noqa: E402
-from ground_station.operations import GroundStation, new_mission_id  # noqa: E402
-from ground_station.planner import make_plan  # noqa: E402
-from ground_station.run_report import agent_timing  # noqa: E402
+from ground_station.operations.demo import signed_settings  # noqa: E402
+from ground_station.operations.launcher import Stack  # noqa: E402
+from ground_station.operations.commands import GroundStation, new_mission_id  # noqa: E402
+from ground_station.planning.planner import make_plan  # noqa: E402
+from ground_station.reports.run_report import agent_timing  # noqa: E402
 from protocol.plan import Plan  # noqa: E402
 from protocol.scene import load_scene  # noqa: E402
 from protocol.bus import Bus, ZenohOptions, zenoh_config  # noqa: E402

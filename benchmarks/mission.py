@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from protocol.plan import load_plan  # noqa: E402
-from ground_station.run_report import mission_time_lower_bound_s  # noqa: E402
+from ground_station.reports.run_report import mission_time_lower_bound_s  # noqa: E402
 
 PAPER_MISSION_S = 115.0
 

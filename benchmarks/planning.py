@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ground_station import tour  # noqa: E402
-from ground_station.constellation import Limits, solve_full, solve_reduced  # noqa: E402
+from ground_station.planning.constellation import Limits, solve_full, solve_reduced  # noqa: E402
 from protocol.scene import parse_scene  # noqa: E402
 
 SCENE = {"name": "bench", "flight_altitude_m": 50,

@@ -43,7 +43,7 @@ def district(buildings: int, seed: int = 7) -> dict:
 
 def plan_one(buildings: int) -> dict:
     """In this process: plan the district, report its figures."""
-    from ground_station.planner import make_plan
+    from ground_station.planning.planner import make_plan
     from protocol.scene import parse_scene
     scene = parse_scene(district(buildings))
     t0 = time.perf_counter()

@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ground_station.launcher import free_port_offset  # noqa: E402
+from ground_station.operations.launcher import free_port_offset  # noqa: E402
 from protocol import px4  # noqa: E402
 from protocol.downward_camera import DownwardCamera  # noqa: E402
 from simulator.camera import GroundRenderer  # noqa: E402

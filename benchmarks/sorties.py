@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ground_station import sorties as sp, team_timeline, tour  # noqa: E402
-from ground_station.planner import _leg_times, make_plan  # noqa: E402
+from ground_station.planning.planner import _leg_times, make_plan  # noqa: E402
 from protocol.plan import TransitionLimits  # noqa: E402
 from protocol.scene import Battery, load_scene  # noqa: E402
 

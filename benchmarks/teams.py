@@ -25,10 +25,10 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ground_station import team_routes, team_timeline, tour  # noqa: E402
-from ground_station.constellation import Limits, plan_constellations, solve_views  # noqa: E402
-from ground_station.surfaces import partition, visible_segments  # noqa: E402
-from ground_station.planner import make_plan  # noqa: E402
+from ground_station.planning import team_routes, team_timeline, tour  # noqa: E402
+from ground_station.planning.constellation import Limits, plan_constellations, solve_views  # noqa: E402
+from ground_station.planning.surfaces import partition, visible_segments  # noqa: E402
+from ground_station.planning.planner import make_plan  # noqa: E402
 from protocol.plan import TransitionLimits  # noqa: E402
 from protocol.scene import parse_scene  # noqa: E402
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from ground_station.launcher import Stack, free_tcp_port
+from ground_station.operations.launcher import Stack, free_tcp_port
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,10 +1,10 @@
-"""ground_station/camera_model.py: Eqs. 1-4 and 6-7."""
+"""ground_station/planning/camera_model.py: Eqs. 1-4 and 6-7."""
 import math
 
 import numpy as np
 import pytest
 
-from ground_station.camera_model import (
+from ground_station.planning.camera_model import (
     d_max,
     depth_error,
     l_max,

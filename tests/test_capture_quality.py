@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from ground_station.assess import assess, assess_run, export_colmap, summary_line
-from ground_station.camera_model import depth_error
-from ground_station.planner import make_plan
-from ground_station.wall_rows import depth_cost
+from ground_station.assessment.assess import assess, assess_run, export_colmap, summary_line
+from ground_station.planning.camera_model import depth_error
+from ground_station.planning.planner import make_plan
+from ground_station.planning.wall_rows import depth_cost
 from protocol.errors import RunError
 from protocol.scene import parse_scene
 from simulator.capture_camera import CaptureWriter, camera_rotation, intrinsics

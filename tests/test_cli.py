@@ -1,4 +1,4 @@
-"""ground_station/cli.py: `mc-gs plan` and `mc-gs identify` as a user runs them."""
+"""ground_station/operations/cli.py: `mc-gs plan` and `mc-gs identify` as a user runs them."""
 import json
 import subprocess
 import sys
@@ -20,7 +20,7 @@ def test_mc_gs_identify_fits_a_log_and_names_a_bad_one(tmp_path):
     import sys
     log = tmp_path / "flight.csv"
     write_flight_log(log, _synthetic_log(AxisModel(0.0, -9.0, -6.0, 9.0)))
-    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", "identify", *a], capture_output=True,
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.operations.cli", "identify", *a], capture_output=True,
                                     text=True, timeout=60)
     r = run(str(log), "--out", str(tmp_path / "m.json"), "--plot", str(tmp_path / "fig9.png"))
     assert r.returncode == 0, r.stderr
@@ -33,13 +33,13 @@ def test_mc_gs_identify_fits_a_log_and_names_a_bad_one(tmp_path):
 
 def test_mc_gs_plan_cli(tmp_path):
     out, png = tmp_path / "p.json", tmp_path / "p.png"
-    r = subprocess.run([sys.executable, "-m", "ground_station.cli", "plan", "scenes/paper.yaml",
+    r = subprocess.run([sys.executable, "-m", "ground_station.operations.cli", "plan", "scenes/paper.yaml",
                         "--out", str(out), "--plot", str(png)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["version"] == 1 and png.stat().st_size > 10_000
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**BASE, "cuboids": "none"}))
-    r = subprocess.run([sys.executable, "-m", "ground_station.cli", "plan", str(bad), "--out",
+    r = subprocess.run([sys.executable, "-m", "ground_station.operations.cli", "plan", str(bad), "--out",
                         str(tmp_path / "x.json")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "cuboids: expected a list" in r.stderr
     assert not (tmp_path / "x.json").exists()
@@ -47,7 +47,7 @@ def test_mc_gs_plan_cli(tmp_path):
 
 def test_mc_gs_export_writes_qgroundcontrol_plans(tmp_path):
     plan = tmp_path / "p.json"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.operations.cli", *a], capture_output=True, text=True,
                                     timeout=60)
     assert run("plan", "scenes/paper.yaml", "--out", str(plan)).returncode == 0
     r = run("export", str(plan), "--qgc-plan", str(tmp_path / "m.plan"), "--uav", "all")
@@ -63,7 +63,7 @@ def test_mc_gs_export_writes_qgroundcontrol_plans(tmp_path):
 
 def test_mc_gs_export_writes_map_data_and_refuses_a_too_large_scene(tmp_path):
     plan, out = tmp_path / "p.json", tmp_path / "m.geojson"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.operations.cli", *a], capture_output=True, text=True,
                                     timeout=60)
     assert run("plan", "scenes/geo_block.yaml", "--out", str(plan)).returncode == 0
     r = run("export", str(plan), "--geojson", str(out))
@@ -77,7 +77,7 @@ def test_mc_gs_export_writes_map_data_and_refuses_a_too_large_scene(tmp_path):
 
 
 def test_mc_gs_plan_plans_teams_with_the_uavs_given(tmp_path):
-    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.cli", *a], capture_output=True, text=True,
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ground_station.operations.cli", *a], capture_output=True, text=True,
                                     timeout=60)
     out = tmp_path / "teams.json"
     r = run("plan", "scenes/two_teams.yaml", "--out", str(out), "--uavs", "11", "12", "13", "14")

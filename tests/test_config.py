@@ -34,7 +34,7 @@ def test_local_preset_refuses_other_hosts():
 
 
 def test_an_unknown_mpc_solver_is_refused_by_the_settings_and_by_mc_demo_before_it_starts(tmp_path, capsys):
-    from ground_station.demo import main
+    from ground_station.operations.demo import main
     bad = tmp_path / "settings.yaml"
     bad.write_text("control: {solver: cvxpy}\n")
     with pytest.raises(ConfigError, match="control.solver: 'cvxpy' is not one of daqp, osqp"):

@@ -1,11 +1,11 @@
-"""ground_station/constellation.py: the stereo pair of one segment (Eq. 5 and its constraints)."""
+"""ground_station/planning/constellation.py: the stereo pair of one segment (Eq. 5 and its constraints)."""
 
 import numpy as np
 import pytest
 from test_scene import scene
 
-from ground_station.constellation import Limits, feasible, solve_full, solve_reduced
-from ground_station.planner import make_plan
+from ground_station.planning.constellation import Limits, feasible, solve_full, solve_reduced
+from ground_station.planning.planner import make_plan
 from protocol.errors import PlanningError
 
 pytestmark = pytest.mark.unit

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ground_station.planner import make_plan
+from ground_station.planning.planner import make_plan
 from protocol.config import ControlSettings, Settings
 from protocol.messages import Localization, UavState
 from protocol.model import load_model

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def parsers():
     import argparse
 
-    from ground_station.cli import build_parser as gs
+    from ground_station.operations.cli import build_parser as gs
     from protocol.router import main as _router  # noqa: F401
     from protocol.shell import add_common_options
     from simulator.cli import build_parser as sim

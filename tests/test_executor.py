@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from conftest import DATA
 
-from ground_station.planner import make_plan
+from ground_station.planning.planner import make_plan
 from protocol.config import MissionSettings
 from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
@@ -112,7 +112,7 @@ def test_a_follower_leaves_the_margin_of_its_leaders_recent_stalls_for_its_word(
 def test_the_executor_flies_the_planned_dip():
     from conftest import DATA
 
-    from ground_station.planner import make_plan
+    from ground_station.planning.planner import make_plan
     from protocol.config import MissionSettings
     from protocol.plan import parse_plan
     from protocol.scene import load_scene

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from conftest import DATA, succeeds, wait_for
 
-from ground_station.operations import GroundStation, new_mission_id
-from ground_station.planner import make_plan
+from ground_station.operations.commands import GroundStation, new_mission_id
+from ground_station.planning.planner import make_plan
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.keys import Keys
 from protocol.messages import MissionEvent

@@ -20,8 +20,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ground_station.launcher import free_tcp_port
-from ground_station.planner import make_plan
+from ground_station.operations.launcher import free_tcp_port
+from ground_station.planning.planner import make_plan
 from protocol import px4
 from protocol.errors import MulticoverError
 from protocol.plan import parse_plan, parse_plan_text

@@ -1,4 +1,4 @@
-"""protocol/geojson.py and the walls of map footprints (ground_station/surfaces.py: union_walls)."""
+"""protocol/geojson.py and the walls of map footprints (ground_station/planning/surfaces.py: union_walls)."""
 import json
 
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 from shapely.geometry import LineString, Polygon
 from shapely.ops import unary_union
 
-from ground_station.planner import make_plan
-from ground_station.surfaces import visible_segments
+from ground_station.planning.planner import make_plan
+from ground_station.planning.surfaces import visible_segments
 from protocol.errors import SceneError
 from protocol.scene import load_scene, parse_scene
 

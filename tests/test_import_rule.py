@@ -45,8 +45,54 @@ def test_the_rule_catches_a_violation(tmp_path):
     for package in ("protocol", *PROCESSES):
         (tmp_path / package).mkdir()
     (tmp_path / "uav_agent" / "sneaky.py").write_text(
-        "import numpy\nfrom protocol import codec\n\ndef f():\n    from ground_station.planner import make_plan\n")
+        "import numpy\nfrom protocol import codec\n\ndef f():\n    from ground_station.planning.planner import make_plan\n")
     (tmp_path / "protocol" / "leak.py").write_text("import simulator.world as w\n")
     (tmp_path / "simulator" / "fine.py").write_text("from .world import World\nfrom protocol.scene import load_scene\n")
     assert violations(tmp_path) == ["protocol/leak.py:1 imports simulator",
                                     "uav_agent/sneaky.py:5 imports ground_station"]
+
+
+ROOMS = ("planning", "reports", "assessment", "operations")     # each may import only those before it
+
+
+def room_imports(path: Path, room_root: Path) -> list[tuple[int, str]]:
+    """(line, room) of every ground-station room that the module at ``path`` imports,
+    relatively or as ``ground_station.<room>``."""
+    here = path.relative_to(room_root).parts
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level > 0:
+            base = list(here[:-1])[: len(here) - node.level]
+            target = base + (node.module.split(".") if node.module else [a.name for a in node.names][:1])
+            if target and target[0] in ROOMS:
+                out.append((node.lineno, target[0]))
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ground_station."):
+            out.append((node.lineno, node.module.split(".")[1]))
+    return out
+
+
+def room_violations(root: Path) -> list[str]:
+    gs = root / "ground_station"
+    found = []
+    for rank, room in enumerate(ROOMS):
+        for path in sorted((gs / room).rglob("*.py")):
+            for line, other in room_imports(path, gs):
+                if other in ROOMS and ROOMS.index(other) > rank:
+                    found.append(f"{path.relative_to(root)}:{line} imports {other}")
+    return found
+
+
+def test_the_ground_station_rooms_import_only_those_below():
+    assert room_violations(ROOT) == []
+    assert sorted(p.name for p in (ROOT / "ground_station").glob("*.py")) == ["__init__.py"]
+
+
+def test_the_rooms_rule_catches_an_upward_import(tmp_path):
+    for room in ROOMS:
+        (tmp_path / "ground_station" / room).mkdir(parents=True)
+    (tmp_path / "ground_station" / "planning" / "tour.py").write_text(
+        "from .tour_search import x\nfrom ..reports.figures import plot\n")
+    (tmp_path / "ground_station" / "reports" / "figures.py").write_text(
+        "from ..planning import tour\nfrom ground_station.operations.cli import main\n")
+    assert room_violations(tmp_path) == ["ground_station/planning/tour.py:2 imports reports",
+                                         "ground_station/reports/figures.py:2 imports operations"]

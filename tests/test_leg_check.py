@@ -1,4 +1,4 @@
-"""ground_station/leg_check.py: every smooth leg checked as the agents fly it."""
+"""ground_station/planning/leg_check.py: every smooth leg checked as the agents fly it."""
 import math
 
 import numpy as np
@@ -21,7 +21,7 @@ def test_a_long_turning_baseline_gets_intermediate_formations(baseline_m):
     diagonal to the cameras: the direct blend drops under the planned 55 %; the
     planner shortens the baseline mid-leg just enough, never under b_min, and the
     leg's ends stay the constellations'."""
-    from ground_station.leg_check import PLANNED_OVERLAP, check_legs
+    from ground_station.planning.leg_check import PLANNED_OVERLAP, check_legs
     from protocol.downward_camera import DownwardCamera
     from protocol.plan import TransitionLimits
     cam = DownwardCamera(640, 480, 60.0)
@@ -30,7 +30,7 @@ def test_a_long_turning_baseline_gets_intermediate_formations(baseline_m):
     start = np.array([[0.0, 0.0], [0.0, baseline_m]])
     direct = Transition.plan(0.0, (0, 0), (30, 30), (0, baseline_m), (baseline_m, 0), (0, 0),
                              (math.pi / 2, math.pi / 2), 4.5, 1.2, math.radians(30.0))
-    from ground_station.leg_check import _check
+    from ground_station.planning.leg_check import _check
     assert _check(2, direct, cam, 50.0).min_overlap < PLANNED_OVERLAP
     leg = check_legs(start, steps, cam, 50.0, TransitionLimits(), min_separation_m=2.0)[1]
     assert leg.baseline_dip > 0 and leg.min_overlap >= PLANNED_OVERLAP and leg.min_separation_m >= 2.0
@@ -44,7 +44,7 @@ def test_a_long_turning_baseline_gets_intermediate_formations(baseline_m):
 def test_planned_legs_keep_the_downward_cameras_overlapping():
     from conftest import DATA
 
-    from ground_station.planner import make_plan
+    from ground_station.planning.planner import make_plan
     from protocol.scene import load_scene
     plan = make_plan(load_scene(str(DATA / "one_building.yaml")))
     assert [leg.to for leg in plan.legs] == list(plan.order)

@@ -7,7 +7,7 @@ import json
 import pytest
 from conftest import DATA, ROOT
 
-from ground_station.planner import make_plan
+from ground_station.planning.planner import make_plan
 from protocol.errors import PlanError
 from protocol.plan import (
     DEFAULT_TRANSITIONS,

@@ -5,7 +5,7 @@ import numpy as np
 
 import pytest
 
-from ground_station.planner import make_plan
+from ground_station.planning.planner import make_plan
 from protocol import codec
 from protocol.keys import Keys
 from protocol.messages import CommandAck, MissionCommand, MissionEvent, MissionPlan, PlanAck

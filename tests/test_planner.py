@@ -1,14 +1,14 @@
-"""ground_station/planner.py: a scene in, a plan out; and `mc-gs plan`."""
+"""ground_station/planning/planner.py: a scene in, a plan out; and `mc-gs plan`."""
 import json
 
 import numpy as np
 import pytest
 from conftest import DATA
 
-from ground_station.constellation import Limits, plan_constellations
-from ground_station.surfaces import partition, visible_segments
+from ground_station.planning.constellation import Limits, plan_constellations
+from ground_station.planning.surfaces import partition, visible_segments
 from protocol.plan import _constellation_doc
-from ground_station.planner import make_plan
+from ground_station.planning.planner import make_plan
 from protocol.errors import MulticoverError
 from protocol.plan import parse_plan
 from protocol.scene import load_scene, parse_scene
@@ -77,7 +77,7 @@ def test_a_trinocular_plan_has_three_views_with_the_leader_in_the_middle():
 
 @pytest.mark.unit
 def test_two_teams_split_the_work_and_keep_apart_on_the_planned_timeline():
-    from ground_station.team_timeline import closest_approach, team_track
+    from ground_station.planning.team_timeline import closest_approach, team_track
     p = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.5)
     assert [t.uavs for t in p.teams] == [(1, 2), (3, 4)] and all(t.order for t in p.teams)
     assert sorted(c for t in p.teams for c in t.order) == [c.id for c in p.constellations]
@@ -97,7 +97,7 @@ def load_scene_doc(path):
 
 @pytest.mark.unit
 def test_a_scene_with_too_many_walls_is_refused_before_any_work(monkeypatch):
-    import ground_station.planner as planner
+    import ground_station.planning.planner as planner
     scene = load_scene("scenes/large_city.yaml")
     monkeypatch.setattr(planner, "plan_constellations_3d", lambda *a: pytest.fail("planned anyway"))
     with pytest.raises(MulticoverError, match=r"up to \d+ wall segments.*more than the 100 .*max-segments"):
@@ -106,8 +106,8 @@ def test_a_scene_with_too_many_walls_is_refused_before_any_work(monkeypatch):
 
 @pytest.mark.unit
 def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_plan(monkeypatch):
-    import ground_station.constellation as constellation
-    import ground_station.leg_check as leg_check
+    import ground_station.planning.constellation as constellation
+    import ground_station.planning.leg_check as leg_check
     scene = load_scene("scenes/city_block.yaml")
     serial = make_plan(scene)
     monkeypatch.setattr(constellation, "PARALLEL_FROM", 1)
@@ -122,7 +122,7 @@ def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_pla
 
 @pytest.mark.unit
 def test_past_the_dense_size_the_tour_is_planned_on_neighbour_lists_and_teams_are_refused(monkeypatch):
-    import ground_station.tour as tour
+    import ground_station.planning.tour as tour
     scene = load_scene("scenes/city_block.yaml")
     dense = make_plan(scene, transitions="paper")
     monkeypatch.setattr(tour, "DENSE_MAX", 5)

@@ -1,11 +1,11 @@
-"""ground_station/qgc_plan.py: a plan as QGroundControl's plan file."""
+"""ground_station/reports/qgc_plan.py: a plan as QGroundControl's plan file."""
 import json
 
 import numpy as np
 import pytest
 
-from ground_station.planner import make_plan
-from ground_station.qgc_plan import qgc_plan
+from ground_station.planning.planner import make_plan
+from ground_station.reports.qgc_plan import qgc_plan
 from protocol.geodesy import PX4_SITL_HOME, to_mission_frame
 from protocol.scene import load_scene
 

@@ -1,9 +1,9 @@
-"""ground_station/record.py: the SQLite mission record, in process."""
+"""ground_station/operations/record.py: the SQLite mission record, in process."""
 import sqlite3
 
 import pytest
 
-from ground_station.record import MissionRecord
+from ground_station.operations.record import MissionRecord
 from protocol.messages import MissionEvent
 
 pytestmark = pytest.mark.unit
@@ -53,7 +53,7 @@ def test_a_failed_transaction_leaves_nothing_half_written(tmp_path):
 
 
 def test_a_mission_of_two_teams_is_complete_when_both_are_and_shows_each_teams_progress(tmp_path):
-    from ground_station.planner import make_plan
+    from ground_station.planning.planner import make_plan
     from protocol.scene import load_scene
     plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
     rec = MissionRecord(tmp_path / "r.sqlite")
@@ -74,7 +74,7 @@ def test_a_mission_of_two_teams_is_complete_when_both_are_and_shows_each_teams_p
 def test_the_record_holds_a_constellation_once_every_uav_of_its_team_captured_it(tmp_path):
     from conftest import DATA
 
-    from ground_station.planner import make_plan
+    from ground_station.planning.planner import make_plan
     from protocol.scene import load_scene
     plan = make_plan(load_scene(DATA / "one_building.yaml"))
     rec = MissionRecord(tmp_path / "r.sqlite")

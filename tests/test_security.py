@@ -50,7 +50,7 @@ def _arm_with(url: str, key: bytes | None, hear: bool = True) -> AutopilotClient
 @pytest.mark.process
 @pytest.mark.timeout(60)
 def test_the_autopilot_refuses_unsigned_and_wrongly_signed_commands(tmp_path, popen):
-    from ground_station.launcher import free_port_offset
+    from ground_station.operations.launcher import free_port_offset
     key_file = tmp_path / "fleet.key"
     key = write_signing_key(key_file)
     (tmp_path / "signed.yaml").write_text(f"mavlink:\n  signing_key_file: {key_file}\n")
@@ -96,7 +96,7 @@ def test_the_router_keeps_out_strangers_and_holds_each_process_to_its_role(tmp_p
 
     from conftest import wait_for
 
-    from ground_station.launcher import free_tcp_port
+    from ground_station.operations.launcher import free_tcp_port
     from protocol.codec import decode, encode
     from protocol.keys import Keys
     from protocol.messages import MissionCommand, UavState, UwbRange
@@ -190,7 +190,7 @@ def test_tls_admits_only_holders_of_a_fleet_certificate(tmp_path, popen):
     fleet's certificate and a plain-TCP one never get a session."""
     from conftest import wait_for
 
-    from ground_station.launcher import free_tcp_port
+    from ground_station.operations.launcher import free_tcp_port
     from protocol.bus import Bus, ZenohOptions, zenoh_config
     from protocol.messages import UavState
     from protocol.tls_certificates import write_fleet_certificates
@@ -234,8 +234,8 @@ def test_a_whole_mission_flies_on_the_fleets_allow_list(stack):
     plans, commands, states, predictions, features, sensors, events and histories."""
     from conftest import DATA, wait_for
 
-    from ground_station.operations import GroundStation, new_mission_id
-    from ground_station.planner import make_plan
+    from ground_station.operations.commands import GroundStation, new_mission_id
+    from ground_station.planning.planner import make_plan
     from protocol.keys import Keys
     from protocol.scene import load_scene
     paths = write_fleet_security(stack.out_dir / "fleet", stack.fleet, [1, 2], stack.endpoint)

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.process
 
 
 def _port_offset():
-    from ground_station.launcher import free_port_offset
+    from ground_station.operations.launcher import free_port_offset
     return free_port_offset(2)
 
 

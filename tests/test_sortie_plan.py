@@ -1,4 +1,4 @@
-"""ground_station/sorties.py and the planner with a battery: a team's order cut into sorties."""
+"""ground_station/planning/sorties.py and the planner with a battery: a team's order cut into sorties."""
 import itertools
 import json
 from dataclasses import replace
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import DATA
 
-from ground_station import sorties as sp
-from ground_station.planner import make_plan
-from ground_station.team_timeline import closest_approach
+from ground_station.planning import sorties as sp
+from ground_station.planning.planner import make_plan
+from ground_station.planning.team_timeline import closest_approach
 from protocol.errors import PlanError, PlanningError
 from protocol.plan import parse_plan
 from protocol.scene import Battery, load_scene
@@ -88,7 +88,7 @@ def test_two_teams_with_a_battery_fly_sorties_and_stay_apart():
     plan = make_plan(replace(scene, battery=Battery(200.0, 0.2, 30.0)), time_budget_s=0.5)
     assert all(t.sorties and tuple(c for s in t.sorties for c in s) == t.order for t in plan.teams)
     assert any(len(t.sorties) > 1 for t in plan.teams)
-    from ground_station.team_timeline import home_leg, team_legs, track_of
+    from ground_station.planning.team_timeline import home_leg, team_legs, track_of
     tracks = []
     for t in plan.teams:
         steps = [plan.by_id[c] for c in t.order]

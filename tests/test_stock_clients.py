@@ -20,7 +20,7 @@ def test_mavsdk_connects_arms_takes_off_and_flies_offboard_velocity(popen):
     from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
     from mavsdk.plugins.telemetry import Telemetry
 
-    from ground_station.launcher import free_port_offset
+    from ground_station.operations.launcher import free_port_offset
     off = free_port_offset(1)
     popen([exe("mc-sim"), "--vehicles", "1", "--port-offset", str(off), "--connect", "tcp/127.0.0.1:9",
            "--duration", "80"], stdout=subprocess.DEVNULL)
@@ -54,7 +54,7 @@ def test_mavproxy_connects_on_the_ground_station_link_and_shows_the_mode(popen, 
     import os
     if not os.path.exists(mavproxy):
         pytest.skip("MAVProxy is not installed")
-    from ground_station.launcher import free_port_offset
+    from ground_station.operations.launcher import free_port_offset
     off = free_port_offset(1)
     popen([exe("mc-sim"), "--vehicles", "1", "--port-offset", str(off), "--connect", "tcp/127.0.0.1:9",
            "--duration", "40"], stdout=subprocess.DEVNULL)
@@ -70,7 +70,7 @@ def test_mavproxy_connects_on_the_ground_station_link_and_shows_the_mode(popen, 
 
 
 def _sim_for_a_ground_station(popen, duration_s=60):
-    from ground_station.launcher import free_port_offset
+    from ground_station.operations.launcher import free_port_offset
     off = free_port_offset(1)
     popen([exe("mc-sim"), "--vehicles", "1", "--port-offset", str(off), "--connect", "tcp/127.0.0.1:9",
            "--param", "GF_ACTION=3", "--duration", str(duration_s)], stdout=subprocess.DEVNULL)

@@ -1,9 +1,9 @@
-"""ground_station/surfaces.py: visible walls and their partition by l_max."""
+"""ground_station/planning/surfaces.py: visible walls and their partition by l_max."""
 import numpy as np
 import pytest
 from test_scene import scene
 
-from ground_station.surfaces import partition, visible_segments
+from ground_station.planning.surfaces import partition, visible_segments
 
 pytestmark = pytest.mark.unit
 

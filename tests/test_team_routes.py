@@ -1,9 +1,9 @@
-"""ground_station/team_routes.py: the constellations split among teams for the least makespan."""
+"""ground_station/planning/team_routes.py: the constellations split among teams for the least makespan."""
 import numpy as np
 import pytest
 
-from ground_station import tour
-from ground_station.team_routes import route_teams, team_cost_s
+from ground_station.planning import tour
+from ground_station.planning.team_routes import route_teams, team_cost_s
 
 pytestmark = pytest.mark.unit
 

@@ -1,8 +1,8 @@
-"""ground_station/team_timeline.py: every UAV's planned motion, and teams kept apart."""
+"""ground_station/planning/team_timeline.py: every UAV's planned motion, and teams kept apart."""
 import numpy as np
 import pytest
 
-from ground_station.team_timeline import CAPTURE_S, closest_approach, separate, team_track
+from ground_station.planning.team_timeline import CAPTURE_S, closest_approach, separate, team_track
 from protocol.errors import PlanningError
 from protocol.plan import Constellation, Pose, TransitionLimits
 

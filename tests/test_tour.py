@@ -1,8 +1,8 @@
-"""ground_station/tour.py: the fixed-start open TSP (paper IV-B)."""
+"""ground_station/planning/tour.py: the fixed-start open TSP (paper IV-B)."""
 import numpy as np
 import pytest
 
-from ground_station import tour
+from ground_station.planning import tour
 
 pytestmark = pytest.mark.unit
 
@@ -70,7 +70,7 @@ def test_the_tour_from_poses_alone_is_as_good_as_on_the_full_matrix_and_above_it
 
 
 def test_the_local_search_keeps_its_cost_and_polishes_a_subset():
-    from ground_station import tour_search
+    from ground_station.planning import tour_search
     c = _instance(60, 5)
     costs = tour_search.EdgeCosts.of_matrix(c)
     order, cost = tour_search.search(costs, np.arange(60)[::-1], 0.2, seed=2)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from ground_station import tour
+from ground_station.planning import tour
 from protocol.transition import Transition, Trapezoid, polar_blend
 
 pytestmark = pytest.mark.unit

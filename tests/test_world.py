@@ -8,7 +8,7 @@ import threading
 import numpy as np
 import pytest
 
-from ground_station.launcher import free_tcp_port
+from ground_station.operations.launcher import free_tcp_port
 from protocol.keys import Keys
 from simulator.sensors import NoiseSettings
 from simulator.world import SimConfig, World

@@ -16,7 +16,7 @@ from protocol.messages import AgentStatus, MissionEvent
 from protocol.plan import load_plan, parse_plan_text
 from protocol.shell import ProcessContext, add_common_options, run_process
 
-from .operations import GroundStation, new_mission_id, plan_agents
+from .commands import GroundStation, new_mission_id, plan_agents
 from .record import MissionRecord, default_data_dir
 
 console = Console(stderr=False)

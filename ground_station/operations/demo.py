@@ -29,15 +29,15 @@ from protocol.scene import load_scene
 from protocol.shell import rt_priority
 
 from .battery_crew import BatteryCrew
-from .figures import plot_plan, plot_run
+from ..reports.figures import plot_plan, plot_run
 from .launcher import Stack
-from .operations import GroundStation, new_mission_id, plan_agents
-from .planner import make_plan
+from .commands import GroundStation, new_mission_id, plan_agents
+from ..planning.planner import make_plan
 from .record import MissionRecord
-from .run_report import summarize
+from ..reports.run_report import summarize
 
 log = logging.getLogger("mc-demo")
-DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "scenes" / "paper.yaml"
+DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "paper.yaml"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -264,7 +264,7 @@ def report(out: Path, plan, wall_s: float, args) -> int:
         if not v.ok:
             print(f"  team {v.team} step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
     if (out / "captures" / "cameras.json").exists():
-        from .assess import assess_run, summary_line
+        from ..assessment.assess import assess_run, summary_line
         walls = assess_run(out, plan)
         print(f"  capture images (mc-gs assess): {summary_line(walls)}")
         summary["capture_quality"] = {

@@ -9,8 +9,8 @@ from protocol.errors import MulticoverError
 
 from protocol.scene import load_scene
 
-from .figures import plot_plan
-from .planner import make_plan
+from ..reports.figures import plot_plan
+from ..planning.planner import make_plan
 
 
 class PlanProgress:
@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_assess(args: argparse.Namespace) -> int:
-    from .assess import assess_run, summary_line
+    from ..assessment.assess import assess_run, summary_line
     run = Path(args.run)
 
     def show(w) -> None:
@@ -188,7 +188,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if not (args.qgc_plan or args.geojson):
         raise ConfigError("export: give --qgc-plan OUT.plan, --geojson OUT.geojson or both")
     if args.geojson:
-        from .map_export import plan_geojson
+        from ..reports.map_export import plan_geojson
         doc = plan_geojson(plan, origin)
         Path(args.geojson).write_text(json.dumps(doc, indent=1))
         print(f"{len(doc['features'])} features (walls, poses, paths, fence) -> {args.geojson}")
@@ -203,7 +203,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 def _export_qgc(args: argparse.Namespace, plan, origin) -> None:
     import json
 
-    from .qgc_plan import qgc_plan
+    from ..reports.qgc_plan import qgc_plan
     if args.uav == "all":
         out = Path(args.qgc_plan)
         targets = [(u, out.with_name(f"{out.stem}_uav{u}{out.suffix or '.plan'}")) for u in plan.uavs]

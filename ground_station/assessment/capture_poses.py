@@ -118,7 +118,7 @@ def _relative_at(r: dict, t_s: float) -> tuple[np.ndarray | None, float]:
 def compose_believed(run: Path, plan: Plan) -> int:
     """Put each follower's believed position (module docstring) into cameras.json;
     returns how many images took their leader's plus a relative estimate."""
-    from .run_report import read_csv, run_file
+    from ..reports.run_report import read_csv, run_file
     run = Path(run)
     logs: dict[Path, dict] = {}                  # each follower's localization log, read once
     doc = read_cameras_doc(run)

@@ -1,0 +1,1 @@
+"""Planning: the visible walls, the constellations, the tour, the teams and sorties (pure library code)."""
