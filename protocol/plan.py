@@ -19,7 +19,7 @@ import numpy as np
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import PlanError
-from .scene import Battery, Camera, Cuboid, Footprint, Origin
+from .scene import Battery, Camera, Cuboid, ErrorBudget, Footprint, Origin, error_budget
 
 VERSIONS = (1, 2)
 DEFAULT_UAVS = (1, 2)
@@ -182,6 +182,7 @@ class Plan:
     min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M
     fence_m: float | None = None        # no UAV may be farther than this from its home (horizontally)
     battery: Battery | None = None      # the scene's: its teams fly sorties
+    error_budget: ErrorBudget = field(default_factory=ErrorBudget)   # the scene's: what the depths are expected off by
 
     # ------------------------------------------------------------ the whole fleet
     @property
@@ -327,7 +328,8 @@ def parse_plan(doc: Any) -> Plan:
         min_team_separation_m=_read.number(d.get("min_team_separation_m", DEFAULT_MIN_TEAM_SEPARATION_M),
                                            "min_team_separation_m", lo=0.0),
         fence_m=_fence(d["fence"]) if "fence" in d else None,
-        battery=_battery(d["battery"]) if "battery" in d else None)
+        battery=_battery(d["battery"]) if "battery" in d else None,
+        error_budget=error_budget(d.get("error_budget", {}), _read, strict=False))
 
 
 def _is_int(v: Any) -> bool:
@@ -610,5 +612,7 @@ def _plan_doc(p: Plan) -> dict:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}
     if p.battery is not None:
         doc["battery"] = vars(p.battery).copy()
+    if p.error_budget != ErrorBudget():
+        doc["error_budget"] = p.error_budget.to_doc()
     doc["planner"] = _drop_none(vars(p.planner).copy())
     return _drop_none(doc)

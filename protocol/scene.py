@@ -7,6 +7,7 @@ once.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +68,24 @@ class Origin:
         return {"lat_deg": self.lat_deg, "lon_deg": self.lon_deg, "alt_amsl_m": self.alt_amsl_m}
 
 
+DEPTH_MODELS = ("budget", "paper")
+
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """What the depth of a stereo pair's wall point is expected to be off by, beyond the
+    paper's bound (docs/captures.md, "The error budget"): the defaults are the measured
+    performance of the dense matching and of the relative localization."""
+    matching_share: float = 0.075     # dense matching's median error, as a share of Eqs. 3-4's bound
+    baseline_m: float = 0.016         # rms error of the baseline's length at a capture (relative position)
+    heading_deg: float = 0.02         # rms relative heading left after the images' refinement
+    model: str = "budget"             # the planner's J_depth: this whole budget, or the paper's bound alone
+
+    def to_doc(self) -> dict:
+        return {"matching_share": self.matching_share, "baseline_m": self.baseline_m,
+                "heading_deg": self.heading_deg, "model": self.model}
+
+
 @dataclass(frozen=True)
 class Battery:
     endurance_s: float        # hover flight time on a full battery
@@ -125,10 +144,17 @@ class Scene:
     geojson: Path | None = None
     battery: Battery | None = None
     min_capture_altitude_m: float = DEFAULT_MIN_CAPTURE_ALTITUDE_M
+    error_budget: ErrorBudget = field(default_factory=ErrorBudget)
 
     @property
     def teams(self) -> int:
         return len(self.start) // self.views
+
+    def with_depth_model(self, model: str | None) -> "Scene":
+        """The same scene with the planner's J_depth ``model`` (None: as it is)."""
+        if model is None:
+            return self
+        return dataclasses.replace(self, error_budget=dataclasses.replace(self.error_budget, model=model))
 
 
 def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ...]
@@ -141,7 +167,7 @@ def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ..
 
 _TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
         "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
-        "polygons", "geojson", "battery", "min_capture_altitude_m"}
+        "polygons", "geojson", "battery", "min_capture_altitude_m", "error_budget"}
 _REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "start"}
 
 
@@ -192,7 +218,8 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
         views=views, origin=origin, polygons=polygons, geojson=geojson,
         battery=_battery(m["battery"]) if "battery" in m else None,
         min_capture_altitude_m=_read.number(m.get("min_capture_altitude_m", DEFAULT_MIN_CAPTURE_ALTITUDE_M),
-                                            "min_capture_altitude_m", positive=True))
+                                            "min_capture_altitude_m", positive=True),
+        error_budget=error_budget(m.get("error_budget", {}), _read))
     _check_starts(scene)
     return scene
 
@@ -274,6 +301,17 @@ def _origin(value: Any) -> Origin:
     return Origin(_read.number(o["lat_deg"], "origin.lat_deg", -90.0, 90.0),
                   _read.number(o["lon_deg"], "origin.lon_deg", -180.0, 180.0),
                   _read.number(o.get("alt_amsl_m", 0.0), "origin.alt_amsl_m", -500.0, 9000.0))
+
+
+def error_budget(value: Any, reader: Reader, strict: bool = True) -> ErrorBudget:
+    """The ``error_budget`` of a scene (``strict``: unknown keys refused) or of a plan."""
+    d, keys = ErrorBudget(), {"matching_share", "baseline_m", "heading_deg", "model"}
+    b = reader.mapping(value, "error_budget", keys) if strict else reader.obj(value, "error_budget")
+    num = lambda k, hi: reader.number(b.get(k, getattr(d, k)), f"error_budget.{k}", 0.0, hi)
+    model = b.get("model", d.model)
+    if model not in DEPTH_MODELS:
+        reader.fail("error_budget.model", f"{model!r} is not one of {', '.join(DEPTH_MODELS)}")
+    return ErrorBudget(num("matching_share", 1.0), num("baseline_m", 10.0), num("heading_deg", 10.0), model)
 
 
 def _battery(value: Any) -> Battery:

@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", choices=("default", "off"), default="default",
                    help="sensor noise and wind: the documented defaults, or none at all")
     p.add_argument("--no-gnss-error", action="store_true", help="no GNSS noise or bias (other noise stays)")
+    p.add_argument("--gnss-error", choices=("on", "off", "rtk"), default="on",
+                   help="GNSS error: on (about 1 m, the default), off (as --no-gnss-error), rtk (a survey "
+                        "receiver with RTK corrections: about 2 cm horizontal, 3 cm vertical)")
     p.add_argument("--wind", type=float, metavar="M_S", help="steady wind speed (from north)")
     p.add_argument("--gusts", type=float, metavar="M_S", help="gust standard deviation")
     p.add_argument("--offboard-loss-timeout", type=float, metavar="S",
@@ -93,8 +96,12 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
     while len(start) < n:
         start.append((start[-1][0], start[-1][1] + 10.0))
     noise = NoiseSettings() if args.noise == "default" else NoiseSettings.off()
-    if args.no_gnss_error:
+    if args.no_gnss_error or args.gnss_error == "off":
         noise = replace(noise, gnss_white_m=0.0, gnss_bias_m=0.0)
+    elif args.gnss_error == "rtk":
+        rtk = NoiseSettings.rtk()
+        noise = replace(noise, **{k: getattr(rtk, k) for k in ("gnss_white_m", "gnss_bias_m", "gnss_bias_time_s",
+                                                               "gnss_vertical_factor")})
     if args.wind is not None:
         noise = replace(noise, wind_mean_m_s=args.wind)
     if args.gusts is not None:

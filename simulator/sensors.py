@@ -34,6 +34,12 @@ class NoiseSettings:
     wind_gust_time_s: float = 5.0
 
     @classmethod
+    def rtk(cls) -> "NoiseSettings":
+        """A survey receiver with RTK corrections (docs/captures.md, "RTK"): about 2 cm
+        horizontal and 3 cm vertical; the rest as the defaults."""
+        return cls(gnss_white_m=0.005, gnss_bias_m=0.014, gnss_bias_time_s=600.0, gnss_vertical_factor=2.0)
+
+    @classmethod
     def off(cls) -> "NoiseSettings":
         return cls(**{name: 0.0 for name in cls.__dataclass_fields__ if not name.endswith("time_s")
                       and name != "gnss_vertical_factor"})

@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from ground_station.assessment.assess import assess, assess_run, export_colmap, summary_line
+from ground_station.assessment.assess import assess, assess_run, summary_line
+from ground_station.assessment.colmap_export import export_colmap
+from ground_station.assessment.point_cloud import read_ply_xyz
 from ground_station.planning.camera_model import depth_error
 from ground_station.planning.planner import make_plan
 from ground_station.planning.wall_rows import depth_cost
@@ -89,12 +91,17 @@ def test_a_40_m_tall_wall_is_covered_in_rows_each_whole_in_every_view():
         "each row at its own altitude"
 
 
-def test_level_the_depth_model_in_3d_is_the_papers_at_every_height():
+@pytest.mark.parametrize("model", ["paper", "budget"])
+def test_level_the_depth_model_in_3d_is_the_2d_one_at_every_height(model):
+    from ground_station.planning.constellation import views_cost
+    scene = SCENE.with_depth_model(model)
     xs = np.array([[8.0, 12.0]])
-    flat = depth_error(SCENE.camera, 8.0, 12.0, 21.0, np.linspace(0.0, 20.0, 21)).mean()
-    level = depth_cost(SCENE, xs, 20.0, np.array([21.0]), np.array([12.0]), np.array([0.0]), 0.0, 25.0)
+    flat = views_cost(scene, 20.0, (8.0, 12.0), 21.0)[0]
+    if model == "paper":
+        assert flat == pytest.approx(depth_error(SCENE.camera, 8.0, 12.0, 21.0, np.linspace(0.0, 20.0, 21)).mean())
+    level = depth_cost(scene, xs, 20.0, np.array([21.0]), np.array([12.0]), np.array([0.0]), 0.0, 25.0)
     assert level[0] == pytest.approx(flat, rel=1e-9)
-    pitched = depth_cost(SCENE, xs, 20.0, np.array([21.0]), np.array([30.0]), np.array([0.4]), 0.0, 25.0)
+    pitched = depth_cost(scene, xs, 20.0, np.array([21.0]), np.array([30.0]), np.array([0.4]), 0.0, 25.0)
     assert pitched[0] > flat, "pitched down, the wall is farther along the optical axis"
 
 
@@ -125,8 +132,20 @@ def test_assess_writes_quality_json_its_figure_and_a_colmap_model(tmp_path):
     assert (run / "quality.png").stat().st_size > 10_000
     images = (run / "colmap" / "images.txt").read_text().splitlines()
     cams = json.loads((run / "captures" / "cameras.json").read_text())["images"]
-    lines = [x for x in images if x and not x.startswith("#")]
+    lines = [x for x in images if not x.startswith("#")][0::2]
     assert [x.split()[-1] for x in lines] == [e["file"] for e in cams]
+    observations = [x.split() for x in images if not x.startswith("#")][1::2]
+    points = [x.split() for x in (run / "colmap" / "points3D.txt").read_text().splitlines() if not x.startswith("#")]
+    assert len(points) > 1000 and all(len(p) >= 8 + 4 for p in points), "points seen in both images"
+    pid, xyz, track = int(points[0][0]), np.array(points[0][1:4], float), points[0][8:]
+    image, index = int(track[0]), int(track[1])
+    u, v, back = (float(x) for x in observations[image - 1][3 * index:3 * index + 3])
+    assert back == pid
+    r = np.array(cams[image - 1]["believed"]["R_world_from_camera"])
+    cam = (xyz - cams[image - 1]["believed"]["position_ned_m"]) @ r
+    k = json.loads((run / "captures" / "cameras.json").read_text())["intrinsics"]
+    assert (u, v) == pytest.approx((k["fx_px"] * cam[0] / cam[2] + k["cx_px"], k["fy_px"] * cam[1] / cam[2]
+                                    + k["cy_px"]), abs=0.01), "each observation is its point's projection"
     q = np.array(lines[0].split()[1:5], float)
     t = np.array(lines[0].split()[5:8], float)
     r_wc = np.array(cams[0]["believed"]["R_world_from_camera"])
@@ -134,6 +153,10 @@ def test_assess_writes_quality_json_its_figure_and_a_colmap_model(tmp_path):
     assert np.linalg.norm(q) == pytest.approx(1.0) and np.allclose(center, cams[0]["believed"]["position_ned_m"],
                                                                    atol=1e-3), "COLMAP's world-to-camera pose"
     assert "1 walls: coverage" in summary_line(walls)
+    assert "scene model:" in summary_line(walls)
+    scene = json.loads((run / "model" / "scene.json").read_text())
+    assert scene["frame"] == "ENU" and scene["points"] == len(read_ply_xyz(run / "model" / "scene.ply"))
+    assert set(doc["scene"]) == {"absolute", "aligned"} and doc["scene"]["aligned"]["f1"]["0.1"] > 0
     assert export_colmap(run).name == "colmap"
 
 
@@ -161,3 +184,21 @@ def test_the_gimbal_levels_the_camera_on_the_estimate_so_its_error_is_the_estima
     true, believed = camera_attitudes(np.radians([2.0, -3.0, 91.0]), np.radians([1.9, -3.1, 90.5]), -20.0)
     angle = math.degrees(math.acos((np.trace(true @ believed.T) - 1) / 2))
     assert angle == pytest.approx(math.hypot(0.1, 0.1, 0.5), abs=0.06), "roll, pitch and heading errors only"
+
+
+def test_the_leaders_track_dead_reckoned_on_its_gnss_keeps_the_captures_where_they_are_to_each_other():
+    from ground_station.assessment.capture_poses import dead_reckoned
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 200.0, 0.1)
+    true = np.column_stack([3.0 * t, 20.0 * np.sin(t / 30.0), -20.0 + 0 * t])
+    vel = np.gradient(true, t, axis=0)
+    bias = np.cumsum(rng.normal(0.0, 0.03, (len(t), 3)), axis=0) + [0.8, -0.5, 0.3]       # a drifting GNSS bias
+    nav = {"t_s": t, **{k: true[:, i] + bias[:, i] for i, k in enumerate(("north_m", "east_m", "down_m"))},
+           **{k: vel[:, i] + rng.normal(0.0, 0.03, len(t)) for i, k in enumerate(("vn_m_s", "ve_m_s", "vd_m_s"))}}
+    at = dead_reckoned(nav)
+    a, b = 500, 1100                                                  # two captures a minute apart
+    gnss_step = (bias[b] - bias[a])
+    dr_step = (at(t[b]) - at(t[a])) - (true[b] - true[a])
+    assert np.linalg.norm(dr_step) < 0.1 < np.linalg.norm(gnss_step), "the velocity carries no GNSS bias"
+    assert np.allclose(at(t[a]) - true[a], np.median(bias, axis=0), atol=0.2), "together where the mean bias is"
+    assert at(-5.0) is None and dead_reckoned({})(10.0) is None

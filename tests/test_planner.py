@@ -36,7 +36,7 @@ def test_the_stereo_plans_are_what_they_were_before_k_views(name):
     """The k = 2 constellations in the plane (what the 3D planning starts from), as the
     planner made them before k views and teams existed (tests/data); the walls' rows
     in 3D are the same segments."""
-    scene = load_scene(f"scenes/{name}.yaml")
+    scene = load_scene(f"scenes/{name}.yaml").with_depth_model("paper")
     before = json.loads((DATA / f"plan_k2_{name}.json").read_text())
     segments = partition(visible_segments(scene), Limits.of(scene).l_max_m)
     flat = [_constellation_doc(c) for c in plan_constellations(scene, segments)]

@@ -162,3 +162,13 @@ def test_in_lockstep_the_world_waits_for_the_visions_answers(tmp_path, delay_s):
         assert w.vision_misses == waits and wall_s >= waits * bound_s, "each frame after the first waited its bound"
     else:
         assert w.vision_misses == 0 and wall_s >= waits * delay_s, "each frame after the first waited for the answer"
+
+
+def test_rtk_gnss_error_is_a_survey_receivers_about_2_cm_horizontal_and_3_cm_vertical():
+    from simulator.sensors import NavigationNoise, NoiseSettings
+    nav = NavigationNoise(400, NoiseSettings.rtk(), np.random.default_rng(3))
+    err = np.array([nav.position(np.zeros((400, 3))) for _ in range(5) if nav.step(1.0) is None])
+    horizontal = np.sqrt((err[..., :2] ** 2).sum(axis=-1).mean())
+    vertical = np.sqrt((err[..., 2] ** 2).mean())
+    assert 0.015 <= horizontal <= 0.025
+    assert 0.022 <= vertical <= 0.036

@@ -108,8 +108,9 @@ def serve(ctx: ProcessContext) -> int:
         for part in (agent.vision, agent.localizer):
             if part is not None:
                 part.close()
-        if agent.formation_log is not None:
-            agent.formation_log.close()
+        for run_log in (agent.formation_log, agent.navigation_log):
+            if run_log is not None:
+                run_log.close()
         if latency is not None:
             latency.close()
         bus.close()

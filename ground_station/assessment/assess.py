@@ -12,8 +12,8 @@ depth error is the difference of the two ranges, along the wall's normal (the
 measure of Eqs. 3-4), so the leader's absolute GNSS error, which moves the whole
 reconstruction and is judged elsewhere, does not count; the pair's relative pose,
 attitude and pixel quantisation do. Coverage is the share of the wall's 0.25 m cells
-that hold at least one point. Writes ``quality.json`` (design.md), ``quality.png``
-and the images with their believed poses as a COLMAP text model in ``colmap/``.
+that hold at least one point. Writes ``quality.json`` (design.md), ``quality.png``,
+the scene model (``model/``, :mod:`scene_model`) and a COLMAP text model in ``colmap/``.
 """
 from __future__ import annotations
 
@@ -29,48 +29,37 @@ import numpy as np
 from protocol.errors import RunError
 from protocol.plan import Plan, Segment, load_plan
 
+from ..planning.depth_budget import predicted_error_m
+
 from .capture_poses import CameraPose, CaptureImage, Cameras, load_cameras
+from .distributed_assessment import InProcess
+from .model_quality import ModelQuality
+from .point_cloud import Cloud
+from .true_surface import WallRow
 
 CELL_M = 0.25
 BLOCK_PX = 5
 REFINE_FEATURES = 2500
 MIN_REFINE_INLIERS = 30
-
-
-@dataclass(frozen=True)
-class WallRow:
-    """A wall row in the mission frame: from ``a`` along ``dir`` for ``length_m``,
-    heights ``bottom_m``..``top_m`` above the ground, outward ``normal`` (north, east)."""
-    a: np.ndarray
-    dir: np.ndarray
-    normal: np.ndarray
-    length_m: float
-    bottom_m: float
-    top_m: float
-
-    @classmethod
-    def of(cls, seg: Segment, plan: Plan) -> "WallRow":
-        top = seg.top_m if seg.top_m is not None else _building_height(plan, seg)
-        return cls(np.asarray(seg.start, float), seg.direction, seg.normal, seg.length_m, seg.bottom_m, top)
-
-    @property
-    def cells(self) -> tuple[int, int]:
-        return max(1, int(np.ceil(self.length_m / CELL_M))), max(1, int(np.ceil((self.top_m - self.bottom_m) / CELL_M)))
-
-
-def _building_height(plan: Plan, seg: Segment) -> float:
-    if 0 <= seg.cuboid < len(plan.cuboids) and not plan.polygons:
-        return plan.cuboids[seg.cuboid].height_m
-    return max([c.height_m for c in plan.cuboids] + [f.height_m for f in plan.polygons])
+MODEL_VOXEL_M = 0.06            # the scene model's spacing: one point per voxel of this side
+EXTENT_MARGIN_M = 1.5           # a pair's points kept this far past its row's ends (georeferencing)
+WALL_BAND_M = 0.6               # ... and this near the pair's own median wall plane
+SUPPORT_CELL_M = 0.18           # the outlier filter (:func:`supported`)
+MIN_SUPPORT = 4
+ACROSS_PRIOR_M = 0.03           # the relative position's error across the baseline (rms): the refinement's prior
+ACROSS_PRIOR_WEIGHT = 0.05      # ... weighed as this share of the matches (a weak prior: the images decide)
+BUDGET_SPACING_M = 0.5          # the wall points the error budget is evaluated at
 
 
 @dataclass(frozen=True)
 class PairPoints:
     """The wall points of one pair: where each truly is on the wall (s, height) and its
-    depth error along the wall's normal."""
+    depth error along the wall's normal; and the pair's points as the team believed
+    them (:func:`wall_cloud`), for the scene model."""
     s_m: np.ndarray
     z_m: np.ndarray
     error_m: np.ndarray
+    cloud: Cloud = Cloud.empty()
 
 
 @dataclass(frozen=True)
@@ -85,12 +74,16 @@ class WallQuality:
     time_s: float
     covered: np.ndarray           # (rows, cols) mean |error| per cell, NaN where no point
     as_believed: "WallQuality | None" = None     # the same with the poses exactly as believed
+    cloud: Cloud = Cloud.empty()  # the wall's points as believed, for the scene model
+    reason: str = ""              # why a wall has few or no points, when it is known
 
     def to_doc(self) -> dict:
         doc = {"segment": self.segment, "constellation": self.constellation, "coverage": round(self.coverage, 4),
                "depth_error_m": {"median": _r(self.median_m), "p95": _r(self.p95_m)},
                "predicted_depth_error_m": _r(self.predicted_m), "points": self.points,
                "time_s": round(self.time_s, 3)}
+        if self.reason:
+            doc["reason"] = self.reason
         if self.as_believed is not None:
             b = self.as_believed
             doc["as_believed"] = {"coverage": round(b.coverage, 4), "points": b.points,
@@ -102,15 +95,27 @@ def _r(v: float) -> float | None:
     return round(float(v), 5) if np.isfinite(v) else None
 
 
-def read_image(path: Path, shape: tuple[int, int]) -> np.ndarray:
-    if not path.exists():
-        raise RunError(f"{path}: missing (cameras.json names it)")
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+def read_image_bytes(path: Path) -> bytes:
+    """An image file's bytes (decoded where the work runs: :func:`decode_image`)."""
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise RunError(f"{path}: missing (cameras.json names it)") from None
+    except OSError as exc:
+        raise RunError(f"{path}: {exc.strerror}") from None
+
+
+def decode_image(path: Path, data: bytes, shape: tuple[int, int]) -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE) if data else None
     if image is None:
         raise RunError(f"{path}: not a readable image")
     if image.shape != shape:
         raise RunError(f"{path}: {image.shape[1]}x{image.shape[0]} px, cameras.json says {shape[1]}x{shape[0]}")
     return image
+
+
+def read_image(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    return decode_image(path, read_image_bytes(path), shape)
 
 
 def relative_pose(left: CameraPose, right: CameraPose) -> tuple[np.ndarray, np.ndarray]:
@@ -144,13 +149,15 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 def image_relative_pose(img_l: np.ndarray, img_r: np.ndarray, K: np.ndarray, left: CameraPose,
                         right: CameraPose, range_m: float = math.nan) -> tuple[np.ndarray, np.ndarray] | None:
-    """The pair's relative pose refined on its own images: the relative rotation and
-    the height difference are fitted to the SIFT matches (Sampson error, robust loss);
-    the horizontal offset's direction is the believed one (the relative localization's,
-    which the formation flies on) and its length makes the baseline ``range_m`` (the
-    UWB range) if known, else the believed one. A free essential matrix would not do:
-    a wall seen at a small baseline is nearly a plane, which leaves the translation's
-    direction weak. None if too few matches agree."""
+    """The pair's relative pose refined on its own images: the relative rotation, the
+    height difference and the horizontal offset's direction are fitted to the SIFT
+    matches (Sampson error, robust loss), the direction under a weak prior of the
+    believed one (the relative localization's, ``ACROSS_PRIOR_M``); the offset's length
+    makes the baseline ``range_m`` (the UWB range) if known, else the believed one.
+    Not a free essential matrix: its scale is the range's, and a wall seen at a short
+    baseline is nearly a plane, which leaves the direction weak without the prior; at
+    the budget's baselines (4-6 m) the ground below the wall in the images holds it.
+    None if too few matches agree."""
     from scipy.optimize import least_squares
     found = _matches(img_l, img_r, K)
     if found is None:
@@ -163,21 +170,26 @@ def image_relative_pose(img_l: np.ndarray, img_r: np.ndarray, K: np.ndarray, lef
     along = step[:2] / max(float(np.linalg.norm(step[:2])), 1e-9)
     to_left = left.r_world_from_camera.T
 
+    across = np.array([-along[1], along[0]])
+    base_m = float(np.linalg.norm(step[:2]))
+
     def pose(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         R = cv2.Rodrigues(p[:3])[0] @ R0
         dz = step[2] + p[3]
-        length = math.sqrt(max(range_m ** 2 - dz ** 2, 0.0)) if math.isfinite(range_m) else float(
-            np.linalg.norm(step[:2]))
-        return R, -R @ (to_left @ np.array([*(along * length), dz]))
+        length = math.sqrt(max(range_m ** 2 - dz ** 2, 0.0)) if math.isfinite(range_m) else base_m
+        turn = p[4] / max(base_m, 1e-9)                            # the offset's direction, turned by its across
+        horizontal = (along * math.cos(turn) + across * math.sin(turn)) * length
+        return R, -R @ (to_left @ np.array([*horizontal, dz]))
 
-    def sampson(p: np.ndarray) -> np.ndarray:
+    def residuals(p: np.ndarray) -> np.ndarray:
         R, T = pose(p)
         E = _skew(T) @ R
         ex, etx = xl @ E.T, xr @ E
         num = np.einsum("ij,ij->i", xr, ex)
-        return K[0, 0] * num / np.sqrt(ex[:, 0] ** 2 + ex[:, 1] ** 2 + etx[:, 0] ** 2 + etx[:, 1] ** 2)
+        sampson = K[0, 0] * num / np.sqrt(ex[:, 0] ** 2 + ex[:, 1] ** 2 + etx[:, 0] ** 2 + etx[:, 1] ** 2)
+        return np.append(sampson, ACROSS_PRIOR_WEIGHT * math.sqrt(len(xl)) * p[4] / ACROSS_PRIOR_M)
 
-    fit = least_squares(sampson, np.zeros(4), loss="soft_l1", f_scale=0.5)
+    fit = least_squares(residuals, np.zeros(5), loss="soft_l1", f_scale=0.5)
     return pose(fit.x)
 
 
@@ -208,7 +220,41 @@ def pair_points(left: tuple[np.ndarray, CaptureImage], right: tuple[np.ndarray, 
     v, u = np.nonzero(disp >= lo)
     pts = cv2.reprojectImageTo3D(disp, Q)[v, u]
     ray_l = (np.linalg.inv(P1[:, :3]) @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])).T @ R1   # left camera axes
-    return _against_truth(ray_l, np.linalg.norm(pts, axis=1), cap_l.true, wall)
+    measured = _against_truth(ray_l, np.linalg.norm(pts, axis=1), cap_l.true, wall)
+    world = (pts @ R1) @ bl.r_world_from_camera.T + bl.position_ned_m
+    return replace(measured, cloud=wall_cloud(world, rect[0][v, u], wall, cap_l.constellation))
+
+
+def wall_cloud(world_ned_m: np.ndarray, grey: np.ndarray, wall: WallRow, constellation: int) -> Cloud:
+    """A pair's points on its wall row, as believed: those within the row's extent (a
+    margin for the georeferencing) and within ``WALL_BAND_M`` of the pair's own median
+    plane (sky, ground and speckles off it are dropped), thinned to ``MODEL_VOXEL_M``."""
+    from .point_cloud import voxel_thin
+    rel = world_ned_m[:, :2] - wall.a
+    s, off, z = rel @ wall.dir, rel @ wall.normal, -world_ned_m[:, 2]
+    m = EXTENT_MARGIN_M
+    inside = (s >= -m) & (s <= wall.length_m + m) & (z >= wall.bottom_m - m) & (z <= wall.top_m + m)
+    if not inside.any():
+        return Cloud.empty()
+    keep = inside & (np.abs(off - np.median(off[inside])) <= WALL_BAND_M)
+    pts = world_ned_m[keep]
+    thin = voxel_thin(pts, MODEL_VOXEL_M)
+    cloud = Cloud(pts[thin], grey[keep][thin].astype(np.uint8), np.full(len(thin), constellation, np.int32))
+    return cloud.take(supported(cloud.ned_m))
+
+
+def supported(points: np.ndarray) -> np.ndarray:
+    """The points in a cell of ``SUPPORT_CELL_M`` that holds at least ``MIN_SUPPORT``
+    points (an outlier filter: a cell on a wall holds about 9 of the model's points, a
+    speckle's few)."""
+    if not len(points):
+        return np.zeros(0, bool)
+    cells = np.floor(points / SUPPORT_CELL_M).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    _, inverse, counts = np.unique((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2],
+                                   return_inverse=True, return_counts=True)
+    return counts[inverse] >= MIN_SUPPORT
 
 
 def _disparity_range(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,
@@ -258,7 +304,7 @@ def _wall_quality(seg: Segment, cid: int, predicted: float, wall: WallRow, pts: 
     s = np.concatenate([p.s_m for p in pts]) if pts else np.zeros(0)
     z = np.concatenate([p.z_m for p in pts]) if pts else np.zeros(0)
     e = np.abs(np.concatenate([p.error_m for p in pts])) if pts else np.zeros(0)
-    cols, rows = wall.cells
+    cols, rows = wall.cells(CELL_M)
     grid = np.full((rows, cols), np.nan)
     if len(e):
         ci = np.clip((s / CELL_M).astype(int), 0, cols - 1)
@@ -272,28 +318,56 @@ def _wall_quality(seg: Segment, cid: int, predicted: float, wall: WallRow, pts: 
     return WallQuality(seg.id, cid, coverage, med, p95, predicted, int(len(e)), seconds, grid)
 
 
-def assess_constellation(plan: Plan, cams: Cameras, cid: int) -> WallQuality:
-    t0 = time.perf_counter()
-    c = plan.constellation(cid)
-    seg = next(s for s in plan.segments if s.id == c.segment)
-    wall = WallRow.of(seg, plan)
+def _predicted(plan: Plan, c, wall: WallRow, believed: list[CameraPose]) -> float:
+    """The planner's error budget for the constellation as flown (its believed camera
+    poses, leader first); the quantisation bound where the plan has no camera."""
+    if plan.camera is None:
+        return c.cost_depth
+    lead = believed[0]
+    return predicted_error_m(plan.camera, plan.error_budget, (lead.position_ned_m, lead.r_world_from_camera),
+                             [b.position_ned_m for b in believed[1:]], wall.samples(BUDGET_SPACING_M),
+                             np.array([*wall.normal, 0.0]))
+
+
+def constellation_images(plan: Plan, cams: Cameras, cid: int) -> dict[int, bytes]:
+    """The bytes of each team member's image of constellation ``cid`` (by UAV id)."""
     team = next(t for t in plan.teams if cid in t.order)
     shots = {i.uav: i for i in cams.of(cid)}
     missing = [u for u in team.uavs if u not in shots]
     if missing:
         raise RunError(f"constellation {cid}: no image of UAV {', '.join(map(str, missing))} in cameras.json")
-    images = {u: (read_image(shots[u].file, (cams.height_px, cams.width_px)), shots[u]) for u in team.uavs}
+    return {u: read_image_bytes(shots[u].file) for u in team.uavs}
+
+
+def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, bytes] | None = None) -> WallQuality:
+    """One constellation's wall quality and cloud, from its images (``data``: their
+    bytes by UAV id, as :func:`constellation_images` reads them; read here if None)."""
+    t0 = time.perf_counter()
+    data = data if data is not None else constellation_images(plan, cams, cid)
+    c = plan.constellation(cid)
+    seg = next(s for s in plan.segments if s.id == c.segment)
+    wall = WallRow.of(seg, plan)
+    team = next(t for t in plan.teams if cid in t.order)
+    shots = {i.uav: i for i in cams.of(cid)}
+    images = {u: (decode_image(shots[u].file, data[u], (cams.height_px, cams.width_px)), shots[u])
+              for u in team.uavs}
     lead = images[team.uavs[0]]
     plain = [pair_points(lead, images[u], cams.K, wall) for u in team.uavs[1:]]
     refined = [pair_points(lead, images[u], cams.K, wall, refine=True) for u in team.uavs[1:]]
+    reason = "" if all(r is not None for r in refined) else \
+        "too few image matches agree for the relative orientation: the poses as believed are used"
     refined = [r if r is not None else p for r, p in zip(refined, plain)]      # not refined: as believed
-    as_believed = _wall_quality(seg, cid, c.cost_depth, wall, plain, 0.0)
-    q = _wall_quality(seg, cid, c.cost_depth, wall, refined, time.perf_counter() - t0)
-    return replace(q, as_believed=as_believed)
+    predicted = _predicted(plan, c, wall, [images[u][1].believed for u in team.uavs])
+    as_believed = _wall_quality(seg, cid, predicted, wall, plain, 0.0)
+    q = _wall_quality(seg, cid, predicted, wall, refined, time.perf_counter() - t0)
+    if not q.points:
+        reason = "no point of the wall was matched between the images"
+    return replace(q, as_believed=as_believed, cloud=Cloud.join([p.cloud for p in refined]), reason=reason)
 
 
-def assess(run: Path, plan: Plan | None = None, progress=None) -> list[WallQuality]:
-    """Every captured constellation's wall quality (those with images)."""
+def assess(run: Path, plan: Plan | None = None, progress=None, engine: InProcess | None = None) -> list[WallQuality]:
+    """Every captured constellation's wall quality (those with images), each one task of
+    ``engine`` (:mod:`distributed_assessment`; None: here, one after another)."""
     run = Path(run)
     plan = plan or _run_plan(run)
     cams = load_cameras(run)
@@ -301,12 +375,8 @@ def assess(run: Path, plan: Plan | None = None, progress=None) -> list[WallQuali
     unknown = [c for c in cids if c not in {k.id for k in plan.constellations}]
     if unknown:
         raise RunError(f"{run / 'captures' / 'cameras.json'}: constellation {unknown[0]} is not in the plan")
-    out = []
-    for cid in cids:
-        out.append(assess_constellation(plan, cams, cid))
-        if progress:
-            progress(out[-1])
-    return out
+    return (engine or InProcess()).map(assess_constellation, plan, cams,
+                                       ((cid, constellation_images(plan, cams, cid)) for cid in cids), progress)
 
 
 def _run_plan(run: Path) -> Plan:
@@ -315,15 +385,30 @@ def _run_plan(run: Path) -> Plan:
     return load_plan(run / "plan.json")
 
 
-def write_quality(run: Path, walls: list[WallQuality]) -> Path:
+def write_quality(run: Path, walls: list[WallQuality], model: "ModelQuality | None" = None) -> Path:
     path = Path(run) / "quality.json"
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"walls": [w.to_doc() for w in walls]}, indent=1))
+    doc = {"walls": [w.to_doc() for w in walls]}
+    if model is not None:
+        doc["scene"] = model.to_doc()
+    tmp.write_text(json.dumps(doc, indent=1))
     tmp.replace(path)
     return path
 
 
-def summary_line(walls: list[WallQuality]) -> str:
+def summary_line(result: "RunAssessment | list[WallQuality]") -> str:
+    """One line for the walls, and one for the scene model when there is one."""
+    walls = result if isinstance(result, list) else result.walls
+    line = _walls_line(walls)
+    if isinstance(result, list) or result.model is None:
+        return line
+    a, b = result.model.absolute, result.model.aligned
+    return (f"{line}\n  scene model: {result.model_points} points; F1 at 5 / 10 cm {a.f1[0.05]:.2f} / "
+            f"{a.f1[0.1]:.2f} absolute, {b.f1[0.05]:.2f} / {b.f1[0.1]:.2f} aligned per building (recall at 10 cm "
+            f"{b.recall[0.1]:.2f}); {result.time_s / max(1, len(walls)):.2f} s per constellation in all")
+
+
+def _walls_line(walls: list[WallQuality]) -> str:
     if not walls:
         return "no capture images to assess"
     within = sum(1 for w in walls if np.isfinite(w.median_m) and w.median_m <= w.predicted_m)
@@ -379,43 +464,33 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     return path
 
 
-def export_colmap(run: Path, cams: Cameras | None = None) -> Path:
-    """The images with their believed poses as a COLMAP text model (``colmap/``:
-    cameras.txt, images.txt, points3D.txt empty): feature extraction and
-    ``colmap point_triangulator`` with ``--image_path RUN/captures`` carry on from it.
-    COLMAP's world frame is the mission frame (north, east, down)."""
-    from scipy.spatial.transform import Rotation
-    run = Path(run)
-    cams = cams or load_cameras(run)
-    out = run / "colmap"
-    out.mkdir(exist_ok=True)
-    k = cams.K
-    (out / "cameras.txt").write_text(
-        "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
-        f"1 PINHOLE {cams.width_px} {cams.height_px} {k[0, 0]:.6f} {k[1, 1]:.6f} {k[0, 2]:.6f} {k[1, 2]:.6f}\n")
-    lines = ["# Image list with two lines of data per image:",
-             "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME", "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
-    for n, img in enumerate(sorted(cams.images, key=lambda i: (i.constellation, i.uav)), start=1):
-        r_cw = img.believed.r_world_from_camera.T
-        t = -r_cw @ img.believed.position_ned_m
-        qx, qy, qz, qw = Rotation.from_matrix(r_cw).as_quat()
-        lines += [f"{n} {qw:.9f} {qx:.9f} {qy:.9f} {qz:.9f} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} 1 {img.file.name}", ""]
-    (out / "images.txt").write_text("\n".join(lines) + "\n")
-    (out / "points3D.txt").write_text("# 3D point list with one line of data per point:\n"
-                                      "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n")
-    return out
+@dataclass(frozen=True)
+class RunAssessment:
+    walls: list[WallQuality]
+    model: "ModelQuality | None"       # None without walls
+    model_points: int
+    time_s: float
 
 
-def assess_run(run: Path, plan: Plan | None = None, progress=None) -> list[WallQuality]:
-    """``mc-gs assess``: quality.json, quality.png and the COLMAP model of a run folder
-    (the followers' believed poses put in first, :func:`capture_poses.compose_believed`)."""
+def assess_run(run: Path, plan: Plan | None = None, progress=None, engine: InProcess | None = None) -> RunAssessment:
+    """``mc-gs assess``: quality.json, quality.png, the scene model (``model/``) and the
+    COLMAP model of a run folder (the followers' believed poses put in first,
+    :func:`capture_poses.compose_believed`)."""
     from .capture_poses import compose_believed
+    from .colmap_export import export_colmap
+    from .model_figure import model_figure
+    from .scene_model import build_model
+    t0 = time.perf_counter()
     run = Path(run)
     plan = plan or _run_plan(run)
     compose_believed(run, plan)
-    walls = assess(run, plan, progress)
-    write_quality(run, walls)
+    walls = assess(run, plan, progress, engine)
+    cloud, model, points = None, None, 0
     if walls:
+        cloud, model = build_model(run, plan, [w.cloud for w in walls], MODEL_VOXEL_M)
+        points = len(cloud)
         quality_figure(walls, run / "quality.png")
-    export_colmap(run)
-    return walls
+        model_figure(cloud, model, plan, run / "model.png")
+    write_quality(run, walls, model)
+    export_colmap(run, cloud=cloud)
+    return RunAssessment(walls, model, points, time.perf_counter() - t0)

@@ -2,9 +2,10 @@
 
 The simulator writes each image's true pose and the autopilot's (its EKF position,
 the gimbal's commanded pitch on the estimated heading). What the team believed is the
-leader's own estimate, and for a follower the leader's plus the follower's relative
-estimate (``localization*.csv``: horizontal and height difference) while it flew on
-relative localization, its autopilot's otherwise: :func:`compose_believed`.
+leader's own estimate (its navigation log dead-reckoned on its GNSS, where it kept one),
+and for a follower the leader's plus the follower's relative estimate
+(``localization*.csv``: horizontal and height difference) while it flew on relative
+localization, its autopilot's otherwise: :func:`compose_believed`.
 """
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -115,20 +117,61 @@ def _relative_at(r: dict, t_s: float) -> tuple[np.ndarray | None, float]:
     return np.array([r["rel_north_m"][i], r["rel_east_m"][i], value("rel_down_m")]), value("uwb_range_m")
 
 
+GAP_S = 0.5                    # a navigation log's rows farther apart than this start a new piece
+
+
+def dead_reckoned(nav: dict) -> Callable[[float], np.ndarray | None]:
+    """The leader's position at any time of its navigation log (``navigation_uav<N>.csv``):
+    its reported velocity integrated, placed on its reported positions (their median
+    offset over each unbroken piece of the log). The autopilot's velocity is good to a
+    few centimetres per second and carries no GNSS bias, its position carries the bias,
+    which drifts over minutes: so the captures of a mission stand where each other are
+    to the integrated velocity's error (a few centimetres over a minute), all together
+    where the GNSS's mean bias puts them. None outside the log."""
+    t = np.asarray(nav.get("t_s", ()), float)
+    if len(t) < 2:
+        return lambda t_s: None
+    p = np.column_stack([nav["north_m"], nav["east_m"], nav["down_m"]])
+    v = np.column_stack([nav["vn_m_s"], nav["ve_m_s"], nav["vd_m_s"]])
+    dt = np.diff(t)
+    step = 0.5 * (v[1:] + v[:-1]) * dt[:, None]
+    step[dt > GAP_S] = 0.0
+    d = np.vstack([np.zeros(3), np.cumsum(step, axis=0)])
+    piece = np.concatenate([[0], np.cumsum(dt > GAP_S)])
+    for k in np.unique(piece):
+        mine = piece == k
+        d[mine] += np.median(p[mine] - d[mine], axis=0)
+
+    def at(t_s: float) -> np.ndarray | None:
+        if not t[0] - GAP_S <= t_s <= t[-1] + GAP_S:
+            return None
+        return np.array([np.interp(t_s, t, d[:, i]) for i in range(3)])
+    return at
+
+
 def compose_believed(run: Path, plan: Plan) -> int:
-    """Put each follower's believed position (module docstring) into cameras.json;
-    returns how many images took their leader's plus a relative estimate."""
+    """Put each image's believed position (module docstring) into cameras.json: a
+    leader's from its dead-reckoned navigation log where it has one
+    (:func:`dead_reckoned`), else its autopilot's; a follower's its leader's plus its
+    relative estimate. Returns how many images took their leader's plus a relative
+    estimate."""
     from ..reports.run_report import read_csv, run_file
     run = Path(run)
     logs: dict[Path, dict] = {}                  # each follower's localization log, read once
     doc = read_cameras_doc(run)
     by_key = {(e["constellation"], e["uav"]): e for e in doc["images"]}
+    tracks = {t.uavs[0]: dead_reckoned(read_csv(run / f"navigation_uav{t.uavs[0]}.csv"))
+              for t in plan.teams if (run / f"navigation_uav{t.uavs[0]}.csv").exists()}
+    for e in doc["images"]:
+        e["believed"] = dict(e.get("autopilot", e["believed"]))
+        at = tracks[e["uav"]](e["t_s"]) if e["uav"] in tracks else None
+        if at is not None:
+            e["believed"]["position_ned_m"] = [round(float(x), 4) for x in at]
     composed = 0
     for e in doc["images"]:
         team, member = plan.team_of(e["uav"])
         lead = by_key.get((e["constellation"], team.uavs[0]))
-        own = e.get("autopilot", e["believed"])
-        e["believed"] = dict(own)
+        own = e["believed"]
         if member == 0 or lead is None:
             continue
         log_path = run_file(run, plan, "localization", e["uav"])
@@ -139,7 +182,7 @@ def compose_believed(run: Path, plan: Plan) -> int:
             e["believed"]["uwb_range_m"] = round(uwb, 4)
         if rel is None:
             continue
-        base = np.asarray(lead.get("autopilot", lead["believed"])["position_ned_m"], float)
+        base = np.asarray(lead["believed"]["position_ned_m"], float)
         pos = base + np.nan_to_num(rel, nan=0.0)
         if math.isnan(rel[2]):
             pos[2] = own["position_ned_m"][2]

@@ -38,7 +38,7 @@ class PlanProgress:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene).with_depth_model(args.depth_model)
     with PlanProgress() as progress:
         plan = make_plan(scene, args.tour, args.time_budget, args.transitions,
                          tuple(args.uavs) if args.uavs else None, max_extent_m=args.max_extent,
@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
                    help="smooth: planned formation transitions, tour by flight time (default); paper: the "
                         "paper's straight lines and formation jumps, tour by distance")
+    p.add_argument("--depth-model", choices=("budget", "paper"), default=None,
+                   help="the planner's J_depth: the whole error budget (the scene's default, docs/captures.md) or the "
+                        "paper's quantisation bound alone (the baseline)")
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
     p.add_argument("--uavs", type=int, nargs="+", metavar="ID",
@@ -153,10 +156,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="also draw the paper's Fig. 9 comparison to this PNG")
     p.add_argument("--per-axis", action="store_true", help="fit each axis on its own (default: one model for both)")
     p.set_defaults(func=cmd_identify)
-    p = sub.add_parser("assess", help="triangulate each wall from a run's capture images and measure its depth "
-                                      "error and coverage against the truth (quality.json, quality.png, colmap/)")
+    p = sub.add_parser("assess", help="triangulate each wall from a run's capture images, make the scene model "
+                                      "and measure both against the truth (quality.json, quality.png, model/, "
+                                      "model.png, colmap/)")
     p.add_argument("run", help="run folder (mc-demo --out, or mc-sim's and the agents' --out): captures/")
     p.add_argument("--plan", help="the mission's plan (default: RUN/plan.json)")
+    p.add_argument("--scheduler", default="auto", metavar="auto|local|none|ADDRESS",
+                   help="where the constellations are worked on, one task each: auto (a local Dask cluster from 4 "
+                        "constellations, the default), local, none (in this process) or a Dask scheduler's "
+                        "address (tcp://HOST:8786; `dask worker tcp://HOST:8786` on each machine)")
+    p.add_argument("--workers", type=int, metavar="N", help="the local cluster's worker processes (default: cores)")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="how long to wait for the scheduler to answer (default 10 s)")
     p.set_defaults(func=cmd_assess)
     add_operation_commands(sub)
     return parser
@@ -171,9 +182,14 @@ def cmd_assess(args: argparse.Namespace) -> int:
               f"{100 * w.median_m:6.1f} cm, p95 {100 * w.p95_m:6.1f} cm  (predicted {100 * w.predicted_m:5.1f} cm)  "
               f"{w.time_s:.2f} s")
     from protocol.plan import load_plan
-    walls = assess_run(run, load_plan(args.plan) if args.plan else None, progress=show)
-    print(summary_line(walls))
-    print(f"  -> {run / 'quality.json'}, {run / 'quality.png'}, {run / 'colmap'}/ (COLMAP text model)")
+    from ..assessment.capture_poses import load_cameras
+    from ..assessment.distributed_assessment import engine_for
+    count = len({i.constellation for i in load_cameras(run).images})
+    with engine_for(args.scheduler, count, args.workers, args.timeout) as engine:
+        result = assess_run(run, load_plan(args.plan) if args.plan else None, progress=show, engine=engine)
+    print(summary_line(result))
+    print(f"  -> {run / 'quality.json'}, {run / 'quality.png'}, {run / 'model'}/scene.ply (the scene model, "
+          f"{run / 'model.png'}), {run / 'colmap'}/ (COLMAP text model)")
     return 0
 
 

@@ -50,8 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
                    help="smooth (default): each leg one planned motion of the formation; paper: the paper's "
                         "straight lines and formation jumps, the baseline")
-    p.add_argument("--gnss-error", choices=("on", "off"), default="on",
-                   help="simulate GNSS noise and a drifting bias of about 1 m per UAV (default on)")
+    p.add_argument("--depth-model", choices=("budget", "paper"), default=None,
+                   help="the planner's J_depth: the whole error budget (the scene's default, docs/captures.md) or the "
+                        "paper's quantisation bound alone (the baseline)")
+    p.add_argument("--gnss-error", choices=("on", "off", "rtk"), default="on",
+                   help="simulate GNSS noise and a drifting bias of about 1 m per UAV (default on), none (off), "
+                        "or a survey receiver with RTK corrections: about 2 cm horizontal, 3 cm vertical (rtk)")
     p.add_argument("--relloc", choices=("on", "off"), default="on",
                    help="the follower's relative localization: downward cameras + UWB (default on; off: the "
                         "follower flies on its own GNSS and the formation is off by the bias difference)")
@@ -99,7 +103,7 @@ def run_demo(args: argparse.Namespace) -> int:
                     "quality.*", "captures", "colmap"):
         for stale in out.glob(pattern):
             shutil.rmtree(stale) if stale.is_dir() else stale.unlink()
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene).with_depth_model(args.depth_model)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
     plot_plan(plan, out / "plan.png")
@@ -109,7 +113,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     stack = Stack(out, fleet=args.fleet, vehicles=len(plan.uavs), config_file=str(signed_settings(out, args.config)))
     sim_args = ["--lockstep"] if args.lockstep or args.speed is None else ["--speed", str(args.speed)]
-    sim_args += ["--seed", str(args.seed)] + ([] if args.gnss_error == "on" else ["--no-gnss-error"])
+    sim_args += ["--seed", str(args.seed)] + ["--gnss-error", args.gnss_error]
     sim_args += [] if args.capture_images == "on" else ["--no-capture-images"]
     sim_args += (["--boot-stagger", str(args.boot_stagger)] if args.boot_stagger is not None else []) + (
         ["--pad-heights", args.pad_heights] if args.pad_heights else [])
@@ -214,7 +218,7 @@ def _upload(gs: GroundStation, plan, mission_id: str, stack: Stack, stop: thread
 
 
 def report(out: Path, plan, wall_s: float, args) -> int:
-    summary, verdicts = summarize(out, gnss_error=args.gnss_error == "on")
+    summary, verdicts = summarize(out, gnss_error=args.gnss_error != "off")
     summary["wall_time_s"] = round(wall_s, 2)
     summary["real_time_factor"] = round(summary["flight_time_s"] / wall_s, 2) if wall_s > 0 else None
     summary["transitions"] = args.transitions
@@ -265,14 +269,19 @@ def report(out: Path, plan, wall_s: float, args) -> int:
             print(f"  team {v.team} step {v.step + 1} (constellation {v.constellation}): {'; '.join(v.problems)}")
     if (out / "captures" / "cameras.json").exists():
         from ..assessment.assess import assess_run, summary_line
-        walls = assess_run(out, plan)
-        print(f"  capture images (mc-gs assess): {summary_line(walls)}")
+        from ..assessment.distributed_assessment import engine_for
+        with engine_for("auto", len(plan.constellations)) as engine:
+            result = assess_run(out, plan, engine=engine)
+        walls = result.walls
+        print(f"  capture images (mc-gs assess): {summary_line(result)}")
         summary["capture_quality"] = {
             "walls": len(walls), "coverage_min": round(min((w.coverage for w in walls), default=0.0), 4),
             "within_prediction": sum(1 for w in walls if w.median_m <= w.predicted_m)}
+        if result.model is not None:
+            summary["capture_quality"]["scene"] = result.model.to_doc()
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
     extra = (" team_distance.png" if len(plan.teams) > 1 else "") + (" battery.png" if plan.battery else "")
-    extra += " quality.png colmap/" if (out / "quality.json").exists() else ""
+    extra += " quality.png model.png model/scene.ply colmap/" if (out / "quality.json").exists() else ""
     print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png{extra} summary.json)")
     return 0 if ok else 1
 

@@ -38,6 +38,7 @@ from protocol.plan import Limits as PlanLimits
 from protocol.scene import Scene
 
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
+from .depth_budget import depth_weight, planning_depth
 from .parallel import parallel_map
 from .surfaces import wall_height_m
 from .wall_rows import CaptureHeight, solve_rows
@@ -151,17 +152,15 @@ def views_cost(scene: Scene, length_m: float, xs, y: float) -> tuple[float, floa
     """Eq. 5 terms (depth, match, total) of k cameras at ``xs`` along the wall, distance ``y``
     (module docstring: best pair per wall point; worst leader-follower match)."""
     s = np.linspace(0.0, length_m, SAMPLES)
-    if len(xs) == 2:
-        e = depth_error(scene.camera, xs[0], xs[1], y, s)
-    else:
-        pairs = np.array(list(combinations(xs, 2)))             # (P, 2): every pair, in order along the wall
-        e = depth_error(scene.camera, pairs[:, :1], pairs[:, 1:], y, s).min(axis=0)
+    pairs = np.array(list(combinations(xs, 2)))                 # (P, 2): every pair, in order along the wall
+    bound = depth_error(scene.camera, pairs[:, :1], pairs[:, 1:], y, s)
+    e = planning_depth(scene.error_budget, bound, y, pairs[:, 1:] - pairs[:, :1]).min(axis=0)
     m = leader_index(len(xs))
     j_match = max(float(match_cost(view_angle_deg(abs(x - xs[m]), scene.flight_altitude_m)))
                   for j, x in enumerate(xs) if j != m)
     j_depth = float(e.mean())
     w1, w2 = scene.weights
-    return j_depth, j_match, w1 * j_depth + w2 * j_match
+    return j_depth, j_match, w1 * depth_weight(scene) * j_depth + w2 * j_match
 
 
 def _line(length_m: float, spacing_m: float, views: int) -> tuple[float, ...]:

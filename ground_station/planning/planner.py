@@ -99,7 +99,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         min_resolution_px_per_m=scene.min_resolution_px_per_m, limits=lim.for_plan(), transitions=transitions,
         transition=limits, legs=legs, cuboids=scene.cuboids, polygons=scene.polygons,
         downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
-        battery=scene.battery,
+        battery=scene.battery, error_budget=scene.error_budget,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
         cost_m=round(sum(tour.route_length(s, poses, t.order) for s, t in zip(starts, teams)), 3),
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))

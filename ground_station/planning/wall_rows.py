@@ -31,6 +31,7 @@ from protocol.errors import PlanningError
 from protocol.scene import Scene
 
 from .camera_model import depth_error, match_cost, view_angle_deg
+from .depth_budget import depth_weight, planning_depth
 from .leg_check import PLANNED_OVERLAP
 
 ALTITUDE_STEP_M = 0.5           # the capture altitudes tried
@@ -97,6 +98,7 @@ def _heights(scene: Scene, d_max_m: float, xs: np.ndarray, length_m: float, y: n
     j_depth = depth_cost(scene, x, length_m, ys, alts, thetas, z0, z1)
     j_match = match_cost(view_angle_deg(pick(reach), alts))
     w1, w2 = scene.weights
+    w1 *= depth_weight(scene)
     return [CaptureHeight(float(a), -math.degrees(float(t)), float(d), float(m), float(w1 * d + w2 * m))
             for a, t, d, m in zip(alts, thetas, j_depth, j_match)], x, ys
 
@@ -111,7 +113,9 @@ def depth_cost(scene: Scene, xs: np.ndarray, length_m: float, y: np.ndarray, alt
     y = np.asarray(y, float)[:, None, None]
     depth = (y * np.cos(theta)[:, None, None] + (np.asarray(alt)[:, None, None] - zs[None, :, None])
              * np.sin(theta)[:, None, None])                                    # (N, Z, 1)
-    e = np.min([depth_error(scene.camera, xs[:, a, None, None], xs[:, b, None, None], depth, s)
+    e = np.min([planning_depth(scene.error_budget,
+                               depth_error(scene.camera, xs[:, a, None, None], xs[:, b, None, None], depth, s),
+                               depth, xs[:, b, None, None] - xs[:, a, None, None])
                 for a, b in combinations(range(xs.shape[1]), 2)], axis=0)      # (N, Z, S)
     return (e * (y / depth)).mean(axis=(1, 2))
 

@@ -1,0 +1,153 @@
+"""The scene's true surface, as the plan holds it: the ground (z = 0), every
+building's walls (its footprint's edges from the ground to its height) and its roof.
+Distances to it and closest points on it (for the model's precision and its
+alignment), and samples over the visible walls (for its recall).
+
+Everything in the mission frame (north, east, down); heights are up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from protocol.plan import Plan, Segment
+from protocol.scene import building_outlines
+
+CHUNK_POINTS = 500_000           # points evaluated at once
+CULL_M = 3.0                     # a building's walls are measured to the points within this of its
+                                 # footprint's box; a distance beyond may be reported longer (ground, roof)
+
+
+@dataclass(frozen=True)
+class WallRow:
+    """A wall row in the mission frame: from ``a`` along ``dir`` for ``length_m``,
+    heights ``bottom_m``..``top_m`` above the ground, outward ``normal`` (north, east)."""
+    a: np.ndarray
+    dir: np.ndarray
+    normal: np.ndarray
+    length_m: float
+    bottom_m: float
+    top_m: float
+
+    @classmethod
+    def of(cls, seg: Segment, plan: Plan) -> "WallRow":
+        top = seg.top_m if seg.top_m is not None else building_height(plan, seg)
+        return cls(np.asarray(seg.start, float), seg.direction, seg.normal, seg.length_m, seg.bottom_m, top)
+
+    def cells(self, cell_m: float) -> tuple[int, int]:
+        """How many cells of ``cell_m`` the row has along and up."""
+        return (max(1, int(np.ceil(self.length_m / cell_m))),
+                max(1, int(np.ceil((self.top_m - self.bottom_m) / cell_m))))
+
+    def samples(self, spacing_m: float) -> np.ndarray:
+        """Points every ``spacing_m`` over the row (cell centres), (N, 3) NED."""
+        s = np.arange(spacing_m / 2, self.length_m, spacing_m)
+        z = np.arange(self.bottom_m + spacing_m / 2, self.top_m, spacing_m)
+        ss, zz = np.meshgrid(s, z, indexing="ij")
+        ne = self.a + ss.reshape(-1, 1) * self.dir
+        return np.column_stack([ne, -zz.reshape(-1)])
+
+
+def building_height(plan: Plan, seg: Segment) -> float:
+    if 0 <= seg.cuboid < len(plan.cuboids) and not plan.polygons:
+        return plan.cuboids[seg.cuboid].height_m
+    return max([c.height_m for c in plan.cuboids] + [f.height_m for f in plan.polygons])
+
+
+@dataclass(frozen=True)
+class Nearest:
+    """For each point: its distance to the true surface, the closest point on it, that
+    face's unit normal (NED) and the building it belongs to (the nearest building for a
+    point on the ground)."""
+    distance_m: np.ndarray
+    closest_ned_m: np.ndarray
+    normal_ned: np.ndarray
+    building: np.ndarray
+
+
+class TrueSurface:
+    """The ground, walls and roofs of a plan's buildings."""
+
+    def __init__(self, plan: Plan) -> None:
+        outlines = building_outlines(plan.cuboids, plan.polygons)
+        self.footprints = [shapely.Polygon(ring) for ring, _ in outlines]
+        self.heights_m = np.array([h for _, h in outlines], float)
+        a, b, h, owner = [], [], [], []
+        for i, (ring, height) in enumerate(outlines):
+            a.append(ring)
+            b.append(np.roll(ring, -1, axis=0))
+            h += [height] * len(ring)
+            owner += [i] * len(ring)
+        self.a = np.concatenate(a) if a else np.zeros((0, 2))
+        self.b = np.concatenate(b) if b else np.zeros((0, 2))
+        self.edge_height_m = np.array(h, float)
+        self.edge_owner = np.array(owner, int)
+        for poly in self.footprints:
+            shapely.prepare(poly)
+        self.boxes = [(np.array(poly.bounds[:2]) - CULL_M, np.array(poly.bounds[2:]) + CULL_M)
+                      for poly in self.footprints]
+
+    @property
+    def buildings(self) -> int:
+        return len(self.footprints)
+
+    def nearest(self, ned_m: np.ndarray) -> Nearest:
+        ned_m = np.asarray(ned_m, float).reshape(-1, 3)
+        chunk = CHUNK_POINTS
+        parts = [self._nearest(ned_m[i:i + chunk]) for i in range(0, len(ned_m), chunk)]
+        if not parts:
+            return Nearest(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, int))
+        return Nearest(*(np.concatenate(x) for x in zip(*parts)))
+
+    def _nearest(self, p: np.ndarray):
+        n = len(p)
+        up = -p[:, 2]
+        best = np.abs(up)                                       # the ground, unless inside a footprint
+        closest = np.column_stack([p[:, :2], np.zeros(n)])
+        normal = np.tile([0.0, 0.0, -1.0], (n, 1))
+        owner = np.full(n, -1)
+        near_owner = np.zeros(n, int)                            # the building of the nearest wall
+        wall_best = np.full(n, np.inf)
+        for i, poly in enumerate(self.footprints):              # roofs, and no ground inside a footprint
+            inside = shapely.contains_xy(poly, p[:, 0], p[:, 1])
+            d = np.where(inside, np.abs(up - self.heights_m[i]), np.inf)
+            best = np.where(inside & (owner < 0), np.inf, best)
+            better = d < best
+            best = np.where(better, d, best)
+            closest[better] = np.column_stack([p[better, :2], np.full(better.sum(), -self.heights_m[i])])
+            owner[inside] = i
+        for i in range(len(self.a)):                            # walls: one edge at a time, near ones only
+            a, ab = self.a[i], self.b[i] - self.a[i]
+            lo, hi = self.boxes[self.edge_owner[i]]
+            rows = np.flatnonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1]))
+            q = p[rows]
+            t = np.clip(((q[:, :2] - a) @ ab) / (ab @ ab), 0.0, 1.0)
+            c = a + t[:, None] * ab
+            zc = np.clip(-q[:, 2], 0.0, self.edge_height_m[i])
+            d = np.sqrt(((q[:, :2] - c) ** 2).sum(axis=1) + (-q[:, 2] - zc) ** 2)
+            better = d < best[rows]
+            r = rows[better]
+            best[r] = d[better]
+            closest[r] = np.column_stack([c[better], -zc[better]])
+            unit = ab / np.linalg.norm(ab)
+            normal[r] = [unit[1], -unit[0], 0.0]
+            nearer = d < wall_best[rows]
+            wall_best[rows[nearer]] = d[nearer]
+            near_owner[rows[nearer]] = self.edge_owner[i]
+        owner = np.where(owner < 0, near_owner, owner)
+        return best, closest, normal, owner
+
+
+def visible_wall_samples(plan: Plan, spacing_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Samples every ``spacing_m`` over the plan's visible walls, ground to roof (its
+    segments, each row of a wall once): (N, 3) NED, and each sample's segment id."""
+    pts, seg_ids = [], []
+    for seg in plan.segments:
+        s = WallRow.of(seg, plan).samples(spacing_m)
+        pts.append(s)
+        seg_ids.append(np.full(len(s), seg.id))
+    if not pts:
+        return np.zeros((0, 3)), np.zeros(0, int)
+    return np.concatenate(pts), np.concatenate(seg_ids)

@@ -1,0 +1,91 @@
+"""ground_station/assessment/model_quality.py: a scene model judged as ETH3D judges one,
+on synthetic models of the true walls."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ground_station.assessment.model_quality import align_rigid, judge_model
+from ground_station.assessment.point_cloud import Cloud, read_ply_xyz, voxel_thin, write_ply
+from ground_station.assessment.true_surface import TrueSurface, visible_wall_samples
+from ground_station.planning.planner import make_plan
+from protocol.errors import RunError
+from protocol.scene import load_scene
+
+pytestmark = pytest.mark.unit
+
+DATA = Path(__file__).parent / "data"
+PLAN = make_plan(load_scene(DATA / "one_building.yaml"))
+
+
+def _walls_model(plan, noise_m=0.01, spacing_m=0.04, seed=0):
+    pts, seg = visible_wall_samples(plan, spacing_m)
+    rng = np.random.default_rng(seed)
+    normals = np.array([[*s.normal, 0.0] for s in plan.segments])[np.searchsorted([s.id for s in plan.segments],
+                                                                                  seg)]
+    return pts + normals * rng.normal(0.0, noise_m, (len(pts), 1)), seg
+
+
+def test_the_true_walls_sampled_with_noise_score_f1_near_one():
+    model, _ = _walls_model(PLAN)
+    q = judge_model(model, PLAN)
+    for s in (q.absolute, q.aligned):
+        assert s.f1[0.05] > 0.99 and s.f1[0.1] > 0.99
+        assert s.recall[0.1] > 0.99
+    assert q.absolute.accuracy_median_m == pytest.approx(0.0067, abs=0.002)    # |N(0, 1 cm)| median
+
+
+def test_a_model_shifted_half_a_metre_scores_low_absolute_and_high_aligned():
+    model, _ = _walls_model(PLAN)
+    q = judge_model(model + np.array([0.5, -0.3, 0.1]), PLAN)
+    assert q.absolute.f1[0.1] < 0.2
+    assert q.aligned.f1[0.05] > 0.98
+    R, t = q.motions[0]
+    assert np.allclose(R, np.eye(3), atol=1e-3)
+    assert np.allclose(t[:2], [-0.5, 0.3], atol=0.01)      # walls alone do not hold the height
+
+
+def test_a_rotated_building_is_aligned_back():
+    model, _ = _walls_model(PLAN, noise_m=0.0)
+    angle = np.radians(1.0)
+    Rz = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    centre = model.mean(axis=0)
+    R, t = align_rigid((model - centre) @ Rz.T + centre, TrueSurface(PLAN))
+    assert np.allclose(R @ Rz, np.eye(3), atol=1e-4)
+
+
+def test_a_model_of_half_the_walls_has_about_half_the_recall():
+    model, seg = _walls_model(PLAN)
+    areas = {s.id: s.length_m for s in PLAN.segments}
+    keep_ids = [s.id for s in PLAN.segments][::2]
+    share = sum(areas[i] for i in keep_ids) / sum(areas.values())
+    q = judge_model(model[np.isin(seg, keep_ids)], PLAN)
+    assert q.absolute.recall[0.1] == pytest.approx(share, abs=0.02)
+    assert q.absolute.precision[0.1] > 0.99
+
+
+def test_precision_counts_points_off_the_surface_once_per_centimetre_voxel():
+    model, _ = _walls_model(PLAN, noise_m=0.0)
+    junk = np.tile([[30.0, 20.0, -5.0]], (100_000, 1))          # inside the building, 5 m below its roof
+    q = judge_model(np.concatenate([model, junk]), PLAN)
+    assert q.absolute.precision[0.2] > 0.99
+    assert voxel_thin(junk, 0.01).size == 1
+
+
+def test_the_ground_and_roof_are_true_surface_too():
+    truth = TrueSurface(PLAN)
+    near = truth.nearest(np.array([[0.0, 0.0, -0.1], [30.0, 20.0, -20.3], [30.0, 20.0, -10.0]]))
+    assert np.allclose(near.distance_m, [0.1, 0.3, 5.0])
+    assert np.allclose(near.normal_ned[:2], [[0, 0, -1], [0, 0, -1]])
+
+
+def test_a_cloud_round_trips_through_ply_as_east_north_up(tmp_path):
+    pts = np.array([[1.0, 2.0, -3.0], [4.5, -6.0, -0.25]])
+    write_ply(tmp_path / "m.ply", Cloud(pts, np.array([10, 200], np.uint8), np.array([0, 3], np.int32)))
+    assert np.allclose(read_ply_xyz(tmp_path / "m.ply"), [[2.0, 1.0, 3.0], [-6.0, 4.5, 0.25]])
+    (tmp_path / "a.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                                    "property float z\nend_header\n1 2 3\n")
+    assert np.allclose(read_ply_xyz(tmp_path / "a.ply"), [[1, 2, 3]])
+    (tmp_path / "bad.ply").write_bytes((tmp_path / "m.ply").read_bytes()[:-10])
+    with pytest.raises(RunError, match="2 vertices announced, 1 present"):
+        read_ply_xyz(tmp_path / "bad.ply")
