@@ -15,8 +15,12 @@ prediction, and what each error source costs.
    its own). Each as believed and refined on the images (mc-gs assess's default).
 3. ``--missions``: the default demo in lockstep with and without the images rendered
    (the rendering's cost to a mission).
+4. ``--planners SCENE ...``: each scene flown twice in lockstep, planned with the
+   paper's J_depth (``--depth-model paper``, the baseline) and with the whole error
+   budget (the default): the walls' median depth error, the predictions' calibration
+   and the scene model's F1, side by side in one run.
 
-Run: .venv/bin/python benchmarks/captures.py [--missions]
+Run: .venv/bin/python benchmarks/captures.py [--missions] [--planners scenes/paper.yaml ...]
 """
 from __future__ import annotations
 
@@ -143,14 +147,47 @@ def missions() -> None:
     print(f"  ratio on/off: {np.mean(walls['on']) / np.mean(walls['off']):.3f}")
 
 
+def _flown(scene: str, model: str, out: str) -> dict:
+    import json
+    subprocess.run([sys.executable, "-m", "ground_station.operations.demo", "--lockstep", "--scene", scene,
+                    "--out", out, "--depth-model", model], cwd=ROOT, capture_output=True)
+    q = json.loads((Path(out) / "quality.json").read_text())
+    med = [w["depth_error_m"]["median"] for w in q["walls"] if w["depth_error_m"]["median"] is not None]
+    pred = [w["predicted_depth_error_m"] for w in q["walls"] if w["depth_error_m"]["median"] is not None]
+    return {"walls": len(q["walls"]), "median": float(np.median(med)),
+            "within": sum(m <= p for m, p in zip(med, pred)),
+            "tight": sum(m <= p <= 2.5 * m for m, p in zip(med, pred)),
+            "f1": q["scene"]["aligned"]["f1"]["0.1"], "f1_abs": q["scene"]["absolute"]["f1"]["0.1"]}
+
+
+def planners(scenes: list[str]) -> None:
+    print("
+planners side by side: each scene flown (lockstep) with the paper's J_depth and with the whole budget")
+    print(f"  {'scene':22} {'J_depth':7} {'walls':>5} {'median':>8} {'within':>7} {'<=2.5x':>7} {'F1@10 al.':>9} "
+          f"{'abs.':>6}")
+    for scene in scenes:
+        got = {}
+        for model in ("paper", "budget"):
+            with tempfile.TemporaryDirectory() as out:
+                got[model] = r = _flown(scene, model, out)
+            print(f"  {Path(scene).stem:22} {model:7} {r['walls']:5d} {r['median']:8.3f} {r['within']:4d}/{r['walls']:<2d}"
+                  f" {r['tight']:4d}/{r['walls']:<2d} {r['f1']:9.2f} {r['f1_abs']:6.2f}")
+        print(f"  {'':22} ratio paper / budget median: {got['paper']['median'] / got['budget']['median']:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--missions", action="store_true")
+    ap.add_argument("--planners", nargs="*", metavar="SCENE", help="scenes to fly with both J_depth models")
+    ap.add_argument("--skip-rendered", action="store_true", help="only the flown parts")
     args = ap.parse_args()
-    sweep()
-    sources()
+    if not args.skip_rendered:
+        sweep()
+        sources()
     if args.missions:
         missions()
+    if args.planners:
+        planners(args.planners)
 
 
 if __name__ == "__main__":

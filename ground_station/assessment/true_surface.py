@@ -95,11 +95,14 @@ class TrueSurface:
 
     def nearest(self, ned_m: np.ndarray) -> Nearest:
         ned_m = np.asarray(ned_m, float).reshape(-1, 3)
-        chunk = CHUNK_POINTS
-        parts = [self._nearest(ned_m[i:i + chunk]) for i in range(0, len(ned_m), chunk)]
+        order = np.argsort(ned_m[:, 0], kind="stable")            # by north: a building's box is one slice
+        by_north = ned_m[order]
+        parts = [self._nearest(by_north[i:i + CHUNK_POINTS]) for i in range(0, len(ned_m), CHUNK_POINTS)]
         if not parts:
             return Nearest(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, int))
-        return Nearest(*(np.concatenate(x) for x in zip(*parts)))
+        back = np.empty_like(order)
+        back[order] = np.arange(len(order))
+        return Nearest(*(np.concatenate(x)[back] for x in zip(*parts)))
 
     def _nearest(self, p: np.ndarray):
         n = len(p)
@@ -111,17 +114,17 @@ class TrueSurface:
         near_owner = np.zeros(n, int)                            # the building of the nearest wall
         wall_best = np.full(n, np.inf)
         for i, poly in enumerate(self.footprints):              # roofs, and no ground inside a footprint
-            inside = shapely.contains_xy(poly, p[:, 0], p[:, 1])
-            d = np.where(inside, np.abs(up - self.heights_m[i]), np.inf)
-            best = np.where(inside & (owner < 0), np.inf, best)
-            better = d < best
-            best = np.where(better, d, best)
-            closest[better] = np.column_stack([p[better, :2], np.full(better.sum(), -self.heights_m[i])])
+            rows = self._in_box(p, i)
+            inside = rows[shapely.contains_xy(poly, p[rows, 0], p[rows, 1])]
+            best[inside[owner[inside] < 0]] = np.inf
+            d = np.abs(up[inside] - self.heights_m[i])
+            better = inside[d < best[inside]]
+            best[better] = np.abs(up[better] - self.heights_m[i])
+            closest[better] = np.column_stack([p[better, :2], np.full(len(better), -self.heights_m[i])])
             owner[inside] = i
         for i in range(len(self.a)):                            # walls: one edge at a time, near ones only
             a, ab = self.a[i], self.b[i] - self.a[i]
-            lo, hi = self.boxes[self.edge_owner[i]]
-            rows = np.flatnonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1]))
+            rows = self._in_box(p, self.edge_owner[i])
             q = p[rows]
             t = np.clip(((q[:, :2] - a) @ ab) / (ab @ ab), 0.0, 1.0)
             c = a + t[:, None] * ab
@@ -138,6 +141,14 @@ class TrueSurface:
             near_owner[rows[nearer]] = self.edge_owner[i]
         owner = np.where(owner < 0, near_owner, owner)
         return best, closest, normal, owner
+
+    def _in_box(self, p: np.ndarray, building: int) -> np.ndarray:
+        """The indices of the points (sorted by north) within CULL_M of the building's
+        footprint box."""
+        lo, hi = self.boxes[building]
+        a, b = np.searchsorted(p[:, 0], [lo[0], hi[0]], side="left")
+        east = p[a:b, 1]
+        return a + np.flatnonzero((east >= lo[1]) & (east <= hi[1]))
 
 
 def visible_wall_samples(plan: Plan, spacing_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
