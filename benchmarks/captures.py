@@ -161,8 +161,7 @@ def _flown(scene: str, model: str, out: str) -> dict:
 
 
 def planners(scenes: list[str]) -> None:
-    print("
-planners side by side: each scene flown (lockstep) with the paper's J_depth and with the whole budget")
+    print("\nplanners side by side: each scene flown (lockstep) with the paper's J_depth and with the whole budget")
     print(f"  {'scene':22} {'J_depth':7} {'walls':>5} {'median':>8} {'within':>7} {'<=2.5x':>7} {'F1@10 al.':>9} "
           f"{'abs.':>6}")
     for scene in scenes:

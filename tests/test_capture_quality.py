@@ -202,3 +202,31 @@ def test_the_leaders_track_dead_reckoned_on_its_gnss_keeps_the_captures_where_th
     assert np.linalg.norm(dr_step) < 0.1 < np.linalg.norm(gnss_step), "the velocity carries no GNSS bias"
     assert np.allclose(at(t[a]) - true[a], np.median(bias, axis=0), atol=0.2), "together where the mean bias is"
     assert at(-5.0) is None and dead_reckoned({})(10.0) is None
+
+
+def test_a_wall_whose_images_do_not_match_is_reported_with_its_reason_and_the_rest_is_modelled(tmp_path):
+    import cv2
+    run = _run(tmp_path, PLAN, SCENE, [0, 1])
+    blank = np.full((SCENE.camera.rows_px, SCENE.camera.resolution_px), 128, np.uint8)
+    cv2.imwrite(str(run / "captures" / "c0_uav2.png"), blank)
+    result = assess_run(run)
+    bad, good = result.walls
+    assert bad.coverage == 0.0 and bad.points == 0 and "match" in bad.reason
+    assert good.coverage > 0.9 and not good.reason
+    doc = json.loads((run / "quality.json").read_text())
+    assert "match" in doc["walls"][0]["reason"]
+    assert result.model_points == len(read_ply_xyz(run / "model" / "scene.ply")) > 10_000, "the other wall"
+
+
+def test_the_heading_of_a_capture_is_its_autopilots_averaged_over_the_hold():
+    from ground_station.assessment.capture_poses import held_heading_rad, on_heading
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 10.0, 0.1)
+    nav = {"t_s": t, "yaw_deg": 359.9 + rng.normal(0.0, 0.5, len(t))}          # across north: a circular mean
+    heading = held_heading_rad(nav, 9.0)
+    assert abs(math.degrees(math.atan2(math.sin(heading), math.cos(heading))) + 0.1) < 0.25
+    assert held_heading_rad({"t_s": t}, 9.0) is None and held_heading_rad(nav, 50.0) is None
+    r = camera_rotation(0.0, math.radians(-15.0), math.radians(30.0))
+    turned = on_heading(r, math.radians(31.0))
+    assert math.degrees(math.atan2(turned[1, 2], turned[0, 2])) == pytest.approx(31.0)
+    assert turned[2, 2] == pytest.approx(r[2, 2]), "the pitch stays"

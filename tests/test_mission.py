@@ -80,6 +80,31 @@ def _check_capture_images(run, plan):
 
 
 @pytest.mark.timeout(240)
+def _check_recording(run, plan):
+    """mission.mcap read back with the mcap reader: Foxglove's schemas only, each UAV's
+    truth and belief over the whole mission at 10 Hz or more, one image per capture."""
+    from mcap.reader import make_reader
+    with open(run / "mission.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert all(s.name.startswith("foxglove.") and s.encoding == "protobuf" for s in summary.schemas.values())
+        times = {}
+        for _, channel, message in reader.iter_messages():
+            times.setdefault(channel.topic, []).append(message.log_time / 1e9)
+    truth = rows(run / "truth.csv")
+    span = float(truth[-1]["t_s"]) - float(truth[0]["t_s"])
+    for uav in (1, 2):
+        for kind in ("truth", "believed", "gnss"):
+            t = times[f"/uav/{uav}/{kind}"]
+            assert max(t) - min(t) >= 0.95 * span and len(t) / span >= 9.5, (uav, kind)
+        captures = [r for r in rows(run / "captures.csv") if int(r["uav"]) == uav]
+        assert len(times[f"/uav/{uav}/camera/image"]) == len(captures) == len(times[f"/uav/{uav}/camera/calibration"])
+    assert {"/scene", "/events"} <= times.keys()
+    files = [e["file"] for e in json.loads((run / "captures" / "cameras.json").read_text())["images"]]
+    images = sum((run / "captures" / name).stat().st_size for name in files)
+    assert (run / "mission.mcap").stat().st_size <= 2 * images
+
+
 def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
     run = tmp_path / "run"
     r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
@@ -176,6 +201,7 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     plan, _ = check_run_by_truth(run, gnss_error_m=3.0)
     _check_capture_images(run, plan)
+    _check_recording(run, plan)
     fixes = rows(run / "relloc.csv")
     assert sum(int(f["valid"]) for f in fixes) >= 0.8 * len(fixes) > 100
     summary = json.loads((run / "summary.json").read_text())

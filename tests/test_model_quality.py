@@ -26,9 +26,11 @@ def _walls_model(plan, noise_m=0.01, spacing_m=0.04, seed=0):
     return pts + normals * rng.normal(0.0, noise_m, (len(pts), 1)), seg
 
 
+MODEL, SEGMENT_OF = _walls_model(PLAN)
+
+
 def test_the_true_walls_sampled_with_noise_score_f1_near_one():
-    model, _ = _walls_model(PLAN)
-    q = judge_model(model, PLAN)
+    q = judge_model(MODEL, PLAN)
     for s in (q.absolute, q.aligned):
         assert s.f1[0.05] > 0.99 and s.f1[0.1] > 0.99
         assert s.recall[0.1] > 0.99
@@ -36,8 +38,7 @@ def test_the_true_walls_sampled_with_noise_score_f1_near_one():
 
 
 def test_a_model_shifted_half_a_metre_scores_low_absolute_and_high_aligned():
-    model, _ = _walls_model(PLAN)
-    q = judge_model(model + np.array([0.5, -0.3, 0.1]), PLAN)
+    q = judge_model(MODEL + np.array([0.5, -0.3, 0.1]), PLAN)
     assert q.absolute.f1[0.1] < 0.2
     assert q.aligned.f1[0.05] > 0.98
     R, t = q.motions[0]
@@ -55,7 +56,7 @@ def test_a_rotated_building_is_aligned_back():
 
 
 def test_a_model_of_half_the_walls_has_about_half_the_recall():
-    model, seg = _walls_model(PLAN)
+    model, seg = MODEL, SEGMENT_OF
     areas = {s.id: s.length_m for s in PLAN.segments}
     keep_ids = [s.id for s in PLAN.segments][::2]
     share = sum(areas[i] for i in keep_ids) / sum(areas.values())
@@ -65,9 +66,8 @@ def test_a_model_of_half_the_walls_has_about_half_the_recall():
 
 
 def test_precision_counts_points_off_the_surface_once_per_centimetre_voxel():
-    model, _ = _walls_model(PLAN, noise_m=0.0)
     junk = np.tile([[30.0, 20.0, -5.0]], (100_000, 1))          # inside the building, 5 m below its roof
-    q = judge_model(np.concatenate([model, junk]), PLAN)
+    q = judge_model(np.concatenate([MODEL, junk]), PLAN)
     assert q.absolute.precision[0.2] > 0.99
     assert voxel_thin(junk, 0.01).size == 1
 

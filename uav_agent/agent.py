@@ -47,8 +47,8 @@ from .vision_process import VisionProcess
 log = logging.getLogger(__name__)
 HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "follower", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
-# a leader's navigation solution as its autopilot reported it (mission frame): the images' georeferencing
-NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s"]
+# the navigation solution as the autopilot reported it (mission frame): a leader's georeferences the images
+NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_deg"]
 NAVIGATION_EVERY = 2                       # control steps between two rows (10 Hz)
 FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
@@ -81,8 +81,8 @@ class Agent:
         self.file_suffix = f"_uav{uav_id}" if per_uav_files else ""
         self.formation_log = (CsvLog(Path(out_dir) / f"formation{self.file_suffix}.csv", FORMATION_COLUMNS)
                               if out_dir and self.role == Role.LEADER else None)
-        self.navigation_log = (CsvLog(Path(out_dir) / f"navigation_uav{uav_id}.csv", NAVIGATION_COLUMNS)
-                               if out_dir and self.role == Role.LEADER else None)
+        self.navigation_log = CsvLog(Path(out_dir) / f"navigation_uav{uav_id}.csv", NAVIGATION_COLUMNS) \
+            if out_dir else None
         self._steps = 0
         self.localizer = None
         self.position_source = PositionSource()
@@ -332,7 +332,8 @@ class Agent:
             self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
         self._steps += 1
         if self.navigation_log is not None and self._steps % NAVIGATION_EVERY == 0:
-            self.navigation_log.row(tel.t_s, tel.north_m, tel.east_m, tel.down_m, tel.vn_m_s, tel.ve_m_s, tel.vd_m_s)
+            self.navigation_log.row(tel.t_s, tel.north_m, tel.east_m, tel.down_m, tel.vn_m_s, tel.ve_m_s, tel.vd_m_s,
+                                    math.degrees(yaw))
 
     def _other_teams(self, t_s: float) -> tuple[UavState, ...]:
         """Fresh states of the UAVs of other teams (none before a plan names them)."""

@@ -354,13 +354,14 @@ def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, by
     lead = images[team.uavs[0]]
     plain = [pair_points(lead, images[u], cams.K, wall) for u in team.uavs[1:]]
     refined = [pair_points(lead, images[u], cams.K, wall, refine=True) for u in team.uavs[1:]]
-    reason = "" if all(r is not None for r in refined) else \
-        "too few image matches agree for the relative orientation: the poses as believed are used"
-    refined = [r if r is not None else p for r, p in zip(refined, plain)]      # not refined: as believed
+    failed = [u for u, r in zip(team.uavs[1:], refined) if r is None]
+    reason = "" if not failed else (f"too few image matches agree for the relative orientation of UAV "
+                                    f"{', '.join(map(str, failed))} with its leader: that pair is left out")
+    refined = [r for r in refined if r is not None]          # a pair whose images do not match makes no points
     predicted = _predicted(plan, c, wall, [images[u][1].believed for u in team.uavs])
     as_believed = _wall_quality(seg, cid, predicted, wall, plain, 0.0)
     q = _wall_quality(seg, cid, predicted, wall, refined, time.perf_counter() - t0)
-    if not q.points:
+    if not q.points and not reason:
         reason = "no point of the wall was matched between the images"
     return replace(q, as_believed=as_believed, cloud=Cloud.join([p.cloud for p in refined]), reason=reason)
 
@@ -429,7 +430,7 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     maps = walls[:max_maps]
     cols = max(1, min(4, len(maps)))
     rows = 1 + int(np.ceil(len(maps) / cols))
-    fig = plt.figure(figsize=(3.2 * max(cols, 3), 3.0 * rows), constrained_layout=True)
+    fig = plt.figure(figsize=(3.2 * max(cols, 3), 3.0 * rows))
     grid = fig.add_gridspec(rows, cols)
     ax = fig.add_subplot(grid[0, :])
     x = np.arange(len(walls))
@@ -438,7 +439,7 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     ax.bar(x - 0.2, med, 0.4, color="tab:blue", label="measured median")
     ax.errorbar(x - 0.2, med, yerr=[np.zeros_like(med), np.nan_to_num(p95 - med)], fmt="none", ecolor="k",
                 capsize=3, label="to p95")
-    ax.bar(x + 0.2, [w.predicted_m for w in walls], 0.4, color="tab:orange", label="predicted (J_depth, Eqs. 3-4)")
+    ax.bar(x + 0.2, [w.predicted_m for w in walls], 0.4, color="tab:orange", label="predicted (the error budget)")
     raw = [w.as_believed.median_m if w.as_believed else np.nan for w in walls]
     ax.plot(x - 0.2, raw, "rv", label="median with the poses as believed")
     ax.set_yscale("log")
@@ -459,6 +460,7 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
         fig.colorbar(im, ax=a, label="|error| [cm]", shrink=0.8)
     if len(walls) > len(maps):
         fig.suptitle(f"coverage maps of the first {len(maps)} of {len(walls)} walls (red: no point)", fontsize=9)
+    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path

@@ -149,24 +149,55 @@ def dead_reckoned(nav: dict) -> Callable[[float], np.ndarray | None]:
     return at
 
 
+HEADING_WINDOW_S = 2.0         # the hold before a capture, over which the heading estimate is averaged
+
+
+def held_heading_rad(nav: dict, t_s: float) -> float | None:
+    """The mean of the autopilot's heading estimates over the hold before ``t_s`` (its
+    white noise averaged out; its slow bias stays), or None without them."""
+    t = np.asarray(nav.get("t_s", ()), float)
+    if "yaw_deg" not in nav or not len(t):
+        return None
+    mine = (t >= t_s - HEADING_WINDOW_S) & (t <= t_s + 1e-6)
+    if mine.sum() < 3:
+        return None
+    yaw = np.radians(np.asarray(nav["yaw_deg"], float)[mine])
+    return float(math.atan2(np.sin(yaw).mean(), np.cos(yaw).mean()))
+
+
+def on_heading(r_world_from_camera: np.ndarray, heading_rad: float) -> np.ndarray:
+    """The camera rotation turned about the vertical so that its optical axis points
+    along ``heading_rad`` (the capture camera looks along the airframe's heading)."""
+    axis = r_world_from_camera[:, 2]
+    turn = heading_rad - math.atan2(axis[1], axis[0])
+    c, s = math.cos(turn), math.sin(turn)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ r_world_from_camera
+
+
 def compose_believed(run: Path, plan: Plan) -> int:
-    """Put each image's believed position (module docstring) into cameras.json: a
-    leader's from its dead-reckoned navigation log where it has one
+    """Put each image's believed pose (module docstring) into cameras.json: a leader's
+    position from its dead-reckoned navigation log where it has one
     (:func:`dead_reckoned`), else its autopilot's; a follower's its leader's plus its
-    relative estimate. Returns how many images took their leader's plus a relative
-    estimate."""
+    relative estimate; every camera's heading the mean of its autopilot's over the hold
+    (:func:`held_heading_rad`) where the log has it. Returns how many images took their
+    leader's plus a relative estimate."""
     from ..reports.run_report import read_csv, run_file
     run = Path(run)
     logs: dict[Path, dict] = {}                  # each follower's localization log, read once
     doc = read_cameras_doc(run)
     by_key = {(e["constellation"], e["uav"]): e for e in doc["images"]}
-    tracks = {t.uavs[0]: dead_reckoned(read_csv(run / f"navigation_uav{t.uavs[0]}.csv"))
-              for t in plan.teams if (run / f"navigation_uav{t.uavs[0]}.csv").exists()}
+    navs = {u: read_csv(run / f"navigation_uav{u}.csv") for u in plan.uavs
+            if (run / f"navigation_uav{u}.csv").exists()}
+    tracks = {t.uavs[0]: dead_reckoned(navs[t.uavs[0]]) for t in plan.teams if t.uavs[0] in navs}
     for e in doc["images"]:
         e["believed"] = dict(e.get("autopilot", e["believed"]))
         at = tracks[e["uav"]](e["t_s"]) if e["uav"] in tracks else None
         if at is not None:
             e["believed"]["position_ned_m"] = [round(float(x), 4) for x in at]
+        heading = held_heading_rad(navs.get(e["uav"], {}), e["t_s"])
+        if heading is not None:
+            e["believed"]["R_world_from_camera"] = np.round(
+                on_heading(np.asarray(e["believed"]["R_world_from_camera"], float), heading), 9).tolist()
     composed = 0
     for e in doc["images"]:
         team, member = plan.team_of(e["uav"])

@@ -32,7 +32,7 @@ def model_figure(cloud: Cloud, quality: ModelQuality, plan: Plan, path: Path) ->
     truth = TrueSurface(plan)
     shown = [b for b in range(truth.buildings) if (owner == b).any()][:MAX_BUILDINGS]
     cols = max(1, len(shown))
-    fig = plt.figure(figsize=(max(10, 3.6 * cols), 3.8 + 3.0 * len(shown)), constrained_layout=True)
+    fig = plt.figure(figsize=(max(10, 3.6 * cols), 3.8 + 3.0 * len(shown)))
     grid = fig.add_gridspec(1 + len(shown), cols, height_ratios=[1.3] + [1] * len(shown))
     for col, b in enumerate(shown):
         _from_above(fig.add_subplot(grid[0, col]), truth, b, pts[owner == b], err[owner == b])
@@ -44,6 +44,7 @@ def model_figure(cloud: Cloud, quality: ModelQuality, plan: Plan, path: Path) ->
     fig.suptitle(f"scene model, {len(cloud)} points: F1 at 5 / 10 cm {a.f1[0.05]:.2f} / {a.f1[0.1]:.2f} as written, "
                  f"{b.f1[0.05]:.2f} / {b.f1[0.1]:.2f} aligned per building (recall at 10 cm {b.recall[0.1]:.2f})",
                  fontsize=10)
+    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
