@@ -10,7 +10,17 @@ from functools import cached_property, lru_cache
 import numpy as np
 from pyproj import Transformer
 
-from .scene import Origin
+
+@dataclass(frozen=True)
+class Origin:
+    """The mission frame's origin on the ground, WGS84."""
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    def to_doc(self) -> dict:
+        return {"lat_deg": self.lat_deg, "lon_deg": self.lon_deg, "alt_amsl_m": self.alt_amsl_m}
+
 
 PX4_SITL_HOME = Origin(47.397742, 8.545594, 488.0)     # PX4 SITL's default home
 _TO_ECEF = Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True)

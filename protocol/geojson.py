@@ -20,8 +20,8 @@ import numpy as np
 
 from .document import Reader
 from .errors import SceneError
-from .geodesy import to_mission_frame
-from .scene import Footprint, Origin, check_outline
+from .footprint import Footprint, check_outline
+from .geodesy import Origin, to_mission_frame
 
 LEVEL_HEIGHT_M = 3.0
 MAX_DISTANCE_M = 1_000_000.0      # a footprint farther than this from the origin: a wrong origin or swapped coordinates

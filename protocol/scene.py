@@ -19,6 +19,8 @@ import yaml
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import SceneError
+from .footprint import Footprint, check_outline
+from .geodesy import Origin
 
 DEFAULT_VIEWS = 2
 MAX_VIEWS = 4
@@ -55,17 +57,6 @@ class Camera:
     @property
     def focal_px(self) -> float:
         return self.resolution_px / (2 * self.tan_half_h)
-
-
-@dataclass(frozen=True)
-class Origin:
-    """The mission frame's origin on the ground, WGS84."""
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-
-    def to_doc(self) -> dict:
-        return {"lat_deg": self.lat_deg, "lon_deg": self.lon_deg, "alt_amsl_m": self.alt_amsl_m}
 
 
 DEPTH_MODELS = ("budget", "paper")
@@ -117,13 +108,6 @@ class Cuboid:
     def to_doc(self) -> dict:
         return {"center": list(self.center), "size": list(self.size), "yaw_deg": self.yaw_deg,
                 "height_m": self.height_m}
-
-
-@dataclass(frozen=True)
-class Footprint:
-    """A building footprint of any shape: its outline (north, east), closed implicitly."""
-    points: tuple[tuple[float, float], ...]
-    height_m: float
 
 
 @dataclass(frozen=True)
@@ -336,16 +320,3 @@ def _footprint(value: Any, key: str) -> Footprint:
         pts = pts[:-1]                      # a closed ring as GeoJSON writes it
     check_outline(pts, f"{key}.points", _read)
     return Footprint(pts, _read.number(p["height_m"], f"{key}.height_m", positive=True))
-
-
-def check_outline(points: tuple[tuple[float, float], ...], key: str, reader: Reader) -> None:
-    """A footprint must be a simple polygon of some area: no crossing or touching edges."""
-    from shapely.geometry import Polygon
-    from shapely.validation import explain_validity
-    if len(points) < 3:
-        reader.fail(key, f"a footprint needs at least 3 distinct points, got {len(points)}")
-    poly = Polygon(points)
-    if not poly.is_valid:
-        reader.fail(key, f"not a simple polygon: {explain_validity(poly)}")
-    if poly.area < 1e-6:
-        reader.fail(key, "the footprint has no area")

@@ -96,3 +96,49 @@ def test_the_rooms_rule_catches_an_upward_import(tmp_path):
         "from ..planning import tour\nfrom ground_station.operations.cli import main\n")
     assert room_violations(tmp_path) == ["ground_station/planning/tour.py:2 imports reports",
                                          "ground_station/reports/figures.py:2 imports operations"]
+
+
+def module_graph(root: Path) -> dict[str, set[str]]:
+    """Every project module's imports of other project modules (wherever they stand)."""
+    names = {".".join(p.relative_to(root).with_suffix("").parts).removesuffix(".__init__"): p
+             for pkg in ("protocol", *PROCESSES) for p in (root / pkg).rglob("*.py")}
+    graph = {}
+    for name, path in names.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                candidates = [target] + [f"{target}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                candidates = [a.name for a in node.names]
+            else:
+                continue
+            edges |= {c for c in candidates if c in names and c != name}
+        graph[name] = edges
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    found, state = [], {}
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                found.append(path[path.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, path + [nxt])
+        state[node] = 2
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    return found
+
+
+def test_no_module_imports_itself_round_a_circle():
+    graph = module_graph(ROOT)
+    assert "ground_station.planning.wall_rows" in graph and "protocol.geojson" in graph
+    assert cycles(graph) == []
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]

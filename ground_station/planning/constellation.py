@@ -37,13 +37,13 @@ from protocol.plan import Constellation, Pose, Segment
 from protocol.plan import Limits as PlanLimits
 from protocol.scene import Scene
 
+from .camera_line import SAMPLES, leader_index, reach
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
 from .depth_budget import depth_weight, planning_depth
 from .parallel import parallel_map
 from .surfaces import wall_height_m
 from .wall_rows import CaptureHeight, solve_rows
 
-SAMPLES = 21   # evenly spread wall points for J_depth
 
 
 @dataclass(frozen=True)
@@ -137,17 +137,6 @@ class ViewSolution:
         return self.xs[1] - self.xs[0]
 
 
-def leader_index(views: int) -> int:
-    """The leader's place on the line of k cameras: the middle (the first of two middles)."""
-    return (views - 1) // 2
-
-
-def _reach(views: int) -> int:
-    """How many spacings the farthest follower is from the leader."""
-    m = leader_index(views)
-    return max(m, views - 1 - m)
-
-
 def views_cost(scene: Scene, length_m: float, xs, y: float) -> tuple[float, float, float]:
     """Eq. 5 terms (depth, match, total) of k cameras at ``xs`` along the wall, distance ``y``
     (module docstring: best pair per wall point; worst leader-follower match)."""
@@ -174,7 +163,7 @@ def solve_views(scene: Scene, length_m: float, views: int, lim: Limits | None = 
     apart, every follower within b_max of the leader, the distance within d_max."""
     lim = lim or Limits.of(scene)
     gaps = views - 1
-    s_hi = min(lim.b_max_m / _reach(views), (2 * lim.d_max_m * lim.tan_half - length_m) / gaps)
+    s_hi = min(lim.b_max_m / reach(views), (2 * lim.d_max_m * lim.tan_half - length_m) / gaps)
     if lim.d_min_m > lim.d_max_m:
         raise PlanningError(f"the minimum distance {lim.d_min_m} m exceeds d_max = {lim.d_max_m:.2f} m")
     if s_hi < lim.b_min_m - 1e-9:

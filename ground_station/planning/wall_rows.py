@@ -30,6 +30,7 @@ import numpy as np
 from protocol.errors import PlanningError
 from protocol.scene import Scene
 
+from .camera_line import SAMPLES, reach
 from .camera_model import depth_error, match_cost, view_angle_deg
 from .depth_budget import depth_weight, planning_depth
 from .leg_check import PLANNED_OVERLAP
@@ -107,7 +108,6 @@ def depth_cost(scene: Scene, xs: np.ndarray, length_m: float, y: np.ndarray, alt
                z0: float, z1: float) -> np.ndarray:
     """J_depth in 3D per candidate (rows of ``xs``): the mean over the row of the best
     pair's error along the wall's normal (module docstring)."""
-    from .constellation import SAMPLES
     s = np.linspace(0.0, length_m, SAMPLES)
     zs = np.linspace(z0, z1, ROW_SAMPLES)
     y = np.asarray(y, float)[:, None, None]
@@ -173,8 +173,7 @@ def solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: i
     """The row's best constellation: the 2D optimum ``flat`` (a ViewSolution) at its
     best altitude, or the best of a grid of spacings and altitudes (:func:`_grid`),
     refined around the best spacing."""
-    from .constellation import _reach
-    s_hi = max(lim.b_max_m / _reach(views), lim.b_min_m)
+    s_hi = max(lim.b_max_m / reach(views), lim.b_min_m)
     alt = _altitudes(scene, z1)
     fx = np.tile(np.asarray(flat.xs, float), (len(alt), 1))
     rows = [_best(_heights(scene, lim.d_max_m, fx, length_m, np.full(len(alt), flat.y), alt, z0, z1), z0, z1)]
