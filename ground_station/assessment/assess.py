@@ -34,7 +34,7 @@ from ..planning.depth_budget import predicted_error_m
 from .capture_poses import CameraPose, CaptureImage, Cameras, load_cameras
 from .distributed_assessment import InProcess
 from .model_quality import ModelQuality
-from .point_cloud import Cloud
+from .point_cloud import Cloud, voxel_keys, voxel_thin
 from .true_surface import WallRow
 
 CELL_M = 0.25
@@ -229,7 +229,6 @@ def wall_cloud(world_ned_m: np.ndarray, grey: np.ndarray, wall: WallRow, constel
     """A pair's points on its wall row, as believed: those within the row's extent (a
     margin for the georeferencing) and within ``WALL_BAND_M`` of the pair's own median
     plane (sky, ground and speckles off it are dropped), thinned to ``MODEL_VOXEL_M``."""
-    from .point_cloud import voxel_thin
     rel = world_ned_m[:, :2] - wall.a
     s, off, z = rel @ wall.dir, rel @ wall.normal, -world_ned_m[:, 2]
     m = EXTENT_MARGIN_M
@@ -249,11 +248,7 @@ def supported(points: np.ndarray) -> np.ndarray:
     speckle's few)."""
     if not len(points):
         return np.zeros(0, bool)
-    cells = np.floor(points / SUPPORT_CELL_M).astype(np.int64)
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
-    _, inverse, counts = np.unique((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2],
-                                   return_inverse=True, return_counts=True)
+    _, inverse, counts = np.unique(voxel_keys(points, SUPPORT_CELL_M), return_inverse=True, return_counts=True)
     return counts[inverse] >= MIN_SUPPORT
 
 

@@ -45,15 +45,19 @@ class Cloud:
         return Cloud(self.ned_m[keep], self.intensity[keep], self.constellation[keep])
 
 
+def voxel_keys(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One integer per point naming its voxel of side ``voxel_m`` (equal for equal voxels)."""
+    cells = np.floor(points / voxel_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    return (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+
+
 def voxel_thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """The index of one point per occupied voxel of side ``voxel_m`` (the first in each)."""
     if not len(points):
         return np.zeros(0, int)
-    cells = np.floor(points / voxel_m).astype(np.int64)
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
-    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-    _, first = np.unique(key, return_index=True)
+    _, first = np.unique(voxel_keys(points, voxel_m), return_index=True)
     return np.sort(first)
 
 
