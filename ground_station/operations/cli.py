@@ -7,7 +7,7 @@ from pathlib import Path
 
 from protocol.errors import MulticoverError
 
-from protocol.scene import load_scene
+from protocol.scene import DEPTH_MODELS, load_scene
 
 from ..reports.figures import plot_plan
 from ..planning.planner import make_plan
@@ -35,6 +35,13 @@ class PlanProgress:
 
     def __exit__(self, *exc) -> None:
         self.bars.stop()
+
+
+def add_depth_model_option(p: argparse.ArgumentParser) -> None:
+    """``--depth-model``: the planner's J_depth (mc-gs plan and mc-demo)."""
+    p.add_argument("--depth-model", choices=DEPTH_MODELS, default=None,
+                   help="the planner's J_depth: the whole error budget (the scene's default, docs/captures.md) or the "
+                        "paper's quantisation bound alone (the baseline)")
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -108,9 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
                    help="smooth: planned formation transitions, tour by flight time (default); paper: the "
                         "paper's straight lines and formation jumps, tour by distance")
-    p.add_argument("--depth-model", choices=("budget", "paper"), default=None,
-                   help="the planner's J_depth: the whole error budget (the scene's default, docs/captures.md) or the "
-                        "paper's quantisation bound alone (the baseline)")
+    add_depth_model_option(p)
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
     p.add_argument("--uavs", type=int, nargs="+", metavar="ID",

@@ -29,6 +29,7 @@ from protocol.scene import load_scene
 from protocol.shell import rt_priority
 
 from .battery_crew import BatteryCrew
+from .cli import add_depth_model_option
 from ..reports.figures import plot_plan, plot_run
 from .launcher import Stack
 from .commands import GroundStation, new_mission_id, plan_agents
@@ -50,9 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transitions", choices=("smooth", "paper"), default="smooth",
                    help="smooth (default): each leg one planned motion of the formation; paper: the paper's "
                         "straight lines and formation jumps, the baseline")
-    p.add_argument("--depth-model", choices=("budget", "paper"), default=None,
-                   help="the planner's J_depth: the whole error budget (the scene's default, docs/captures.md) or the "
-                        "paper's quantisation bound alone (the baseline)")
+    add_depth_model_option(p)
     p.add_argument("--gnss-error", choices=("on", "off", "rtk"), default="on",
                    help="simulate GNSS noise and a drifting bias of about 1 m per UAV (default on), none (off), "
                         "or a survey receiver with RTK corrections: about 2 cm horizontal, 3 cm vertical (rtk)")
