@@ -392,11 +392,11 @@ def write_quality(run: Path, walls: list[WallQuality], model: "ModelQuality | No
     return path
 
 
-def summary_line(result: "RunAssessment | list[WallQuality]") -> str:
+def summary_line(result: "RunAssessment") -> str:
     """One line for the walls, and one for the scene model when there is one."""
-    walls = result if isinstance(result, list) else result.walls
+    walls = result.walls
     line = _walls_line(walls)
-    if isinstance(result, list) or result.model is None:
+    if result.model is None:
         return line
     a, b = result.model.absolute, result.model.aligned
     return (f"{line}\n  scene model: {result.model_points} points; F1 at 5 / 10 cm {a.f1[0.05]:.2f} / "

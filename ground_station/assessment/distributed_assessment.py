@@ -65,7 +65,7 @@ class DaskCluster(InProcess):
             self.close()
             raise RunError(f"the scheduler {address or 'of the local cluster'} did not answer within "
                            f"{timeout_s:g} s ({exc})") from None
-        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})) or (workers or 1))
+        self.workers = len(self.client.scheduler_info().get("workers", {})) or workers or 1
 
     def map(self, fn: Callable, plan, cams, items: Iterable[tuple[int, dict]], progress=None) -> list:
         plan_f, cams_f = self.client.scatter(plan, broadcast=True), self.client.scatter(cams, broadcast=True)
@@ -98,7 +98,7 @@ class DaskCluster(InProcess):
 def engine_for(scheduler: str, constellations: int, workers: int | None = None, timeout_s: float = 10.0):
     """``scheduler``: ``auto`` (a local cluster from LOCAL_FROM constellations on a machine
     of several cores, else here), ``local``, ``none`` (here) or a scheduler's address."""
-    if scheduler == "none" or (scheduler == "auto" and (constellations < LOCAL_FROM or (workers or os.cpu_count()
-                                                                                          or 1) < 2)):
+    cores = workers or os.cpu_count() or 1
+    if scheduler == "none" or (scheduler == "auto" and (constellations < LOCAL_FROM or cores < 2)):
         return InProcess()
     return DaskCluster(None if scheduler in ("auto", "local") else scheduler, workers, timeout_s)

@@ -279,11 +279,12 @@ def report(out: Path, plan, wall_s: float, args) -> int:
         if result.model is not None:
             summary["capture_quality"]["scene"] = result.model.to_doc()
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    from ..reports.mission_recording import write_recording
-    write_recording(out, plan)
     extra = (" team_distance.png" if len(plan.teams) > 1 else "") + (" battery.png" if plan.battery else "")
     extra += " quality.png model.png model/scene.ply colmap/" if (out / "quality.json").exists() else ""
-    extra += " mission.mcap (Foxglove; mission.layout.json)"
+    if (out / "truth.csv").exists():
+        from ..reports.mission_recording import write_recording
+        write_recording(out, plan)
+        extra += " mission.mcap (Foxglove; mission.layout.json)"
     print(f"  run folder: {out}/ (plan.png positions.png formation_error.png xy.png{extra} summary.json)")
     return 0 if ok else 1
 
