@@ -68,12 +68,21 @@ class MavlinkSettings:
 
 
 @dataclass(frozen=True)
+class LiveViewSettings:
+    tokens_file: str = ""                 # the page's bearer tokens (mc-gs secure-fleet); "" = loopback only
+    tls_cert_file: str = ""               # HTTPS, needed beyond loopback
+    tls_key_file: str = ""
+    push_hz: float = 10.0                 # frames pushed to each page per second
+
+
+@dataclass(frozen=True)
 class Settings:
     fleet: str = "default"
     control: ControlSettings = field(default_factory=ControlSettings)
     mission: MissionSettings = field(default_factory=MissionSettings)
     bus: BusSettings = field(default_factory=BusSettings)
     mavlink: MavlinkSettings = field(default_factory=MavlinkSettings)
+    live_view: LiveViewSettings = field(default_factory=LiveViewSettings)
 
 
 def load_settings(path: str | Path | None = None, **overrides: Any) -> Settings:

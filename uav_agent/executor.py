@@ -147,6 +147,7 @@ class MissionExecutor:
         self.after_landing = Phase.DONE       # or ABORTED: the phase once on the ground, disarmed
         self.step = 0
         self.paused_from: str | None = None
+        self.paused_down_m: float | None = None
         self.hold_since: float | None = None
         self.capture_at: float | None = None
         self.capture_lead = 0.0
@@ -277,6 +278,8 @@ class MissionExecutor:
             d.down_m = -self.takeoff_altitude_m
         for cmd in ob.commands:
             self._command(cmd, ob, d)
+        if self.phase == Phase.PAUSED and self.paused_down_m is not None:
+            d.down_m = self.paused_down_m              # a pause holds the height too, mid-climb or mid-descent
         self.battery_short = self._battery_short(ob)
         if ob.battery_failsafe and ob.in_air and self.phase not in (Phase.FAILSAFE, Phase.LANDING):
             self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
@@ -466,6 +469,7 @@ class MissionExecutor:
         elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
             self.paused_from, self.phase = self.phase, Phase.PAUSED
             self.hold_pos = ob.state[[0, 3]].copy()
+            self.paused_down_m = ob.down_m + ob.vd_m_s * abs(ob.vd_m_s) / (2 * self.cfg.brake_accel_m_s2)
             d.events.append((EventKind.PAUSED, -1, ""))
         elif cmd == "resume" and self.phase == Phase.PAUSED:
             self.phase, self.paused_from = self.paused_from or Phase.TRANSIT, None

@@ -17,13 +17,13 @@ from protocol.plan import load_plan, parse_plan_text
 from protocol.shell import ProcessContext, add_common_options, run_process
 
 from .commands import GroundStation, new_mission_id, plan_agents
-from .record import MissionRecord, default_data_dir
+from .record import MissionRecord, default_data_dir, record_in
 
 console = Console(stderr=False)
 
 
 def _record(args) -> MissionRecord:
-    return MissionRecord(Path(args.data or default_data_dir()) / "missions.sqlite")
+    return MissionRecord(record_in(args.data or default_data_dir()))
 
 
 def _with_bus(args, body) -> int:
@@ -166,7 +166,9 @@ def cmd_status(args) -> int:
         for line in team_lines(rec, mission):
             console.print("  " + line)
         for t, uav, kind, step, const, detail in rec.events(mission.id)[-args.events:]:
-            console.print(f"  t={t:8.2f}  uav {uav}  {kind:16s} {detail}")
+            when = f"t={t:8.2f}" if t is not None else " " * 10
+            who = f"uav {uav}" if uav is not None else "      "
+            console.print(f"  {when}  {who}  {kind:16s} {detail}")
         return 0
 
     def body(ctx, gs: GroundStation) -> int:
@@ -206,6 +208,25 @@ def cmd_status(args) -> int:
     return _with_bus(args, body)
 
 
+def cmd_serve(args) -> int:
+    """The live view (docs/live_view.md) until stopped or ``--duration``."""
+    from .fleet_view import FleetView
+    from .live_view import start_live_view
+
+    def body(ctx, gs: GroundStation) -> int:
+        rec = _record(args)
+        server = start_live_view(gs, FleetView(rec), args.http, ctx.settings, tiles=args.tiles,
+                                 tokens_file=args.tokens, cert_file=args.tls_cert, key_file=args.tls_key)
+        print(f"live view: {server.url} (record {rec.path})", flush=True)
+        try:
+            ctx.stop.wait()
+        finally:
+            server.stop()
+            rec.close()
+        return 0
+    return _with_bus(args, body)
+
+
 def add_operation_commands(sub) -> None:
     def common(p):
         p.add_argument("--data", help="ground-station data folder (default $MC_DATA or ~/.local/share/multicover)")
@@ -232,3 +253,15 @@ def add_operation_commands(sub) -> None:
     p.add_argument("--events", type=int, default=10, help="how many recent events to list")
     common(p)
     p.set_defaults(func=cmd_status)
+    p = sub.add_parser("serve", help="the live view: a map of the fleet in the browser, with the operator's "
+                                     "controls (docs/live_view.md)")
+    p.add_argument("--http", default="127.0.0.1:8470", metavar="HOST:PORT",
+                   help="where the page listens (default 127.0.0.1:8470; beyond loopback only with TLS and tokens)")
+    p.add_argument("--tokens", default="", metavar="FILE",
+                   help="the page's tokens (mc-gs secure-fleet writes one; default: the settings' live_view)")
+    p.add_argument("--tls-cert", default="", metavar="FILE", help="HTTPS certificate (PEM)")
+    p.add_argument("--tls-key", default="", metavar="FILE", help="HTTPS private key (PEM)")
+    p.add_argument("--tiles", metavar="URL", help="a map tile layer, {z}/{x}/{y} in its address (needs internet "
+                                                  "and a plan with an origin; default none)")
+    common(p)
+    p.set_defaults(func=cmd_serve)

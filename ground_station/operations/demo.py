@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="each vehicle's take-off pad above the ground (mc-sim --pad-heights)")
     p.add_argument("--config", metavar="FILE", help="a settings file for every process (docs/configuration.md); "
                    "the run adds its own MAVLink signing key")
+    p.add_argument("--ui", action="store_true", help="serve the live view beside the mission (mc-gs serve) and "
+                                                     "print its address")
+    p.add_argument("--http", default="127.0.0.1:8470", metavar="HOST:PORT", help="the live view's address (--ui)")
     p.add_argument("--fleet", default="demo")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--log-level", default="WARNING")
@@ -121,7 +124,7 @@ def run_demo(args: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    bus = None
+    bus = live = None
     wall0 = time.monotonic()
     try:
         stack.start_router()
@@ -131,7 +134,7 @@ def run_demo(args: argparse.Namespace) -> int:
         gs = GroundStation(bus, Keys(args.fleet))
         mission_id = new_mission_id(plan)
         captured: list[MissionEvent] = []
-        leaders, complete, home = {t.uavs[0] for t in plan.teams}, {}, {}
+        leaders, complete, home, aborted = {t.uavs[0] for t in plan.teams}, {}, {}, set()
         crew = BatteryCrew(gs, plan, mission_id) if plan.battery is not None else None
 
         def on_event(e: MissionEvent) -> None:
@@ -149,6 +152,11 @@ def run_demo(args: argparse.Namespace) -> int:
                       f"({len(captured)}/{len(plan.constellations)})", flush=True)
             if e.kind == "mission_complete":
                 complete[e.uav_id] = e.t_s
+            if e.kind == "aborted" and e.uav_id in leaders:
+                aborted.add(e.uav_id)
+                if aborted == leaders:
+                    print(f"  t={e.t_s:7.2f} s  mission aborted: the UAVs land", flush=True)
+                    done.set()
             if e.kind == "sortie_complete":
                 home[e.uav_id] = e.t_s
             if _finished(plan, complete, home):
@@ -160,6 +168,8 @@ def run_demo(args: argparse.Namespace) -> int:
                 crew.on_status(s)
         gs.follow(on_event, on_status)
         record.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
+        if args.ui:
+            live = _live_view(gs, record, args)
         _upload(gs, plan, mission_id, stack, stop)
         gs.command("start", mission_id, plan_agents(plan))
         print(f"mission {mission_id} started", flush=True)
@@ -180,6 +190,8 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"mc-demo: {exc}", file=sys.stderr)
         return 1
     finally:
+        if live is not None:
+            live.stop()
         if bus is not None:
             bus.close()
         codes = stack.stop()
@@ -189,6 +201,14 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"processes that did not stop cleanly: {bad}", file=sys.stderr)
     wall = time.monotonic() - wall0
     return report(out, plan, wall, args)
+
+
+def _live_view(gs: GroundStation, record: MissionRecord, args: argparse.Namespace):
+    from .fleet_view import FleetView
+    from .live_view import start_live_view
+    server = start_live_view(gs, FleetView(record, records=False), args.http, load_settings(args.config))
+    print(f"live view: {server.url}", flush=True)
+    return server
 
 
 def _real_time_options(args: argparse.Namespace) -> list[str]:

@@ -108,6 +108,13 @@ class MissionRecord:
                 db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?",
                            (state, time.time(), e.mission_id))
 
+    def add_action(self, mission_id: str, t_s: float | None, who: str, detail: str) -> None:
+        """An operator's action (the live view's): an ``operator`` event naming the token."""
+        with self._tx() as db:
+            db.execute("INSERT INTO events (mission_id, t_s, uav, kind, step, constellation, detail, wall) "
+                       "VALUES (?, ?, NULL, 'operator', NULL, NULL, ?, ?)",
+                       (mission_id, t_s, f"{detail} (by {who})", time.time()))
+
     def set_state(self, mission_id: str, state: str) -> None:
         with self._tx() as db:
             db.execute("UPDATE missions SET state = ?, updated_wall = ? WHERE id = ?", (state, time.time(), mission_id))
@@ -202,6 +209,14 @@ class MissionRecord:
 
     def close(self) -> None:
         self._db.close()
+
+
+def record_in(folder: str | Path) -> Path:
+    """The record of a data folder (``missions.sqlite``) or of a run folder that mc-demo
+    wrote (``record.sqlite``): whichever is there, the data folder's first."""
+    folder = Path(folder)
+    data, run = folder / "missions.sqlite", folder / "record.sqlite"
+    return run if run.exists() and not data.exists() else data
 
 
 def default_data_dir() -> Path:
