@@ -54,18 +54,20 @@ def _certificate(subject: str, key, issuer: x509.Name, issuer_key, ca: bool, hos
     return builder.sign(issuer_key, hashes.SHA256())
 
 
-def write_fleet_certificates(out_dir: str | Path, names: list[str], router_hosts: list[str]) -> dict[str, Path]:
-    """``ca.pem`` plus ``<name>.pem`` / ``<name>.key`` for the router and each name;
-    the paths by name (``ca``, ``<name>``, ``<name>_key``)."""
+def write_fleet_certificates(out_dir: str | Path, names: list[str], router_hosts: list[str],
+                             server: str = "router") -> dict[str, Path]:
+    """``ca.pem`` plus ``<name>.pem`` / ``<name>.key`` for the server (the router, by
+    default; valid for ``router_hosts``) and each name; the paths by name (``ca``,
+    ``<name>``, ``<name>_key``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ca_key = ec.generate_private_key(ec.SECP256R1())
     ca = _certificate("multicover fleet CA", ca_key, _name("multicover fleet CA"), ca_key, True, [])
     paths = {"ca": out / "ca.pem"}
     paths["ca"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
-    for name in ["router", *names]:
+    for name in [server, *names]:
         key = ec.generate_private_key(ec.SECP256R1())
-        cert = _certificate(name, key, ca.subject, ca_key, False, router_hosts if name == "router" else [name])
+        cert = _certificate(name, key, ca.subject, ca_key, False, router_hosts if name == server else [name])
         paths[name], paths[f"{name}_key"] = out / f"{name}.pem", out / f"{name}.key"
         paths[name].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
         _write_key(key, paths[f"{name}_key"])

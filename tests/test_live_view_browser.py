@@ -63,6 +63,8 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
     port = free_tcp_port()
     url = f"http://127.0.0.1:{port}/"
     _serve(stack, data, port, tmp_path / "tokens.json")
+    live_mcap = tmp_path / "live.mcap"
+    stack.start("record", "mc-gs", ["record", "--out", str(live_mcap), *common])
     seen: list[tuple[int, float, float, float]] = []
     with chromium() as browser:
         page = browser.new_page()
@@ -109,6 +111,7 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
         viewer.wait_for_selector('[data-link="ok"]', timeout=10_000)
         assert act(viewer, "pause").startswith("refused") and "may only watch" in viewer.inner_text("#message")
 
+        assert stack.stop("record")["record"] == 0
         stopped = time.monotonic()
         stack.stop("router")
         page.wait_for_selector('[data-link="stale"]', timeout=5_000)
@@ -124,10 +127,31 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
         held = [r for r in rows if paused_t + 5.0 <= r["t_s"] <= resumed_t]
         assert held and max((r["vn_m_s"] ** 2 + r["ve_m_s"] ** 2 + r["vd_m_s"] ** 2) ** 0.5 for r in held) < 0.1
         assert -rows[-1]["down_m"] < 0.3, "landed, by truth"
+    _check_live_recording(live_mcap, truth)
     with sqlite3.connect(data / "missions.sqlite") as d:
         actions = [r[0] for r in d.execute("SELECT detail FROM events WHERE kind = 'operator' ORDER BY id")]
     assert actions == ["start the team (by alice)", "pause the team (by alice)", "resume the team (by alice)",
                        "abort the team (by alice)"], "the viewer's refused pause changed nothing"
+
+
+def _check_live_recording(path, truth) -> None:
+    """mc-gs record's file: Foxglove's schemas only, each UAV's belief at 10 Hz over the
+    flight, its battery and the mission's events."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        assert all(s.name.startswith("foxglove.") and s.encoding == "protobuf"
+                   for s in reader.get_summary().schemas.values())
+        times: dict[str, list[float]] = {}
+        for _, channel, message in reader.iter_messages():
+            times.setdefault(channel.topic, []).append(message.log_time / 1e9)
+    assert {"/scene", "/events", "/uav/1/battery"} <= times.keys()
+    for uav in (1, 2):
+        t = times[f"/uav/{uav}/believed"]
+        flown = [r["t_s"] for r in truth[uav][1] if -r["down_m"] > 0.5]
+        span = max(t) - min(t)
+        assert span >= flown[-1] - flown[0] - 1.0 and len(t) / span >= 9.5, uav
+        assert len(times[f"/uav/{uav}/gnss"]) == len(t)
 
 
 def _loads(page, url: str) -> bool:

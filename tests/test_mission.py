@@ -3,6 +3,7 @@ from the simulator's ground truth (never from what the agents claim)."""
 import csv
 import json
 import math
+import os
 import re
 import signal
 import sqlite3
@@ -99,19 +100,41 @@ def _check_recording(run, plan):
             assert max(t) - min(t) >= 0.95 * span and len(t) / span >= 9.5, (uav, kind)
         captures = [r for r in rows(run / "captures.csv") if int(r["uav"]) == uav]
         assert len(times[f"/uav/{uav}/camera/image"]) == len(captures) == len(times[f"/uav/{uav}/camera/calibration"])
-    assert {"/scene", "/events"} <= times.keys()
+    assert {"/scene", "/events", "/uav/1/battery", "/uav/2/battery"} <= times.keys()
     files = [e["file"] for e in json.loads((run / "captures" / "cameras.json").read_text())["images"]]
     images = sum((run / "captures" / name).stat().st_size for name in files)
     assert (run / "mission.mcap").stat().st_size <= 2 * images
 
 
 def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
-    run = tmp_path / "run"
-    r = subprocess.run([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
-                        "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200",
-                        "--capture-images", "off"],
-                       capture_output=True, text=True, timeout=230, start_new_session=True)
+    """With the live view beside it (mc-demo --ui), which serves the mission while it flies."""
+    import urllib.request
+
+    from ground_station.operations.launcher import free_tcp_port
+    run, port = tmp_path / "run", free_tcp_port()
+    demo = subprocess.Popen([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
+                             "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200",
+                             "--capture-images", "off", "--ui", "--http", f"127.0.0.1:{port}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    seen: list = []
+
+    def served() -> bool:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/map", timeout=2) as resp:
+                seen.append(json.loads(resp.read()))
+            return bool(seen[-1]["mission"])
+        except OSError:
+            return demo.poll() is not None
+    try:
+        assert wait_for(served, 120.0, 0.5) and seen and seen[-1]["mission"], "the live view serves the mission"
+        out, err = demo.communicate(timeout=230)
+    finally:
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGKILL)
+    r = subprocess.CompletedProcess(demo.args, demo.returncode, out, err)
     assert r.returncode == 0, r.stdout + r.stderr
+    assert f"live view: http://127.0.0.1:{port}/" in r.stdout
+    assert len([f for f in seen[-1]["features"] if f["properties"]["kind"] == "pose"]) == 8
     for name in ("plan.json", "truth.csv", "captures.csv", "summary.json", "plan.png", "positions.png",
                  "formation_error.png", "xy.png", "record.sqlite"):
         assert (run / name).exists() and (run / name).stat().st_size > 0, name

@@ -36,6 +36,10 @@ def test_a_run_folder_becomes_a_recording_of_foxglove_messages(tmp_path):
                 nav.row(float(k), float(k) + 0.5, 10.0 * uav, -20.0, 1.0, 0.0, 0.0)
         nav.close()
     truth.close()
+    battery = CsvLog(run / "battery.csv", ["t_s", "uav", "remaining_pct", "voltage_v", "current_a"])
+    for k in t:
+        battery.row(float(k), 1, 100.0 - k, 16.0, 20.0)
+    battery.close()
     path = write_recording(run, PLAN)
     from mcap.reader import make_reader
     with open(path, "rb") as f:
@@ -54,6 +58,8 @@ def test_a_run_folder_becomes_a_recording_of_foxglove_messages(tmp_path):
     assert abs(fix.latitude - 47.397742) < 1e-3 and fix.altitude > 488.0
     assert [len(got[f"/uav/{u}/camera/image"]) for u in (1, 2)] == [1, 1]
     assert got["/uav/1/camera/image"][0][1].format == "png" and got["/uav/1/camera/calibration"][0][1].width > 0
+    charge = got["/uav/1/battery"]
+    assert len(charge) == 20 and (charge[5][1].x, charge[5][1].y, charge[5][1].z) == pytest.approx((95.0, 16.0, 20.0))
     scene = got["/scene"][0][1]
     assert {e.id for e in scene.entities} >= {"building-0", "walls", "constellation-0"}
     assert (run / "mission.layout.json").exists()

@@ -269,3 +269,56 @@ def test_a_whole_mission_flies_on_the_fleets_allow_list(stack):
         assert sim["vision_misses"] <= 2, "the simulator heard the visions' answers to its frames"
     finally:
         gs_bus.close()
+
+
+@pytest.mark.process
+@pytest.mark.timeout(90)
+def test_the_live_view_beyond_loopback_needs_tls_and_tokens_and_a_viewer_only_watches(tmp_path, popen):
+    """mc-gs secure-fleet writes the live view's tokens and HTTPS certificate into the
+    ground station's settings; without them mc-gs serve refuses any address beyond
+    loopback; with them no token or a wrong one is 401 and a viewer's action 403."""
+    import json
+    import ssl
+    import urllib.error
+    import urllib.request
+
+    from conftest import wait_for
+
+    from ground_station.operations.launcher import free_tcp_port
+    port, http = free_tcp_port(), free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    r = subprocess.run([exe("mc-gs"), "secure-fleet", "--out", str(tmp_path / "fleet"), "--fleet", "web",
+                        "--listen", endpoint, "--live-view-host", "127.0.0.1"], capture_output=True, text=True,
+                       timeout=30)
+    assert r.returncode == 0 and "live view: mc-gs serve --config" in r.stdout, r.stderr
+    fleet = tmp_path / "fleet"
+    tokens = {t["name"]: t["token"] for t in json.loads((fleet / "live_view_tokens.json").read_text())["tokens"]}
+    popen([exe("mc-router"), "--zenoh-config", str(fleet / "router.json5"), "--listen", endpoint],
+          stdout=subprocess.DEVNULL)
+    r = subprocess.run([exe("mc-gs"), "serve", "--http", f"0.0.0.0:{http}", "--connect", endpoint, "--fleet", "web",
+                        "--data", str(tmp_path / "gs"), "--duration", "5"], capture_output=True, text=True,
+                       timeout=30)
+    assert r.returncode == 2 and "beyond loopback needs TLS" in r.stderr and "tokens" in r.stderr
+    popen([exe("mc-gs"), "serve", "--config", str(fleet / "gs.yaml"), "--http", f"127.0.0.1:{http}",
+           "--connect", endpoint, "--data", str(tmp_path / "gs"), "--duration", "60"], stdout=subprocess.DEVNULL)
+    context = ssl.create_default_context(cafile=str(fleet / "live_view_tls" / "ca.pem"))
+
+    def call(path, token=None, body=None):
+        req = urllib.request.Request(f"https://127.0.0.1:{http}{path}", data=body, method="POST" if body else "GET",
+                                     headers={"Content-Type": "application/json",
+                                              **({"Authorization": f"Bearer {token}"} if token else {})})
+        try:
+            with urllib.request.urlopen(req, context=context, timeout=5) as resp:
+                return resp.status, json.loads(resp.read())
+        except urllib.error.HTTPError as exc:
+            return exc.code, json.loads(exc.read())
+        except (urllib.error.URLError, ConnectionError):
+            return None, None
+    assert wait_for(lambda: call("/api/map", tokens["viewer"])[0] == 200, 30.0, 0.3), "HTTPS with the fleet's CA"
+    assert call("/api/map")[0] == 401 and call("/api/map", "w" * 32)[0] == 401
+    pause = json.dumps({"command": "pause"}).encode()
+    assert call("/api/command", None, pause)[0] == 401
+    status, doc = call("/api/command", tokens["viewer"], pause)
+    assert status == 403 and "may only watch" in doc["message"]
+    status, doc = call("/api/command", tokens["operator"], pause)
+    assert status == 409 and "no mission" in doc["message"], "the operator may act (here: nothing to act on)"

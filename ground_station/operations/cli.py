@@ -141,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--router-host", action="append", default=[], metavar="ADDRESS",
                    help="an address the clients reach the router at, for its TLS certificate "
                         "(default: the --listen host)")
+    p.add_argument("--live-view-host", action="append", default=[], metavar="ADDRESS",
+                   help="an address the operators open the live view at, for its HTTPS certificate "
+                        "(default: the router's addresses, and localhost)")
     p.add_argument("--out", required=True, help="folder to write (keep it private)")
     p.set_defaults(func=cmd_secure_fleet)
     p = sub.add_parser("export", help="write a plan in another tool's format, to look at it there")
@@ -272,11 +275,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_secure_fleet(args: argparse.Namespace) -> int:
     from protocol.zenoh_security import write_fleet_security
+    from .live_access import write_live_view_access
     paths = write_fleet_security(args.out, args.fleet, args.agents, args.listen, args.router_host)
     print(f"router: mc-router --preset multi-host --zenoh-config {paths['router']} --listen {args.listen}")
     for name, path in paths.items():
         if name != "router":
             print(f"{name}: --config {path}")
+    hosts = args.live_view_host or [*args.router_host, "localhost"]
+    live = write_live_view_access(args.out, hosts, paths["gs"])
+    print(f"live view: mc-gs serve --config {paths['gs']} --http 0.0.0.0:8470, HTTPS for {', '.join(hosts)} "
+          f"(its CA: {live['ca']}); the operator's and the viewer's tokens in {live['tokens']}")
     return 0
 
 

@@ -210,19 +210,53 @@ def cmd_status(args) -> int:
 
 def cmd_serve(args) -> int:
     """The live view (docs/live_view.md) until stopped or ``--duration``."""
+    from protocol.config import load_settings
+
     from .fleet_view import FleetView
-    from .live_view import start_live_view
+    from .live_view import listening, start_live_view
+    settings = load_settings(args.config, fleet=args.fleet)
+    where = listening(args.http, settings, args.tokens, args.tls_cert, args.tls_key)
 
     def body(ctx, gs: GroundStation) -> int:
         rec = _record(args)
-        server = start_live_view(gs, FleetView(rec), args.http, ctx.settings, tiles=args.tiles,
-                                 tokens_file=args.tokens, cert_file=args.tls_cert, key_file=args.tls_key)
+        server = start_live_view(gs, FleetView(rec), where, settings.live_view.push_hz, tiles=args.tiles)
         print(f"live view: {server.url} (record {rec.path})", flush=True)
         try:
             ctx.stop.wait()
         finally:
             server.stop()
             rec.close()
+        return 0
+    return _with_bus(args, body)
+
+
+def cmd_record(args) -> int:
+    """A live mission into an MCAP file (Foxglove), until stopped, ``--duration`` or the mission's end."""
+    from protocol.messages import UavState
+
+    from .live_recording import LiveRecording
+
+    def body(ctx, gs: GroundStation) -> int:
+        rec = _record(args)
+        out = LiveRecording(args.out, rec)
+        done = threading.Event()
+
+        def on_event(e: MissionEvent) -> None:
+            out.on_event(e)
+            rec.add_event(e)
+            m = rec.mission(e.mission_id)
+            if args.until_done and m is not None and m.state in ("complete", "aborted"):
+                done.set()
+        gs.bus.subscribe(gs.keys.state("*"), UavState, out.on_state)
+        gs.follow(on_event)
+        print(f"recording the fleet into {args.out} (Foxglove opens it)", flush=True)
+        try:
+            while not ctx.stop.is_set() and not done.is_set():
+                done.wait(0.2)
+        finally:
+            out.close()
+            rec.close()
+        print(f"{out.messages} messages -> {args.out}")
         return 0
     return _with_bus(args, body)
 
@@ -253,6 +287,12 @@ def add_operation_commands(sub) -> None:
     p.add_argument("--events", type=int, default=10, help="how many recent events to list")
     common(p)
     p.set_defaults(func=cmd_status)
+    p = sub.add_parser("record", help="record the live mission into an MCAP file that Foxglove opens "
+                                      "(docs/recording.md)")
+    p.add_argument("--out", required=True, metavar="FILE.mcap")
+    p.add_argument("--until-done", action="store_true", help="end when the mission ends")
+    common(p)
+    p.set_defaults(func=cmd_record)
     p = sub.add_parser("serve", help="the live view: a map of the fleet in the browser, with the operator's "
                                      "controls (docs/live_view.md)")
     p.add_argument("--http", default="127.0.0.1:8470", metavar="HOST:PORT",

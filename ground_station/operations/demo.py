@@ -105,6 +105,11 @@ def run_demo(args: argparse.Namespace) -> int:
                     "quality.*", "captures", "colmap"):
         for stale in out.glob(pattern):
             shutil.rmtree(stale) if stale.is_dir() else stale.unlink()
+    settings = load_settings(args.config)
+    where = None
+    if args.ui:
+        from .live_view import listening
+        where = listening(args.http, settings)
     scene = load_scene(args.scene).with_depth_model(args.depth_model)
     plan = make_plan(scene, transitions=args.transitions)
     (out / "plan.json").write_text(plan.to_json())
@@ -168,8 +173,8 @@ def run_demo(args: argparse.Namespace) -> int:
                 crew.on_status(s)
         gs.follow(on_event, on_status)
         record.new_mission(mission_id, plan.scene, len(plan.constellations), plan.to_json())
-        if args.ui:
-            live = _live_view(gs, record, args)
+        if where is not None:
+            live = _live_view(gs, record, where, settings)
         _upload(gs, plan, mission_id, stack, stop)
         gs.command("start", mission_id, plan_agents(plan))
         print(f"mission {mission_id} started", flush=True)
@@ -203,11 +208,11 @@ def run_demo(args: argparse.Namespace) -> int:
     return report(out, plan, wall, args)
 
 
-def _live_view(gs: GroundStation, record: MissionRecord, args: argparse.Namespace):
+def _live_view(gs: GroundStation, record: MissionRecord, where, settings):
     from .fleet_view import FleetView
     from .live_view import start_live_view
-    server = start_live_view(gs, FleetView(record, records=False), args.http, load_settings(args.config))
-    print(f"live view: {server.url}", flush=True)
+    server = start_live_view(gs, FleetView(record, records=False), where, settings.live_view.push_hz)
+    print(f"live view: {server.url} (it closes with the demo)", flush=True)
     return server
 
 

@@ -112,3 +112,20 @@ def parse_http(text: str) -> tuple[str, int]:
     if not sep or not port.isdigit() or not 0 < int(port) < 65536 or not host:
         raise ConfigError(f"--http {text!r}: expected HOST:PORT, for example 127.0.0.1:8470")
     return host.strip("[]"), int(port)
+
+
+def write_live_view_access(out_dir: str | Path, hosts: list[str], gs_settings: Path) -> dict[str, Path]:
+    """The live view's tokens (an operator's and a viewer's) and its HTTPS certificate for
+    ``hosts``, signed by a CA of its own, added to the ground station's settings file."""
+    import yaml
+
+    from protocol.tls_certificates import write_fleet_certificates
+    out = Path(out_dir)
+    tls = write_fleet_certificates(out / "live_view_tls", [], hosts, server="live_view")
+    tokens = out / "live_view_tokens.json"
+    write_tokens(tokens, {"operator": "operator", "viewer": "viewer"})
+    settings = yaml.safe_load(gs_settings.read_text()) or {}
+    settings["live_view"] = {"tokens_file": str(tokens.resolve()), "tls_cert_file": str(tls["live_view"].resolve()),
+                             "tls_key_file": str(tls["live_view_key"].resolve())}
+    gs_settings.write_text(yaml.safe_dump(settings))
+    return {"tokens": tokens, "ca": tls["ca"]}

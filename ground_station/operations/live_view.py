@@ -328,10 +328,18 @@ def watch_fleet(gs: GroundStation, view: FleetView) -> None:
     gs.follow(view.on_event, view.on_status)
 
 
-def start_live_view(gs: GroundStation, view: FleetView, http: str, settings, tiles: str | None = None,
-                    tokens_file: str = "", cert_file: str = "", key_file: str = "") -> LiveViewServer:
-    """Check the address against the access rules, watch the fleet and serve; the server
-    (its ``url`` the page's address). The files default to the settings' ``live_view``."""
+@dataclass(frozen=True)
+class Listening:
+    """Where and how the live view listens, checked against the access rules."""
+    host: str
+    port: int
+    access: Access
+    ssl_context: ssl.SSLContext | None = None
+
+
+def listening(http: str, settings, tokens_file: str = "", cert_file: str = "", key_file: str = "") -> Listening:
+    """``--http`` with the tokens and TLS files (by default the settings' ``live_view``);
+    ConfigError when an address beyond loopback lacks TLS or tokens."""
     from .live_access import check_listen, load_tokens, parse_http
     host, port = parse_http(http)
     lv = settings.live_view
@@ -340,8 +348,15 @@ def start_live_view(gs: GroundStation, view: FleetView, http: str, settings, til
     access = load_tokens(tokens_file) if tokens_file else Access()
     context = tls_context(cert_file, key_file)
     check_listen(host, context is not None, access)
-    live = LiveView(view, Operator(gs, view), access, push_hz=lv.push_hz, tiles=tiles, secure=context is not None)
-    server = LiveViewServer(live, host, port, context)
+    return Listening(host, port, access, context)
+
+
+def start_live_view(gs: GroundStation, view: FleetView, where: Listening, push_hz: float = 10.0,
+                    tiles: str | None = None) -> LiveViewServer:
+    """Serve the live view and feed it from the bus; the server (``url``: the page's address)."""
+    live = LiveView(view, Operator(gs, view), where.access, push_hz=push_hz, tiles=tiles,
+                    secure=where.ssl_context is not None)
+    server = LiveViewServer(live, where.host, where.port, where.ssl_context)
     server.start()
     watch_fleet(gs, view)
     return server

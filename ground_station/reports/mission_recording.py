@@ -9,6 +9,7 @@ by foxglove-sdk), on the simulator's clock:
 - ``/uav/<id>/gnss``: LocationFix of the navigation solution, 10 Hz;
 - ``/uav/<id>/camera/image`` and ``/uav/<id>/camera/calibration``: every capture image
   (PNG) with its camera's calibration;
+- ``/uav/<id>/battery``: its charge (x, %), voltage (y, V) and current (z, A), 1 Hz;
 - ``/events``: the mission record's events as Log messages.
 
 Positions are east, north, up (``enu``) from the plan's origin, as the 3D panel expects;
@@ -31,22 +32,23 @@ from .run_report import read_csv, run_file
 
 FRAME = "enu"
 TRUTH_HZ = 20.0
+BATTERY_HZ = 1.0
 
 
-def _ts(m, t_s: float):
+def timestamp(m, t_s: float):
     sec = math.floor(t_s)
     return m.Timestamp(sec=int(sec), nsec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
 
 
-def _ns(t_s: float) -> int:
+def nanoseconds(t_s: float) -> int:
     return int(round(t_s * 1e9))
 
 
-def _enu(m, ned) -> object:
+def enu_vector(m, ned) -> object:
     return m.Vector3(x=float(ned[1]), y=float(ned[0]), z=float(-ned[2]))
 
 
-def _quat_yaw(m, yaw_rad: float, pitch_rad: float = 0.0, roll_rad: float = 0.0):
+def enu_attitude(m, yaw_rad: float, pitch_rad: float = 0.0, roll_rad: float = 0.0):
     """The attitude (NED yaw, pitch, roll) as an ENU quaternion of a body x forward, z up."""
     from scipy.spatial.transform import Rotation
     ned_from_body = Rotation.from_euler("ZYX", [yaw_rad, pitch_rad, roll_rad])
@@ -56,7 +58,7 @@ def _quat_yaw(m, yaw_rad: float, pitch_rad: float = 0.0, roll_rad: float = 0.0):
     return m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
-def _scene(m, plan: Plan, t_s: float):
+def scene_update(m, plan: Plan, t_s: float):
     grey, wall_c, pose_c = (m.Color(r=0.6, g=0.6, b=0.65, a=0.5), m.Color(r=0.9, g=0.4, b=0.1, a=1.0),
                             m.Color(r=0.1, g=0.5, b=0.9, a=1.0))
     entities = []
@@ -69,19 +71,19 @@ def _scene(m, plan: Plan, t_s: float):
                                  points=pts[half:], color=grey)]
         lines += [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, thickness=0.2, scale_invariant=False,
                                   points=[pts[k], pts[half + k]], color=grey) for k in range(len(ring))]
-        entities.append(m.SceneEntity(timestamp=_ts(m, t_s), frame_id=FRAME, id=f"building-{i}", lines=lines))
+        entities.append(m.SceneEntity(timestamp=timestamp(m, t_s), frame_id=FRAME, id=f"building-{i}", lines=lines))
     walls = [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, thickness=0.4, scale_invariant=False,
                              points=[m.Point3(x=float(s.start[1]), y=float(s.start[0]), z=float(s.bottom_m)),
                                      m.Point3(x=float(s.end[1]), y=float(s.end[0]), z=float(s.bottom_m))],
                              color=wall_c) for s in plan.segments]
-    entities.append(m.SceneEntity(timestamp=_ts(m, t_s), frame_id=FRAME, id="walls", lines=walls))
+    entities.append(m.SceneEntity(timestamp=timestamp(m, t_s), frame_id=FRAME, id="walls", lines=walls))
     for c in plan.constellations:
-        arrows = [m.ArrowPrimitive(pose=m.Pose(position=_enu(m, (p.north_m, p.east_m, -plan.altitude_m(p))),
-                                               orientation=_quat_yaw(m, math.radians(p.yaw_deg),
+        arrows = [m.ArrowPrimitive(pose=m.Pose(position=enu_vector(m, (p.north_m, p.east_m, -plan.altitude_m(p))),
+                                               orientation=enu_attitude(m, math.radians(p.yaw_deg),
                                                                      math.radians(p.gimbal_pitch_deg))),
                                    shaft_length=1.5, shaft_diameter=0.15, head_length=0.5, head_diameter=0.4,
                                    color=pose_c) for p in c.poses]
-        entities.append(m.SceneEntity(timestamp=_ts(m, t_s), frame_id=FRAME, id=f"constellation-{c.id}",
+        entities.append(m.SceneEntity(timestamp=timestamp(m, t_s), frame_id=FRAME, id=f"constellation-{c.id}",
                                       arrows=arrows))
     return m.SceneUpdate(entities=entities)
 
@@ -123,10 +125,11 @@ def write_recording(run: Path, plan: Plan, path: Path | None = None) -> Path:
     try:
         truth = read_csv(run / "truth.csv")
         t0 = float(truth["t_s"][0]) if len(truth.get("t_s", ())) else 0.0
-        ch.SceneUpdateChannel("/scene", context=context).log(_scene(m, plan, t0), log_time=_ns(t0))
+        ch.SceneUpdateChannel("/scene", context=context).log(scene_update(m, plan, t0), log_time=nanoseconds(t0))
         _truth(m, ch, context, truth)
         _believed(m, ch, context, _believed_tracks(run, plan), origin)
         _images(m, ch, context, run)
+        _battery(m, ch, context, run)
         _events(m, ch, context, run)
     finally:
         writer.close()
@@ -145,9 +148,9 @@ def _truth(m, ch, context, truth: dict) -> None:
                 continue
             last = t
             ned = (truth["north_m"][r], truth["east_m"][r], truth["down_m"][r])
-            q = _quat_yaw(m, *np.radians([truth["yaw_deg"][r], truth["pitch_deg"][r], truth["roll_deg"][r]]))
-            channel.log(m.FrameTransform(timestamp=_ts(m, t), parent_frame_id=FRAME, child_frame_id=f"uav{u}",
-                                         translation=_enu(m, ned), rotation=q), log_time=_ns(t))
+            q = enu_attitude(m, *np.radians([truth["yaw_deg"][r], truth["pitch_deg"][r], truth["roll_deg"][r]]))
+            channel.log(m.FrameTransform(timestamp=timestamp(m, t), parent_frame_id=FRAME, child_frame_id=f"uav{u}",
+                                         translation=enu_vector(m, ned), rotation=q), log_time=nanoseconds(t))
 
 
 def _believed(m, ch, context, tracks: dict, origin) -> None:
@@ -158,10 +161,10 @@ def _believed(m, ch, context, tracks: dict, origin) -> None:
         identity = m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         for k in range(len(t)):
             ts = float(t[k])
-            pose_ch.log(m.PoseInFrame(timestamp=_ts(m, ts), frame_id=FRAME,
-                                      pose=m.Pose(position=_enu(m, ned[k]), orientation=identity)), log_time=_ns(ts))
-            fix_ch.log(m.LocationFix(timestamp=_ts(m, ts), frame_id=f"uav{u}", latitude=float(lat[k]),
-                                     longitude=float(lon[k]), altitude=float(alt[k])), log_time=_ns(ts))
+            pose_ch.log(m.PoseInFrame(timestamp=timestamp(m, ts), frame_id=FRAME,
+                                      pose=m.Pose(position=enu_vector(m, ned[k]), orientation=identity)), log_time=nanoseconds(ts))
+            fix_ch.log(m.LocationFix(timestamp=timestamp(m, ts), frame_id=f"uav{u}", latitude=float(lat[k]),
+                                     longitude=float(lon[k]), altitude=float(alt[k])), log_time=nanoseconds(ts))
 
 
 def _images(m, ch, context, run: Path) -> None:
@@ -180,12 +183,32 @@ def _images(m, ch, context, run: Path) -> None:
             calibrations[u] = ch.CameraCalibrationChannel(f"/uav/{u}/camera/calibration", context=context)
         frame = f"uav{u}_camera"
         data = (run / "captures" / e["file"]).read_bytes()
-        images[u].log(m.CompressedImage(timestamp=_ts(m, t), frame_id=frame, data=data, format="png"),
-                      log_time=_ns(t))
-        calibrations[u].log(m.CameraCalibration(timestamp=_ts(m, t), frame_id=frame, width=int(k["width_px"]),
+        images[u].log(m.CompressedImage(timestamp=timestamp(m, t), frame_id=frame, data=data, format="png"),
+                      log_time=nanoseconds(t))
+        calibrations[u].log(m.CameraCalibration(timestamp=timestamp(m, t), frame_id=frame, width=int(k["width_px"]),
                                                 height=int(k["height_px"]), distortion_model="plumb_bob",
                                                 D=[0.0] * 5, K=K, R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=P),
-                            log_time=_ns(t))
+                            log_time=nanoseconds(t))
+
+
+def battery_vector(m, pct: float, voltage_v: float = 0.0, current_a: float = 0.0):
+    """The battery as a Vector3 (Foxglove has no battery schema): x its charge in %, y
+    its voltage (V), z its current (A), for the Plot panel."""
+    return m.Vector3(x=float(pct), y=float(voltage_v), z=float(current_a))
+
+
+def _battery(m, ch, context, run: Path) -> None:
+    if not (run / "battery.csv").exists():
+        return
+    b = read_csv(run / "battery.csv")
+    for u in np.unique(b.get("uav", np.zeros(0))).astype(int):
+        channel, last = ch.Vector3Channel(f"/uav/{u}/battery", context=context), -1e9
+        for r in np.flatnonzero(b["uav"] == u):
+            t = float(b["t_s"][r])
+            if t - last >= 1.0 / BATTERY_HZ - 1e-6:
+                last = t
+                channel.log(battery_vector(m, b["remaining_pct"][r], b["voltage_v"][r], b["current_a"][r]),
+                            log_time=nanoseconds(t))
 
 
 def _events(m, ch, context, run: Path) -> None:
@@ -199,8 +222,8 @@ def _events(m, ch, context, run: Path) -> None:
         t = float(t or 0.0)
         level = m.LogLevel.Warning if kind in ("warning", "failsafe", "aborted") else m.LogLevel.Info
         text = f"{kind}: {detail}" + (f" (constellation {cid})" if cid is not None and cid >= 0 else "")
-        channel.log(m.Log(timestamp=_ts(m, t), level=level, message=text, name=f"uav{uav}" if uav else "gs"),
-                    log_time=_ns(t))
+        channel.log(m.Log(timestamp=timestamp(m, t), level=level, message=text, name=f"uav{uav}" if uav else "gs"),
+                    log_time=nanoseconds(t))
 
 
 def _layout(path: Path, plan: Plan) -> None:
