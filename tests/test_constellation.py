@@ -6,7 +6,6 @@ from test_scene import scene
 
 from ground_station.planning.constellation import Limits, feasible, solve_full, solve_reduced
 from ground_station.planning.planner import make_plan
-from protocol.errors import PlanningError
 
 pytestmark = pytest.mark.unit
 

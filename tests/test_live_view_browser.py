@@ -74,6 +74,17 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
         assert page.locator('[data-captured="false"]').count() == 4
         assert page.locator("[data-mission-state]").get_attribute("data-mission-state") == "uploaded"
 
+        bad = tmp_path / "bad_plan.json"
+        bad.write_text('{"scene": "x", "constellations": 3}')
+        page.set_input_files("#plan-file", str(bad))
+        answer = act(page, "upload")
+        assert answer.startswith("refused") and "uploaded plan" in answer, answer
+        mission = page.locator("#mission").inner_text().split()[0]
+        page.set_input_files("#plan-file", str(plan))
+        page.fill("#mission-id", mission)
+        answer = act(page, "upload")
+        assert answer.startswith("ok") and "UAV 1 accepted as leader; UAV 2 accepted as follower" in answer, answer
+        assert page.locator("#mission").inner_text().split()[0] == mission, "the same mission, uploaded again"
         assert "ok" in act(page, "start")
         start = uavs(page)
         assert wait_for(lambda: all(abs(u["north_m"] - start[u["id"]]["north_m"]) +
@@ -130,7 +141,7 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
     _check_live_recording(live_mcap, truth)
     with sqlite3.connect(data / "missions.sqlite") as d:
         actions = [r[0] for r in d.execute("SELECT detail FROM events WHERE kind = 'operator' ORDER BY id")]
-    assert actions == ["start the team (by alice)", "pause the team (by alice)", "resume the team (by alice)",
+    assert actions == ["upload of one-building (4 constellations) (by alice)", "start the team (by alice)", "pause the team (by alice)", "resume the team (by alice)",
                        "abort the team (by alice)"], "the viewer's refused pause changed nothing"
 
 

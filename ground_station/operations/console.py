@@ -4,7 +4,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from pathlib import Path
 
 from rich.console import Console
 from rich.live import Live

@@ -235,10 +235,13 @@ def _layout(path: Path, plan: Plan) -> None:
         "map!fixes": {"topicColors": {}, "zoomLevel": 18},
         "Image!captures": {"imageMode": {"imageTopic": f"/uav/{leader}/camera/image",
                                          "calibrationTopic": f"/uav/{leader}/camera/calibration"}},
-        "RosOut!events": {"searchTerms": [], "minLogLevel": 1}},
+        "RosOut!events": {"searchTerms": [], "minLogLevel": 1},
+        "Plot!battery": {"paths": [{"value": f"/uav/{u}/battery.x", "enabled": True, "timestampMethod": "receiveTime"}
+                                   for u in plan.uavs], "title": "battery %"}},
         "globalVariables": {}, "userNodes": {},
         "layout": {"direction": "row", "first": "3D!scene",
                    "second": {"direction": "column", "first": "map!fixes",
                               "second": {"direction": "column", "first": "Image!captures",
-                                         "second": "RosOut!events"}}, "splitPercentage": 55}}
+                                         "second": {"direction": "column", "first": "Plot!battery",
+                                                    "second": "RosOut!events"}}}, "splitPercentage": 55}}
     path.write_text(json.dumps(doc, indent=1))

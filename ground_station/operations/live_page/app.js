@@ -9,7 +9,7 @@ const TEAM_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#1
 const R_EARTH = 6378137.0;
 
 const view = { map: null, mission: undefined, lastFrameMs: 0, frameLink: "stale", socket: null,
-               seenEvents: 0, pending: null, mayAct: true, box: null };
+               seenEvents: 0, pending: null, mayAct: true, box: null, probed: {} };
 
 const $ = (sel) => document.querySelector(sel);
 
@@ -230,7 +230,11 @@ function applyFrame(frame) {
   applyEvents(frame.events);
   showLink();
   if (window.mcLatencies) {              // a benchmark's probe: bus to page, where t_s is wall time
-    for (const u of frame.uavs) if (u.t_s) window.mcLatencies.push(Date.now() / 1000 - u.t_s);
+    window.mcFrames += 1;
+    for (const u of frame.uavs) {
+      if (u.t_s && u.t_s !== view.probed[u.id]) window.mcLatencies.push(Date.now() / 1000 - u.t_s);
+      view.probed[u.id] = u.t_s;
+    }
   }
 }
 
