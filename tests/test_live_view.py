@@ -267,3 +267,21 @@ def test_the_page_and_its_files_come_from_the_package(record):
             frame = json.loads((await ws.receive()).data)
             assert frame["mission"]["id"] == "m1"
     _serve(record, Access(), body)
+
+
+def test_the_map_is_in_wgs84_when_the_plan_has_an_origin_and_in_metres_otherwise():
+    from dataclasses import replace
+
+    from ground_station.reports.map_export import live_map
+    from protocol.geodesy import PX4_SITL_HOME
+    plan = load_plan(PLAN)
+    local = live_map(plan)
+    assert local["crs"] == "local" and local["origin"] is None
+    geo = live_map(replace(plan, origin=PX4_SITL_HOME))
+    assert geo["crs"] == "wgs84" and geo["origin"]["lat_deg"] == PX4_SITL_HOME.lat_deg
+    for a, b in zip(local["features"], geo["features"]):
+        assert a["properties"] == b["properties"]
+    east, north = next(f for f in local["features"] if f["properties"]["kind"] == "pose")["geometry"]["coordinates"]
+    lon, lat = next(f for f in geo["features"] if f["properties"]["kind"] == "pose")["geometry"]["coordinates"]
+    assert (lat - PX4_SITL_HOME.lat_deg) * 111_132 == pytest.approx(north, abs=0.5)
+    assert {f["properties"]["kind"] for f in geo["features"]} >= {"building", "wall", "pose", "path", "fence"}

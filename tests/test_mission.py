@@ -158,6 +158,8 @@ def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
     assert db.execute("SELECT state FROM missions").fetchone()[0] == "complete"
     assert db.execute("SELECT COUNT(*) FROM captures").fetchone()[0] == 8
     follower_log = (run / "logs" / "agent2.log").read_text()
+    for name in ("agent1.log", "agent2.log"):
+        assert "is not in the phase table" not in (run / "logs" / name).read_text(), name
     waited, missed = map(int, re.search(r"lockstep: waited for the leader's prediction (\d+) steps, missed it (\d+)",
                                         follower_log).groups())
     assert waited > 1000 and missed <= waited // 50, "in lockstep the follower steps on the leader's prediction"

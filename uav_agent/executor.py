@@ -12,6 +12,7 @@ returns a :class:`Decision` the agent carries out.
 """
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -23,7 +24,9 @@ from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajector
 from protocol.plan import DESCENT_RADIUS_M, DESCENT_RUN, Plan, TransitionLimits
 from protocol.transition import Transition, wrap_rad
 
-from . import trajectory
+from . import mission_phases, trajectory
+
+log = logging.getLogger(__name__)
 
 AGE_WINDOW_S = 20.0            # the peers' recent message ages, for the capture lead and an order's margin
 FRESH_S = 0.5                  # the follower is holding only on a state younger than this (or
@@ -143,6 +146,7 @@ class MissionExecutor:
         self.steps = plan.steps(self.team_index)
         self.other_team_uavs = frozenset(plan.uavs) - frozenset(team.uavs)
         self.separation_hold: np.ndarray | None = None
+        self.undeclared_transitions = 0            # changes of phase the table does not have (a bug)
         self.phase = Phase.PLANNED
         self.after_landing = Phase.DONE       # or ABORTED: the phase once on the ground, disarmed
         self.step = 0
@@ -182,7 +186,12 @@ class MissionExecutor:
 
     @phase.setter
     def phase(self, value: Phase | str) -> None:
-        self._phase = Phase(value)
+        new = Phase(value)
+        old = getattr(self, "_phase", None)
+        if old is not None and not mission_phases.allowed(old, new):
+            self.undeclared_transitions += 1
+            log.error("executor: %s -> %s is not in the phase table (uav_agent/mission_phases.py)", old, new)
+        self._phase = new
 
     def resume(self, captured_constellations: set[int]) -> None:
         """Continue a mission of which these constellations are already captured (an
@@ -271,11 +280,8 @@ class MissionExecutor:
 
     # ------------------------------------------------------------ the step
     def decide(self, ob: Observation) -> Decision:
-        d = Decision(self.phase, self.step, down_m=-self.altitude_m, yaw_rad=ob.yaw_rad)
-        if self.phase in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING, Phase.PAUSED):
-            d.down_m = -self._altitude_for(ob)
-        elif self.phase == Phase.TAKEOFF:
-            d.down_m = -self.takeoff_altitude_m
+        """One step: the operator's commands, the battery, then the phase's handler."""
+        d = Decision(self.phase, self.step, down_m=self._planned_down_m(ob), yaw_rad=ob.yaw_rad)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
         if self.phase == Phase.PAUSED and self.paused_down_m is not None:
@@ -285,36 +291,57 @@ class MissionExecutor:
             self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
             d.events.append((EventKind.BATTERY_LOW, self._cid(), "battery critical: the autopilot's failsafe "
                                                                 "takes the vehicle home"))
-        if self.phase in (Phase.PLANNED, Phase.DONE, Phase.ABORTED, Phase.LANDING, Phase.LANDED, Phase.FAILSAFE):
-            if self.phase == Phase.LANDING and ob.offboard and self._once(LAND, ob.t_s):
-                d.actions.append(LAND)
-            if self.phase in (Phase.LANDING, Phase.FAILSAFE) and not ob.armed and not ob.in_air:
-                self._landed(d)
-            d.ref_pos = None
-            return self._finish(d)
-        if self.phase != Phase.TAKEOFF and ob.armed and ob.in_air and not ob.offboard:
-            # after a failsafe (a frozen process, a lost link): streaming again, ask again
-            if self._once(OFFBOARD, ob.t_s, 1.5):
-                d.actions.append(OFFBOARD)
-        if self.phase == Phase.TAKEOFF:
-            self._takeoff(ob, d)
-        elif self.phase == Phase.PAUSED:
-            self._hold_here(ob, d, "paused")
-        elif self.phase == Phase.RETURNING:
-            self._return_home(ob, d)
-        elif not ob.peer_alive:
+        getattr(self, HANDLERS[self.phase])(ob, d)
+        return self._finish(d)
+
+    def _planned_down_m(self, ob: Observation) -> float:
+        """The height the phase flies at, before the step's commands."""
+        if self.phase in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING, Phase.PAUSED):
+            return -self._altitude_for(ob)
+        return -(self.takeoff_altitude_m if self.phase == Phase.TAKEOFF else self.altitude_m)
+
+    # ------------------------------------------------------------ the phases' handlers
+    def _on_the_ground(self, ob: Observation, d: Decision) -> None:
+        """Planned, landed between sorties, done or aborted: nothing to fly."""
+        d.ref_pos = None
+
+    def _landing(self, ob: Observation, d: Decision) -> None:
+        """Landing (PX4's land mode) or in the autopilot's failsafe: until it is down and disarmed."""
+        if self.phase == Phase.LANDING and ob.offboard and self._once(LAND, ob.t_s):
+            d.actions.append(LAND)
+        if not ob.armed and not ob.in_air:
+            self._landed(d)
+        d.ref_pos = None
+
+    def _paused(self, ob: Observation, d: Decision) -> None:
+        self._offboard_again(ob, d)
+        self._hold_here(ob, d, "paused")
+
+    def _returning(self, ob: Observation, d: Decision) -> None:
+        self._offboard_again(ob, d)
+        self._return_home(ob, d)
+
+    def _on_the_mission(self, ob: Observation, d: Decision) -> None:
+        """In transit, holding or capturing: the leader's or the follower's step, kept
+        apart from other teams and inside the fence; holding while the peer is lost."""
+        self._offboard_again(ob, d)
+        if not ob.peer_alive:
             self._hold_here(ob, d, "peer lost")
             self.hold_since = None                     # the capture rule starts again
+            return
+        if self.hold_reason in ("paused", "peer lost"):
+            self.hold_reason = None
+        if self.role == "leader":
+            self._leader(ob, d)
         else:
-            if self.hold_reason in ("paused", "peer lost"):
-                self.hold_reason = None
-            if self.role == "leader":
-                self._leader(ob, d)
-            else:
-                self._follower(ob, d)
-            self._keep_apart(ob, d)
-            self._keep_inside_the_fence(ob, d)
-        return self._finish(d)
+            self._follower(ob, d)
+        self._keep_apart(ob, d)
+        self._keep_inside_the_fence(ob, d)
+
+    def _offboard_again(self, ob: Observation, d: Decision) -> None:
+        """After a failsafe (a frozen process, a lost link): streaming again, ask again."""
+        if ob.armed and ob.in_air and not ob.offboard and self._once(OFFBOARD, ob.t_s, 1.5):
+            d.actions.append(OFFBOARD)
 
     # ------------------------------------------------------------ sorties
     def _cid(self) -> int:
@@ -480,6 +507,7 @@ class MissionExecutor:
             d.events.append((EventKind.ABORTED, -1, "abort commanded: landing"))
 
     def _takeoff(self, ob: Observation, d: Decision) -> None:
+        """Arm, PX4's take-off to the take-off altitude, then offboard: in transit."""
         self.streaming_since = self.streaming_since if self.streaming_since is not None else ob.t_s
         _, yaw = self.pose(0)
         d.yaw_rad = ob.yaw_rad
@@ -748,3 +776,12 @@ class MissionExecutor:
             return
         if self.phase != Phase.RETURNING:
             self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)
+
+
+HANDLERS: dict[Phase, str] = {                 # each phase's handler (its transitions: mission_phases)
+    Phase.PLANNED: "_on_the_ground", Phase.LANDED: "_on_the_ground", Phase.DONE: "_on_the_ground",
+    Phase.ABORTED: "_on_the_ground", Phase.IDLE: "_on_the_ground",
+    Phase.LANDING: "_landing", Phase.FAILSAFE: "_landing",
+    Phase.TAKEOFF: "_takeoff", Phase.PAUSED: "_paused", Phase.RETURNING: "_returning",
+    Phase.TRANSIT: "_on_the_mission", Phase.HOLDING: "_on_the_mission", Phase.CAPTURING: "_on_the_mission",
+}

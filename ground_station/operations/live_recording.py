@@ -36,6 +36,7 @@ class LiveRecording:
         self._last: dict[tuple[int, str], float] = {}
         self._mission: str | None = None
         self._origin = PX4_SITL_HOME
+        self._closed = False
         self.messages = 0
 
     def _channel(self, topic: str, kind: str):
@@ -65,6 +66,8 @@ class LiveRecording:
     def on_state(self, s: UavState) -> None:
         m, t, u = self._m, s.t_s, s.uav_id
         with self._lock:
+            if self._closed:
+                return
             self._scene(t)
             if self._due(u, "pose", t, POSE_HZ):
                 ned = (s.north_m, s.east_m, s.down_m)
@@ -86,11 +89,16 @@ class LiveRecording:
         level = m.LogLevel.Warning if e.kind.value in ("warning", "aborted", "battery_low") else m.LogLevel.Info
         text = f"{e.kind.value}: {e.detail}" + (f" (constellation {e.constellation})" if e.constellation >= 0 else "")
         with self._lock:
+            if self._closed:
+                return
             self._channel("/events", "LogChannel").log(
                 m.Log(timestamp=timestamp(m, e.t_s), level=level, message=text, name=f"uav{e.uav_id}"),
                 log_time=nanoseconds(e.t_s))
             self.messages += 1
 
     def close(self) -> None:
+        """Finish the file; what the bus hands over afterwards is dropped."""
         with self._lock:
-            self._writer.close()
+            if not self._closed:
+                self._closed = True
+                self._writer.close()

@@ -84,6 +84,9 @@ function drawMap(map) {
     } else if (p.kind === "path") {
       el("path", { d: pathOf(g.coordinates), class: "plan-path", stroke: teamColour(p.team),
                    "stroke-width": unit, "stroke-dasharray": `${4 * unit} ${3 * unit}` }, $("#paths"));
+      const [x, y] = project(g.coordinates[0]);             // where the UAV takes off and lands
+      el("rect", { x: x - 2.5 * unit, y: y - 2.5 * unit, width: 5 * unit, height: 5 * unit, class: "home",
+                   stroke: teamColour(p.team), "stroke-width": unit }, $("#paths"));
     } else if (p.kind === "fence") {
       el("path", { d: pathOf(g.coordinates[0], true), class: "fence", "stroke-width": unit }, $("#paths"));
     } else if (p.kind === "pose") {
