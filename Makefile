@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 SCENE ?= scenes/paper.yaml
 OUT ?= runs/demo
 
-.PHONY: test test-fast test-process test-mission test-network demo bench clean
+.PHONY: test test-fast test-unit test-process test-mission test-network demo bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,7 +18,10 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m unit
+	$(PY) -m pytest -q -m "unit and not heavy" -n 2
+
+test-unit: $(STAMP)
+	$(PY) -m pytest -q -m unit -n 2
 
 test-process: $(STAMP)
 	$(PY) -m pytest -q -m process

@@ -2,6 +2,9 @@
 and ``mc-gs assess`` measuring each wall's depth error and coverage against truth."""
 import json
 import math
+import shutil
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,22 +31,38 @@ def _camera_rotation(pose):
     return camera_rotation(0.0, math.radians(pose.gimbal_pitch_deg), math.radians(pose.yaw_deg))
 
 
+_RENDERED: dict[tuple, Path] = {}
+
+
 def _run(tmp_path, plan, scene, cids, shift_follower_m=np.zeros(3)):
     """A run folder with each constellation's images rendered from its planned poses
-    (the truth), the follower believed ``shift_follower_m`` off."""
+    (the truth), the follower believed ``shift_follower_m`` off. The images of one
+    scene and set of constellations are rendered once per test process."""
+    key = (id(scene), id(plan.constellations), tuple(cids))
+    if key not in _RENDERED:
+        folder = Path(tempfile.mkdtemp(prefix="mc-rendered-"))
+        writer = CaptureWriter(folder, scene)
+        for cid in cids:
+            c = plan.constellation(cid)
+            for uav, pose in zip(plan.teams[0].uavs, c.poses):
+                pos = np.array([pose.north_m, pose.east_m, -plan.altitude_m(pose)])
+                euler = np.array([0.0, 0.0, math.radians(pose.yaw_deg)])
+                writer.add(cid, uav, 10.0 * cid, pos, euler, pos, euler, pose.gimbal_pitch_deg)
+        writer.close()
+        _RENDERED[key] = folder
+    shutil.copytree(_RENDERED[key], tmp_path, dirs_exist_ok=True)
     (tmp_path / "plan.json").write_text(plan.to_json())
-    writer = CaptureWriter(tmp_path, scene)
-    for cid in cids:
-        c = plan.constellation(cid)
-        for j, (uav, pose) in enumerate(zip(plan.teams[0].uavs, c.poses)):
-            pos = np.array([pose.north_m, pose.east_m, -plan.altitude_m(pose)])
-            euler = np.array([0.0, 0.0, math.radians(pose.yaw_deg)])
-            believed = pos + (shift_follower_m if j else 0.0)
-            writer.add(cid, uav, 10.0 * cid, pos, euler, believed, euler, pose.gimbal_pitch_deg)
-    writer.close()
+    cams_path = tmp_path / "captures" / "cameras.json"
+    cams = json.loads(cams_path.read_text())
+    for e in cams["images"]:
+        if e["uav"] != plan.teams[0].uavs[0]:
+            for side in ("believed", "autopilot"):
+                e[side]["position_ned_m"] = list(np.add(e[side]["position_ned_m"], shift_follower_m))
+    cams_path.write_text(json.dumps(cams))
     return tmp_path
 
 
+@pytest.mark.heavy
 def test_a_rendered_pair_with_known_poses_reconstructs_its_wall_within_the_quantisation_bound(tmp_path):
     run = _run(tmp_path, PLAN, SCENE, [0, 1])
     for w in assess(run):
@@ -53,6 +72,7 @@ def test_a_rendered_pair_with_known_poses_reconstructs_its_wall_within_the_quant
         assert w.points > 1000
 
 
+@pytest.mark.heavy
 def test_a_half_metre_relative_pose_error_is_reported_and_grows_as_predicted(tmp_path):
     c = PLAN.constellation(0)
     along = np.subtract(c.poses[1].ne, c.poses[0].ne)
@@ -105,6 +125,7 @@ def test_level_the_depth_model_in_3d_is_the_2d_one_at_every_height(model):
     assert pitched[0] > flat, "pitched down, the wall is farther along the optical axis"
 
 
+@pytest.mark.heavy
 def test_a_missing_or_corrupt_image_or_camera_file_is_named(tmp_path):
     run = _run(tmp_path, PLAN, SCENE, [0])
     (run / "captures" / "c0_uav2.png").unlink()
@@ -122,6 +143,7 @@ def test_a_missing_or_corrupt_image_or_camera_file_is_named(tmp_path):
         assess(run)
 
 
+@pytest.mark.heavy
 def test_assess_writes_quality_json_its_figure_and_a_colmap_model(tmp_path):
     run = _run(tmp_path, PLAN, SCENE, [0])
     walls = assess_run(run)
@@ -204,6 +226,7 @@ def test_the_leaders_track_dead_reckoned_on_its_gnss_keeps_the_captures_where_th
     assert at(-5.0) is None and dead_reckoned({})(10.0) is None
 
 
+@pytest.mark.heavy
 def test_a_wall_whose_images_do_not_match_is_reported_with_its_reason_and_the_rest_is_modelled(tmp_path):
     import cv2
     run = _run(tmp_path, PLAN, SCENE, [0, 1])

@@ -47,6 +47,7 @@ def test_the_pose_terms_scale_as_distance_over_baseline_and_its_square():
 
 
 @pytest.mark.parametrize("error_m", [0.0, 0.01, 0.03, 0.10])
+@pytest.mark.heavy
 def test_the_prediction_matches_rendered_pairs_with_an_injected_baseline_error(tmp_path, error_m):
     c = PLAN.constellation(0)
     along = np.subtract(c.poses[1].ne, c.poses[0].ne)

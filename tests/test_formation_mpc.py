@@ -74,15 +74,17 @@ def _exact_first_input(mpc):
 
 
 @pytest.mark.parametrize("solver", ["daqp", "osqp"])
+@pytest.mark.heavy
 def test_first_inputs_match_an_exact_solver_along_a_mission(solver):
     h = 20
     mpc = FormationMpc(MODEL, MpcSettings(horizon=h, solver=solver))
     x, worst = np.zeros(6), 0.0
     for target in (np.array([40.0, 30.0]), np.array([10.0, -5.0])):
-        for _ in range(250):
+        for k in range(250):
             rp, rv = trajectory.straight_line(x[[0, 3]], target, 4.5, 0.05, h)
             r = mpc.solve(x, rp, rv)
-            worst = max(worst, float(np.abs(r.input_m_s - _exact_first_input(mpc)).max()))
+            if k % 5 == 0 or k < 20:                   # the exact solver is slow: the start, then every 5th
+                worst = max(worst, float(np.abs(r.input_m_s - _exact_first_input(mpc)).max()))
             x = mpc.Ad @ x + mpc.Bd @ r.input_m_s
     assert worst < 1e-3
 

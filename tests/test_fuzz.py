@@ -200,6 +200,7 @@ def _receive(link: UdpLink, expected: int) -> list:
 
 @FUZZ
 @given(msgs=mav_messages, airborne=st.booleans(), offboard=st.booleans())
+@pytest.mark.heavy
 def test_the_autopilot_survives_fuzzed_commands_and_setpoints(autopilot_link, msgs, airborne, offboard):
     """Whatever arrives (NaN and infinite parameters, unknown modes and frames, bit
     flips), the autopilot answers or rejects it and its velocity and yaw stay finite."""

@@ -35,6 +35,7 @@ def test_the_shipped_block_plans_exactly_the_walls_of_its_union_boundary():
     assert min(LineString([w.start, w.end]).distance(shared_wall) for w in walls) > 5.0, "no wall between them"
 
 
+@pytest.mark.heavy
 def test_a_geojson_alone_plans_around_its_centroid_with_wgs84_poses():
     plan = make_plan(load_scene(ROOT / "scenes" / "geo_block.geojson"))
     assert plan.origin is not None and plan.origin.alt_amsl_m == 0.0 and plan.version == 2

@@ -29,6 +29,7 @@ def _walls_model(plan, noise_m=0.01, spacing_m=0.04, seed=0):
 MODEL, SEGMENT_OF = _walls_model(PLAN)
 
 
+@pytest.mark.heavy
 def test_the_true_walls_sampled_with_noise_score_f1_near_one():
     q = judge_model(MODEL, PLAN)
     for s in (q.absolute, q.aligned):
@@ -37,6 +38,7 @@ def test_the_true_walls_sampled_with_noise_score_f1_near_one():
     assert q.absolute.accuracy_median_m == pytest.approx(0.0067, abs=0.002)    # |N(0, 1 cm)| median
 
 
+@pytest.mark.heavy
 def test_a_model_shifted_half_a_metre_scores_low_absolute_and_high_aligned():
     q = judge_model(MODEL + np.array([0.5, -0.3, 0.1]), PLAN)
     assert q.absolute.f1[0.1] < 0.2
@@ -65,6 +67,7 @@ def test_a_model_of_half_the_walls_has_about_half_the_recall():
     assert q.absolute.precision[0.1] > 0.99
 
 
+@pytest.mark.heavy
 def test_precision_counts_points_off_the_surface_once_per_centimetre_voxel():
     junk = np.tile([[30.0, 20.0, -5.0]], (100_000, 1))          # inside the building, 5 m below its roof
     q = judge_model(np.concatenate([MODEL, junk]), PLAN)

@@ -17,7 +17,7 @@ from test_scene import BASE
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("name", ["paper", "city_block", "large_city", "sorties"])
+@pytest.mark.parametrize("name", ["paper", "city_block", pytest.param("large_city", marks=pytest.mark.heavy), "sorties"])
 def test_shipped_scenes_plan(name):
     s = load_scene(f"scenes/{name}.yaml")
     p = make_plan(s, time_budget_s=0.3)
@@ -105,6 +105,7 @@ def test_a_scene_with_too_many_walls_is_refused_before_any_work(monkeypatch):
 
 
 @pytest.mark.unit
+@pytest.mark.heavy
 def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_plan(monkeypatch):
     import ground_station.planning.constellation as constellation
     import ground_station.planning.leg_check as leg_check
@@ -121,6 +122,7 @@ def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_pla
 
 
 @pytest.mark.unit
+@pytest.mark.heavy
 def test_past_the_dense_size_the_tour_is_planned_on_neighbour_lists_and_teams_are_refused(monkeypatch):
     import ground_station.planning.tour as tour
     scene = load_scene("scenes/city_block.yaml")

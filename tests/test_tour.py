@@ -7,7 +7,7 @@ from ground_station.planning import tour
 pytestmark = pytest.mark.unit
 
 
-@pytest.mark.parametrize("n", [1, 2, 5, 9])
+@pytest.mark.parametrize("n", [1, 2, 5, pytest.param(9, marks=pytest.mark.heavy)])
 def test_exact_matches_brute_force(n):
     import itertools
     c = _instance(n, n)
