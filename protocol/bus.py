@@ -215,13 +215,20 @@ class Bus:
         self._owned.append(token)
         return token
 
-    def watch_liveliness(self, key: str, handler: Callable[[str, bool], None]) -> None:
-        """Call ``handler(key, alive)`` as tokens matching ``key`` appear and go."""
+    def watch_liveliness(self, key: str, handler: Callable[[str, bool], None]) -> Callable[[], None]:
+        """Call ``handler(key, alive)`` as tokens matching ``key`` appear and go; the
+        function that stops watching."""
         def on_sample(sample: zenoh.Sample) -> None:
             alive = sample.kind == zenoh.SampleKind.PUT
             self._enqueue_call(lambda: handler(str(sample.key_expr), alive))
         sub = self.session.liveliness().declare_subscriber(key, on_sample, history=True)
         self._owned.append(sub)
+
+        def stop() -> None:
+            if sub in self._owned:
+                self._owned.remove(sub)
+                sub.undeclare()
+        return stop
 
     def queryable(self, key: str, handler: Callable[[bytes], bytes | list[bytes]], inline: bool = False) -> None:
         """Answer every query on ``key`` with ``handler(payload)`` run on the bus thread,

@@ -79,3 +79,21 @@ def test_an_executor_driven_at_random_changes_phase_only_as_the_table_says(role,
     for k, s in enumerate(steps):
         ex.decide(_observation(ex, 10.0 + 0.5 * k, s))
         assert ex.undeclared_transitions == 0, f"step {k}: {ex.phase}"
+
+
+def test_every_phase_of_a_mission_is_reachable_from_planned_and_ends_on_the_ground():
+    reached, todo = {Phase.PLANNED}, [Phase.PLANNED]
+    while todo:
+        for new in mission_phases.TRANSITIONS[todo.pop()]:
+            if new not in reached:
+                reached.add(new)
+                todo.append(new)
+    assert reached == set(PHASES) - {Phase.IDLE}, "IDLE is the agent's, before any plan"
+    for phase in reached - {Phase.DONE, Phase.ABORTED}:
+        assert _ends(phase), f"{phase}: no way to the ground"
+
+
+def _ends(phase: Phase, seen=frozenset()) -> bool:
+    if phase in (Phase.DONE, Phase.ABORTED, Phase.LANDED):
+        return True
+    return any(_ends(n, seen | {phase}) for n in mission_phases.TRANSITIONS[phase] if n not in seen)

@@ -1,6 +1,7 @@
 """The real executables over a real router: messages both ways, liveliness, shutdown."""
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -177,3 +178,30 @@ def test_a_vision_process_that_keeps_dying_is_given_up_after_its_restarts():
     assert len(restarted) == RESTARTS and "exit code 3" in restarted[0]
     assert vision.check() is None, "said once"
     vision.close()
+
+
+@pytest.mark.timeout(120)
+def test_an_upload_started_before_the_agents_waits_for_them_and_names_those_that_never_came(stack, tmp_path):
+    plan = tmp_path / "plan.json"
+    subprocess.run([exe("mc-gs"), "plan", str(DATA / "one_building.yaml"), "--out", str(plan)], check=True,
+                   timeout=60, capture_output=True)
+    stack.start_router()
+    common = ["--data", str(tmp_path / "gs"), *stack.common()]
+    early = subprocess.Popen([exe("mc-gs"), "upload", str(plan), "--timeout", "60", *common], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(3.0)
+        assert early.poll() is None, "still waiting for the agents"
+        stack.start_sim(str(DATA / "one_building.yaml"), ["--no-capture-images"])
+        stack.start_agent(1, "leader")
+        stack.start_agent(2, "follower")
+        out, err = early.communicate(timeout=70)
+    finally:
+        if early.poll() is None:
+            os.killpg(early.pid, signal.SIGKILL)
+    assert early.returncode == 0, err
+    assert "agent 1: accepted as leader" in out and "agent 2: accepted as follower" in out
+    stack.stop("agent2")
+    r = subprocess.run([exe("mc-gs"), "upload", str(plan), "--timeout", "3", *common], capture_output=True, text=True,
+                       timeout=30)
+    assert r.returncode == 1 and "agent 2 never came within 3 s" in r.stderr, r.stderr

@@ -263,13 +263,14 @@ def cmd_record(args) -> int:
 def add_operation_commands(sub) -> None:
     def common(p):
         p.add_argument("--data", help="ground-station data folder (default $MC_DATA or ~/.local/share/multicover)")
-        p.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait this long for each agent")
+        p.add_argument("--timeout", type=float, default=5.0, metavar="S",
+                       help="wait this long for each agent (upload: for every agent to be up and answer; default 30 s)")
         add_common_options(p)
     p = sub.add_parser("upload", help="send a plan to every agent it names and wait for their acknowledgements")
     p.add_argument("plan")
     p.add_argument("--mission-id", help="mission id (default: scene name and a random suffix)")
     common(p)
-    p.set_defaults(func=cmd_upload)
+    p.set_defaults(func=cmd_upload, timeout=30.0)
     for name, text in (("start", "start the uploaded mission"), ("pause", "hold both UAVs where they are"),
                        ("resume", "go on after a pause"), ("abort", "end the mission: the UAVs land")):
         p = sub.add_parser(name, help=text)
