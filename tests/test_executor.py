@@ -1,4 +1,6 @@
 """uav_agent/executor.py: the mission executor's phases (no processes)."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import DATA
@@ -333,3 +335,35 @@ def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_le
                               leader_prediction=moved_on, leader_state=_state(1, north, east - 2.0, step=1)))
     assert d.capture_sequence == ex.steps[0].id + 1
     assert d.gimbal_pitch_deg == ex.steps[0].poses[1].gimbal_pitch_deg != ex.steps[1].poses[1].gimbal_pitch_deg
+
+
+def test_a_team_that_yields_steps_aside_from_one_with_the_right_of_way_coming_at_it():
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 3)                                          # team 1 yields to team 0
+    target, _ = ex.pose()
+    still = np.array([target[0], 0, 0, target[1], 0, 0])               # holding on its pose
+    fol = {4: _state(4, target[0], target[1] + 8.0, phase="holding")}
+    coming = _state(1, target[0] - 15.0, target[1] + 1.0, phase="transit")
+    coming = replace(coming, vn_m_s=4.0)                                # 15 m south, heading north, 1 m to the east
+    d = ex.decide(Observation(10.0, still, -50.0, 0.0, True, True, True, follower_states=fol, others=(coming,)))
+    assert [e[0] for e in d.events] == ["separation_hold"] and "right of way" in d.events[0][2]
+    step = d.ref_pos[-1] - target
+    assert abs(step[0]) < 1e-6 and step[1] < -10.0, "across its path, to the west, the side the team is on"
+    passing = replace(coming, east_m=target[1] + 30.0)
+    assert ex.decide(Observation(10.1, still, -50.0, 0.0, True, True, True, follower_states=fol,
+                                 others=(passing,))).events == [] and ex.separation_hold is None, "it passes by"
+
+
+def test_a_team_with_the_right_of_way_goes_on_past_one_that_yields_and_holds_only_well_inside():
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 1)                                          # team 0: the right of way
+    assert ex.team.id == 0
+    here = np.array([0.0, 0.0])
+    target, _ = ex.pose()
+    way = (target - here) / np.linalg.norm(target - here)
+    fol = {2: _state(2, 0.0, 6.0, phase="transit")}
+    ob = lambda t, at: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -50.0, 0.0, True, True, True,
+                                   follower_states=fol, others=(_state(3, *at),))
+    assert ex.decide(ob(10.0, here + 13.0 * way)).events == [], "a yielding team 13 m ahead: on its way"
+    d = ex.decide(ob(10.05, here + 6.0 * way))
+    assert [e[0] for e in d.events] == ["separation_hold"] and "until it yields" in d.events[0][2]

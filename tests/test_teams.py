@@ -133,3 +133,34 @@ def test_a_trinocular_team_flies_and_a_killed_follower_rejoins(stack, bus):
         assert len(held) and np.hypot(held[:, 4], held[:, 5]).max() < 0.5, f"UAV {u} holds while 3 is gone"
     for u in (2, 3):
         assert (stack.out_dir / f"relloc_uav{u}.csv").exists(), "each follower localised against the leader"
+
+
+@pytest.mark.timeout(300)
+def test_two_teams_sent_head_on_resolve_it_by_right_of_way(tmp_path):
+    """Each team sent to the other's building (the plan's orders swapped, no planned
+    waits): their legs cross head-on at the same height. Team 0 has the right of way,
+    team 1 steps aside; both finish, never closer than the separation less 1 m."""
+    doc = make_plan(load_scene(TWO_TEAMS)).to_doc()
+    a, b = doc["teams"][0]["order"], doc["teams"][1]["order"]
+    doc["teams"][0]["order"], doc["teams"][1]["order"] = b, a
+    for leg in doc["legs"]:
+        leg["wait_s"] = 0.0
+    for t in doc["teams"]:
+        t.pop("cost_s", None)
+    plan_file = tmp_path / "head_on.json"
+    plan_file.write_text(json.dumps(doc))
+    run = tmp_path / "run"
+    out, summary = _demo(run, TWO_TEAMS, "--gnss-error", "off", "--relloc", "off", "--plan", str(plan_file))
+    check_teams_by_truth(run, leader_tol_m=0.2)
+    assert summary["captures_within_tolerance"] == 8
+    assert summary["min_team_distance_m"] >= doc["min_team_separation_m"] - 1.0, summary["min_team_distance_m"]
+    events = [r for r in _events(run) if r[0] == "separation_hold"]
+    assert events and all(uav in (1, 3) for _, uav, _ in events), "the leaders resolve it"
+    assert all(("right of way" in detail) == (uav == 3) for _, uav, detail in events), "team 1 yields"
+    assert summary["mission_time_s"] < 200.0, "within a bounded delay"
+
+
+def _events(run) -> list[tuple[str, int, str]]:
+    import sqlite3
+    with sqlite3.connect(run / "record.sqlite") as db:
+        return db.execute("SELECT kind, uav, detail FROM events").fetchall()

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol.config import MissionSettings, Settings
+from protocol.errors import PlanError
 from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajectory, UavState
 from protocol.plan import DESCENT_RADIUS_M, DESCENT_RUN, Plan, TransitionLimits
 from protocol.transition import Transition, wrap_rad
@@ -43,6 +44,9 @@ HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to i
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
+RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
+STEP_ASIDE_MARGIN_M = 2.0      # a team that yields steps this far beyond the separation
+STEP_ASIDE_LOOKAHEAD_S = 3.0   # ... from the path of a UAV with the right of way that would pass closer this soon
 
 
 class RecentAges:
@@ -439,30 +443,88 @@ class MissionExecutor:
         return False
 
     def _keep_apart(self, ob: Observation, d: Decision) -> None:
-        """A reference that takes this UAV (a leader: any UAV of its team) closer to a UAV of
-        another team that is within the plan's separation: hold instead, said once per hold."""
+        """Teams keep the plan's separation by right of way: the team with the lower id goes
+        on. A UAV of a team that yields holds where its reference (a leader's: any of its
+        team's) would take it closer to a UAV with the right of way within the separation,
+        and its team steps aside when one comes at it. A team with the right of way holds
+        only when the other is still within the separation less ``RIGHT_OF_WAY_MARGIN_M``.
+        Each hold is said once; no capture while it lasts. No two teams wait for each
+        other: the team with the lowest id never yields."""
         sep = self.plan.min_team_separation_m
         if d.ref_pos is None or not ob.others:
             self.separation_hold = None
             return
-        others = np.array([[o.north_m, o.east_m] for o in ob.others])
-        here = ob.state[[0, 3]]
         own = [d.ref_pos]
         if self.role == "leader" and d.formation is not None:
             own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
+        here = ob.state[[0, 3]]
         now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
-        least = lambda pts: float(np.linalg.norm(np.atleast_2d(pts)[:, None] - others[None], axis=-1).min())
-        closing = any((ahead := least(r)) < sep and ahead < least(p) - 0.05 for r, p in zip(own, now))
-        if not closing:
+        first = [o for o in ob.others if self._team_id_of(o.uav_id) < self.team.id      # they go first; the
+                 and self.role == "leader"]                                            # leader yields for all
+        after = [o for o in ob.others if self._team_id_of(o.uav_id) > self.team.id]
+        step_aside = self._step_aside(own, now, first, sep) if self.role == "leader" else None
+        near = (step_aside is not None and first) or self._closing(own, now, first, sep) or \
+            self._closing(own, now, after, sep - RIGHT_OF_WAY_MARGIN_M)
+        if not near:
             self.separation_hold = None
             return
         if self.separation_hold is None:
             self.separation_hold = self._stopping_point(ob)
-            near = min(ob.others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
+            o = min(ob.others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
+            yields = self._team_id_of(o.uav_id) < self.team.id
             d.events.append((EventKind.SEPARATION_HOLD, self.steps[self.step].id,
-                             f"UAV {near.uav_id} of another team within {sep:g} m: holding"))
+                             f"UAV {o.uav_id} of another team within {sep:g} m: "
+                             + ("it has the right of way, holding" if yields else "holding until it yields")))
+        if step_aside is not None:
+            self.separation_hold = here + step_aside
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.separation_hold, self.cfg.horizon)
         self.hold_since = None
+
+    def _team_id_of(self, uav_id: int) -> int:
+        try:
+            return self.plan.team_of(uav_id)[0].id
+        except PlanError:
+            return self.team.id + 1                   # a stranger: it yields, this team still holds for it
+
+    @staticmethod
+    def _closing(own: list[np.ndarray], now: list[np.ndarray], others: list[UavState], within_m: float) -> bool:
+        """Some member's reference comes within ``within_m`` of one of ``others``, and closer than it is now."""
+        if not others:
+            return False
+        pts = np.array([[o.north_m, o.east_m] for o in others])
+        least = lambda p: float(np.linalg.norm(np.atleast_2d(p)[:, None] - pts[None], axis=-1).min())
+        return any((ahead := least(r)) < within_m and ahead < least(p) - 0.05 for r, p in zip(own, now))
+
+    @staticmethod
+    def _step_aside(own: list[np.ndarray], now: list[np.ndarray], first: list[UavState],
+                    sep: float) -> np.ndarray | None:
+        """The team's move out of the way of a UAV with the right of way that will pass
+        within the separation of one of its members in the next ``STEP_ASIDE_LOOKAHEAD_S``:
+        across its path, to the side the member is on, until its path passes the
+        separation and a margin away; or straight away from a slow one within the
+        separation, unless the member's reference takes it away already."""
+        best = None
+        for ref, member in zip(own, now):
+            for o in first:
+                gap = member - np.array([o.north_m, o.east_m])
+                vel = np.array([o.vn_m_s, o.ve_m_s])
+                speed = float(np.linalg.norm(vel))
+                if speed > 0.3:
+                    t = float(np.clip(gap @ vel / speed ** 2, 0.0, STEP_ASIDE_LOOKAHEAD_S))
+                    if float(np.linalg.norm(gap - vel * t)) >= sep:
+                        continue                                  # it passes far enough away
+                    across = np.array([-vel[1], vel[0]]) / speed
+                    away = across * (np.sign(gap @ across) or 1.0)
+                else:
+                    dist = float(np.linalg.norm(gap))
+                    leaving = float(np.linalg.norm(ref[-1] - member + gap)) > dist + 0.05
+                    if dist >= sep or leaving:
+                        continue
+                    away = gap / max(dist, 1e-9)
+                need = sep + STEP_ASIDE_MARGIN_M - abs(float(gap @ away))
+                if need > 0 and (best is None or need > best[0]):
+                    best = (need, away * need)
+        return None if best is None else best[1]
 
     def _keep_inside_the_fence(self, ob: Observation, d: Decision) -> None:
         """A reference that would take the UAV beyond the plan's fence from its home (a bad

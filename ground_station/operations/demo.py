@@ -21,7 +21,8 @@ import yaml
 
 from protocol.bus import Bus, ZenohOptions, zenoh_config
 from protocol.config import load_settings
-from protocol.errors import LinkError, MulticoverError
+from protocol.errors import ConfigError, LinkError, MulticoverError
+from protocol.plan import load_plan
 from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
 from protocol.messages import MissionEvent
@@ -44,6 +45,8 @@ DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "paper.yaml"
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mc-demo", description=__doc__.splitlines()[0])
     p.add_argument("--scene", default=str(DEFAULT_SCENE), help="scene YAML (default: the paper-like scene)")
+    p.add_argument("--plan", metavar="PLAN.json", help="fly this plan of the scene (mc-gs plan, perhaps edited) "
+                                                       "instead of planning it")
     p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
     t = p.add_mutually_exclusive_group()
     t.add_argument("--speed", type=float, help="run the simulator X times faster than real time")
@@ -111,7 +114,9 @@ def run_demo(args: argparse.Namespace) -> int:
         from .live_view import listening
         where = listening(args.http, settings)
     scene = load_scene(args.scene).with_depth_model(args.depth_model)
-    plan = make_plan(scene, transitions=args.transitions)
+    plan = load_plan(args.plan) if args.plan else make_plan(scene, transitions=args.transitions)
+    if len(plan.uavs) != len(scene.start):
+        raise ConfigError(f"--plan {args.plan}: {len(plan.uavs)} UAVs for the scene's {len(scene.start)} starts")
     (out / "plan.json").write_text(plan.to_json())
     plot_plan(plan, out / "plan.png")
     print(f"planned {len(plan.constellations)} constellations of {plan.views} views of '{scene.name}', "
