@@ -285,3 +285,12 @@ def test_the_map_is_in_wgs84_when_the_plan_has_an_origin_and_in_metres_otherwise
     lon, lat = next(f for f in geo["features"] if f["properties"]["kind"] == "pose")["geometry"]["coordinates"]
     assert (lat - PX4_SITL_HOME.lat_deg) * 111_132 == pytest.approx(north, abs=0.5)
     assert {f["properties"]["kind"] for f in geo["features"]} >= {"building", "wall", "pose", "path", "fence"}
+
+
+def test_walls_the_assessment_could_not_make_are_failed_on_the_map(record, tmp_path):
+    (tmp_path / "quality.json").write_text(json.dumps({"walls": [
+        {"constellation": 3, "coverage": 0.0, "reason": "the images do not match"},
+        {"constellation": 4, "coverage": 0.3}, {"constellation": 5, "coverage": 0.97}]}))
+    assert FleetView(record).snapshot()["mission"]["failed"] == [3, 4]
+    (tmp_path / "quality.json").write_text("{not json")
+    assert FleetView(record).snapshot()["mission"]["failed"] == []

@@ -6,11 +6,13 @@ rate; :meth:`FleetView.snapshot` is one JSON-ready frame of the page.
 """
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -24,6 +26,7 @@ from .record import MissionRecord
 STALE_AFTER_S = 1.0          # no message from the fleet for this long: the link is stale
 EVENTS_KEPT = 200
 MISSION_REFRESH_S = 1.0
+FAILED_COVERAGE = 0.5
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,17 @@ def time_left_s(plan: Plan, held: frozenset[int]) -> dict[int, float]:
         out[team.id] = sum((legs[c].duration_s + legs[c].wait_s) if c in legs else 0.0 for c in rest) + \
             CAPTURE_S * len(rest)
     return out
+
+
+def failed_walls(folder: Path) -> list[int]:
+    """The constellations whose images the run folder's assessment (quality.json) could
+    not turn into their wall: no match, or under ``FAILED_COVERAGE`` of it."""
+    try:
+        walls = json.loads((folder / "quality.json").read_text())["walls"]
+        return sorted(int(w["constellation"]) for w in walls
+                      if w.get("reason") or float(w.get("coverage", 1.0)) < FAILED_COVERAGE)
+    except (OSError, ValueError, KeyError, TypeError):
+        return []                        # not assessed (yet), or not a file this version reads
 
 
 def _uav_doc(uav: int, seen: UavSeen, team: int | None, now: float) -> dict:
@@ -156,7 +170,7 @@ class FleetView:
             plan = self.record.plan(m.id)
             held = self.record.held(m.id)
             doc = {"id": m.id, "scene": m.scene, "state": m.state, "captured": sorted(held),
-                   "constellations": m.steps_total}
+                   "constellations": m.steps_total, "failed": failed_walls(self.record.path.parent)}
             if plan is not None:
                 left = time_left_s(plan, held)
                 doc["teams"] = [{"id": t.id, "uavs": list(t.uavs), "captured": sum(1 for c in t.order if c in held),
