@@ -82,3 +82,17 @@ def test_a_fix_keeps_its_range_and_direction_with_the_filtered_height():
     assert np.isclose(np.hypot(*h) ** 2 + 0.2 ** 2, fix @ fix)           # the range is kept
     assert np.isclose(h[1] / h[0], 0.75)                                  # so is the direction
     assert np.hypot(*h) > 3.0                                             # the noise no longer shortens it
+
+
+def test_a_gap_in_the_leaders_data_is_bridged_honestly_and_the_next_fix_believed():
+    f = RelativeFilter()
+    for k in range(40):                                   # settled on fixes at 10 Hz, still
+        f.propagate(0.1 * k, np.zeros(2))
+        f.fix(0.1 * k, np.array([0.0, 6.0]))
+    assert f.state(3.9) == "relative"
+    f.propagate(16.9, np.array([4.0, 0.0]))              # 13 s without the leader, then it is back, moving
+    assert np.allclose(f.r, [4.0 * f.cfg.bridge_s, 6.0], atol=0.05), "no 13 s of the velocity at the gap's end"
+    assert f.state(16.9) == "relative_degraded", "not sure of it after the gap, though a fix came 13 s ago"
+    assert math.sqrt(f.P[0, 0]) > 10.0, "its uncertainty: about the gap's length at 1 m/s"
+    assert f.fix(16.9, np.array([8.0, 4.0])), "the fix after the gap is believed, not gated"
+    assert np.allclose(f.r, [8.0, 4.0], atol=0.05) and f.state(16.9) == "relative"

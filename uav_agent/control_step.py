@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol.config import ControlSettings
-from protocol.messages import CaptureOrder, PredictedTrajectory, UavState
+from protocol.messages import CaptureOrder, Localization, PredictedTrajectory, UavState
 from protocol.model import UavModel
 
 from .autopilot_client import Telemetry
@@ -100,7 +100,8 @@ class ControlStep:
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
                          battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s,
-                         height_bias_m=peer.height_bias_m)
+                         height_bias_m=peer.height_bias_m,
+                         fix_fresh=meas.localization != Localization.RELATIVE_DEGRADED)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

@@ -92,6 +92,7 @@ class Observation:
     battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
     height_bias_m: float | None = None                       # follower: its altitude's bias against its leader's
+    fix_fresh: bool = True                                   # follower: not on a degraded relative estimate
 
     @property
     def speed_m_s(self) -> float:
@@ -829,7 +830,7 @@ class MissionExecutor:
         bias = self._height_bias(ob)
         d.down_m = -self._altitude_for(ob) + bias
         d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
-        on_pose = (self._still_on_pose(d.pose_error_m, speed)
+        on_pose = (ob.fix_fresh and self._still_on_pose(d.pose_error_m, speed)
                    and self._at_altitude(ob, -self.capture_altitude_m() + bias)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \

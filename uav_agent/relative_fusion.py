@@ -30,6 +30,9 @@ class FusionSettings:
     restart_after_rejections: int = 8
     height_window: int = 40                # fixes whose median height difference (and bias) is taken
     height_gate_m: float = 3.0             # a fix's height difference against the altitude estimates'
+    bridge_s: float = 0.5                  # a longer gap in the leader's data is not extrapolated over
+    gap_sigma_m_s: float = 1.0             # the relative motion's uncertainty over such a gap, per axis
+    max_sigma_m: float = 0.3               # a larger uncertainty is degraded, whatever the fixes' age
 
 
 def horizontal_fix(rel_ned_m: np.ndarray, down_m: float) -> np.ndarray:
@@ -58,11 +61,17 @@ class RelativeFilter:
         self._corrections = np.zeros(2)               # the fixes' corrections since the record began
 
     def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> None:
-        """Move the estimate to t_s with the relative velocity (follower minus leader)."""
+        """Move the estimate to t_s with the relative velocity (follower minus leader). Over
+        a gap in the leader's data longer than ``bridge_s`` (a lossy or cut link), the
+        velocity of its end says nothing of the gap: the estimate moves by its last
+        ``bridge_s`` only and its covariance grows by ``gap_sigma_m_s`` for the rest, so
+        the next fix is believed over it."""
         if self.r is not None and self.t_s is not None and t_s > self.t_s:
             dt = t_s - self.t_s
-            self.r = self.r + np.asarray(rel_velocity_ne, float) * dt
-            self.P = self.P + _I2 * self.cfg.velocity_sigma_m_s ** 2 * dt
+            moved = min(dt, self.cfg.bridge_s)
+            self.r = self.r + np.asarray(rel_velocity_ne, float) * moved
+            self.P = self.P + _I2 * (self.cfg.velocity_sigma_m_s ** 2 * moved
+                                     + (self.cfg.gap_sigma_m_s * (dt - moved)) ** 2)
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
         if self.r is not None:
             self._history.append((self.t_s, self.r - self._corrections))
@@ -93,12 +102,14 @@ class RelativeFilter:
         return True
 
     def state(self, t_s: float) -> str:
-        """'relative' while fixes come in; 'relative_degraded' for a while after they
-        stop; 'gnss' (the estimate is not to be used) after the fallback limit."""
+        """'relative' while fixes come in and the estimate is sure; 'relative_degraded' for
+        a while after they stop or while it is not sure; 'gnss' (the estimate is not to
+        be used) after the fallback limit."""
         age = t_s - self.last_fix_t
         if self.r is None or age > self.cfg.fallback_after_s:
             return "gnss"
-        return "relative" if age <= self.cfg.degraded_after_s else "relative_degraded"
+        sure = float(np.sqrt(np.linalg.eigvalsh(self.P)[-1])) <= self.cfg.max_sigma_m
+        return "relative" if age <= self.cfg.degraded_after_s and sure else "relative_degraded"
 
     def _restart(self, t_fix_s: float, rel_ne: np.ndarray) -> None:
         self.r = rel_ne.copy()
