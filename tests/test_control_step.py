@@ -76,3 +76,14 @@ def test_the_altitude_hold_climbs_and_sinks_within_its_limits():
     step, ex = ControlStep(load_model(), ControlSettings()), _leader()
     high = _tel(10.0, down=-80.0)
     assert step.step(high, _meas(high), 0.0, FLYING, PeerInputs(), ex).setpoint.vd_m_s == 1.0
+
+
+def test_a_measurement_that_jumps_restarts_the_estimate_and_noise_does_not():
+    step = ControlStep(load_model(), ControlSettings())
+    for k in range(40):
+        tel = _tel(0.05 * k, 10.0, 5.0)
+        step.estimate(tel, _meas(tel))
+    near = _tel(2.0, 11.0, 5.0)                          # a metre off: noise, filtered
+    assert abs(step.estimate(near, _meas(near))[0] - 10.0) < 0.5
+    far = _tel(2.05, 10.0, 15.0)                         # ten metres: a new source (relative localization back)
+    assert abs(step.estimate(far, _meas(far))[3] - 15.0) < 1e-9

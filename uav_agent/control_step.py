@@ -68,6 +68,9 @@ def _leader_state(peer: PeerInputs, executor: MissionExecutor) -> UavState | Non
     return peer.states.get(executor.team.uavs[0]) if executor.index else None
 
 
+POSITION_JUMP_M = 3.0          # a measured position this far from the estimate restarts it
+
+
 class ControlStep:
     def __init__(self, model: UavModel, control: ControlSettings) -> None:
         self.control = control
@@ -84,6 +87,12 @@ class ControlStep:
         self.vertical = VerticalFilter()
 
     def estimate(self, tel: Telemetry, meas: Measurement) -> np.ndarray:
+        """The state from the step's measurement. A measurement this far from the estimate
+        is a new source, not noise (relative localization back after an outage, a
+        restarted relative filter): the filter starts again from it rather than crawl there."""
+        x = self.kf.x
+        if x is not None and float(np.hypot(*(np.asarray(meas.position_ne_m) - x[[0, 3]]))) > POSITION_JUMP_M:
+            self.kf.forget()
         return self.kf.update(meas.position_ne_m, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev,
                               meas.noise_m)
 
