@@ -1,5 +1,6 @@
 """uav_agent/mission_phases.py: the executor's phase table, its drawing in
 docs/architecture.md, and executors driven at random never leaving it."""
+import math
 from pathlib import Path
 
 import numpy as np
@@ -97,3 +98,39 @@ def _ends(phase: Phase, seen=frozenset()) -> bool:
     if phase in (Phase.DONE, Phase.ABORTED, Phase.LANDED):
         return True
     return any(_ends(n, seen | {phase}) for n in mission_phases.TRANSITIONS[phase] if n not in seen)
+
+
+@pytest.mark.parametrize("scene, on_complete", [("one_building.yaml", "land"), ("one_building.yaml", "hold"),
+                                                ("one_building_sorties.yaml", "land")])
+def test_a_leader_flown_through_its_whole_mission_stays_in_the_table(scene, on_complete):
+    """Start, take off, every constellation held and captured with its follower, then
+    the end the settings say (land, hold, or home after the last sortie)."""
+    plan = make_plan(load_scene(DATA / scene))
+    settings = ExecutorSettings(horizon=10, period_s=0.05, mission=MissionSettings(on_complete=on_complete),
+                                transitions="paper", transition=plan.transition)
+    ex = MissionExecutor("leader", plan, "m1", settings)
+    seen, t = {ex.phase}, 10.0
+    for k in range(4000):
+        t += 0.05
+        (north, east), yaw = ex.pose()
+        if ex.phase in (Phase.RETURNING, Phase.LANDING):                 # flown home at once
+            (north, east), (fn, fe) = plan.teams[0].start
+        else:
+            fn, fe = north, east + 6
+        at = np.array([north, 0, 0, east, 0, 0])
+        airborne = ex.phase not in (Phase.PLANNED, Phase.DONE, Phase.LANDED, Phase.ABORTED) or k < 2
+        down = -ex.capture_altitude_m() if ex.phase != Phase.TAKEOFF else -ex.takeoff_altitude_m
+        fol = UavState(uav_id=2, t_s=t, north_m=fn, east_m=fe, down_m=down, vn_m_s=0.0, ve_m_s=0.0,
+                       vd_m_s=0.0, yaw_deg=0.0, step=ex.step,
+                       phase="capturing" if ex.phase == Phase.CAPTURING else "holding", pose_error_m=0.0,
+                       localization="gnss")
+        landed = ex.phase in (Phase.LANDING, Phase.RETURNING) and k % 200 == 0
+        ob = Observation(t, at, down, yaw, not landed, not landed, airborne and not landed,
+                         commands=["start"] if ex.phase in (Phase.PLANNED, Phase.LANDED) else [],
+                         follower_states={2: fol}, home_ne=np.zeros(2))
+        ex.decide(ob)
+        seen.add(ex.phase)
+        assert ex.undeclared_transitions == 0, f"step {k}: {ex.phase}"
+        if ex.phase in (Phase.DONE, Phase.ABORTED) and not ex.remaining:
+            break
+    assert {Phase.TAKEOFF, Phase.HOLDING, Phase.CAPTURING} <= seen and not ex.remaining

@@ -767,12 +767,11 @@ class MissionExecutor:
         self.hold_since, self.capture_at = None, None
         ends_sortie = self.step in self.sortie_ends
         if self.step + 1 >= len(self.steps) or not self.remaining:
-            self.phase = Phase.DONE
             d.events.append((EventKind.MISSION_COMPLETE, -1, f"{len(self.steps)} constellations captured"))
             if ends_sortie:
                 self._go_home(d, "the mission is complete")
-            elif self.cfg.mission.on_complete == "land":
-                self.phase = Phase.LANDING
+            else:
+                self.phase = Phase.LANDING if self.cfg.mission.on_complete == "land" else Phase.DONE
             return
         self.step = next((i for i in range(self.step + 1, len(self.steps)) if i not in self.capture_done),
                          self.step + 1)

@@ -25,9 +25,11 @@ def _record(args) -> MissionRecord:
     return MissionRecord(record_in(args.data or default_data_dir()))
 
 
-def _with_bus(args, body) -> int:
+def _with_bus(args, body, wait_for_router: bool = False) -> int:
+    """Run ``body(ctx, gs)`` on the bus; the router waited for ``--timeout`` (or for as
+    long as it takes: a live view started before the fleet)."""
     def serve(ctx: ProcessContext) -> int:
-        bus = ctx.open_bus(wait_s=args.timeout)
+        bus = ctx.open_bus(wait_s=None if wait_for_router else args.timeout)
         if bus is None:
             return 130
         try:
@@ -226,7 +228,7 @@ def cmd_serve(args) -> int:
             server.stop()
             rec.close()
         return 0
-    return _with_bus(args, body)
+    return _with_bus(args, body, wait_for_router=True)
 
 
 def cmd_record(args) -> int:
