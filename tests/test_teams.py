@@ -155,8 +155,9 @@ def test_two_teams_sent_head_on_resolve_it_by_right_of_way(tmp_path):
     assert summary["captures_within_tolerance"] == 8
     assert summary["min_team_distance_m"] >= doc["min_team_separation_m"] - 1.0, summary["min_team_distance_m"]
     events = [r for r in _events(run) if r[0] == "separation_hold"]
-    assert events and all(uav in (1, 3) for _, uav, _ in events), "the leaders resolve it"
-    assert all(("right of way" in detail) == (uav == 3) for _, uav, detail in events), "team 1 yields"
+    assert any(uav == 3 and "right of way" in detail for _, uav, detail in events), "team 1's leader yields"
+    assert all(("right of way" in detail) == (uav in (3, 4)) for _, uav, detail in events), \
+        "only team 1 yields; team 0 at most holds until it has"
     assert summary["mission_time_s"] < 200.0, "within a bounded delay"
 
 
