@@ -64,6 +64,17 @@ def _browser(pages: int):
     return pw, ctx, [ctx.new_page() for _ in range(pages)]
 
 
+def _open(page, url: str, tries: int) -> None:
+    """Open the page once its server answers (it starts with the processes)."""
+    for _ in range(tries):
+        try:
+            page.goto(url, timeout=3000)
+            return
+        except Exception:
+            time.sleep(0.5)
+    raise RuntimeError(f"{url}: no answer after {tries} tries")
+
+
 def latency(seconds: float) -> dict:
     port, http = free_tcp_port(), free_tcp_port()
     fleet = f"bench{os.getpid()}"
@@ -82,12 +93,7 @@ def latency(seconds: float) -> dict:
     threading.Thread(target=_fleet, args=(bus, keys, stop), daemon=True).start()
     pw, ctx, (page,) = _browser(1)
     try:
-        for _ in range(60):
-            try:
-                page.goto(f"http://127.0.0.1:{http}/", timeout=3000)
-                break
-            except Exception:
-                time.sleep(0.5)
+        _open(page, f"http://127.0.0.1:{http}/", 60)
         page.wait_for_selector('[data-link="ok"]', timeout=20_000)
         page.evaluate("() => { window.mcLatencies = []; window.mcFrames = 0; }")
         direct.clear()
@@ -122,12 +128,7 @@ def mission(pages: int) -> dict:
             pw, ctx, opened = _browser(pages)
             subprocess.run(["renice", "-n", "19", "-p", str(_chromium_pids())], capture_output=True)
             for page in opened:
-                for _ in range(120):
-                    try:
-                        page.goto(f"http://127.0.0.1:{http}/", timeout=3000)
-                        break
-                    except Exception:
-                        time.sleep(0.5)
+                _open(page, f"http://127.0.0.1:{http}/", 120)
         demo.wait(600)
     finally:
         if ctx is not None:

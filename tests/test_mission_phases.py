@@ -1,6 +1,5 @@
 """uav_agent/mission_phases.py: the executor's phase table, its drawing in
 docs/architecture.md, and executors driven at random never leaving it."""
-import math
 from pathlib import Path
 
 import numpy as np

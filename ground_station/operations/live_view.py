@@ -207,6 +207,9 @@ class LiveView:
         loop = asyncio.get_running_loop()
         while True:
             tick = loop.time()
+            if not self.sockets:                   # no page: nothing to build (a new one gets a whole frame)
+                await asyncio.sleep(self.push_s)
+                continue
             frame = self.view.snapshot(after_event=seq)
             seq = max([seq] + [e["seq"] for e in frame["events"]])
             text = json.dumps(frame)
