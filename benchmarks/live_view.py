@@ -1,4 +1,4 @@
-"""The live view's three figures (issue: the operator's view):
+"""The live view's three figures:
 
 1. push rate: frames a page receives per second;
 2. latency from a state on the bus to the page (p50, p95), against the bus alone
