@@ -19,7 +19,7 @@ import numpy as np
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import PlanError
-from .scene import Battery, Camera, Cuboid, ErrorBudget, Footprint, Origin, error_budget
+from .scene import Battery, Camera, Cuboid, ErrorBudget, Footprint, Origin, Wind, battery, error_budget, wind
 
 VERSIONS = (1, 2)
 DEFAULT_UAVS = (1, 2)
@@ -125,6 +125,7 @@ class Leg:
     wait_s: float = 0.0            # the team waits this long before the leg (keeps teams apart)
     cruise_altitude_m: float | None = None   # flown between the two constellations (clears the roofs)
     descent_radius_m: float | None = None    # the descent to the capture altitude begins this close to the pose
+    home_altitude_m: float | None = None     # the way home from anywhere on the leg: clears the roofs
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,7 @@ class Team:
     cost_s: float | None = None
     sorties: tuple[tuple[int, ...], ...] = ()      # the order cut into flights on one battery each
     sortie_times_s: tuple[float, ...] = ()         # each sortie's planned time, take-off to landing
+    sortie_energy_pct: tuple[float, ...] = ()      # each sortie's planned energy, as a share of a full pack
 
     def sortie_of(self, cid: int) -> int:
         """The index of the sortie that flies constellation ``cid`` (0 without sorties)."""
@@ -182,6 +184,7 @@ class Plan:
     min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M
     fence_m: float | None = None        # no UAV may be farther than this from its home (horizontally)
     battery: Battery | None = None      # the scene's: its teams fly sorties
+    wind: Wind | None = None            # the scene's: planned for
     error_budget: ErrorBudget = field(default_factory=ErrorBudget)   # the scene's: what the depths are expected off by
 
     # ------------------------------------------------------------ the whole fleet
@@ -253,6 +256,11 @@ class Plan:
         """The altitude the team flies its leg to constellation ``cid`` at."""
         leg = self.leg_to(cid)
         return self.flight_altitude_m if leg.cruise_altitude_m is None else leg.cruise_altitude_m
+
+    def home_altitude_m(self, cid: int) -> float:
+        """The altitude of the way home from the leg to constellation ``cid`` or from it."""
+        leg = self.leg_to(cid)
+        return self.flight_altitude_m if leg.home_altitude_m is None else leg.home_altitude_m
 
     def baseline_dip(self, cid: int) -> float:
         """The intermediate formation of the leg to constellation ``cid`` (0: the direct blend)."""
@@ -328,7 +336,8 @@ def parse_plan(doc: Any) -> Plan:
         min_team_separation_m=_read.number(d.get("min_team_separation_m", DEFAULT_MIN_TEAM_SEPARATION_M),
                                            "min_team_separation_m", lo=0.0),
         fence_m=_fence(d["fence"]) if "fence" in d else None,
-        battery=_battery(d["battery"]) if "battery" in d else None,
+        battery=battery(d["battery"], _read) if "battery" in d else None,
+        wind=wind(d["wind"], _read) if "wind" in d else None,
         error_budget=error_budget(d.get("error_budget", {}), _read, strict=False))
 
 
@@ -373,18 +382,21 @@ def _teams_v2(d: dict, views: int) -> tuple[Team, ...]:
     teams = []
     for i, t in enumerate(_read.list(d["teams"], "teams", 1)):
         key = f"teams[{i}]"
-        t = _read.mapping(t, key, {"id", "uavs", "start", "order", "cost_s", "sorties", "sortie_times_s"},
-                          {"uavs", "start", "order"})
+        t = _read.mapping(t, key, {"id", "uavs", "start", "order", "cost_s", "sorties", "sortie_times_s",
+                                   "sortie_energy_pct"}, {"uavs", "start", "order"})
         order = _order(t["order"], f"{key}.order")
         sorties = _sorties(t.get("sorties", []), f"{key}.sorties", order)
         times = tuple(_read.number(v, f"{key}.sortie_times_s[{j}]", lo=0.0)
                       for j, v in enumerate(_read.list(t.get("sortie_times_s", []), f"{key}.sortie_times_s")))
-        if times and len(times) != len(sorties):
-            _read.fail(f"{key}.sortie_times_s", f"{len(times)} times for {len(sorties)} sorties")
+        energy = tuple(_read.number(v, f"{key}.sortie_energy_pct[{j}]", lo=0.0) for j, v in
+                       enumerate(_read.list(t.get("sortie_energy_pct", []), f"{key}.sortie_energy_pct")))
+        for name, values in (("sortie_times_s", times), ("sortie_energy_pct", energy)):
+            if values and len(values) != len(sorties):
+                _read.fail(f"{key}.{name}", f"{len(values)} values for {len(sorties)} sorties")
         teams.append(Team(_read.integer(t.get("id", i), f"{key}.id", 0), _uav_ids(t["uavs"], f"{key}.uavs", views),
                           _starts(t["start"], f"{key}.start", views), order,
                           _read.number(t["cost_s"], f"{key}.cost_s", lo=0.0) if "cost_s" in t else None,
-                          sorties, times))
+                          sorties, times, energy))
     every = [u for t in teams for u in t.uavs]
     if len(set(every)) != len(every):
         _read.fail("teams", "a UAV is in more than one team")
@@ -399,13 +411,6 @@ def _sorties(value: Any, key: str, order: tuple[int, ...]) -> tuple[tuple[int, .
     if sorties and (any(not s for s in sorties) or tuple(c for s in sorties for c in s) != order):
         _read.fail(key, "the sorties must be non-empty and together make the team's order, in order")
     return sorties
-
-
-def _battery(v: Any) -> Battery:
-    b = _read.obj(v, "battery")
-    return Battery(_read.number(b.get("endurance_s"), "battery.endurance_s", positive=True),
-                   _read.number(b.get("reserve", 0.2), "battery.reserve", 0.0, 0.9),
-                   _read.number(b.get("swap_s", 60.0), "battery.swap_s", 0.0))
 
 
 def _check_orders(teams: tuple[Team, ...], ids: set[int]) -> None:
@@ -489,7 +494,8 @@ def _leg(v: Any, key: str) -> Leg:
                _read.number(leg.get("baseline_dip", 0.0), f"{key}.baseline_dip", lo=0.0, hi=MAX_BASELINE_DIP),
                _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0),
                _optional_number(leg, "cruise_altitude_m", f"{key}."),
-               _optional_number(leg, "descent_radius_m", f"{key}."))
+               _optional_number(leg, "descent_radius_m", f"{key}."),
+               _optional_number(leg, "home_altitude_m", f"{key}."))
 
 
 def _cuboid(v: Any, key: str) -> Cuboid:
@@ -584,7 +590,8 @@ def _plan_doc(p: Plan) -> dict:
         doc["teams"] = [_drop_none({"id": t.id, "uavs": list(t.uavs), "start": [list(s) for s in t.start],
                                     "order": list(t.order), "cost_s": t.cost_s,
                                     "sorties": [list(s) for s in t.sorties] or None,
-                                    "sortie_times_s": list(t.sortie_times_s) or None}) for t in p.teams]
+                                    "sortie_times_s": list(t.sortie_times_s) or None,
+                                    "sortie_energy_pct": list(t.sortie_energy_pct) or None}) for t in p.teams]
         doc["makespan_s"] = p.makespan_s
         doc["min_team_separation_m"] = p.min_team_separation_m
     doc["cuboids"] = [c.to_doc() for c in p.cuboids]
@@ -606,12 +613,14 @@ def _plan_doc(p: Plan) -> dict:
                                "min_separation_m": leg.min_separation_m,
                                "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None,
                                "cruise_altitude_m": leg.cruise_altitude_m,
-                               "descent_radius_m": leg.descent_radius_m})
+                               "descent_radius_m": leg.descent_radius_m, "home_altitude_m": leg.home_altitude_m})
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}
     if p.battery is not None:
-        doc["battery"] = vars(p.battery).copy()
+        doc["battery"] = p.battery.to_doc()
+    if p.wind is not None:
+        doc["wind"] = p.wind.to_doc()
     if p.error_budget != ErrorBudget():
         doc["error_budget"] = p.error_budget.to_doc()
     doc["planner"] = _drop_none(vars(p.planner).copy())

@@ -18,6 +18,7 @@ import yaml
 
 from .document import Reader
 from .downward_camera import DownwardCamera
+from .power_model import PowerModel
 from .errors import SceneError
 from .footprint import Footprint, check_outline
 from .geodesy import Origin
@@ -82,6 +83,32 @@ class Battery:
     endurance_s: float        # hover flight time on a full battery
     reserve: float            # share of it kept in reserve
     swap_s: float             # time to swap on the ground
+    power: PowerModel = field(default_factory=PowerModel)     # what the vehicle draws (docs/sorties.md)
+
+    def to_doc(self) -> dict:
+        doc = {"endurance_s": self.endurance_s, "reserve": self.reserve, "swap_s": self.swap_s}
+        return doc | ({"power": self.power.to_doc()} if self.power != PowerModel() else {})
+
+    @property
+    def capacity_j(self) -> float:
+        """The pack's energy: a hover's power for the endurance."""
+        return self.power.hover_w * self.endurance_s
+
+
+@dataclass(frozen=True)
+class Wind:
+    speed_m_s: float          # the mean wind
+    from_deg: float = 0.0     # where it blows from, clockwise from north
+    gust_m_s: float = 0.0     # the gusts' standard deviation (horizontal)
+
+    @property
+    def velocity_ned_m_s(self) -> np.ndarray:
+        """The air's velocity over the ground (NED)."""
+        d = math.radians(self.from_deg)
+        return -self.speed_m_s * np.array([math.cos(d), math.sin(d), 0.0])
+
+    def to_doc(self) -> dict:
+        return {"speed_m_s": self.speed_m_s, "from_deg": self.from_deg, "gust_m_s": self.gust_m_s}
 
 
 @dataclass(frozen=True)
@@ -127,6 +154,7 @@ class Scene:
     polygons: tuple[Footprint, ...] = ()
     geojson: Path | None = None
     battery: Battery | None = None
+    wind: Wind | None = None
     min_capture_altitude_m: float = DEFAULT_MIN_CAPTURE_ALTITUDE_M
     error_budget: ErrorBudget = field(default_factory=ErrorBudget)
 
@@ -151,7 +179,7 @@ def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ..
 
 _TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
         "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
-        "polygons", "geojson", "battery", "min_capture_altitude_m", "error_budget"}
+        "polygons", "geojson", "battery", "wind", "min_capture_altitude_m", "error_budget"}
 _REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "start"}
 
 
@@ -200,7 +228,8 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
                                     positive=True),
         downward_camera=_downward_camera(m.get("downward_camera", {})),
         views=views, origin=origin, polygons=polygons, geojson=geojson,
-        battery=_battery(m["battery"]) if "battery" in m else None,
+        battery=battery(m["battery"], _read) if "battery" in m else None,
+        wind=wind(m["wind"], _read) if "wind" in m else None,
         min_capture_altitude_m=_read.number(m.get("min_capture_altitude_m", DEFAULT_MIN_CAPTURE_ALTITUDE_M),
                                             "min_capture_altitude_m", positive=True),
         error_budget=error_budget(m.get("error_budget", {}), _read))
@@ -298,11 +327,32 @@ def error_budget(value: Any, reader: Reader, strict: bool = True) -> ErrorBudget
     return ErrorBudget(num("matching_share", 1.0), num("baseline_m", 10.0), num("heading_deg", 10.0), model)
 
 
-def _battery(value: Any) -> Battery:
-    b = _read.mapping(value, "battery", {"endurance_s", "reserve", "swap_s"}, {"endurance_s"})
-    reserve = _read.number(b.get("reserve", 0.2), "battery.reserve", 0.0, 0.9)
-    return Battery(_read.number(b["endurance_s"], "battery.endurance_s", positive=True), reserve,
-                   _read.number(b.get("swap_s", 60.0), "battery.swap_s", 0.0))
+def battery(value: Any, reader: Reader) -> Battery:
+    """A scene's or a plan's ``battery`` (``reader`` names the document)."""
+    b = reader.mapping(value, "battery", {"endurance_s", "reserve", "swap_s", "power"}, {"endurance_s"})
+    reserve = reader.number(b.get("reserve", 0.2), "battery.reserve", 0.0, 0.9)
+    return Battery(reader.number(b["endurance_s"], "battery.endurance_s", positive=True), reserve,
+                   reader.number(b.get("swap_s", 60.0), "battery.swap_s", 0.0),
+                   _power(b.get("power", {}), reader))
+
+
+def _power(value: Any, reader: Reader) -> PowerModel:
+    names = {f.name for f in dataclasses.fields(PowerModel)}
+    p = reader.mapping(value, "battery.power", names, set())
+    out = {k: reader.number(v, f"battery.power.{k}", lo=0.0) for k, v in p.items()}
+    if "mass_kg" in out and out["mass_kg"] <= 0:
+        reader.fail("battery.power.mass_kg", f"must be positive, got {out['mass_kg']:g}")
+    if "drive_efficiency" in out:
+        out["drive_efficiency"] = reader.number(out["drive_efficiency"], "battery.power.drive_efficiency", 0.05, 1.0)
+    return dataclasses.replace(PowerModel(), **out)
+
+
+def wind(value: Any, reader: Reader) -> Wind:
+    """A scene's or a plan's ``wind``."""
+    w = reader.mapping(value, "wind", {"speed_m_s", "from_deg", "gust_m_s"}, {"speed_m_s"})
+    return Wind(reader.number(w["speed_m_s"], "wind.speed_m_s", 0.0, 40.0),
+                reader.number(w.get("from_deg", 0.0), "wind.from_deg", -360.0, 360.0) % 360.0,
+                reader.number(w.get("gust_m_s", 0.0), "wind.gust_m_s", 0.0, 20.0))
 
 
 def _cuboid(value: Any, key: str) -> Cuboid:

@@ -373,7 +373,8 @@ class Autopilot:
         elif self.mode == px4.RTL:
             vel = self._return(view)
         if self.mode == px4.LAND:
-            vel[2] = p["MPC_LAND_SPEED"]
+            vel[2] = px4.land_descent_m_s(self.home_pos[2] - view.pos[2], p["MPC_Z_V_AUTO_DN"], p["MPC_LAND_SPEED"],
+                                          p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"])
             if view.on_ground:
                 self.landed_since_s = self.landed_since_s or view.t_s
                 if 0 <= p["COM_DISARM_LAND"] < view.t_s - self.landed_since_s:

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .quadrotor import GRAVITY_M_S2, QuadParams, QuadState, rotation_matrices
+from protocol.power_model import PowerModel
+
+from .quadrotor import QuadParams, QuadState, rotation_matrices
 
 
 @dataclass(frozen=True)
@@ -37,11 +39,18 @@ def rotor_power_w(q: QuadParams, state: QuadState, wind_m_s: np.ndarray) -> np.n
     return shaft + np.maximum(work, 0.0)
 
 
+def power_model(q: QuadParams, spec: BatterySpec) -> PowerModel:
+    """The steady-flight power model (protocol.power_model) of this airframe and drive:
+    four rotors of thrust T/4 each turn at sqrt(T / 4k) against a torque kq T / 4."""
+    rotor = q.torque_ratio_m / (2.0 * math.sqrt(q.thrust_coeff_n_s2) * spec.drive_efficiency)
+    return PowerModel(mass_kg=q.mass_kg, rotor_w_per_n1p5=rotor,
+                      drive_efficiency=spec.drive_efficiency, drag_linear_n_s_m=q.drag_linear_n_s_m,
+                      drag_quadratic_n_s2_m2=q.drag_quadratic_n_s2_m2, avionics_w=spec.avionics_w)
+
+
 def hover_power_w(q: QuadParams, spec: BatterySpec) -> float:
     """The electrical power of a hover in still air."""
-    per_rotor_n = q.mass_kg * GRAVITY_M_S2 / 4.0
-    speed = math.sqrt(per_rotor_n / q.thrust_coeff_n_s2)
-    return 4.0 * q.torque_ratio_m * per_rotor_n * speed / spec.drive_efficiency + spec.avionics_w
+    return power_model(q, spec).hover_w
 
 
 class Batteries:

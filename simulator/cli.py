@@ -47,8 +47,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gnss-error", choices=("on", "off", "rtk"), default="on",
                    help="GNSS error: on (about 1 m, the default), off (as --no-gnss-error), rtk (a survey "
                         "receiver with RTK corrections: about 2 cm horizontal, 3 cm vertical)")
-    p.add_argument("--wind", type=float, metavar="M_S", help="steady wind speed (from north)")
-    p.add_argument("--gusts", type=float, metavar="M_S", help="gust standard deviation")
+    p.add_argument("--wind", type=float, metavar="M_S",
+                   help="mean wind speed (default: the scene's wind, or none)")
+    p.add_argument("--wind-from", type=float, metavar="DEG",
+                   help="where the wind blows from, clockwise from north (default: the scene's, or north)")
+    p.add_argument("--gusts", type=float, metavar="M_S",
+                   help="the gusts' standard deviation, horizontal (Dryden turbulence; default: the scene's)")
     p.add_argument("--offboard-loss-timeout", type=float, metavar="S",
                    help="offboard-loss failsafe after this long without setpoints: the default of COM_OF_LOSS_T "
                         "(1 s)")
@@ -77,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfig:
     start = [(0.0, 0.0), (0.0, 10.0)]
-    cam, origin, views, battery, scene = None, PX4_SITL_HOME, 2, BatterySpec(), None
+    cam, origin, views, battery, scene, wind = None, PX4_SITL_HOME, 2, BatterySpec(), None, None
     if args.scene:
         from protocol.scene import load_scene
         scenes = [load_scene(path) for path in args.scene]
@@ -86,6 +90,7 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
         scene = None if args.no_capture_images else scenes[0]
         if scenes[0].battery is not None:
             battery = replace(battery, endurance_s=scenes[0].battery.endurance_s)
+        wind = scenes[0].wind
     if args.battery_endurance is not None:
         if args.battery_endurance <= 0:
             raise ConfigError(f"--battery-endurance {args.battery_endurance:g}: must be positive")
@@ -102,10 +107,13 @@ def sim_config(args: argparse.Namespace, signing_key_file: str = "") -> SimConfi
         rtk = NoiseSettings.rtk()
         noise = replace(noise, **{k: getattr(rtk, k) for k in ("gnss_white_m", "gnss_bias_m", "gnss_bias_time_s",
                                                                "gnss_vertical_factor")})
-    if args.wind is not None:
-        noise = replace(noise, wind_mean_m_s=args.wind)
-    if args.gusts is not None:
-        noise = replace(noise, wind_gust_m_s=args.gusts)
+    if wind is not None and args.noise == "default":
+        noise = replace(noise, wind_mean_m_s=wind.speed_m_s, wind_direction_deg=wind.from_deg,
+                        wind_gust_m_s=wind.gust_m_s)
+    for value, name in ((args.wind, "wind_mean_m_s"), (args.wind_from, "wind_direction_deg"),
+                        (args.gusts, "wind_gust_m_s")):
+        if value is not None:
+            noise = replace(noise, **{name: value})
     cfg = SimConfig(start_ne=tuple(start[:n]), speed=args.speed, lockstep=args.lockstep,
                     port_offset=args.port_offset, gcs_link=not args.no_gcs_link, seed=args.seed, noise=noise,
                     camera_rate_hz=args.camera_rate, out_dir=args.out, origin=origin,

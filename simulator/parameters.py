@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav
 
+from protocol import px4
+
 REAL32, INT32 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32
 
 # offboard-loss and geofence actions, PX4's numbering (COM_OBL_RC_ACT, GF_ACTION)
@@ -43,7 +45,12 @@ SPECS = (
     ParamSpec("MPC_Z_VEL_MAX_UP", REAL32, 3.0, 0.5, 8.0, "m/s", "largest climb rate commanded"),
     ParamSpec("MPC_Z_VEL_MAX_DN", REAL32, 1.5, 0.5, 4.0, "m/s", "largest descent rate commanded"),
     ParamSpec("MPC_TKO_SPEED", REAL32, 3.0, 1.0, 5.0, "m/s", "climb rate of a takeoff"),
-    ParamSpec("MPC_LAND_SPEED", REAL32, 1.0, 0.6, 4.0, "m/s", "descent rate of a landing"),
+    ParamSpec("MPC_LAND_SPEED", REAL32, px4.MPC_LAND_SPEED, 0.6, 4.0, "m/s", "descent rate of a landing's last metres"),
+    ParamSpec("MPC_Z_V_AUTO_DN", REAL32, px4.MPC_Z_V_AUTO_DN, 0.5, 4.0, "m/s", "descent rate of a landing, higher up"),
+    ParamSpec("MPC_LAND_ALT1", REAL32, px4.MPC_LAND_ALT1, 0.0, 122.0, "m",
+              "a landing slows from MPC_Z_V_AUTO_DN below this height"),
+    ParamSpec("MPC_LAND_ALT2", REAL32, px4.MPC_LAND_ALT2, 0.0, 122.0, "m",
+              "... to MPC_LAND_SPEED at this height and below"),
     ParamSpec("MPC_XY_CRUISE", REAL32, 5.0, 3.0, 20.0, "m/s", "horizontal speed of a return"),
     ParamSpec("MPC_YAWRAUTO_MAX", REAL32, 45.0, 5.0, 360.0, "deg/s", "largest yaw rate"),
     ParamSpec("RTL_RETURN_ALT", REAL32, 30.0, 0.0, 150.0, "m", "a return climbs to at least this above home"),

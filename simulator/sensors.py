@@ -4,7 +4,7 @@
 - :class:`NavigationNoise`: what an autopilot's EKF reports: position (GNSS-like
   white noise plus a drifting bias, about 1 m), velocity, attitude (white noise plus
   a slow bias: 0.1 deg roll and pitch, 0.5 deg yaw).
-- :class:`Wind`: steady wind plus gusts.
+- :class:`Wind`: steady wind plus gusts (:class:`DrydenGusts`).
 - :func:`uwb_ranges`: the range between every pair of UAVs with white noise.
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ class NoiseSettings:
     wind_mean_m_s: float = 0.0
     wind_direction_deg: float = 0.0
     wind_gust_m_s: float = 0.0
-    wind_gust_time_s: float = 5.0
+    wind_height_m: float = 30.0         # the height the gusts' scales are taken at (Dryden)
 
     @classmethod
     def rtk(cls) -> "NoiseSettings":
@@ -41,8 +41,9 @@ class NoiseSettings:
 
     @classmethod
     def off(cls) -> "NoiseSettings":
+        kept = ("gnss_vertical_factor", "wind_height_m")
         return cls(**{name: 0.0 for name in cls.__dataclass_fields__ if not name.endswith("time_s")
-                      and name != "gnss_vertical_factor"})
+                      and name not in kept})
 
 
 class GaussMarkov:
@@ -87,15 +88,70 @@ class NavigationNoise:
 
 
 class Wind:
-    """Steady wind from ``wind_direction_deg`` plus first-order gusts, per vehicle."""
+    """The mean wind, blowing from ``wind_direction_deg``, plus each vehicle's gusts."""
 
     def __init__(self, n: int, cfg: NoiseSettings, rng: np.random.Generator) -> None:
         d = math.radians(cfg.wind_direction_deg)
         self.mean = -cfg.wind_mean_m_s * np.array([math.cos(d), math.sin(d), 0.0])   # blowing from d
-        self.gust = GaussMarkov(rng, (n, 3), np.array([1, 1, 0.3]) * cfg.wind_gust_m_s, cfg.wind_gust_time_s)
+        self.gust = DrydenGusts(rng, n, cfg.wind_gust_m_s, cfg.wind_height_m, max(cfg.wind_mean_m_s, MIN_ADVECTION_M_S))
 
     def step(self, dt: float) -> np.ndarray:
         return self.mean + self.gust.step(dt)
+
+
+MIN_ADVECTION_M_S = 2.0          # the turbulence is carried past a hovering vehicle at the mean wind, at least this
+
+
+class DrydenGusts:
+    """The Dryden turbulence model (MIL-F-8785C, low altitude) per vehicle: the
+    longitudinal (north), lateral (east) and vertical gust velocities as white noise
+    through the model's shaping filters, first order for the longitudinal and
+    (1 + sqrt(3) T s) / (1 + T s)^2 for the others, with T = L / V. The scales L follow
+    the height; the turbulence is carried past the vehicle at V (Taylor's frozen field).
+    ``sigma_m_s`` is the horizontal gusts' standard deviation; the vertical one is smaller
+    by the model's ratio at that height. Each filter is discretised exactly for the step."""
+
+    def __init__(self, rng: np.random.Generator, n: int, sigma_m_s: float, height_m: float, speed_m_s: float) -> None:
+        h_ft = max(height_m, 3.0) / 0.3048
+        ratio = 0.177 + 0.000823 * h_ft
+        self.length_m = np.array([h_ft / ratio ** 1.2, h_ft / ratio ** 1.2, h_ft]) * 0.3048      # L_u, L_v, L_w
+        self.sigma = sigma_m_s * np.array([1.0, 1.0, ratio ** 0.4])
+        self.rng, self.speed, self.n = rng, speed_m_s, n
+        self.state = np.zeros((n, 3, 2))                    # per axis: the filter's two states
+        self.state[:, :, 0] = rng.standard_normal((n, 3))    # a first state drawn from its spread
+        self._step_for: dict[float, tuple] = {}
+        self.value = np.zeros((n, 3))
+
+    def _discrete(self, dt: float) -> tuple:
+        """Per axis: the transition (2x2), the noise's square root (2x2) and the output row,
+        scaled so that the output's stationary standard deviation is the axis' sigma."""
+        from scipy.linalg import expm, solve_discrete_lyapunov
+        out = []
+        for axis in range(3):
+            tau = self.length_m[axis] / self.speed
+            a = np.array([[-1.0 / tau, 0.0], [1.0 / tau, -1.0 / tau]])        # a' = (w - a)/T, b' = (a - b)/T
+            b = np.array([1.0 / tau, 0.0])
+            big = expm(np.block([[-a, np.outer(b, b)], [np.zeros((2, 2)), a.T]]) * dt)   # Van Loan
+            phi = big[2:, 2:].T
+            q = phi @ big[:2, 2:]
+            c = np.array([1.0, 0.0]) if axis == 0 else np.array([math.sqrt(3.0), 1.0 - math.sqrt(3.0)])
+            p = solve_discrete_lyapunov(phi, q)
+            c = c * self.sigma[axis] / max(math.sqrt(float(c @ p @ c)), 1e-12)
+            ell = np.linalg.cholesky(q + 1e-15 * np.eye(2))
+            out.append((phi, ell, c, math.sqrt(max(float(p[0, 0]), 1e-30))))
+        return tuple(out)
+
+    def step(self, dt: float) -> np.ndarray:
+        if dt not in self._step_for:
+            self._step_for[dt] = self._discrete(dt)
+            first = self._step_for[dt]
+            self.state[:, :, 0] *= np.array([f[3] for f in first])      # the first draw, at its spread
+        noise = self.rng.standard_normal((self.n, 3))
+        for axis, (phi, ell, c, _) in enumerate(self._step_for[dt]):
+            x = self.state[:, axis] @ phi.T + np.outer(noise[:, axis], ell[:, 0])
+            self.state[:, axis] = x
+            self.value[:, axis] = x @ c
+        return self.value
 
 
 def uwb_ranges(pos: np.ndarray, sigma_m: float, rng: np.random.Generator) -> list[tuple[int, int, float]]:

@@ -6,7 +6,9 @@ from test_parameters import Link, _from_gcs
 
 from protocol import px4
 from simulator.autopilot import Autopilot, AutopilotSettings, Setpoint, VehicleView
+from protocol import power_model
 from simulator.battery import Batteries, BatterySpec, hover_power_w
+from simulator.battery import power_model as simulated_power_model
 from simulator.quadrotor import QuadParams, QuadState, Quadrotors
 
 pytestmark = pytest.mark.unit
@@ -32,6 +34,40 @@ def test_a_hover_drains_the_pack_in_the_scenes_endurance_and_climbs_and_wind_cos
     assert _fly((0, 0, -2.0), 10.0) > 1.15 * _fly((0, 0, 0), 10.0), "climbing lifts the vehicle's weight"
     assert _fly((0, 0, 0), 30.0, wind=(8.0, 0, 0)) > hover, "holding against wind"
     assert 150.0 < hover_power_w(QuadParams(), BatterySpec()) < 300.0, "a 1.5 kg quadrotor's hover"
+
+
+@pytest.mark.parametrize("velocity, wind", [
+    ((0, 0, 0), (0, 0, 0)),                  # hover
+    ((5.0, 0, 0), (0, 0, 0)),                # cruise
+    ((-5.0, 0, 0), (6.0, 0, 0)),             # cruise into 6 m/s of wind
+    ((0, 4.0, 0), (-8.0, 0, 0)),             # across 8 m/s of wind
+    ((0, 0, -3.0), (0, 0, 0)),               # climb at MPC_TKO_SPEED
+    ((0, 0, 1.5), (0, 4.0, 0)),              # descent in wind
+])
+def test_the_planners_power_model_predicts_the_simulators_drain(velocity, wind):
+    model = power_model.PowerModel()
+    used = _fly(velocity, 20.0, wind=wind) - _fly(velocity, 10.0, wind=wind)         # steady: the last 10 s
+    air = np.subtract(velocity, wind)
+    predicted = float(model.electrical_w(air)) * 10.0 / (hover_power_w(QuadParams(), BatterySpec()) * 600.0)
+    assert used == pytest.approx(predicted, rel=0.02)
+
+
+def test_the_power_models_defaults_are_the_simulated_airframes():
+    sim = simulated_power_model(QuadParams(), BatterySpec())
+    for name, value in sim.to_doc().items():
+        assert getattr(power_model.PowerModel(), name) == pytest.approx(value, rel=1e-6), name
+
+
+def test_a_fit_to_a_logged_flight_recovers_the_power_it_draws():
+    rng = np.random.default_rng(3)
+    truth = power_model.PowerModel(mass_kg=2.1, rotor_w_per_n1p5=3.1, drag_linear_n_s_m=0.25, avionics_w=11.0)
+    air = np.column_stack([rng.uniform(-9, 9, 400), rng.uniform(-9, 9, 400), rng.uniform(-3, 1.5, 400)])
+    logged = truth.electrical_w(air) * (1 + 0.02 * rng.standard_normal(400))
+    found = power_model.fit(air, logged, mass_kg=2.1)
+    check = np.array([[0, 0, 0], [6, 0, 0], [0, 0, -2.5], [3, -7, 0.5]], float)
+    assert found.electrical_w(check) == pytest.approx(truth.electrical_w(check), rel=0.02)
+    with pytest.raises(ValueError, match="need"):
+        power_model.fit(air[:, :2], logged, mass_kg=2.1)
 
 
 def test_a_swap_is_a_full_pack_and_the_voltage_sags_under_load():

@@ -282,6 +282,34 @@ def test_a_leader_whose_battery_only_just_lasts_the_way_home_takes_the_team_home
     assert d.phase != "returning" and not ex.battery_short
 
 
+def test_with_the_plans_battery_a_leader_goes_home_by_energy_down_to_the_reserve():
+    from protocol.flight_energy import HOME_ENERGY_FACTOR, HOME_MARGIN_PCT
+    from protocol.messages import EventKind
+    from protocol.scene import Wind
+    plan = make_plan(load_scene(DATA / "one_building_sorties.yaml"))
+
+    def leader_with(pct, wind=None):
+        p = replace(plan, wind=wind)
+        ex = MissionExecutor("leader", p, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth", p.transition))
+        ex.phase, ex.ready_since, ex.takeoff_step = "transit", 0.0, -1
+        fol = UavState(uav_id=2, t_s=10.0, north_m=40.0, east_m=6.0, down_m=-30.0, vn_m_s=0.0, ve_m_s=0.0,
+                       vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0, localization="gnss")
+        ob = Observation(10.0, np.array([40.0, 0, 0, 0, 0, 0]), -30.0, 0.0, True, True, True, above_home_m=30.0,
+                         follower_states={2: fol}, battery_pct=pct, battery_left_s=10_000.0)
+        return ex, ob, ex.decide(ob)
+    ex, ob, _ = leader_with(90.0)
+    need = ex.home_need_pct(ob)
+    assert 15.0 < need < 40.0, "40 m home and 30 m down on a 2-minute pack"
+    go = 20.0 + HOME_ENERGY_FACTOR * need + HOME_MARGIN_PCT
+    ex, _, d = leader_with(go - 1.0)
+    assert d.phase == "returning" and any("above the 20 % reserve" in text for kind, _, text in d.events
+                                          if kind == EventKind.BATTERY_LOW)
+    ex, _, d = leader_with(go + 1.0)
+    assert d.phase != "returning", "the autopilot's time left to an empty pack does not count"
+    windy, ob, _ = leader_with(90.0, Wind(8.0, 180.0))              # home is south: into the wind
+    assert windy.home_need_pct(ob) > 1.05 * need
+
+
 def test_a_leg_starts_once_the_team_has_climbed_and_ends_at_the_capture_altitude():
     from dataclasses import replace
     ex = MissionExecutor("leader", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",

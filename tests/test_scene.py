@@ -30,6 +30,12 @@ def scene(**changes):
     ({"start": [[40, 30], [0, 0]]}, "start[0]: [40.0, 30.0] lies inside cuboids[0]"),
     ({"cuboids": [{"center": [0, 0], "size": [1, 1], "height_m": 1, "roof": 2}]}, "cuboids[0].roof: unknown key"),
     ({"min_resolution_px_per_m": float("nan")}, "min_resolution_px_per_m"),
+    ({"wind": {"from_deg": 10}}, "wind.speed_m_s: missing"),
+    ({"wind": {"speed_m_s": 60}}, "wind.speed_m_s: 60 is above 40"),
+    ({"wind": {"speed_m_s": 6, "gusts": 2}}, "wind.gusts: unknown key"),
+    ({"battery": {"endurance_s": 600, "power": {"mass_kg": 0}}}, "battery.power.mass_kg: must be positive"),
+    ({"battery": {"endurance_s": 600, "power": {"drive_efficiency": 1.5}}}, "battery.power.drive_efficiency"),
+    ({"battery": {"endurance_s": 600, "power": {"props": 4}}}, "battery.power.props: unknown key"),
 ])
 def test_scene_errors_name_the_key(change, needle):
     with pytest.raises(SceneError) as err:
@@ -48,6 +54,17 @@ def test_the_new_keys_read_with_their_defaults():
     assert s.views == 3 and s.teams == 2 and s.origin.alt_amsl_m == 488.0
     assert s.battery.reserve == 0.2 and s.battery.swap_s == 60.0
     assert len(s.polygons[0].points) == 6, "a closed ring's repeated first point is dropped"
+
+
+def test_wind_and_a_vehicles_power_read_and_the_plan_carries_them():
+    from ground_station.planning.planner import make_plan
+    from protocol.plan import parse_plan
+    s = scene(wind={"speed_m_s": 6.0, "from_deg": 270.0, "gust_m_s": 2.0},
+              battery={"endurance_s": 900, "power": {"mass_kg": 2.2, "avionics_w": 12}})
+    assert s.wind.velocity_ned_m_s == pytest.approx([0.0, 6.0, 0.0]), "from the west: blowing east"
+    assert s.battery.power.mass_kg == 2.2 and s.battery.power.drag_linear_n_s_m == 0.15
+    again = parse_plan(json.loads(make_plan(s).to_json()))
+    assert again.wind == s.wind and again.battery == s.battery
 
 
 def test_a_geojson_scene_resolves_its_path_and_needs_an_origin(tmp_path):

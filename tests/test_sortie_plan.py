@@ -16,14 +16,15 @@ from protocol.scene import Battery, load_scene
 
 pytestmark = pytest.mark.unit
 
-MODEL = sp.SortieModel(takeoff_s=20.0, landing_s=30.0, capture_s=3.0, budget_s=200.0, swap_s=60.0)
+MODEL = sp.SortieModel(takeoff_s=20.0, landing_s=30.0, capture_s=3.0, swap_s=60.0, budget_j=150.0, capture_j=3.0)
+BUDGET_S = 200.0             # at 1 W: the energy is the time less the take-off and landing
 
 
-def _times(n: int, seed: int = 3) -> np.ndarray:
-    """Leg times between random points, node 0 the start."""
+def _times(n: int, seed: int = 3) -> sp.LegCosts:
+    """Leg times between random points, node 0 the start; their energy at 1 W."""
     pts = np.random.default_rng(seed).uniform(-150, 150, (n + 1, 2))
     pts[0] = 0.0
-    return np.linalg.norm(pts[:, None] - pts[None], axis=-1) / 4.5
+    return sp.LegCosts.of_times(np.linalg.norm(pts[:, None] - pts[None], axis=-1) / 4.5)
 
 
 def _every_cut(order, times, model) -> float:
@@ -32,7 +33,7 @@ def _every_cut(order, times, model) -> float:
     for k in range(len(order)):
         for cuts in itertools.combinations(range(1, len(order)), k):
             parts = np.split(np.array(order), cuts)
-            if all(sp.sortie_time_s(times, p, model) <= model.budget_s for p in parts):
+            if all(sp.sortie_energy_j(times, p, model) <= model.budget_j for p in parts):
                 best = min(best, sp.total_s(parts, times, model))
     return best
 
@@ -41,9 +42,9 @@ def test_the_cut_of_a_tour_is_the_best_of_every_cut_and_each_sortie_fits():
     times, order = _times(9), list(range(9))
     cut = sp.split(order, times, MODEL)
     assert cut.total_s == pytest.approx(_every_cut(order, times, MODEL), abs=1e-3)
-    assert [c for s in cut.sorties for c in s] == order and max(cut.times_s) <= MODEL.budget_s
+    assert [c for s in cut.sorties for c in s] == order and max(cut.times_s) <= BUDGET_S
     greedy = sp.greedy_split(order, times, MODEL)
-    assert greedy.total_s >= cut.total_s - 1e-9 and max(greedy.times_s) <= MODEL.budget_s
+    assert greedy.total_s >= cut.total_s - 1e-9 and max(greedy.times_s) <= BUDGET_S
 
 
 def test_the_routing_search_never_does_worse_than_the_cut():
@@ -51,24 +52,23 @@ def test_the_routing_search_never_does_worse_than_the_cut():
     order = list(range(40))
     cut = sp.split(order, times, MODEL)
     best = sp.plan_sorties(order, times, MODEL, time_budget_s=0.5)
-    assert best.total_s <= cut.total_s + 1e-9 and max(best.times_s) <= MODEL.budget_s
+    assert best.total_s <= cut.total_s + 1e-9 and max(best.times_s) <= BUDGET_S
     assert sorted(c for s in best.sorties for c in s) == order, "every constellation in one sortie, once"
 
 
 def test_a_constellation_beyond_one_battery_is_named():
-    times = _times(5)
-    times[0, 3] = times[3, 0] = 90.0                  # 20 + 30 + 3 + 2 x 90 s > 200 s
-    with pytest.raises(PlanningError, match=r"constellations 2 \(233 s\)"):
-        sp.check_reachable([times], MODEL, [0, 1, 2, 3, 4])
+    legs = _times(5)
+    legs.energy_j[0, 3] = legs.energy_j[3, 0] = 90.0        # 3 + 2 x 90 > 150
+    with pytest.raises(PlanningError, match=r"constellations 2 \(122 %\) of the pack less its reserve"):
+        sp.check_reachable([legs], MODEL, [0, 1, 2, 3, 4])
 
 
 def test_a_plan_with_a_battery_carries_its_sorties_and_reads_back():
     plan = make_plan(load_scene(DATA / "one_building_sorties.yaml"))
     team = plan.teams[0]
-    assert plan.version == 2 and len(team.sorties) == 2 and plan.battery.endurance_s == 150
+    assert plan.version == 2 and len(team.sorties) == 2 and plan.battery.endurance_s == 120
     assert tuple(c for s in team.sorties for c in s) == team.order
-    budget = plan.battery.endurance_s * (1 - plan.battery.reserve)
-    assert len(team.sortie_times_s) == 2 and max(team.sortie_times_s) <= budget
+    assert len(team.sortie_times_s) == 2 and max(team.sortie_energy_pct) <= 100 * (1 - plan.battery.reserve)
     again = parse_plan(json.loads(plan.to_json()))
     assert again.teams[0].sorties == team.sorties and again.battery == plan.battery
     firsts = {s[0] for s in team.sorties}
@@ -85,7 +85,7 @@ def test_sorties_that_do_not_make_the_order_are_refused_by_name():
 
 def test_two_teams_with_a_battery_fly_sorties_and_stay_apart():
     scene = load_scene("scenes/two_teams.yaml")
-    plan = make_plan(replace(scene, battery=Battery(200.0, 0.2, 30.0)), time_budget_s=0.5)
+    plan = make_plan(replace(scene, battery=Battery(160.0, 0.2, 30.0)), time_budget_s=0.5)
     assert all(t.sorties and tuple(c for s in t.sorties for c in s) == t.order for t in plan.teams)
     assert any(len(t.sorties) > 1 for t in plan.teams)
     from ground_station.planning.team_timeline import home_leg, team_legs, track_of

@@ -18,7 +18,7 @@ from test_faults import rows
 
 pytestmark = pytest.mark.mission
 
-SORTIES = str(DATA / "one_building_sorties.yaml")     # endurance 150 s: two sorties
+SORTIES = str(DATA / "one_building_sorties.yaml")     # endurance 120 s: two sorties
 ONE = str(DATA / "one_building.yaml")
 
 
@@ -140,3 +140,57 @@ def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(
     summary, _ = summarize(stack.out_dir, gnss_error=False)
     assert [f["captures"] for f in summary["flights"]] == [sorted(held, key=plan.order.index)], "landed once"
     assert min(summary["battery_min_pct"].values()) > 7.0, "home before the autopilot's critical level"
+
+
+WINDY = DATA / "far_building_wind.yaml"      # 280 m out into 8 m/s of wind, a 310 s pack
+
+
+def _priced_in_the_wind(plan_by_time, scene) -> list[float]:
+    """The time-based plan's sorties priced by the energy model in the scene's wind (% of a pack)."""
+    import numpy as np
+    from ground_station.planning import planner
+    from ground_station.planning import sorties as sp
+    starts, consts = [np.asarray(scene.start, float)], list(plan_by_time.constellations)
+    poses = np.array([[q.ne for q in c.poses] for c in consts])
+    yaws = np.radians([[q.yaw_deg for q in c.poses] for c in consts])
+    times = planner._leg_times(starts, poses, yaws, plan_by_time.transition)
+    (legs,), model = planner.sortie_costs(scene, starts, consts, times, True)
+    return [100 * sp.sortie_energy_j(legs, s, model) / model.pack_j for s in plan_by_time.teams[0].sorties]
+
+
+@pytest.mark.timeout(330)
+def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_planned(tmp_path):
+    """The plan by time flies the building in one sortie that, priced in the wind, lands
+    below the 20 % reserve; the plan by energy cuts two, and both are flown as planned
+    (no early return), each within 10 % of its predicted energy, every pack above the reserve."""
+    import json
+    import subprocess
+    import numpy as np
+    from conftest import exe
+    scene = load_scene(WINDY)
+    by_time = make_plan(scene, sortie_energy_model=False)
+    assert len(by_time.teams[0].sorties) == 1 and max(_priced_in_the_wind(by_time, scene)) > 80.0
+    plan = make_plan(scene)
+    team = plan.teams[0]
+    assert len(team.sorties) == 2 and max(team.sortie_energy_pct) < 80.0
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", str(WINDY), "--out", str(run), "--lockstep", "--gnss-error", "off",
+                        "--capture-images", "off", "--fleet", f"wind{time.monotonic_ns() % 100000}",
+                        "--timeout", "290"],
+                       capture_output=True, text=True, timeout=320, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["battery_above_reserve"], summary["battery_min_pct"]
+    flights = summary["flights"]
+    assert [sorted(f["captures"]) for f in flights] == [sorted(s) for s in team.sorties], "flown as planned"
+    battery = np.genfromtxt(run / "battery.csv", delimiter=",", names=True)
+    for f, planned in zip(flights, team.sortie_energy_pct):
+        used = []
+        for u in team.uavs:
+            sel = battery["uav"] == u
+            at = lambda t: np.interp(t, battery["t_s"][sel], battery["remaining_pct"][sel])
+            used.append(at(f["takeoff_s"]) - at(f["landing_s"]))
+        assert planned == pytest.approx(max(used), rel=0.10), f"sortie {f['flight']}"
+    caps = rows(run / "captures.csv")
+    for uav in ("1", "2"):
+        assert sorted(int(c["constellation"]) for c in caps if c["uav"] == uav) == sorted(plan.order)

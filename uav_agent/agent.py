@@ -312,7 +312,8 @@ class Agent:
         above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
         vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
                                above_home_m, self.frame.home_ned_m[:2], c.battery_low,
-                               c.battery_critical and c.mode in (px4.RTL, px4.LAND), c.battery_left_s)
+                               c.battery_critical and c.mode in (px4.RTL, px4.LAND), c.battery_left_s,
+                               c.battery_pct)
         leader = self.peers[self.peer_ids[0]]
         bias = None
         if isinstance(self.localizer, FollowerLocalizer):

@@ -34,6 +34,7 @@ class VehicleFlags:
     battery_low: bool = False            # the autopilot's battery warning
     battery_failsafe: bool = False       # critical: the autopilot's own failsafe flies it home or down
     battery_left_s: float = -1.0         # flight time left at the present power (-1: unknown)
+    battery_pct: float = -1.0            # the pack's charge (-1: unknown)
 
 
 @dataclass(frozen=True)
@@ -109,6 +110,7 @@ class ControlStep:
                          commands=list(peer.commands), above_home_m=vehicle.above_home_m,
                          home_ne=vehicle.home_ne, battery_low=vehicle.battery_low,
                          battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s,
+                         battery_pct=vehicle.battery_pct,
                          height_bias_m=peer.height_bias_m,
                          fix_fresh=meas.localization != Localization.RELATIVE_DEGRADED)
         d = executor.decide(ob)

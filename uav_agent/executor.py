@@ -21,6 +21,7 @@ import numpy as np
 
 from protocol.config import MissionSettings, Settings
 from protocol.errors import PlanError
+from protocol.flight_energy import HOME_ENERGY_FACTOR, HOME_MARGIN_PCT, Conditions
 from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajectory, UavState
 from protocol.plan import DESCENT_RADIUS_M, DESCENT_RUN, Plan, TransitionLimits
 from protocol.transition import Transition, wrap_rad
@@ -91,6 +92,7 @@ class Observation:
     battery_low: bool = False                                # the autopilot's battery warning
     battery_failsafe: bool = False                           # critical: the autopilot flies it home or down
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
+    battery_pct: float = -1.0                                # the pack's charge (BATTERY_STATUS; -1: unknown)
     height_bias_m: float | None = None                       # follower: its altitude's bias against its leader's
     fix_fresh: bool = True                                   # follower: not on a degraded relative estimate
 
@@ -303,7 +305,15 @@ class MissionExecutor:
         """The height the phase flies at, before the step's commands."""
         if self.phase in (Phase.TRANSIT, Phase.HOLDING, Phase.CAPTURING, Phase.PAUSED):
             return -self._altitude_for(ob)
+        if self.phase == Phase.RETURNING:
+            return -self.home_altitude_m
         return -(self.takeoff_altitude_m if self.phase == Phase.TAKEOFF else self.altitude_m)
+
+    @property
+    def home_altitude_m(self) -> float:
+        """The way home's: the planned one of the leg it is on and of the one before (it
+        may have left from either's constellation)."""
+        return max(self.plan.home_altitude_m(self.steps[i].id) for i in (self.step - 1, self.step) if i >= 0)
 
     # ------------------------------------------------------------ the phases' handlers
     def _on_the_ground(self, ob: Observation, d: Decision) -> None:
@@ -371,10 +381,34 @@ class MissionExecutor:
         return dist / lim.speed_m_s + lim.speed_m_s / lim.accel_m_s2 + ob.above_home_m / LANDING_SPEED_M_S \
             + LANDING_SETTLE_S
 
+    def home_need_pct(self, ob: Observation) -> float:
+        """The share of a full pack (%) the way home and the landing take from here, by
+        the plan's power model in its wind (protocol.flight_energy): as the planner counts."""
+        b, lim = self.plan.battery, self.cfg.transition
+        conditions = Conditions.of(b, self.plan.wind)
+        to_home = self.home_ne - ob.state[[0, 3]]
+        fly_s = float(np.linalg.norm(to_home)) / lim.speed_m_s + lim.speed_m_s / lim.accel_m_s2
+        _, joules = conditions.way_home(to_home[None], fly_s, np.array([ob.above_home_m]), self.home_altitude_m)
+        return 100.0 * (joules + LANDING_SETTLE_S * conditions.hover_w()) / b.capacity_j
+
     def _battery_short(self, ob: Observation) -> bool:
-        """Its battery, at the power drawn now, lasts little more than the way home: go now."""
-        return ob.in_air and ob.battery_left_s > 0 and self.phase.flying_mission and \
-            ob.battery_left_s < HOME_FACTOR * self.home_need_s(ob) + HOME_MARGIN_S
+        """Its battery lasts little more than the way home: go now. With the plan's battery,
+        by energy, down to the reserve; without, by the autopilot's time left at the power drawn now."""
+        if not (ob.in_air and self.phase.flying_mission):
+            return False
+        if self.plan.battery is not None and ob.battery_pct >= 0:
+            return ob.battery_pct < self._reserve_pct + HOME_ENERGY_FACTOR * self.home_need_pct(ob) + HOME_MARGIN_PCT
+        return 0 < ob.battery_left_s < HOME_FACTOR * self.home_need_s(ob) + HOME_MARGIN_S
+
+    def _short_why(self, ob: Observation) -> str:
+        if self.plan.battery is not None and ob.battery_pct >= 0:
+            return (f"its own battery: {ob.battery_pct:.0f} % left, {self.home_need_pct(ob):.0f} % to get home above "
+                    f"the {self._reserve_pct:.0f} % reserve")
+        return f"its own battery: {ob.battery_left_s:.0f} s left, {self.home_need_s(ob):.0f} s to get home"
+
+    @property
+    def _reserve_pct(self) -> float:
+        return 100.0 * self.plan.battery.reserve
 
     def _go_home(self, d: Decision, reason: str) -> None:
         """End the sortie: the team flies home (the leader plans the leg, followers follow it)."""
@@ -616,7 +650,7 @@ class MissionExecutor:
                if f is not None and (f.battery_low or f.phase == Phase.FAILSAFE)]
         if (ob.battery_low or self.battery_short or low) and self.phase != Phase.CAPTURING:
             why = (f"UAV {low[0]}'s battery low" if low else "its own battery low" if ob.battery_low else
-                   f"its own battery: {ob.battery_left_s:.0f} s left, {self.home_need_s(ob):.0f} s to get home")
+                   self._short_why(ob))
             d.events.append((EventKind.BATTERY_LOW, self._cid(), f"{why}: the team goes home"))
             self._go_home(d, "battery low")
             self._lead_home(ob, d)

@@ -90,16 +90,17 @@ MIN_LEG_OVERLAP = 0.5
 
 
 def _print_sorties(plan) -> None:
-    """Each team's sorties: time and margin against the battery less its reserve."""
+    """Each team's sorties: time, energy and margin against the battery less its reserve."""
     b = plan.battery
-    budget = b.endurance_s * (1.0 - b.reserve)
-    print(f"  battery: {b.endurance_s:.0f} s hover, {b.reserve:.0%} reserve ({budget:.0f} s a sortie), "
-          f"{b.swap_s:.0f} s a swap")
+    wind = f", wind {plan.wind.speed_m_s:g} m/s from {plan.wind.from_deg:.0f} deg" if plan.wind else ""
+    print(f"  battery: {b.endurance_s:.0f} s hover ({b.capacity_j / 3600:.0f} Wh), {b.reserve:.0%} reserve, "
+          f"{b.swap_s:.0f} s a swap{wind}")
     for t in plan.teams:
         who = f"team {t.id}: " if len(plan.teams) > 1 else ""
         for i, (sortie, ts) in enumerate(zip(t.sorties, t.sortie_times_s)):
-            print(f"  {who}sortie {i + 1}: {len(sortie)} constellation{'s' * (len(sortie) != 1)}, {ts:.0f} s, "
-                  f"margin {budget - ts:.0f} s")
+            pct = t.sortie_energy_pct[i] if i < len(t.sortie_energy_pct) else None
+            energy = f", {pct:.0f} % of the pack, lands with {100 - pct:.0f} %" if pct is not None else ""
+            print(f"  {who}sortie {i + 1}: {len(sortie)} constellation{'s' * (len(sortie) != 1)}, {ts:.0f} s{energy}")
         print(f"  {who}{len(t.sorties)} sorties, {(t.cost_s or 0.0) / 60:.1f} min with the swaps")
 
 

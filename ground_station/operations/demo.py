@@ -278,11 +278,14 @@ def report(out: Path, plan, wall_s: float, args) -> int:
         ok = ok and summary["teams_apart"]
     if plan.battery is not None:
         planned = {(t.id, i): ts for t in plan.teams for i, ts in enumerate(t.sortie_times_s)}
+        energy = {(t.id, i): e for t in plan.teams for i, e in enumerate(t.sortie_energy_pct)}
         for f in summary.get("flights", []):
-            plan_s = planned.get((plan.teams[f["team"]].id, f["flight"] - 1))
+            key = (plan.teams[f["team"]].id, f["flight"] - 1)
+            plan_s, plan_pct = planned.get(key), energy.get(key)
             print(f"  {'team %d ' % f['team'] if len(plan.teams) > 1 else ''}sortie {f['flight']}: {f['time_s']:.0f} s"
                   + (f" (planned {plan_s:.0f} s)" if plan_s else "") + f", {len(f['captures'])} captures, battery "
-                  f"at landing {f['battery_at_landing_pct']} %")
+                  f"at landing {f['battery_at_landing_pct']} %"
+                  + (f" (planned {100 - plan_pct:.0f} %)" if plan_pct is not None else ""))
         lowest = min((v for v in summary["battery_min_pct"].values() if v is not None), default=None)
         print(f"  lowest battery {lowest} % (reserve {summary['battery_reserve_pct']:g} %)"
               + ("" if summary["battery_above_reserve"] else ": BELOW THE RESERVE"))

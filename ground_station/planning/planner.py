@@ -14,6 +14,7 @@ from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DESCENT_RADIUS_M, DESC
 from protocol.geodesy import to_geodetic
 from protocol.scene import Origin, Scene, building_outlines
 
+from . import sortie_energy
 from . import sorties as sortie_plan
 from . import team_routes, team_timeline, tour
 from .constellation import Limits, plan_constellations_3d
@@ -27,6 +28,7 @@ MAX_SEGMENTS = 50_000         # more wall segments: refused before any work (mc-
 MAX_EXTENT_M = 5000.0          # a larger scene is refused before any work (a typo, or a city at once)
 LEG_OVERLAP_WANTED = 0.7       # a leg's planned downward overlap below this: flown higher, by RAISE_M
 RAISE_M, RAISES = 10.0, 3      # at most RAISES times, up to the flight altitude
+SORTIE_REFITS = 3              # sorties cut again with a smaller budget when their legs climb more
 FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start, and this
 
 
@@ -34,7 +36,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
               transitions: str = DEFAULT_TRANSITIONS, uavs: tuple[int, ...] | None = None,
               limits: TransitionLimits = TransitionLimits(), max_extent_m: float = MAX_EXTENT_M,
               min_team_separation_m: float = DEFAULT_MIN_TEAM_SEPARATION_M, max_segments: int = MAX_SEGMENTS,
-              progress: Progress | None = None) -> Plan:
+              progress: Progress | None = None, sortie_energy_model: bool = True) -> Plan:
     """Plan the constellations of every visible segment (k views each) and each team's
     visiting order.
 
@@ -44,7 +46,8 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     waits before legs keep the teams ``min_team_separation_m`` apart. With the scene's
     ``battery``, each team's order is cut into sorties (:mod:`sorties`). A scene larger
     than ``max_extent_m`` or with more than ``max_segments`` wall segments is refused
-    before any work; ``progress`` hears of each step's advance.
+    before any work; ``progress`` hears of each step's advance. ``sortie_energy_model``
+    False prices sorties by time, as before the energy model (:func:`sortie_energy.by_time`).
     """
     if transitions not in TRANSITION_MODES:
         raise PlanError(f"transitions: {transitions!r} is not one of {', '.join(TRANSITION_MODES)}")
@@ -69,11 +72,10 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
     times = _leg_times(starts, poses, yaws, limits) if timed else []
     if scene.origin is not None:
         consts = [_geodetic(c, scene.origin, scene.flight_altitude_m) for c in consts]
-    lowest = min((p.altitude_m for c in consts for p in c.poses if p.altitude_m is not None), default=None)
-    model = (sortie_plan.SortieModel.of(scene.battery, scene.flight_altitude_m, team_timeline.CAPTURE_S, lowest)
-             if scene.battery is not None else None)
+    costs, model = (sortie_costs(scene, starts, consts, times, sortie_energy_model)
+                    if scene.battery is not None else (None, None))
     if model is not None:
-        sortie_plan.check_reachable(times, model, [c.id for c in consts])
+        sortie_plan.check_reachable(costs, model, [c.id for c in consts])
     if scene.teams == 1:
         report("tour", 0, 1)
         result = (tour.solve(times[0] if smooth else tour.leg_costs(starts[0], poses), tour_method, time_budget_s)
@@ -84,13 +86,15 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
                            round(result.cost, 3), round(result.lower_bound, 3))
         report("tour", 1, 1)
         if model is not None:
-            team, info = _with_sorties(team, times[0], model, time_budget_s, info)
+            team, legs, info = _sorties_and_legs(scene, starts[0], consts, team, costs[0], model, limits,
+                                                 time_budget_s, info, report)
+        else:
+            legs = _leg_checks(scene, starts[0], consts, team, limits, report) if smooth else ()
         teams = (team,)
-        legs = _leg_checks(scene, starts[0], consts, team, limits, report) if smooth else ()
         makespan = None
     else:
         teams, legs, makespan, info = _plan_teams(scene, starts, consts, times, uavs, limits, time_budget_s,
-                                                  min_team_separation_m, model)
+                                                  min_team_separation_m, model, costs)
     first = teams[0]
     leader_pts = np.concatenate([starts[0][:1], poses[list(first.order), 0]])
     draft = Plan(
@@ -99,7 +103,7 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         min_resolution_px_per_m=scene.min_resolution_px_per_m, limits=lim.for_plan(), transitions=transitions,
         transition=limits, legs=legs, cuboids=scene.cuboids, polygons=scene.polygons,
         downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
-        battery=scene.battery, error_budget=scene.error_budget,
+        battery=scene.battery, wind=scene.wind, error_budget=scene.error_budget,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
         cost_m=round(sum(tour.route_length(s, poses, t.order) for s, t in zip(starts, teams)), 3),
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
@@ -115,12 +119,78 @@ def _leg_times(starts: list[np.ndarray], poses: np.ndarray, yaws: np.ndarray, li
     return [first] + [tour.with_start(first, s, poses, np.zeros(k), yaws, *args) for s in starts[1:]]
 
 
-def _with_sorties(team: Team, times: np.ndarray, model, time_budget_s: float,
+def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],
+                  by_energy: bool) -> tuple[list[sortie_plan.LegCosts], sortie_plan.SortieModel]:
+    """Each team's sortie legs in time and energy, and what every sortie costs besides."""
+    alts = np.array([[scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses]
+                     for c in consts], float)
+    if not by_energy:
+        lowest = float(alts.min()) if alts.size and alts.min() < scene.flight_altitude_m else None
+        pairs = [sortie_energy.by_time(t, scene.battery, scene.flight_altitude_m, lowest, team_timeline.CAPTURE_S)
+                 for t in times]
+        return [c for c, _ in pairs], pairs[0][1]
+    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    roofs = Roofs(scene)
+    poses = np.array([[p.ne for p in c.poses] for c in consts])
+    costs = []
+    for start, t in zip(starts, times):
+        home = np.array([sortie_energy.home_altitude_m(roofs, ne, start, scene.flight_altitude_m) for ne in poses])
+        costs.append(sortie_energy.leg_costs(start, poses, alts, home, t, conditions))
+    return costs, sortie_energy.sortie_model(scene.battery, conditions, team_timeline.CAPTURE_S)
+
+
+def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,
+                      costs: sortie_plan.LegCosts, model: sortie_plan.SortieModel, limits: TransitionLimits,
+                      time_budget_s: float, info: PlannerInfo | None = None, report: Progress = lambda *_: None):
+    """The team's sorties and its legs checked. A leg flown higher than its ends (over
+    roofs, or for the downward overlap) climbs more than the sortie's costs counted: each
+    sortie is priced again with its legs' altitudes and, if one no longer fits, cut again
+    with the budget less its excess."""
+    fit = model
+    for _ in range(SORTIE_REFITS):
+        planned, planned_info = _with_sorties(team, costs, fit, time_budget_s, info)
+        legs = _leg_checks(scene, start, consts, planned, limits, report)
+        if not model.priced_climbs:
+            break
+        priced = _priced_with_legs(planned, legs, consts, scene, model)
+        extra_j = max(a - b for a, b in zip(priced.sortie_energy_pct, planned.sortie_energy_pct)) / 100 * model.pack_j
+        planned = priced
+        excess_j = max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
+                       for s, pct in zip(planned.sorties, planned.sortie_energy_pct)) + model.margin_j - model.budget_j
+        if excess_j <= 0:
+            break
+        fit = replace(fit, budget_j=min(fit.budget_j - excess_j, model.budget_j - extra_j))
+    return planned, legs, planned_info
+
+
+def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellation], scene: Scene,
+                      model: sortie_plan.SortieModel) -> Team:
+    """Each sortie's time and energy with the climbs to its legs' cruise altitudes."""
+    by_to = {leg.to: leg for leg in legs}
+    alt = lambda c: max(scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses)
+    climb_w = sortie_energy.Conditions.of(scene.battery, scene.wind).vertical_w(-sortie_energy.CLIMB_M_S)
+    times, shares = [], []
+    for sortie, t_s, pct in zip(team.sorties, team.sortie_times_s, team.sortie_energy_pct):
+        extra_m, before = 0.0, 0.0
+        for cid in sortie:
+            cruise, here = by_to[cid].cruise_altitude_m, alt(consts[cid])
+            if cruise is not None:
+                extra_m += max(cruise - before, 0.0) - max(here - before, 0.0)
+            before = here
+        extra_s = extra_m / sortie_energy.CLIMB_M_S
+        times.append(round(t_s + extra_s, 3))
+        shares.append(round(pct + 100.0 * extra_s * climb_w / model.pack_j, 2))
+    return replace(team, sortie_times_s=tuple(times), sortie_energy_pct=tuple(shares),
+                   cost_s=round(sum(times) + model.swap_s * max(len(times) - 1, 0), 3))
+
+
+def _with_sorties(team: Team, costs: sortie_plan.LegCosts, model, time_budget_s: float,
                   info: PlannerInfo | None = None) -> tuple[Team, PlannerInfo | None]:
     """The team's order cut into sorties (and, by the routing search, reordered)."""
-    s = sortie_plan.plan_sorties(team.order, times, model, time_budget_s)
+    s = sortie_plan.plan_sorties(team.order, costs, model, time_budget_s)
     team = replace(team, order=tuple(c for sortie in s.sorties for c in sortie), sorties=s.sorties,
-                   sortie_times_s=s.times_s, cost_s=s.total_s)
+                   sortie_times_s=s.times_s, cost_s=s.total_s,
+                   sortie_energy_pct=tuple(round(100.0 * e / model.pack_j, 2) for e in s.energies_j))
     if info is not None:
         info = replace(info, tour=f"{info.tour}, sorties by {s.method}", optimal=False,
                        objective="mission time with sorties (s)", objective_value=s.total_s, lower_bound=None)
@@ -129,7 +199,7 @@ def _with_sorties(team: Team, times: np.ndarray, model, time_budget_s: float,
 
 def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],
                 uavs: tuple[int, ...], limits: TransitionLimits, time_budget_s: float, separation_m: float,
-                model=None):
+                model=None, costs=None):
     """Several teams: the split and orders (:mod:`team_routes`), sorties with a battery,
     every leg checked, and the waits that keep the teams apart (:mod:`team_timeline`)."""
     k = scene.views
@@ -138,15 +208,18 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
     teams = [Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order))
              for t, order in enumerate(routes.orders)]
     if model is not None:
-        teams = [_with_sorties(t, times[t.id], model, time_budget_s / len(teams))[0] for t in teams]
+        fitted = [_sorties_and_legs(scene, starts[t.id], consts, t, costs[t.id], model, limits,
+                                    time_budget_s / len(teams)) for t in teams]
+        teams, checked = [f[0] for f in fitted], [f[1] for f in fitted]
+    else:
+        checked = [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, teams)]
     steps = [[consts[i] for i in t.order] for t in teams]
     cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
     waits, tracks = team_timeline.separate(starts, steps, limits, separation_m, sortie_starts=cuts,
                                            ground_s=model.overhead_s + model.swap_s if model else 0.0)
     legs = []
-    for start, team, wait in zip(starts, teams, waits):
-        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3))
-                 for leg in _leg_checks(scene, start, consts, team, limits)]
+    for team_legs, wait in zip(checked, waits):
+        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3)) for leg in team_legs]
     teams = tuple(replace(t, cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3))
                   for t in teams)
     makespan = round(max(t.cost_s for t in teams), 3)
@@ -201,9 +274,13 @@ def _leg_checks(scene: Scene, start: np.ndarray, consts: list[Constellation], te
                 break
             cruise = np.where(low, np.minimum(cruise + RAISE_M, scene.flight_altitude_m), cruise)
             checks = check_legs(*args, cruise, limits, scene.min_baseline_m, redo=low, previous=checks)
+        ne = [np.asarray(start, float)] + [np.array([p.ne for p in c.poses]) for c in steps]
+        home = [sortie_energy.home_altitude_m(roofs, np.concatenate(pair), start, scene.flight_altitude_m)
+                for pair in zip(ne[:-1], ne[1:])]          # the way home from anywhere on the leg
         out += [Leg(c.to_constellation, c.duration_s, c.min_overlap, c.min_separation_m, c.baseline_dip,
-                    cruise_altitude_m=round(float(a), 2), descent_radius_m=round(_descent_radius(roofs, step, a), 2))
-                for c, a, step in zip(checks, cruise, steps)]
+                    cruise_altitude_m=round(float(a), 2), descent_radius_m=round(_descent_radius(roofs, step, a), 2),
+                    home_altitude_m=round(h, 2))
+                for c, a, step, h in zip(checks, cruise, steps, home)]
     return tuple(out)
 
 

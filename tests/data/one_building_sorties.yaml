@@ -9,4 +9,4 @@ start:
   - [0.0, 6.0]
 cuboids:
   - {center: [30.0, 20.0], size: [16.0, 10.0], yaw_deg: 0.0, height_m: 20.0}
-battery: {endurance_s: 150, reserve: 0.2, swap_s: 10}
+battery: {endurance_s: 120, reserve: 0.2, swap_s: 10}
