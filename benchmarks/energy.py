@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from ground_station.planning.planner import make_plan  # noqa: E402
 from protocol.errors import PlanningError  # noqa: E402
+from protocol.plan import load_plan  # noqa: E402
 from protocol.scene import Wind, load_scene  # noqa: E402
 
 SHIPPED = ("scenes/sorties.yaml", "tests/data/one_building_sorties.yaml", "tests/data/far_building_wind.yaml")
@@ -91,11 +92,11 @@ def flown_pct(out: Path, uavs, takeoff_s: float, landing_s: float) -> float:
 
 def run_case(name: str, scene_path: Path, work: Path, seed: int) -> dict:
     scene = load_scene(scene_path)
-    plan = make_plan(scene)
     by_time = make_plan(scene, sortie_energy_model=False)
-    team = plan.teams[0]
     out = work / f"run_{scene_path.stem}"
     run = fly(scene_path, out, seed)
+    plan = load_plan(out / "plan.json")                                # the plan mc-demo flew
+    team = plan.teams[0]
     s = run["summary"]
     rows = []
     for f in s.get("flights", []):
@@ -141,6 +142,7 @@ def main() -> None:
                     print(f"{label}: not planned: {exc}")
                     continue
                 _print(results[-1])
+                sys.stdout.flush()
     _summary(results)
 
 

@@ -44,4 +44,17 @@ def enable_signing(mav, key: bytes, link_id: int = 0) -> None:
     mav.signing.sign_outgoing = True
     mav.signing.allow_unsigned_callback = None
     mav.signing.link_id = link_id
-    mav.signing.timestamp = int((max(time.time(), _EPOCH_2015_S) - _EPOCH_2015_S) * 100_000)
+    mav.signing.timestamp = signing_now()
+    send = mav.send
+
+    def send_on_the_clock(msg, *args, **kwargs):
+        # pymavlink only adds 10 us a message: a long-lived sender would fall behind the
+        # clock, and a receiver that starts later refuses a stream over a minute old
+        mav.signing.timestamp = max(mav.signing.timestamp, signing_now())
+        return send(msg, *args, **kwargs)
+    mav.send = send_on_the_clock
+
+
+def signing_now() -> int:
+    """The signing timestamp of now: 10 us units since 2015-01-01 (MAVLink 2)."""
+    return int((max(time.time(), _EPOCH_2015_S) - _EPOCH_2015_S) * 100_000)

@@ -126,6 +126,7 @@ class Leg:
     cruise_altitude_m: float | None = None   # flown between the two constellations (clears the roofs)
     descent_radius_m: float | None = None    # the descent to the capture altitude begins this close to the pose
     home_altitude_m: float | None = None     # the way home from anywhere on the leg: clears the roofs
+    wait_for: tuple[int, int] | None = None  # the wait is for (this team, to have finished this constellation)
 
 
 @dataclass(frozen=True)
@@ -495,7 +496,15 @@ def _leg(v: Any, key: str) -> Leg:
                _read.number(leg.get("wait_s", 0.0), f"{key}.wait_s", lo=0.0, hi=3600.0),
                _optional_number(leg, "cruise_altitude_m", f"{key}."),
                _optional_number(leg, "descent_radius_m", f"{key}."),
-               _optional_number(leg, "home_altitude_m", f"{key}."))
+               _optional_number(leg, "home_altitude_m", f"{key}."),
+               _wait_for(leg.get("wait_for"), f"{key}.wait_for"))
+
+
+def _wait_for(v: Any, key: str) -> tuple[int, int] | None:
+    if v is None:
+        return None
+    w = _read.mapping(v, key, {"team", "constellation"}, {"team", "constellation"})
+    return _read.integer(w["team"], f"{key}.team", 0), _read.integer(w["constellation"], f"{key}.constellation", 0)
 
 
 def _cuboid(v: Any, key: str) -> Cuboid:
@@ -613,7 +622,9 @@ def _plan_doc(p: Plan) -> dict:
                                "min_separation_m": leg.min_separation_m,
                                "baseline_dip": leg.baseline_dip or None, "wait_s": leg.wait_s or None,
                                "cruise_altitude_m": leg.cruise_altitude_m,
-                               "descent_radius_m": leg.descent_radius_m, "home_altitude_m": leg.home_altitude_m})
+                               "descent_radius_m": leg.descent_radius_m, "home_altitude_m": leg.home_altitude_m,
+                               "wait_for": ({"team": leg.wait_for[0], "constellation": leg.wait_for[1]}
+                                            if leg.wait_for else None)})
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}

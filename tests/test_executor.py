@@ -395,3 +395,30 @@ def test_a_team_with_the_right_of_way_goes_on_past_one_that_yields_and_holds_onl
     assert ex.decide(ob(10.0, here + 13.0 * way)).events == [], "a yielding team 13 m ahead: on its way"
     d = ex.decide(ob(10.05, here + 6.0 * way))
     assert [e[0] for e in d.events] == ["separation_hold"] and "until it yields" in d.events[0][2]
+
+
+def test_a_planned_wait_for_another_team_is_stretched_while_that_team_is_late():
+    from protocol.plan import Leg
+    plan = make_plan(load_scene("scenes/two_teams.yaml"))
+    first, theirs = plan.teams[1].order[0], plan.teams[0].order[1]
+    legs = tuple(leg for leg in plan.legs if leg.to != first) + (Leg(first, 10.0, 0.9, 5.0, wait_s=2.0,
+                                                                     wait_for=(0, theirs)),)
+    plan = replace(plan, legs=legs)
+    ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                plan.transition), uav_id=3)
+    ex.phase, ex.ready_since, ex.takeoff_step = "transit", 0.0, -1
+    start = np.array([*plan.teams[1].start[0], 0.0])
+
+    cruise = plan.cruise_altitude_m(first)
+
+    def at(t, other_step):
+        lead = _state(1, 0.0, 0.0, "transit", step=other_step, t_s=t)
+        fol = replace(_state(4, start[0], start[1] + 10.0, "transit", t_s=t), down_m=-cruise)
+        return ex.decide(Observation(t, np.array([start[0], 0, 0, start[1], 0, 0]), -cruise, 0.0, True, True, True,
+                                     follower_states={4: fol}, others=(lead,)))
+    at(10.0, 0)
+    at(13.0, 1)                                                   # past the plan's 2 s: team 0 is still at it
+    assert ex.leg is None and "waiting for team 0" in ex.hold_reason
+    at(14.0, 2)                                                   # it has passed: the leg is planned
+    at(14.1, 2)
+    assert ex.leg is not None

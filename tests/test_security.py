@@ -30,6 +30,27 @@ def test_signing_key_files_are_checked(tmp_path):
         load_signing_key(tmp_path / "missing")
 
 
+@pytest.mark.unit
+def test_a_long_lived_signer_stays_on_the_clock_for_a_receiver_that_starts_later():
+    """pymavlink adds 10 us a message: an autopilot up for 10 min at 100 messages a second
+    would sign 9 min in the past, and an agent restarted then refuses a stream over a minute old."""
+    from pymavlink.dialects.v20 import common
+    from protocol.mavlink_signing import enable_signing, signing_now
+    key = bytes(range(32))
+
+    class Sink:
+        def write(self, data):
+            self.data = bytes(data)
+    sender = common.MAVLink(Sink(), srcSystem=1, srcComponent=1)
+    enable_signing(sender, key)
+    sender.signing.timestamp = signing_now() - 10 * 60 * 100_000           # as if up for 10 minutes
+    sender.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, 0)
+    receiver = common.MAVLink(Sink(), srcSystem=255, srcComponent=190)
+    enable_signing(receiver, key)
+    msg = receiver.parse_char(bytearray(sender.file.data))
+    assert msg is not None and msg.get_type() == "HEARTBEAT", "a fresh receiver accepts it"
+
+
 def _arm_with(url: str, key: bytes | None, hear: bool = True) -> AutopilotClient:
     """A client signing with ``key`` (None: unsigned) sends MAV_CMD_COMPONENT_ARM_DISARM;
     ``hear``: it first waits for the autopilot's (signed) heartbeat and then for the

@@ -30,9 +30,14 @@ def test_crossing_teams_get_a_wait_that_keeps_them_apart():
     steps = [[_pair(0, 80, 0), _pair(1, 120, 0)], [_pair(2, 40, 40)]]
     plain = [team_track(s, st, TransitionLimits(), {}) for s, st in zip(starts, steps)]
     assert closest_approach(plain).distance_m < 10.0
-    waits, tracks = separate(starts, steps, TransitionLimits(), 10.0)
+    waits, tracks, waits_for = separate(starts, steps, TransitionLimits(), 10.0)
     assert sum(sum(w.values()) for w in waits) > 0
     assert closest_approach(tracks).distance_m >= 10.0
+    for team, (w, why) in enumerate(zip(waits, waits_for)):
+        ids = {c.id for c in steps[1 - team]}
+        assert set(why) <= set(w) and all(other == 1 - team and cid in ids for other, cid in why.values()), \
+            "each wait names the other team's constellation it is for"
+    assert any(waits_for)
 
 
 def test_teams_that_start_too_close_are_told_to_move_apart():

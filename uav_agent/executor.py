@@ -44,6 +44,7 @@ ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vert
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
+TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team this long at most
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
 STEP_ASIDE_MARGIN_M = 2.0      # a team that yields steps this far beyond the separation
@@ -178,6 +179,8 @@ class MissionExecutor:
         self.follower_ages = RecentAges()             # leader: its followers' states
         self.leader_ages = RecentAges()               # follower: its leader's predictions
         self.step_started_s: float | None = None   # when the leader moved on to its current step
+        self.team_wait_since: float | None = None  # ... and began to wait there for a late team
+        self.wait_reason: str | None = None
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
         self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in team.sortie_ends}   # then home, land
@@ -515,6 +518,20 @@ class MissionExecutor:
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.separation_hold, self.cfg.horizon)
         self.hold_since = None
 
+    def _other_team_late(self, ob: Observation, leg) -> bool:
+        """The team this leg's planned wait is for has not finished the constellation it
+        waits for yet, by its leader's fresh state (none heard: the planned wait alone)."""
+        if leg.wait_for is None:
+            return False
+        team_id, cid = leg.wait_for
+        team = next((t for t in self.plan.teams if t.id == team_id), None)
+        lead = next((o for o in ob.others if team is not None and o.uav_id == team.uavs[0]), None)
+        if lead is None or cid not in team.order:
+            return False
+        if lead.phase in (Phase.RETURNING, Phase.LANDING, Phase.LANDED, Phase.DONE, Phase.ABORTED):
+            return False
+        return lead.step <= team.order.index(cid)
+
     def _team_id_of(self, uav_id: int) -> int:
         try:
             return self.plan.team_of(uav_id)[0].id
@@ -736,9 +753,9 @@ class MissionExecutor:
             d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
         leg = self._transition(ob, pos)
-        if leg is None:                                # a follower has not heard of the step yet
+        if leg is None:                                # a planned wait, or a follower has not heard of the step yet
             offs0, fyaws0 = self._leg_start(ob, pos)
-            self._hold_here(ob, d, "announcing the leg")
+            self._hold_here(ob, d, self.wait_reason or "announcing the leg")
             d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
         self._fly_leg(ob, d, leg)
@@ -762,11 +779,18 @@ class MissionExecutor:
         if self.leg is not None and self.leg_step == self.step:
             return self.leg
         if self.step_started_s is None:
-            self.step_started_s = ob.t_s
+            self.step_started_s, self.team_wait_since = ob.t_s, None
         leg = self.plan.leg_to(self.steps[self.step].id)
         waited = ob.t_s - self.step_started_s - leg.wait_s     # the plan's wait keeps the teams apart
         if waited < 0:
             return None
+        if self._other_team_late(ob, leg):                     # ... as long as the other team is late
+            self.team_wait_since = self.team_wait_since if self.team_wait_since is not None else ob.t_s
+            if ob.t_s - self.team_wait_since < TEAM_WAIT_MAX_S:
+                self.step_started_s = ob.t_s - leg.wait_s
+                self.wait_reason = f"waiting for team {leg.wait_for[0]} to pass constellation {leg.wait_for[1]}"
+                return None
+        self.wait_reason = None
         heard = all(f is not None and f.step == self.step and ob.t_s - f.t_s < self._fresh_s()
                     for f in self._followers(ob))
         if not heard and waited < LEG_ACK_TIMEOUT_S:

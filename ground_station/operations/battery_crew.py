@@ -11,10 +11,11 @@ import logging
 import threading
 from dataclasses import dataclass, field
 
-from protocol.messages import AgentStatus, EventKind, MissionEvent
+from protocol.messages import AgentStatus, EventKind, MissionEvent, Phase
 from protocol.plan import Plan
 
 log = logging.getLogger(__name__)
+STALE_STATUS_S = 5.0           # a status this soon after a start may still say "landed"
 
 
 @dataclass
@@ -30,6 +31,7 @@ class BatteryCrew:
         self.teams = {t.id: _TeamGround() for t in plan.teams}
         self.now_s = 0.0
         self.swaps = 0
+        self.started_s: dict[int, float] = {}        # team -> when this crew last started it
         self._lock = threading.Lock()
 
     def on_event(self, e: MissionEvent) -> None:
@@ -43,7 +45,21 @@ class BatteryCrew:
                 self.teams[team.id].landed[e.uav_id] = e.t_s
 
     def on_status(self, s: AgentStatus) -> None:
+        """The clock; and a UAV landed between sorties whose event this crew missed (it
+        started after it, or the link was down), once its team's last start is well past."""
         self.now_s = max(self.now_s, s.t_s)
+        if s.mission_id != self.mission_id or s.phase != Phase.LANDED or s.uav_id not in self.plan.uavs:
+            return
+        team, _ = self.plan.team_of(s.uav_id)
+        with self._lock:
+            if s.t_s > self.started_s.get(team.id, -1.0) + STALE_STATUS_S:
+                self.teams[team.id].landed.setdefault(s.uav_id, s.t_s)
+
+    def restore(self, held) -> None:
+        """What the mission's record holds captured (a crew started after the mission)."""
+        with self._lock:
+            for t in self.plan.teams:
+                self.teams[t.id].captured |= {c for c in held if c in t.order}
 
     def due(self) -> list[int]:
         """The teams whose every UAV is home and landed, and whose swap time is over."""
@@ -58,6 +74,7 @@ class BatteryCrew:
             team = self.plan.teams[tid]
             with self._lock:
                 self.teams[tid].landed.clear()
+                self.started_s[tid] = self.now_s
             self.gs.swap_batteries(list(team.uavs))
             self.gs.command("start", self.mission_id, list(team.uavs))
             self.swaps += 1

@@ -12,6 +12,7 @@ from protocol.errors import PlanError, PlanningError
 from protocol.plan import (DEFAULT_MIN_TEAM_SEPARATION_M, DESCENT_RADIUS_M, DESCENT_RUN, DEFAULT_TRANSITIONS, TRANSITION_MODES, Constellation,
                            Leg, Plan, PlannerInfo, Team, TransitionLimits, parse_plan)
 from protocol.geodesy import to_geodetic
+from protocol.flight_energy import DESCENT_M_S
 from protocol.scene import Origin, Scene, building_outlines
 
 from . import sortie_energy
@@ -152,7 +153,7 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
         legs = _leg_checks(scene, start, consts, planned, limits, report)
         if not model.priced_climbs:
             break
-        priced = _priced_with_legs(planned, legs, consts, scene, model)
+        priced = _priced_with_legs(planned, legs, consts, scene, model, limits)
         extra_j = max(a - b for a, b in zip(priced.sortie_energy_pct, planned.sortie_energy_pct)) / 100 * model.pack_j
         planned = priced
         excess_j = max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
@@ -164,22 +165,27 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
 
 
 def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellation], scene: Scene,
-                      model: sortie_plan.SortieModel) -> Team:
-    """Each sortie's time and energy with the climbs to its legs' cruise altitudes."""
+                      model: sortie_plan.SortieModel, limits: TransitionLimits) -> Team:
+    """Each sortie's time and energy with its legs' cruise altitudes: the climbs to them,
+    and the hover where the descent to the capture altitude takes longer than the run in
+    from its descent radius."""
     by_to = {leg.to: leg for leg in legs}
     alt = lambda c: max(scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses)
-    climb_w = sortie_energy.Conditions.of(scene.battery, scene.wind).vertical_w(-sortie_energy.CLIMB_M_S)
+    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    climb_w, hover_w = conditions.vertical_w(-sortie_energy.CLIMB_M_S), conditions.vertical_w(DESCENT_M_S)
     times, shares = [], []
     for sortie, t_s, pct in zip(team.sorties, team.sortie_times_s, team.sortie_energy_pct):
-        extra_m, before = 0.0, 0.0
+        climb_m, wait_s, before = 0.0, 0.0, 0.0
         for cid in sortie:
-            cruise, here = by_to[cid].cruise_altitude_m, alt(consts[cid])
-            if cruise is not None:
-                extra_m += max(cruise - before, 0.0) - max(here - before, 0.0)
+            leg, here = by_to[cid], alt(consts[cid])
+            if leg.cruise_altitude_m is not None:
+                climb_m += max(leg.cruise_altitude_m - before, 0.0) - max(here - before, 0.0)
+                run_in_s = (leg.descent_radius_m or 0.0) / limits.speed_m_s
+                wait_s += max((leg.cruise_altitude_m - here) / DESCENT_M_S - run_in_s, 0.0)
             before = here
-        extra_s = extra_m / sortie_energy.CLIMB_M_S
-        times.append(round(t_s + extra_s, 3))
-        shares.append(round(pct + 100.0 * extra_s * climb_w / model.pack_j, 2))
+        climb_s = climb_m / sortie_energy.CLIMB_M_S
+        times.append(round(t_s + climb_s + wait_s, 3))
+        shares.append(round(pct + 100.0 * (climb_s * climb_w + wait_s * hover_w) / model.pack_j, 2))
     return replace(team, sortie_times_s=tuple(times), sortie_energy_pct=tuple(shares),
                    cost_s=round(sum(times) + model.swap_s * max(len(times) - 1, 0), 3))
 
@@ -215,11 +221,11 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
         checked = [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, teams)]
     steps = [[consts[i] for i in t.order] for t in teams]
     cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
-    waits, tracks = team_timeline.separate(starts, steps, limits, separation_m, sortie_starts=cuts,
+    waits, tracks, waits_for = team_timeline.separate(starts, steps, limits, separation_m, sortie_starts=cuts,
                                            ground_s=model.overhead_s + model.swap_s if model else 0.0)
     legs = []
-    for team_legs, wait in zip(checked, waits):
-        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3)) for leg in team_legs]
+    for team_legs, wait, why in zip(checked, waits, waits_for):
+        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3), wait_for=why.get(leg.to)) for leg in team_legs]
     teams = tuple(replace(t, cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3))
                   for t in teams)
     makespan = round(max(t.cost_s for t in teams), 3)

@@ -168,22 +168,24 @@ def first_conflict(tracks: list[TeamTrack], separation_m: float) -> Closest | No
 
 def separate(starts: list, steps: list[list[Constellation]], limits: TransitionLimits, separation_m: float,
              capture_s: float = CAPTURE_S, sortie_starts: list[frozenset] | None = None,
-             ground_s: float = 0.0) -> tuple[list[dict[int, float]], list[TeamTrack]]:
+             ground_s: float = 0.0) -> tuple[list[dict[int, float]], list[TeamTrack], list[dict[int, tuple[int, int]]]]:
     """Waits before legs (per team, constellation id -> seconds) that keep every two UAVs
     of different teams ``separation_m`` apart along the planned timeline. At each
     conflict one of the two teams waits before its current leg until the other has
     finished its current step: the one whose wait puts the next conflict later (then
-    the shorter makespan)."""
+    the shorter makespan). Also, per team, what each wait is for: constellation id ->
+    (the other team's index, the constellation it must have finished)."""
     cuts = sortie_starts if sortie_starts is not None else [None] * len(steps)
     legs = [team_legs(s, st, limits, cut or frozenset(), ground_s) for s, st, cut in zip(starts, steps, cuts)]
     homes = [home_leg(s, st, limits) if cut is not None and st else None for s, st, cut in zip(starts, steps, cuts)]
     waits: list[dict[int, float]] = [{} for _ in steps]
+    waits_for: list[dict[int, tuple[int, int]]] = [{} for _ in steps]
     track = lambda t, w: track_of(starts[t], legs[t], w, capture_s, homes[t])
     tracks = [track(t, w) for t, w in enumerate(waits)]
     c = first_conflict(tracks, separation_m)
     for _ in range(MAX_ROUNDS):
         if c is None:
-            return waits, tracks
+            return waits, tracks, waits_for
         options = []
         for late, other in (c.teams, c.teams[::-1]):
             step = tracks[late].step_at(c.t_s)
@@ -195,12 +197,16 @@ def separate(starts: list, steps: list[list[Constellation]], limits: TransitionL
             w = {**waits[late], cid: waits[late].get(cid, 0.0) + max(WAIT_STEP_S, clear - tracks[late].leg_start_s[step])}
             trial = tracks[:late] + [track(late, w)] + tracks[late + 1:]
             nxt = first_conflict(trial, separation_m)
-            options.append(((nxt.t_s if nxt else math.inf), -max(tr.end_s for tr in trial), late, w, trial, nxt))
+            after = (other, steps[other][theirs].id) if theirs >= 0 else None
+            options.append(((nxt.t_s if nxt else math.inf), -max(tr.end_s for tr in trial), late, w, trial, nxt,
+                            cid, after))
         if not options:
             a, b = c.teams
             raise PlanningError(f"teams {a} and {b} start {c.distance_m:.1f} m apart, closer than the "
                                 f"separation of {separation_m:g} m: move their starts apart")
-        *_, late, w, tracks, c = max(options, key=lambda o: o[:2])
+        *_, late, w, tracks, c, cid, after = max(options, key=lambda o: o[:2])
         waits[late] = w
+        if after is not None:
+            waits_for[late][cid] = after
     raise PlanningError(f"teams {c.teams[0]} and {c.teams[1]} come {c.distance_m:.1f} m close at t = {c.t_s:.0f} s "
                         f"and waiting does not part them: give a smaller min_team_separation_m or other starts")

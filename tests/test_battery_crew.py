@@ -1,0 +1,71 @@
+"""ground_station/operations/battery_crew.py: swaps and starts from events, and from the
+agents' statuses when the events were missed (a crew started after them)."""
+from dataclasses import replace
+
+import pytest
+from conftest import DATA
+from test_live_view import _event, _status
+
+from ground_station.operations.battery_crew import BatteryCrew
+from ground_station.planning.planner import make_plan
+from protocol.messages import Phase
+from protocol.scene import load_scene
+
+pytestmark = pytest.mark.unit
+PLAN = make_plan(load_scene(DATA / "one_building_sorties.yaml"))      # two sorties, a 10 s swap
+
+
+class Ground:
+    """The ground station's two calls, noted."""
+
+    def __init__(self) -> None:
+        self.calls = []
+
+    def swap_batteries(self, uavs) -> None:
+        self.calls.append(("swap", tuple(uavs)))
+
+    def command(self, name, mission, uavs) -> None:
+        self.calls.append((name, tuple(uavs)))
+
+
+def _landed(uav: int, t: float):
+    return replace(_status(uav), phase=Phase.LANDED, t_s=t)
+
+
+def test_a_team_home_is_swapped_after_swap_s_and_started_once():
+    gs = Ground()
+    crew = BatteryCrew(gs, PLAN, "m1", say=lambda *a, **k: None)
+    first = PLAN.teams[0].sorties[0]
+    crew.on_event(replace(_event("capture", 1, first[0]), mission_id="m1"))
+    for uav in (1, 2):
+        crew.on_event(_event("sortie_complete", uav, t=100.0))
+    crew.on_status(replace(_status(1), t_s=105.0))
+    crew.work()
+    assert gs.calls == [], "not before the swap time"
+    crew.on_status(replace(_status(1), t_s=110.5))
+    crew.work()
+    assert gs.calls == [("swap", (1, 2)), ("start", (1, 2))]
+    for t in (111.0, 113.0):                       # statuses from before the take-off still say landed
+        crew.on_status(_landed(1, t))
+        crew.on_status(_landed(2, t))
+    crew.on_status(replace(_status(1), t_s=140.0))
+    crew.work()
+    assert len(gs.calls) == 2, "started once"
+
+
+def test_a_crew_that_missed_the_landing_swaps_from_the_statuses_and_the_record():
+    gs = Ground()
+    crew = BatteryCrew(gs, PLAN, "m1", say=lambda *a, **k: None)
+    crew.restore(PLAN.teams[0].sorties[0])
+    crew.on_status(_landed(1, 200.0))
+    crew.on_status(_landed(2, 200.5))
+    crew.on_status(replace(_status(1), t_s=211.0))
+    crew.work()
+    assert gs.calls == [("swap", (1, 2)), ("start", (1, 2))]
+    done = BatteryCrew(Ground(), PLAN, "m1", say=lambda *a, **k: None)
+    done.restore(PLAN.teams[0].order)
+    for uav in (1, 2):
+        done.on_status(_landed(uav, 300.0))
+    done.on_status(replace(_status(1), t_s=400.0))
+    done.work()
+    assert done.gs.calls == [], "nothing left to fly"
