@@ -65,6 +65,7 @@ class Station:
         self.endpoint, self.fleet, self.plan, self.mission, self.record_path = endpoint, fleet, plan, mission, \
             record_path
         self.complete, self.home, self.now_s = {}, {}, 0.0
+        self.idle: set[int] = set()          # agents of the plan without it (restarted on the ground)
         self.open()
 
     def open(self) -> None:
@@ -94,6 +95,8 @@ class Station:
 
     def _status(self, s) -> None:
         self.now_s = max(self.now_s, s.t_s)
+        if s.phase == "idle" and s.uav_id in self.plan.uavs:
+            self.idle.add(s.uav_id)
         self.record.add_status(s)
         self.crew.on_status(s)
 
@@ -190,6 +193,7 @@ def main() -> int:
     ap.add_argument("--out", default="runs/soak")
     ap.add_argument("--timeout", type=float, default=6 * 3600.0, metavar="S", help="wall-time limit")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))         # the stack is stopped on the way out
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("truth.csv", "captures.csv", "battery.csv", "record.sqlite", "summary.json"):
@@ -246,8 +250,15 @@ def _upload(station: Station, plan, mission: str) -> None:
 
 
 def _keep_up(stack: Stack, station: Station) -> None:
-    """The crew's swaps and starts (they may meet a fault: tried again next time)."""
+    """As an operator would: the plan uploaded again (with what the record holds) to an
+    agent that restarted without it; the crew's swaps and starts. Each may meet a
+    fault: tried again next time."""
     try:
+        if station.idle and not station.finished():
+            station.idle.clear()
+            station.gs.upload(station.plan, station.mission, timeout_s=10.0,
+                              captured=station.record.held(station.mission))
+            print(f"  t={station.now_s:7.1f} s  the plan uploaded again to a restarted agent", flush=True)
         station.crew.work()
     except LinkError as exc:
         print(f"  crew: {exc} (tried again)", flush=True)

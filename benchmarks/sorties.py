@@ -42,14 +42,15 @@ def main() -> None:
           f"tour by flight time in {tour_s:.1f} s")
     for minutes in (20, 15, 10):
         battery = Battery(60.0 * minutes, 0.2, 60.0)
-        (legs,), model = sortie_costs(replace(scene, battery=battery), starts, list(plan.constellations), [times], True)
+        (truth,), model = sortie_costs(replace(scene, battery=battery), starts, list(plan.constellations), [times], True)
+        legs = truth.with_home_factor(model.home_factor)          # as the planner cuts: the agents' rule for home
         base = sp.greedy_split(order, legs, model)
         print(f"  {minutes} min battery ({100 * model.budget_j / model.pack_j:.0f} % of the pack a sortie):")
         print(f"    baseline, the tour cut greedily: {len(base.sorties)} sorties, {base.total_s / 60:.1f} min")
         rows = [("the tour's optimal cut", lambda: sp.split(order, legs, model)),
-                ("planner (best of cut and routing, 1 s)", lambda: sp.plan_sorties(order, legs, model, 1.0)),
+                ("planner (best of cut and routing, 1 s)", lambda: sp.plan_sorties(order, truth, model, 1.0)),
                 ("routing from the cut, 10 s asked (at most 0.05 s + 10 ms a constellation)",
-                 lambda: sp.plan_sorties(order, legs, model, 10.0))]
+                 lambda: sp.plan_sorties(order, truth, model, 10.0))]
         for name, run in rows:
             t0 = time.perf_counter()
             r = run()

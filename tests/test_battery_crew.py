@@ -39,10 +39,10 @@ def test_a_team_home_is_swapped_after_swap_s_and_started_once():
     crew.on_event(replace(_event("capture", 1, first[0]), mission_id="m1"))
     for uav in (1, 2):
         crew.on_event(_event("sortie_complete", uav, t=100.0))
-    crew.on_status(replace(_status(1), t_s=105.0))
+    crew.on_status(_landed(1, 105.0))
     crew.work()
     assert gs.calls == [], "not before the swap time"
-    crew.on_status(replace(_status(1), t_s=110.5))
+    crew.on_status(_landed(1, 110.5))
     crew.work()
     assert gs.calls == [("swap", (1, 2)), ("start", (1, 2))]
     for t in (111.0, 113.0):                       # statuses from before the take-off still say landed
@@ -59,13 +59,24 @@ def test_a_crew_that_missed_the_landing_swaps_from_the_statuses_and_the_record()
     crew.restore(PLAN.teams[0].sorties[0])
     crew.on_status(_landed(1, 200.0))
     crew.on_status(_landed(2, 200.5))
-    crew.on_status(replace(_status(1), t_s=211.0))
+    crew.on_status(_landed(1, 211.0))
     crew.work()
     assert gs.calls == [("swap", (1, 2)), ("start", (1, 2))]
     done = BatteryCrew(Ground(), PLAN, "m1", say=lambda *a, **k: None)
     done.restore(PLAN.teams[0].order)
     for uav in (1, 2):
         done.on_status(_landed(uav, 300.0))
-    done.on_status(replace(_status(1), t_s=400.0))
+    done.on_status(_landed(1, 400.0))
     done.work()
     assert done.gs.calls == [], "nothing left to fly"
+
+
+def test_a_team_seen_flying_again_is_not_swapped():
+    gs = Ground()
+    crew = BatteryCrew(gs, PLAN, "m1", say=lambda *a, **k: None)
+    for uav in (1, 2):
+        crew.on_status(_landed(uav, 50.0))               # a crew that came up while the team was still down
+        crew.on_status(replace(_status(uav), t_s=58.0))  # ... and then took off (another crew started it)
+    crew.on_status(replace(_status(1), t_s=90.0))
+    crew.work()
+    assert gs.calls == []

@@ -186,10 +186,11 @@ def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack,
     assert r.returncode == 0, r.stderr
     db_path = data / "missions.sqlite"
 
-    def captured():
+    def captured(every_uav: bool = False):
+        what = "COUNT(*)" if every_uav else "COUNT(DISTINCT constellation)"
         try:
             with sqlite3.connect(db_path, timeout=1) as db:
-                return db.execute("SELECT COUNT(DISTINCT constellation) FROM captures").fetchone()[0]
+                return db.execute(f"SELECT {what} FROM captures").fetchone()[0]
         except sqlite3.Error:
             return 0
     assert wait_for(lambda: captured() >= 1, 150.0, 0.2)
@@ -201,6 +202,8 @@ def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack,
     assert r.returncode == 0 and "captured" in r.stdout
     popen([exe("mc-gs"), "status", "--follow", "--until-done", *common], stdout=subprocess.DEVNULL)
     assert wait_for(lambda: captured() == 4, 150.0, 0.5), "the restarted monitor records the captures"
+    assert wait_for(lambda: captured(every_uav=True) == 8, 30.0, 0.5), "... each UAV's"
+    time.sleep(1.0)                                   # the last capture command reaches the simulator
     with sqlite3.connect(db_path) as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         dup = db.execute("SELECT constellation, uav, COUNT(*) FROM captures GROUP BY 1, 2 HAVING COUNT(*) > 1")

@@ -85,7 +85,7 @@ def test_sorties_that_do_not_make_the_order_are_refused_by_name():
 
 def test_two_teams_with_a_battery_fly_sorties_and_stay_apart():
     scene = load_scene("scenes/two_teams.yaml")
-    plan = make_plan(replace(scene, battery=Battery(170.0, 0.2, 30.0)), time_budget_s=0.5)
+    plan = make_plan(replace(scene, battery=Battery(180.0, 0.2, 30.0)), time_budget_s=0.5)
     assert all(t.sorties and tuple(c for s in t.sorties for c in s) == t.order for t in plan.teams)
     assert any(len(t.sorties) > 1 for t in plan.teams)
     from ground_station.planning.team_timeline import home_leg, team_legs, track_of

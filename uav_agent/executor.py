@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol.config import MissionSettings, Settings
-from protocol.errors import PlanError
 from protocol.flight_energy import HOME_ENERGY_FACTOR, HOME_MARGIN_PCT, Conditions
 from protocol.messages import CaptureOrder, EventKind, Phase, PredictedTrajectory, UavState
 from protocol.plan import DESCENT_RADIUS_M, DESCENT_RUN, Plan, TransitionLimits
@@ -181,6 +180,7 @@ class MissionExecutor:
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.team_wait_since: float | None = None  # ... and began to wait there for a late team
         self.wait_reason: str | None = None
+        self.team_ids = {u: t.id for t in plan.teams for u in t.uavs}
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
         self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in team.sortie_ends}   # then home, land
@@ -533,10 +533,8 @@ class MissionExecutor:
         return lead.step <= team.order.index(cid)
 
     def _team_id_of(self, uav_id: int) -> int:
-        try:
-            return self.plan.team_of(uav_id)[0].id
-        except PlanError:
-            return self.team.id + 1                   # a stranger: it yields, this team still holds for it
+        """Its team's id; a stranger's is this team's + 1: it yields, this team still holds for it."""
+        return self.team_ids.get(uav_id, self.team.id + 1)
 
     @staticmethod
     def _closing(own: list[np.ndarray], now: list[np.ndarray], others: list[UavState], within_m: float) -> bool:

@@ -48,12 +48,17 @@ class BatteryCrew:
         """The clock; and a UAV landed between sorties whose event this crew missed (it
         started after it, or the link was down), once its team's last start is well past."""
         self.now_s = max(self.now_s, s.t_s)
-        if s.mission_id != self.mission_id or s.phase != Phase.LANDED or s.uav_id not in self.plan.uavs:
+        if s.mission_id != self.mission_id or s.uav_id not in self.plan.uavs:
             return
         team, _ = self.plan.team_of(s.uav_id)
         with self._lock:
-            if s.t_s > self.started_s.get(team.id, -1.0) + STALE_STATUS_S:
-                self.teams[team.id].landed.setdefault(s.uav_id, s.t_s)
+            ground = self.teams[team.id]
+            landed = ground.landed
+            down = s.phase == Phase.LANDED or (s.phase == Phase.PLANNED and ground.captured)   # PLANNED: uploaded again
+            if down and s.t_s > self.started_s.get(team.id, -1.0) + STALE_STATUS_S:
+                landed.setdefault(s.uav_id, s.t_s)
+            elif not down and s.t_s > landed.get(s.uav_id, s.t_s) + STALE_STATUS_S:
+                del landed[s.uav_id]                   # it took off again: someone else started it
 
     def restore(self, held) -> None:
         """What the mission's record holds captured (a crew started after the mission)."""

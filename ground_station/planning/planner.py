@@ -143,49 +143,78 @@ def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellat
 def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,
                       costs: sortie_plan.LegCosts, model: sortie_plan.SortieModel, limits: TransitionLimits,
                       time_budget_s: float, info: PlannerInfo | None = None, report: Progress = lambda *_: None):
-    """The team's sorties and its legs checked. A leg flown higher than its ends (over
-    roofs, or for the downward overlap) climbs more than the sortie's costs counted: each
-    sortie is priced again with its legs' altitudes and, if one no longer fits, cut again
-    with the budget less its excess."""
-    fit = model
+    """The team's sorties and its legs checked. A leg flown higher than its ends climbs
+    more than ``costs`` count, and may hover while it descends: the tour's own legs and
+    every leg out are priced over the roofs before the cut; then each sortie is priced
+    with its checked legs (raised for the downward overlap too) and, if one no longer
+    fits, cut again with the budget less its excess."""
+    if not model.priced_climbs:
+        planned, planned_info = _with_sorties(team, costs, model, time_budget_s, info)
+        return planned, _leg_checks(scene, start, consts, planned, limits, report), planned_info
+    fit, cut_costs = model, _over_the_roofs(costs, scene, start, consts, team.order, limits)
     for _ in range(SORTIE_REFITS):
-        planned, planned_info = _with_sorties(team, costs, fit, time_budget_s, info)
+        planned, planned_info = _with_sorties(team, cut_costs, fit, time_budget_s, info)
         legs = _leg_checks(scene, start, consts, planned, limits, report)
-        if not model.priced_climbs:
-            break
-        priced = _priced_with_legs(planned, legs, consts, scene, model, limits)
-        extra_j = max(a - b for a, b in zip(priced.sortie_energy_pct, planned.sortie_energy_pct)) / 100 * model.pack_j
-        planned = priced
+        planned = _priced_with_legs(planned, legs, consts, scene, model, limits, costs)
         excess_j = max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
                        for s, pct in zip(planned.sorties, planned.sortie_energy_pct)) + model.margin_j - model.budget_j
         if excess_j <= 0:
             break
-        fit = replace(fit, budget_j=min(fit.budget_j - excess_j, model.budget_j - extra_j))
+        fit = replace(fit, budget_j=fit.budget_j - excess_j)
     return planned, legs, planned_info
 
 
-def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellation], scene: Scene,
-                      model: sortie_plan.SortieModel, limits: TransitionLimits) -> Team:
-    """Each sortie's time and energy with its legs' cruise altitudes: the climbs to them,
-    and the hover where the descent to the capture altitude takes longer than the run in
-    from its descent radius."""
-    by_to = {leg.to: leg for leg in legs}
-    alt = lambda c: max(scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses)
+def _leg_extra(scene: Scene, from_alt_m: float, to_alt_m: float, cruise_m: float, descent_radius_m: float,
+               limits: TransitionLimits) -> tuple[float, float]:
+    """(seconds, joules) a leg at ``cruise_m`` costs over one at its ends' altitudes: the
+    climb above the higher end, and the hover while the descent outlasts the run in."""
     conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
-    climb_w, hover_w = conditions.vertical_w(-sortie_energy.CLIMB_M_S), conditions.vertical_w(DESCENT_M_S)
+    climb_s = (max(cruise_m - from_alt_m, 0.0) - max(to_alt_m - from_alt_m, 0.0)) / sortie_energy.CLIMB_M_S
+    wait_s = max((cruise_m - to_alt_m) / DESCENT_M_S - descent_radius_m / limits.speed_m_s, 0.0)
+    return (climb_s + wait_s, climb_s * conditions.vertical_w(-sortie_energy.CLIMB_M_S)
+            + wait_s * conditions.vertical_w(DESCENT_M_S))
+
+
+def _capture_alt(scene: Scene, c: Constellation) -> float:
+    return max(scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses)
+
+
+def _over_the_roofs(costs: sortie_plan.LegCosts, scene: Scene, start: np.ndarray, consts: list[Constellation],
+                    order, limits: TransitionLimits) -> sortie_plan.LegCosts:
+    """``costs`` with each leg out from the start and each leg of the tour at the altitude
+    that clears the roofs under it (as :func:`_leg_checks` flies them)."""
+    roofs = Roofs(scene)
+    ne = lambda c: np.array([p.ne for p in c.poses])
+    t, e = costs.time_s.copy(), costs.energy_j.copy()
+    pairs = [(None, c) for c in range(len(consts))] + list(zip(order[:-1], order[1:]))
+    for a, b in pairs:
+        from_ne, from_alt = (np.asarray(start, float), 0.0) if a is None else (ne(consts[a]), _capture_alt(scene, consts[a]))
+        to_alt = _capture_alt(scene, consts[b])
+        cruise = roofs.cruise_altitude_m(from_ne, ne(consts[b]), from_alt, to_alt)
+        dt, de = _leg_extra(scene, from_alt, to_alt, cruise, _descent_radius(roofs, consts[b], cruise), limits)
+        i = 0 if a is None else a + 1
+        t[i, b + 1] += dt
+        e[i, b + 1] += de
+    return sortie_plan.LegCosts(t, e)
+
+
+def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellation], scene: Scene,
+                      model: sortie_plan.SortieModel, limits: TransitionLimits,
+                      costs: sortie_plan.LegCosts) -> Team:
+    """Each sortie's time and energy by ``costs`` and its checked legs' cruise altitudes."""
+    by_to = {leg.to: leg for leg in legs}
     times, shares = [], []
-    for sortie, t_s, pct in zip(team.sorties, team.sortie_times_s, team.sortie_energy_pct):
-        climb_m, wait_s, before = 0.0, 0.0, 0.0
+    for sortie in team.sorties:
+        t_s, e_j, before = sortie_plan.sortie_time_s(costs, sortie, model), \
+            sortie_plan.sortie_energy_j(costs, sortie, model), 0.0
         for cid in sortie:
-            leg, here = by_to[cid], alt(consts[cid])
+            leg, here = by_to[cid], _capture_alt(scene, consts[cid])
             if leg.cruise_altitude_m is not None:
-                climb_m += max(leg.cruise_altitude_m - before, 0.0) - max(here - before, 0.0)
-                run_in_s = (leg.descent_radius_m or 0.0) / limits.speed_m_s
-                wait_s += max((leg.cruise_altitude_m - here) / DESCENT_M_S - run_in_s, 0.0)
+                dt, de = _leg_extra(scene, before, here, leg.cruise_altitude_m, leg.descent_radius_m or 0.0, limits)
+                t_s, e_j = t_s + dt, e_j + de
             before = here
-        climb_s = climb_m / sortie_energy.CLIMB_M_S
-        times.append(round(t_s + climb_s + wait_s, 3))
-        shares.append(round(pct + 100.0 * (climb_s * climb_w + wait_s * hover_w) / model.pack_j, 2))
+        times.append(round(t_s, 3))
+        shares.append(round(100.0 * e_j / model.pack_j, 2))
     return replace(team, sortie_times_s=tuple(times), sortie_energy_pct=tuple(shares),
                    cost_s=round(sum(times) + model.swap_s * max(len(times) - 1, 0), 3))
 
