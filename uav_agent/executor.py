@@ -180,6 +180,7 @@ class MissionExecutor:
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.team_wait_since: float | None = None  # ... and began to wait there for a late team
         self.wait_reason: str | None = None
+        self.home_cid: int | None = None           # the leg the team went home from
         self.team_ids = {u: t.id for t in plan.teams for u in t.uavs}
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
@@ -314,8 +315,10 @@ class MissionExecutor:
 
     @property
     def home_altitude_m(self) -> float:
-        """The way home's: the planned one of the leg it is on and of the one before (it
-        may have left from either's constellation)."""
+        """The way home's, as planned from the leg it left on (the leader knows it; a
+        follower takes the higher of the leg it is on and the one before)."""
+        if self.home_cid is not None:
+            return self.plan.home_altitude_m(self.home_cid)
         return max(self.plan.home_altitude_m(self.steps[i].id) for i in (self.step - 1, self.step) if i >= 0)
 
     # ------------------------------------------------------------ the phases' handlers
@@ -391,7 +394,8 @@ class MissionExecutor:
         conditions = Conditions.of(b, self.plan.wind)
         to_home = self.home_ne - ob.state[[0, 3]]
         fly_s = float(np.linalg.norm(to_home)) / lim.speed_m_s + lim.speed_m_s / lim.accel_m_s2
-        _, joules = conditions.way_home(to_home[None], fly_s, np.array([ob.above_home_m]), self.home_altitude_m)
+        home_m = self.home_altitude_m if self.phase == Phase.RETURNING else self.plan.home_altitude_m(self._cid())
+        _, joules = conditions.way_home(to_home[None], fly_s, np.array([ob.above_home_m]), home_m)
         return 100.0 * (joules + LANDING_SETTLE_S * conditions.hover_w()) / b.capacity_j
 
     def _battery_short(self, ob: Observation) -> bool:
@@ -413,9 +417,11 @@ class MissionExecutor:
     def _reserve_pct(self) -> float:
         return 100.0 * self.plan.battery.reserve
 
-    def _go_home(self, d: Decision, reason: str) -> None:
-        """End the sortie: the team flies home (the leader plans the leg, followers follow it)."""
+    def _go_home(self, d: Decision, reason: str, cid: int) -> None:
+        """End the sortie from the leg to constellation ``cid`` or from it: the team flies
+        home (the leader plans the leg, followers follow it)."""
         self.phase, self.home_leg, self.home_since, self.hold_since = Phase.RETURNING, None, None, None
+        self.home_cid = cid
         d.events.append((EventKind.LEG_STARTED, -1, f"home: {reason}"))
 
     @property
@@ -667,7 +673,7 @@ class MissionExecutor:
             why = (f"UAV {low[0]}'s battery low" if low else "its own battery low" if ob.battery_low else
                    self._short_why(ob))
             d.events.append((EventKind.BATTERY_LOW, self._cid(), f"{why}: the team goes home"))
-            self._go_home(d, "battery low")
+            self._go_home(d, "battery low", self._cid())
             self._lead_home(ob, d)
             return
         target, yaw = self.pose()
@@ -825,7 +831,7 @@ class MissionExecutor:
         if self.step + 1 >= len(self.steps) or not self.remaining:
             d.events.append((EventKind.MISSION_COMPLETE, -1, f"{len(self.steps)} constellations captured"))
             if ends_sortie:
-                self._go_home(d, "the mission is complete")
+                self._go_home(d, "the mission is complete", self._cid())
             else:
                 self.phase = Phase.LANDING if self.cfg.mission.on_complete == "land" else Phase.DONE
             return
@@ -833,7 +839,8 @@ class MissionExecutor:
                          self.step + 1)
         self.step_started_s = None
         if ends_sortie:
-            self._go_home(d, f"sortie {self.team.sortie_of(self.steps[self.step - 1].id) + 1} complete")
+            self._go_home(d, f"sortie {self.team.sortie_of(self.steps[self.step - 1].id) + 1} complete",
+                          self.steps[self.step - 1].id)
             return
         self.phase = Phase.TRANSIT
         d.events.append((EventKind.LEG_STARTED, self.steps[self.step].id, f"step {self.step + 1}"))

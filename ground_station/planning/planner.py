@@ -155,7 +155,7 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
     for _ in range(SORTIE_REFITS):
         planned, planned_info = _with_sorties(team, cut_costs, fit, time_budget_s, info)
         legs = _leg_checks(scene, start, consts, planned, limits, report)
-        planned = _priced_with_legs(planned, legs, consts, scene, model, limits, costs)
+        planned = _priced_with_legs(planned, legs, consts, scene, model, limits, costs, start)
         excess_j = max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
                        for s, pct in zip(planned.sorties, planned.sortie_energy_pct)) + model.margin_j - model.budget_j
         if excess_j <= 0:
@@ -182,7 +182,8 @@ def _capture_alt(scene: Scene, c: Constellation) -> float:
 def _over_the_roofs(costs: sortie_plan.LegCosts, scene: Scene, start: np.ndarray, consts: list[Constellation],
                     order, limits: TransitionLimits) -> sortie_plan.LegCosts:
     """``costs`` with each leg out from the start and each leg of the tour at the altitude
-    that clears the roofs under it (as :func:`_leg_checks` flies them)."""
+    that clears the roofs under it (as :func:`_leg_checks` flies them), and the way home
+    from each constellation at the altitude the agents fly it from the tour's leg to it."""
     roofs = Roofs(scene)
     ne = lambda c: np.array([p.ne for p in c.poses])
     t, e = costs.time_s.copy(), costs.energy_j.copy()
@@ -195,12 +196,36 @@ def _over_the_roofs(costs: sortie_plan.LegCosts, scene: Scene, start: np.ndarray
         i = 0 if a is None else a + 1
         t[i, b + 1] += dt
         e[i, b + 1] += de
+        if a is not None:
+            home = sortie_energy.home_altitude_m(roofs, np.concatenate([from_ne, ne(consts[b])]), start,
+                                                 scene.flight_altitude_m)
+            t[b + 1, 0], e[b + 1, 0] = _home_from(scene, start, consts[b], home, costs)
     return sortie_plan.LegCosts(t, e)
+
+
+def _home_from(scene: Scene, start: np.ndarray, c: Constellation, home_alt_m: float,
+               costs: sortie_plan.LegCosts) -> tuple[float, float]:
+    """(seconds, joules) of the way home from ``c`` at ``home_alt_m``, landed."""
+    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    ne = np.array([p.ne for p in c.poses])
+    alt = np.array([scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses])
+    fly_s = costs.time_s[0, c.id + 1] - alt.max() / sortie_energy.CLIMB_M_S      # the leg out, less its climb
+    return sortie_energy.way_home(np.asarray(start, float), ne, alt, fly_s, home_alt_m, conditions)
+
+
+def _home_as_flown(scene: Scene, start: np.ndarray, c: Constellation, leg: Leg,
+                   costs: sortie_plan.LegCosts) -> tuple[float, float]:
+    """What the way home from ``c`` at its leg's home altitude (what the agents fly)
+    costs over ``costs``' way home."""
+    if leg.home_altitude_m is None:
+        return 0.0, 0.0
+    t, e = _home_from(scene, start, c, leg.home_altitude_m, costs)
+    return t - costs.time_s[c.id + 1, 0], e - costs.energy_j[c.id + 1, 0]
 
 
 def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellation], scene: Scene,
                       model: sortie_plan.SortieModel, limits: TransitionLimits,
-                      costs: sortie_plan.LegCosts) -> Team:
+                      costs: sortie_plan.LegCosts, start: np.ndarray) -> Team:
     """Each sortie's time and energy by ``costs`` and its checked legs' cruise altitudes."""
     by_to = {leg.to: leg for leg in legs}
     times, shares = [], []
@@ -213,6 +238,8 @@ def _priced_with_legs(team: Team, legs: tuple[Leg, ...], consts: list[Constellat
                 dt, de = _leg_extra(scene, before, here, leg.cruise_altitude_m, leg.descent_radius_m or 0.0, limits)
                 t_s, e_j = t_s + dt, e_j + de
             before = here
+        dt, de = _home_as_flown(scene, start, consts[sortie[-1]], by_to[sortie[-1]], costs)
+        t_s, e_j = t_s + dt, e_j + de
         times.append(round(t_s, 3))
         shares.append(round(100.0 * e_j / model.pack_j, 2))
     return replace(team, sortie_times_s=tuple(times), sortie_energy_pct=tuple(shares),

@@ -70,8 +70,14 @@ def leg_costs(start: np.ndarray, poses: np.ndarray, altitudes: np.ndarray, home_
 def _home(ne: np.ndarray, alt: np.ndarray, home_alt: np.ndarray, times_out: np.ndarray,
           conditions: Conditions) -> tuple[np.ndarray, np.ndarray]:
     """The way home from each constellation (as long as the way out), and the landing."""
-    ways = [conditions.way_home(ne[0] - ne[j], times_out[j], alt[j], home_alt[j - 1]) for j in range(1, len(ne))]
-    t, e = np.array(ways).reshape(-1, 2).T
+    ways = [way_home(ne[0], ne[j], alt[j], times_out[j], home_alt[j - 1], conditions) for j in range(1, len(ne))]
+    return tuple(np.array(ways).reshape(-1, 2).T)
+
+
+def way_home(start: np.ndarray, poses_ne: np.ndarray, altitudes: np.ndarray, fly_s: float, home_alt_m: float,
+             conditions: Conditions) -> tuple[float, float]:
+    """(seconds, joules) home from a constellation at ``home_alt_m``, landed and disarmed."""
+    t, e = conditions.way_home(start - poses_ne, fly_s, altitudes, home_alt_m)
     return t + LANDING_SETTLE_S, e + LANDING_SETTLE_S * conditions.hover_w()
 
 

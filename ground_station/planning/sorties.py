@@ -173,7 +173,7 @@ def plan_sorties(order, legs: LegCosts, model: SortieModel, time_budget_s: float
     if len(cut.sorties) >= 2 and time_budget_s > 0:
         routed = _route(cut, own, model, time_budget_s)
         found = [cut] + ([routed, split([c for s in routed.sorties for c in s], own, model)] if routed else [])
-        best = min((r for r in found if max(r.energies_j) <= _limit_j(model) * (1 + 1e-9)), key=lambda r: r.total_s)
+        best = min((r for r in found if _every_capture_leaves_home(r.sorties, own, model)), key=lambda r: r.total_s)
     best = _result(best.sorties, truth, model, best.method)
     return Sorties(tuple(tuple(order[c] for c in s) for s in best.sorties), best.times_s, best.energies_j,
                    best.total_s, best.method)
@@ -181,6 +181,21 @@ def plan_sorties(order, legs: LegCosts, model: SortieModel, time_budget_s: float
 
 def _limit_j(model: SortieModel) -> float:
     return model.budget_j - model.margin_j
+
+
+def _every_capture_leaves_home(sorties, legs: LegCosts, model: SortieModel) -> bool:
+    """After every capture of every sortie the way home still fits (as the agents judge:
+    ``legs`` with their factor on the way home), not only after its last: the routing's
+    energy dimension counts a route as a whole."""
+    limit = _limit_j(model) * (1 + 1e-9)
+    for sortie in sorties:
+        nodes = [0, *(c + 1 for c in sortie)]
+        used = model.takeoff_j
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            used += legs.energy_j[a, b] + model.capture_j
+            if used + legs.energy_j[b, 0] > limit:
+                return False
+    return True
 
 
 def _route(start: Sorties, legs: LegCosts, model: SortieModel, time_budget_s: float) -> Sorties | None:
