@@ -52,8 +52,17 @@ def generated(rng: np.random.Generator, out: Path, index: int) -> Path:
     path = out / f"generated_{index}.yaml"
     path.write_text(yaml.safe_dump(doc))
     whole = make_plan(load_scene(path)).teams[0].sortie_energy_pct[0] / 100 * 3600     # hover-seconds for all
-    doc["battery"]["endurance_s"] = round(whole / 0.8 / 1.6)
-    path.write_text(yaml.safe_dump(doc))
+    endurance = whole / 0.8 / 1.6
+    for _ in range(8):                              # ... and enough for the farthest constellation alone
+        doc["battery"]["endurance_s"] = round(endurance)
+        path.write_text(yaml.safe_dump(doc))
+        try:
+            make_plan(load_scene(path))
+            doc["battery"]["endurance_s"] = round(endurance * 1.3)       # room for the wind
+            path.write_text(yaml.safe_dump(doc))
+            return path
+        except PlanningError:
+            endurance *= 1.15
     return path
 
 
@@ -80,18 +89,22 @@ def fly(scene_path: Path, out: Path, seed: int) -> dict:
 
 
 def flown_pct(out: Path, uavs, takeoff_s: float, landing_s: float) -> float:
-    """The hungriest UAV's charge used over a flight (% of a full pack)."""
+    """The hungriest UAV's charge used over a flight (% of a full pack), from its pack
+    before arming (the most it held in the 15 s before it left the ground: after a swap,
+    the new pack) to disarmed (5 s after it is down), as the plan counts a sortie."""
     b = np.genfromtxt(out / "battery.csv", delimiter=",", names=True)
     used = []
     for u in uavs:
         sel = b["uav"] == u
         t, pct = b["t_s"][sel], b["remaining_pct"][sel]
-        used.append(float(np.interp(takeoff_s, t, pct) - np.interp(landing_s, t, pct)))
+        before = np.interp(np.linspace(takeoff_s - 15.0, takeoff_s, 31), t, pct).max()
+        used.append(float(before - np.interp(landing_s + 5.0, t, pct)))
     return max(used)
 
 
 def run_case(name: str, scene_path: Path, work: Path, seed: int) -> dict:
     scene = load_scene(scene_path)
+    make_plan(scene)                                                    # a PlanningError before any flight
     by_time = make_plan(scene, sortie_energy_model=False)
     out = work / f"run_{scene_path.stem}"
     run = fly(scene_path, out, seed)
@@ -123,12 +136,13 @@ def main() -> None:
     ap.add_argument("--generated", type=int, default=3, help="generated scenes (default 3)")
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--quick", action="store_true", help="the test scenes only, in still air and in wind")
+    ap.add_argument("--generated-only", action="store_true", help="the generated scenes alone")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     results = []
     with tempfile.TemporaryDirectory(prefix="mc-energy-") as tmp:
         work = Path(tmp)
-        sources = [ROOT / p for p in (SHIPPED[1:] if args.quick else SHIPPED)]
+        sources = [] if args.generated_only else [ROOT / p for p in (SHIPPED[1:] if args.quick else SHIPPED)]
         sources += [] if args.quick else [generated(rng, work, i) for i in range(args.generated)]
         for src in sources:
             winds = [None] if "wind" in src.stem else [None, Wind(WIND_M_S, float(rng.uniform(0, 360)), GUST_M_S)]

@@ -42,7 +42,7 @@ from protocol.keys import Keys  # noqa: E402
 from protocol.scene import load_scene  # noqa: E402
 
 FAULTS = ("agent_kill", "vision_kill", "agent_freeze", "router_restart", "link_cut", "ground_station_restart")
-STARTS = [[0.0, 0.0], [0.0, 10.0], [-20.0, 0.0], [-20.0, 10.0]]      # two teams of two, 20 m apart
+STARTS = [[0.0, -20.0], [0.0, -10.0], [0.0, 30.0], [0.0, 40.0]]     # two teams of two, 50 m apart
 
 
 def soak_scene(buildings: int, out: Path) -> Path:

@@ -189,7 +189,8 @@ def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_pl
         for u in team.uavs:
             sel = battery["uav"] == u
             at = lambda t: np.interp(t, battery["t_s"][sel], battery["remaining_pct"][sel])
-            used.append(at(f["takeoff_s"]) - at(f["landing_s"]))
+            before = max(at(t) for t in np.linspace(f["takeoff_s"] - 15.0, f["takeoff_s"], 31))   # armed, or a new pack
+            used.append(before - at(f["landing_s"] + 5.0))
         assert planned == pytest.approx(max(used), rel=0.10), f"sortie {f['flight']}"
     caps = rows(run / "captures.csv")
     for uav in ("1", "2"):

@@ -29,7 +29,7 @@ MAX_SEGMENTS = 50_000         # more wall segments: refused before any work (mc-
 MAX_EXTENT_M = 5000.0          # a larger scene is refused before any work (a typo, or a city at once)
 LEG_OVERLAP_WANTED = 0.7       # a leg's planned downward overlap below this: flown higher, by RAISE_M
 RAISE_M, RAISES = 10.0, 3      # at most RAISES times, up to the flight altitude
-SORTIE_REFITS = 3              # sorties cut again with a smaller budget when their legs climb more
+SORTIE_REFITS = 4              # sorties cut again when their checked legs climb more than the cut counted
 FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start, and this
 
 
@@ -147,12 +147,13 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
     more than ``costs`` count, and may hover while it descends: the tour's own legs and
     every leg out are priced over the roofs before the cut; then each sortie is priced
     with its checked legs (raised for the downward overlap too) and, if one no longer
-    fits, cut again with the budget less its excess."""
+    fits, cut again with those legs at their checked costs (and, that failing, with the
+    budget less the excess)."""
     if not model.priced_climbs:
         planned, planned_info = _with_sorties(team, costs, model, time_budget_s, info)
         return planned, _leg_checks(scene, start, consts, planned, limits, report), planned_info
     fit, cut_costs = model, _over_the_roofs(costs, scene, start, consts, team.order, limits)
-    for _ in range(SORTIE_REFITS):
+    for attempt in range(SORTIE_REFITS):
         planned, planned_info = _with_sorties(team, cut_costs, fit, time_budget_s, info)
         legs = _leg_checks(scene, start, consts, planned, limits, report)
         planned = _priced_with_legs(planned, legs, consts, scene, model, limits, costs, start)
@@ -160,8 +161,30 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
                        for s, pct in zip(planned.sorties, planned.sortie_energy_pct)) + model.margin_j - model.budget_j
         if excess_j <= 0:
             break
-        fit = replace(fit, budget_j=fit.budget_j - excess_j)
+        cut_costs = _as_checked(cut_costs, costs, planned, legs, consts, scene, start, limits)
+        if attempt >= SORTIE_REFITS // 2:
+            fit = replace(fit, budget_j=fit.budget_j - excess_j)
     return planned, legs, planned_info
+
+
+def _as_checked(cut: sortie_plan.LegCosts, costs: sortie_plan.LegCosts, team: Team, legs: tuple[Leg, ...],
+                consts: list[Constellation], scene: Scene, start: np.ndarray,
+                limits: TransitionLimits) -> sortie_plan.LegCosts:
+    """``cut`` with the legs the team's sorties fly, and their ways home, at their checked costs."""
+    by_to = {leg.to: leg for leg in legs}
+    t, e = cut.time_s.copy(), cut.energy_j.copy()
+    for sortie in team.sorties:
+        node, before = 0, 0.0
+        for cid in sortie:
+            leg, here = by_to[cid], _capture_alt(scene, consts[cid])
+            if leg.cruise_altitude_m is not None:
+                dt, de = _leg_extra(scene, before, here, leg.cruise_altitude_m, leg.descent_radius_m or 0.0, limits)
+                t[node, cid + 1], e[node, cid + 1] = costs.time_s[node, cid + 1] + dt, costs.energy_j[node, cid + 1] + de
+            node, before = cid + 1, here
+        leg = by_to[sortie[-1]]
+        if leg.home_altitude_m is not None:
+            t[node, 0], e[node, 0] = _home_from(scene, start, consts[sortie[-1]], leg.home_altitude_m, costs)
+    return sortie_plan.LegCosts(t, e)
 
 
 def _leg_extra(scene: Scene, from_alt_m: float, to_alt_m: float, cruise_m: float, descent_radius_m: float,
