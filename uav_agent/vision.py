@@ -131,7 +131,7 @@ class FollowerFixes:
             self.own.append((item.t_s, feats, att))
         t = item.t_s
         own = min(self.own, key=lambda o: abs(o[0] - t), default=None)
-        leader = min(self.leader_sets, key=lambda s: abs(s.t_s - t), default=None)
+        leader = min(self.leader_sets.copy(), key=lambda s: abs(s.t_s - t), default=None)   # the bus appends
         if own is None or leader is None or abs(own[0] - leader.t_s) > PAIR_TOLERANCE_S or own[0] in self._paired:
             return
         self._paired.append(own[0])

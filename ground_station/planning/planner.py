@@ -137,7 +137,8 @@ def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellat
     for start, t in zip(starts, times):
         home = np.array([sortie_energy.home_altitude_m(roofs, ne, start, scene.flight_altitude_m) for ne in poses])
         costs.append(sortie_energy.leg_costs(start, poses, alts, home, t, conditions))
-    return costs, sortie_energy.sortie_model(scene.battery, conditions, team_timeline.CAPTURE_S)
+    return costs, sortie_energy.sortie_model(scene.battery, conditions, team_timeline.CAPTURE_S
+                                                          + sortie_energy.HOLD_S_PER_GUST_M_S * conditions.gust_m_s)
 
 
 def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellation], team: Team,

@@ -27,6 +27,8 @@ from .roof_clearance import ROOF_CLEARANCE_M, Roofs
 from .sorties import LANDING_SETTLE_S, TAKEOFF_SETTLE_S, LegCosts, SortieModel
 
 MIN_HOME_ALTITUDE_M = 20.0      # the way home no lower: the downward cameras keep their overlap
+HOLD_S_PER_GUST_M_S = 1.0       # a hold in gusts takes longer to settle: 3 s in still air, 4.3 s with 1.5 m/s
+                                # gusts (mean of a far_building_wind run's holds after the first of each sortie)
 
 
 def sortie_model(battery: Battery, conditions: Conditions, capture_s: float) -> SortieModel:
