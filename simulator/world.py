@@ -302,11 +302,12 @@ class World:
         self._battery_left_s = b.charge * b.capacity_j / np.maximum(b.voltage_v * b.current_a, 1e-3)
 
     def _swap_batteries(self) -> None:
+        """Every swap accepted (on the ground, disarmed, when asked): a vehicle armed since,
+        within the tick, flies the new pack."""
         while self.swaps:
             i = self.swaps.pop()
-            if not self.swap_refusal(i):
-                self.batteries.swap(i)
-                log.info("vehicle %d: battery swapped at t=%.1f", i + 1, self.t_s)
+            self.batteries.swap(i)
+            log.info("vehicle %d: battery swapped at t=%.1f", i + 1, self.t_s)
 
     def _on_capture(self, i: int, cap: Capture) -> None:
         s = self.quads.state

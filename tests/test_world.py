@@ -172,3 +172,12 @@ def test_rtk_gnss_error_is_a_survey_receivers_about_2_cm_horizontal_and_3_cm_ver
     vertical = np.sqrt((err[..., 2] ** 2).mean())
     assert 0.015 <= horizontal <= 0.025
     assert 0.022 <= vertical <= 0.036
+
+
+def test_a_swap_accepted_on_the_ground_happens_even_if_the_vehicle_arms_within_the_tick(world):
+    world.batteries.charge[:] = 0.3
+    assert world.swap_refusal(1) == ""
+    world.swaps.append(1)                           # accepted on the bus thread ...
+    world.autopilots[1].armed = True                # ... and the start's arming came first in the tick
+    world._swap_batteries()
+    assert world.batteries.charge[1] == 1.0 and world.batteries.charge[0] == 0.3
