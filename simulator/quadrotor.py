@@ -19,8 +19,6 @@ import numpy as np
 from numba import njit
 
 GRAVITY_M_S2 = 9.81
-CLOSING_SHARE = 0.8             # saturated, the velocity loop's error should close at this share of the limit,
-DISTURBANCE_GAIN_1_S = 2.0      # ... and its integral grows at this rate per m/s^2 it falls short
 PAD_RADIUS_M = 3.0               # a raised take-off pad's extent around a vehicle's start
 
 
@@ -135,19 +133,6 @@ class Quadrotors:
               s.on_ground)
 
 
-@njit(cache=True)
-def _closing(mass, kt, c_lin, c_quad, r02, r12, motor, vel, wind, ex, ey):
-    """How fast the horizontal velocity error closes now (m/s^2): by the present thrust,
-    attitude and drag. Below the acceleration limit while the tracking term is saturated
-    against drag or a headwind: then the integral makes up the difference."""
-    total = kt * (motor[0] ** 2 + motor[1] ** 2 + motor[2] ** 2 + motor[3] ** 2)
-    vx_a, vy_a, vz_a = vel[0] - wind[0], vel[1] - wind[1], vel[2] - wind[2]
-    cd = c_lin + c_quad * math.sqrt(vx_a * vx_a + vy_a * vy_a + vz_a * vz_a)
-    acx, acy = (-r02 * total - cd * vx_a) / mass, (-r12 * total - cd * vy_a) / mass
-    e = math.hypot(ex, ey)
-    return (acx * ex + acy * ey) / e if e > 1e-9 else 0.0
-
-
 @njit(cache=True, fastmath=False)
 def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos, vel, quat, omega, motor, vel_int,
           ground):
@@ -161,7 +146,6 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos,
     tmax = kt * wmax * wmax
     k_motor = min(1.0, dt / tau_m)
     g = GRAVITY_M_S2
-    int_xy = g * math.tan(tilt_max) / max(ki_xy, 1e-9)
     for _ in range(substeps):
         for n in range(pos.shape[0]):
             qw, qx, qy, qz = quat[n, 0], quat[n, 1], quat[n, 2], quat[n, 3]
@@ -179,25 +163,18 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos,
             ex, ey, ez = sx - vel[n, 0], sy - vel[n, 1], sz - vel[n, 2]
             if not armed[n]:
                 vel_int[n, 0] = 0.0; vel_int[n, 1] = 0.0; vel_int[n, 2] = 0.0
-            # the tracking term within the acceleration limit; the integral, which holds the
-            # velocity against drag and wind, on top of it within the tilt
-            ax, ay = kp_xy * ex, kp_xy * ey
+            ax = kp_xy * ex + ki_xy * vel_int[n, 0]
+            ay = kp_xy * ey + ki_xy * vel_int[n, 1]
             az = kp_z * ez + ki_z * vel_int[n, 2]
             axy = math.hypot(ax, ay)
-            if armed[n] and not ground[n]:   # conditional integration: no wind-up while the error closes
-                rate = 1.0
-                if axy > amax_xy:         # saturated: the integral makes up what drag and wind take of the limit
-                    closing = _closing(mass, kt, c_lin, c_quad, r02, r12, motor[n], vel[n], wind[n], ex, ey)
-                    short = CLOSING_SHARE * amax_xy - closing
-                    rate = max(short, 0.0) * DISTURBANCE_GAIN_1_S / ki_xy / max(math.hypot(ex, ey), 1e-9)
-                vel_int[n, 0] = min(max(vel_int[n, 0] + dt * rate * ex, -int_xy), int_xy)
-                vel_int[n, 1] = min(max(vel_int[n, 1] + dt * rate * ey, -int_xy), int_xy)
+            if armed[n] and not ground[n]:   # conditional integration: no wind-up in saturation
+                if axy <= amax_xy:
+                    vel_int[n, 0] = min(max(vel_int[n, 0] + dt * ex, -3.0), 3.0)
+                    vel_int[n, 1] = min(max(vel_int[n, 1] + dt * ey, -3.0), 3.0)
                 vel_int[n, 2] = min(max(vel_int[n, 2] + dt * ez, -3.0), 3.0)
             if axy > amax_xy:
                 ax *= amax_xy / axy
                 ay *= amax_xy / axy
-            ax += ki_xy * vel_int[n, 0]
-            ay += ki_xy * vel_int[n, 1]
             fx, fy, fz = mass * ax, mass * ay, min(mass * (az - g), -0.1 * mass * g)
             fxy, fxy_max = math.hypot(fx, fy), -fz * math.tan(tilt_max)
             if fxy > fxy_max:

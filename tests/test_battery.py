@@ -14,8 +14,9 @@ from simulator.quadrotor import QuadParams, QuadState, Quadrotors
 pytestmark = pytest.mark.unit
 
 
-def _fly(velocity_sp, seconds: float, endurance_s: float = 600.0, wind=(0.0, 0.0, 0.0)) -> float:
-    """One vehicle in the air at a velocity command for ``seconds``: the charge used."""
+def _fly(velocity_sp, seconds: float, endurance_s: float = 600.0, wind=(0.0, 0.0, 0.0), velocity=None) -> float:
+    """One vehicle in the air at a velocity command for ``seconds``: the charge used
+    (``velocity``: a list that gets the velocity it reached)."""
     quads = Quadrotors(QuadParams(), QuadState.at_rest(np.zeros((1, 2))))
     quads.state.pos[0, 2] = -30.0
     quads.state.motor[:] = np.sqrt(QuadParams().mass_kg * 9.81 / 4 / QuadParams().thrust_coeff_n_s2)
@@ -25,6 +26,8 @@ def _fly(velocity_sp, seconds: float, endurance_s: float = 600.0, wind=(0.0, 0.0
     for _ in range(int(seconds / 0.01)):
         quads.step(0.002, np.array([velocity_sp], float), np.zeros(1), armed, 5)
         packs.step(0.01, quads.state, quads.wind_m_s, armed)
+    if velocity is not None:
+        velocity.append(quads.state.vel[0].copy())
     return 1.0 - float(packs.charge[0])
 
 
@@ -46,8 +49,9 @@ def test_a_hover_drains_the_pack_in_the_scenes_endurance_and_climbs_and_wind_cos
 ])
 def test_the_planners_power_model_predicts_the_simulators_drain(velocity, wind):
     model = power_model.PowerModel()
-    used = _fly(velocity, 20.0, wind=wind) - _fly(velocity, 10.0, wind=wind)         # steady: the last 10 s
-    air = np.subtract(velocity, wind)
+    reached = []
+    used = _fly(velocity, 20.0, wind=wind, velocity=reached) - _fly(velocity, 10.0, wind=wind)   # the last 10 s
+    air = reached[0] - np.asarray(wind, float)            # into a strong wind it falls short of the command
     predicted = float(model.electrical_w(air)) * 10.0 / (hover_power_w(QuadParams(), BatterySpec()) * 600.0)
     assert used == pytest.approx(predicted, rel=0.02)
 
