@@ -43,6 +43,7 @@ ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vert
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
+BATTERY_CHECK_S = 0.5          # the energy rule for going home is judged this often (BATTERY_STATUS: 1 Hz)
 TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team this long at most
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
@@ -181,6 +182,7 @@ class MissionExecutor:
         self.team_wait_since: float | None = None  # ... and began to wait there for a late team
         self.wait_reason: str | None = None
         self.home_cid: int | None = None           # the leg the team went home from
+        self._short_at: tuple[float, bool] | None = None   # when the energy rule was last judged, and its verdict
         self.team_ids = {u: t.id for t in plan.teams for u in t.uavs}
         self.takeoff_step = 0                      # the step the team took off for (its first leg starts
                                                    # from where the UAVs are)
@@ -404,7 +406,10 @@ class MissionExecutor:
         if not (ob.in_air and self.phase.flying_mission):
             return False
         if self.plan.battery is not None and ob.battery_pct >= 0:
-            return ob.battery_pct < self._reserve_pct + HOME_ENERGY_FACTOR * self.home_need_pct(ob) + HOME_MARGIN_PCT
+            if self._short_at is None or ob.t_s - self._short_at[0] >= BATTERY_CHECK_S:   # the pack reports at 1 Hz
+                need = self._reserve_pct + HOME_ENERGY_FACTOR * self.home_need_pct(ob) + HOME_MARGIN_PCT
+                self._short_at = (ob.t_s, ob.battery_pct < need)
+            return self._short_at[1]
         return 0 < ob.battery_left_s < HOME_FACTOR * self.home_need_s(ob) + HOME_MARGIN_S
 
     def _short_why(self, ob: Observation) -> str:
