@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -123,14 +124,13 @@ def _leg_times(starts: list[np.ndarray], poses: np.ndarray, yaws: np.ndarray, li
 def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], times: list[np.ndarray],
                   by_energy: bool) -> tuple[list[sortie_plan.LegCosts], sortie_plan.SortieModel]:
     """Each team's sortie legs in time and energy, and what every sortie costs besides."""
-    alts = np.array([[scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses]
-                     for c in consts], float)
+    alts = np.array([_pose_alts(scene, c) for c in consts], float)
     if not by_energy:
         lowest = float(alts.min()) if alts.size and alts.min() < scene.flight_altitude_m else None
         pairs = [sortie_energy.by_time(t, scene.battery, scene.flight_altitude_m, lowest, team_timeline.CAPTURE_S)
                  for t in times]
         return [c for c, _ in pairs], pairs[0][1]
-    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    conditions = _conditions(scene.battery, scene.wind)
     roofs = Roofs(scene)
     poses = np.array([[p.ne for p in c.poses] for c in consts])
     costs = []
@@ -192,15 +192,22 @@ def _leg_extra(scene: Scene, from_alt_m: float, to_alt_m: float, cruise_m: float
                limits: TransitionLimits) -> tuple[float, float]:
     """(seconds, joules) a leg at ``cruise_m`` costs over one at its ends' altitudes: the
     climb above the higher end, and the hover while the descent outlasts the run in."""
-    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    conditions = _conditions(scene.battery, scene.wind)
     climb_s = (max(cruise_m - from_alt_m, 0.0) - max(to_alt_m - from_alt_m, 0.0)) / sortie_energy.CLIMB_M_S
     wait_s = max((cruise_m - to_alt_m) / DESCENT_M_S - descent_radius_m / limits.speed_m_s, 0.0)
     return (climb_s + wait_s, climb_s * conditions.vertical_w(-sortie_energy.CLIMB_M_S)
             + wait_s * conditions.vertical_w(DESCENT_M_S))
 
 
+def _pose_alts(scene: Scene, c: Constellation) -> np.ndarray:
+    return np.array([scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses])
+
+
 def _capture_alt(scene: Scene, c: Constellation) -> float:
-    return max(scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses)
+    return float(_pose_alts(scene, c).max())
+
+
+_conditions = lru_cache(maxsize=8)(sortie_energy.Conditions.of)     # priced once per scene, not per leg
 
 
 def _over_the_roofs(costs: sortie_plan.LegCosts, scene: Scene, start: np.ndarray, consts: list[Constellation],
@@ -230,9 +237,9 @@ def _over_the_roofs(costs: sortie_plan.LegCosts, scene: Scene, start: np.ndarray
 def _home_from(scene: Scene, start: np.ndarray, c: Constellation, home_alt_m: float,
                costs: sortie_plan.LegCosts) -> tuple[float, float]:
     """(seconds, joules) of the way home from ``c`` at ``home_alt_m``, landed."""
-    conditions = sortie_energy.Conditions.of(scene.battery, scene.wind)
+    conditions = _conditions(scene.battery, scene.wind)
     ne = np.array([p.ne for p in c.poses])
-    alt = np.array([scene.flight_altitude_m if p.altitude_m is None else p.altitude_m for p in c.poses])
+    alt = _pose_alts(scene, c)
     fly_s = costs.time_s[0, c.id + 1] - alt.max() / sortie_energy.CLIMB_M_S      # the leg out, less its climb
     return sortie_energy.way_home(np.asarray(start, float), ne, alt, fly_s, home_alt_m, conditions)
 
