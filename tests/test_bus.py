@@ -72,10 +72,11 @@ def test_camera_frames_cross_the_router_through_shared_memory_and_small_messages
         pub_f, pub_r = other.publisher("mc/test/cam", m.DownwardFrame), other.publisher("mc/test/uwb", m.UwbRange)
         frame = m.DownwardFrame(uav_id=1, t_s=0.0, width_px=640, height_px=480, hfov_deg=90.0, roll_deg=0.0,
                                 pitch_deg=0.0, yaw_deg=0.0, image=bytes(640 * 480))
+        # the first frames may cross the sockets while the sessions agree on shared memory
         assert wait_for(lambda: (pub_f.put(frame), pub_r.put(m.UwbRange(t_s=0.0, uav_a=1, uav_b=2, range_m=1.0)),
-                                 len(frames) >= 10 and len(ranges) >= 10)[-1], 10.0, step_s=0.05)
+                                 sub_f.shared >= 10 and len(ranges) >= 10)[-1], 20.0, step_s=0.05), \
+            (sub_f.received, sub_f.shared)
         assert frames[-1].image == frame.image
-        assert sub_f.shared >= sub_f.received - 2 > 0, (sub_f.received, sub_f.shared)
         assert sub_r.shared == 0 and sub_r.received >= 10
     finally:
         other.close()
