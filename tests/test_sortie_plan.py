@@ -107,19 +107,25 @@ def test_a_teams_sorties_fly_only_its_own_share_of_the_constellations():
     assert best.total_s < 0.9 * sp.split(share, times, MODEL).total_s, "reordered: the share's order is a bad one"
 
 
-def test_in_8_m_s_of_wind_the_plan_by_time_would_land_below_the_reserve_and_by_energy_it_does_not():
-    """280 m out into 8 m/s of wind on a 310 s pack: the plan by time flies the building in
-    one sortie that, priced in the wind, uses more than the pack less its reserve; the plan
-    by energy cuts two that fit."""
+def priced_by_time_in_the_wind(scene) -> tuple[list[float], object]:
+    """The time-based plan's sorties priced by the energy model in the scene's wind (% of a
+    pack), and that plan."""
     from ground_station.planning import planner
-    scene = load_scene(DATA / "far_building_wind.yaml")
     by_time = make_plan(scene, sortie_energy_model=False)
     starts, consts = [np.asarray(scene.start, float)], list(by_time.constellations)
     poses = np.array([[q.ne for q in c.poses] for c in consts])
     yaws = np.radians([[q.yaw_deg for q in c.poses] for c in consts])
     times = planner._leg_times(starts, poses, yaws, by_time.transition)
     (legs,), model = planner.sortie_costs(scene, starts, consts, times, True)
-    priced = [100 * sp.sortie_energy_j(legs, s, model) / model.pack_j for s in by_time.teams[0].sorties]
+    return [100 * sp.sortie_energy_j(legs, s, model) / model.pack_j for s in by_time.teams[0].sorties], by_time
+
+
+def test_in_8_m_s_of_wind_the_plan_by_time_would_land_below_the_reserve_and_by_energy_it_does_not():
+    """280 m out into 8 m/s of wind on a 310 s pack: the plan by time flies the building in
+    one sortie that, priced in the wind, uses more than the pack less its reserve; the plan
+    by energy cuts two that fit."""
+    scene = load_scene(DATA / "far_building_wind.yaml")
+    priced, by_time = priced_by_time_in_the_wind(scene)
     assert len(by_time.teams[0].sorties) == 1 and max(priced) > 80.0
     plan = make_plan(scene)
     assert len(plan.teams[0].sorties) == 2 and max(plan.teams[0].sortie_energy_pct) < 80.0

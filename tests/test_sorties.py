@@ -1,10 +1,13 @@
 """Missions longer than a battery: sorties with a swap between them, a low battery in
 flight, and missions that go on from the ground station's record after restarts.
 Lockstep, judged from the simulator's ground truth."""
+import json
+import subprocess
 import time
 
+import numpy as np
 import pytest
-from conftest import DATA, succeeds, wait_for
+from conftest import DATA, exe, succeeds, wait_for
 
 from ground_station.operations.commands import GroundStation, new_mission_id
 from ground_station.planning.planner import make_plan
@@ -15,6 +18,7 @@ from protocol.keys import Keys
 from protocol.messages import MissionEvent
 from protocol.scene import load_scene
 from test_faults import rows
+from test_sortie_plan import priced_by_time_in_the_wind
 
 pytestmark = pytest.mark.mission
 
@@ -141,3 +145,40 @@ def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(
     assert [f["captures"] for f in summary["flights"]] == [sorted(held, key=plan.order.index)], "landed once"
     assert min(summary["battery_min_pct"].values()) > 7.0, "home before the autopilot's critical level"
 
+
+
+WINDY = DATA / "far_building_wind.yaml"      # 280 m out into 8 m/s of wind, a 310 s pack
+
+
+@pytest.mark.timeout(330)
+def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_planned(tmp_path):
+    """The plan by time flies the building in one sortie that, priced in the wind, lands
+    below the 20 % reserve; the plan by energy cuts two, and both are flown as planned
+    (no early return), each within 10 % of its predicted energy, every pack above the reserve."""
+    scene = load_scene(WINDY)
+    priced, by_time = priced_by_time_in_the_wind(scene)
+    assert len(by_time.teams[0].sorties) == 1 and max(priced) > 80.0
+    plan = make_plan(scene)
+    team = plan.teams[0]
+    assert len(team.sorties) == 2 and max(team.sortie_energy_pct) < 80.0
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", str(WINDY), "--out", str(run), "--lockstep", "--gnss-error", "off",
+                        "--capture-images", "off", "--fleet", f"wind{time.monotonic_ns() % 100000}",
+                        "--timeout", "290"],
+                       capture_output=True, text=True, timeout=320, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["battery_above_reserve"], summary["battery_min_pct"]
+    flights = summary["flights"]
+    assert [sorted(f["captures"]) for f in flights] == [sorted(s) for s in team.sorties], "flown as planned"
+    battery = np.genfromtxt(run / "battery.csv", delimiter=",", names=True)
+    for f, planned in zip(flights, team.sortie_energy_pct):
+        used = []
+        for u in team.uavs:
+            sel = battery["uav"] == u
+            at = lambda t: np.interp(t, battery["t_s"][sel], battery["remaining_pct"][sel])
+            used.append(at(f["takeoff_s"]) - at(f["landing_s"]))
+        assert planned == pytest.approx(max(used), rel=0.10), f"sortie {f['flight']}"
+    caps = rows(run / "captures.csv")
+    for uav in ("1", "2"):
+        assert sorted(int(c["constellation"]) for c in caps if c["uav"] == uav) == sorted(plan.order)
