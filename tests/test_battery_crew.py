@@ -80,3 +80,33 @@ def test_a_team_seen_flying_again_is_not_swapped():
     crew.on_status(replace(_status(1), t_s=90.0))
     crew.work()
     assert gs.calls == []
+
+
+def test_a_team_whose_sorties_capture_nothing_is_given_up_after_two():
+    """Sorties that go home before their first capture (out of a pack's reach in the wind):
+    the first is followed by another, the second such in a row is not, and the crew says why."""
+    gs, said = Ground(), []
+    crew = BatteryCrew(gs, PLAN, "m1", say=lambda *a, **k: said.append(a[0]))
+    first = PLAN.teams[0].order[0]
+    for t in (100.0, 200.0, 300.0):
+        for uav in (1, 2):
+            crew.on_event(_event("sortie_complete", uav, t=t))
+        crew.on_status(_landed(1, t + 20.0))
+        crew.work()
+        assert len(gs.calls) == 2, "started again after the first, not after the second"
+    assert list(crew.given_up) == [0] and crew.done()
+    assert f"constellation {first} is out of a pack's reach" in crew.given_up[0] and crew.given_up[0] in said[-1]
+
+
+def test_a_sortie_that_captures_something_resets_the_count():
+    gs = Ground()
+    crew = BatteryCrew(gs, PLAN, "m1", say=lambda *a, **k: None)
+    order = PLAN.teams[0].order
+    for t, capture in ((100.0, None), (200.0, order[0]), (300.0, None)):
+        if capture is not None:
+            crew.on_event(replace(_event("capture", 1, capture), mission_id="m1"))
+        for uav in (1, 2):
+            crew.on_event(_event("sortie_complete", uav, t=t))
+        crew.on_status(_landed(1, t + 20.0))
+        crew.work()
+    assert len(gs.calls) == 6 and not crew.given_up and not crew.done()

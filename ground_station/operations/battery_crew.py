@@ -16,12 +16,15 @@ from protocol.plan import Plan
 
 log = logging.getLogger(__name__)
 STALE_STATUS_S = 5.0           # a status this soon after a start may still say "landed"
+FRUITLESS_SORTIES = 2          # sorties in a row that captured nothing: the team is not started again
 
 
 @dataclass
 class _TeamGround:
     landed: dict[int, float] = field(default_factory=dict)   # UAV -> when it said its sortie ended
     captured: set[int] = field(default_factory=set)
+    captured_at_start: int = 0          # of them, those captured when its sortie began
+    fruitless: int = 0                  # its sorties in a row that captured nothing
 
 
 class BatteryCrew:
@@ -32,6 +35,7 @@ class BatteryCrew:
         self.now_s = 0.0
         self.swaps = 0
         self.started_s: dict[int, float] = {}        # team -> when this crew last started it
+        self.given_up: dict[int, str] = {}          # team -> why it is not started again
         self._lock = threading.Lock()
 
     def on_event(self, e: MissionEvent) -> None:
@@ -64,23 +68,51 @@ class BatteryCrew:
         """What the mission's record holds captured (a crew started after the mission)."""
         with self._lock:
             for t in self.plan.teams:
-                self.teams[t.id].captured |= {c for c in held if c in t.order}
+                ground = self.teams[t.id]
+                ground.captured |= {c for c in held if c in t.order}
+                ground.captured_at_start = len(ground.captured)
 
     def due(self) -> list[int]:
         """The teams whose every UAV is home and landed, and whose swap time is over."""
         with self._lock:
             return [t.id for t in self.plan.teams if len(self.teams[t.id].landed) == len(t.uavs)
-                    and len(self.teams[t.id].captured) < len(t.order)
+                    and len(self.teams[t.id].captured) < len(t.order) and t.id not in self.given_up
                     and self.now_s >= max(self.teams[t.id].landed.values()) + self.swap_s]
 
     def work(self) -> None:
-        """Swap and start every team that is due (zenoh queries: not from the bus thread)."""
+        """Swap and start every team that is due (zenoh queries: not from the bus thread);
+        a team whose last sorties captured nothing is given up instead (``given_up``)."""
         for tid in self.due():
             team = self.plan.teams[tid]
             with self._lock:
-                self.teams[tid].landed.clear()
+                ground = self.teams[tid]
+                ground.landed.clear()
+                if self._fruitless(tid):
+                    continue
+                ground.captured_at_start = len(ground.captured)
                 self.started_s[tid] = self.now_s
             self.gs.swap_batteries(list(team.uavs))
             self.gs.command("start", self.mission_id, list(team.uavs))
             self.swaps += 1
             self.say(f"  t={self.now_s:7.2f} s  team {tid}: batteries swapped, next sortie started", flush=True)
+
+    def done(self) -> bool:
+        """Every team has captured its share or is given up."""
+        with self._lock:
+            return all(len(self.teams[t.id].captured) >= len(t.order) or t.id in self.given_up
+                       for t in self.plan.teams)
+
+    def _fruitless(self, tid: int) -> bool:
+        """Count a sortie that captured nothing; after FRUITLESS_SORTIES in a row the team is
+        given up: its next constellation is out of a pack's reach in these conditions."""
+        ground = self.teams[tid]
+        ground.fruitless = ground.fruitless + 1 if len(ground.captured) == ground.captured_at_start else 0
+        if ground.fruitless < FRUITLESS_SORTIES:
+            return False
+        team = self.plan.teams[tid]
+        left = next(c for c in team.order if c not in ground.captured)
+        self.given_up[tid] = (f"team {tid}: {ground.fruitless} sorties in a row captured nothing (constellation "
+                              f"{left} is out of a pack's reach in this wind or on these packs): not started again")
+        log.warning(self.given_up[tid])
+        self.say(f"  t={self.now_s:7.2f} s  {self.given_up[tid]}", flush=True)
+        return True

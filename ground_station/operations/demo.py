@@ -25,7 +25,7 @@ from protocol.errors import ConfigError, LinkError, MulticoverError
 from protocol.plan import load_plan
 from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
-from protocol.messages import MissionEvent
+from protocol.messages import EventKind, MissionEvent
 from protocol.scene import load_scene
 from protocol.shell import rt_priority
 
@@ -191,6 +191,9 @@ def run_demo(args: argparse.Namespace) -> int:
                 raise LinkError(f"mission not complete after {args.timeout:.0f} s")
             if crew is not None:
                 crew.work()
+                if crew.given_up and crew.done():
+                    _record_given_up(record, plan, mission_id, crew)
+                    break
             done.wait(0.2)
         if stop.is_set():
             print("interrupted: stopping every process", file=sys.stderr)
@@ -211,6 +214,13 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"processes that did not stop cleanly: {bad}", file=sys.stderr)
     wall = time.monotonic() - wall0
     return report(out, plan, wall, args)
+
+
+def _record_given_up(record: MissionRecord, plan, mission_id: str, crew: BatteryCrew) -> None:
+    """The teams the crew gave up, as warnings in the mission's record."""
+    for tid, why in crew.given_up.items():
+        record.add_event(MissionEvent(mission_id=mission_id, kind=EventKind.WARNING, t_s=crew.now_s,
+                                      uav_id=plan.teams[tid].uavs[0], step=-1, constellation=-1, detail=why))
 
 
 def _live_view(gs: GroundStation, record: MissionRecord, where, settings):
