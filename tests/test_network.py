@@ -101,11 +101,9 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
     try:
         stack.start_router()
         speed = "1" if lossy else "2"                 # the emulated link's delays are wall time
-        stack.start_sim(SCENE, ["--no-capture-images", "--speed", speed, "--no-gnss-error"])
-        # the link's resilience, on exact navigation: relative localization off (over this link its
-        # fixes pair late and the formation holds to about 0.2 m, docs/reliability.md)
-        stack.start_agent(1, "leader", ["--relloc", "off"])
-        stack.start_agent(2, "follower", ["--relloc", "off"])
+        stack.start_sim(SCENE, ["--no-capture-images", "--speed", speed])
+        stack.start_agent(1, "leader")
+        stack.start_agent(2, "follower")
         bus = Bus(zenoh_config(ZenohOptions(preset="multi-host", connect=(stack.endpoint,))))
         plan = make_plan(load_scene(SCENE))
         (stack.out_dir / "plan.json").write_text(plan.to_json())
@@ -122,9 +120,11 @@ def test_a_mission_across_the_link_completes_and_survives_a_cut(tmp_path, radio_
         time.sleep(10.0)
         link(True)
         finish_after_outage(stack, gs, plan, done, 400.0)   # slow: every lost packet stalls the stream
-        summary, verdicts = summarize(stack.out_dir, gnss_error=False)
+        summary, verdicts = summarize(stack.out_dir, gnss_error=True)
         assert summary["captures_within_tolerance"] == summary["constellations"], \
             [(v.constellation, v.problems) for v in verdicts if not v.ok]
+        # relative localization on (the default): the relative position flown on while holding, by truth
+        assert summary["relloc_fused_error_m"]["holding"]["rms"] <= 0.12, summary["relloc_fused_error_m"]
     finally:
         if bus is not None:
             bus.close()

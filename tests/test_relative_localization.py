@@ -186,3 +186,27 @@ def test_a_busy_worker_keeps_the_newest_item_of_each_slot():
     assert wait_for(lambda: len(done) == 3, 2.0)
     worker.stop()
     assert done == ["first", "new frame", "features"]
+
+
+def _leader_state(t_s: float, north_m: float, vn_m_s: float) -> UavState:
+    return UavState(uav_id=1, t_s=t_s, north_m=north_m, east_m=0.0, down_m=-30.0, vn_m_s=vn_m_s, ve_m_s=0.0,
+                    vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0, localization="gnss")
+
+
+@pytest.mark.parametrize("late_s", [0.2, 0.4])
+def test_the_leaders_velocity_reported_late_corrects_what_the_filter_moved_with(tmp_path, late_s):
+    """The leader sets off at 1 m/s; its states reach the follower ``late_s`` late, so the
+    filter first moves r with the old velocity (none). When the reports of the start come,
+    the intervals they span are moved again: no error stays in r (0.15-0.35 m without)."""
+    follower = FollowerLocalizer(StandInBus(), KEYS, 2, 1, str(tmp_path))
+    follower.filter.fix(0.0, np.array([-5.0, 0.0]))
+    leader_north = lambda t: max(t - 1.0, 0.0)
+    sent = [(k * 0.05, _leader_state(k * 0.05, leader_north(k * 0.05), 1.0 if k * 0.05 >= 1.0 else 0.0))
+            for k in range(80)]
+    for k in range(1, 80):
+        t = k * 0.05
+        for t_sent, s in [x for x in sent if x[0] + late_s <= t + 1e-9 and x[0] + late_s > t - 0.05 + 1e-9]:
+            follower.note_leader_state(s)
+        follower.update(t, np.zeros(2))
+    truth = np.array([-5.0 - leader_north(3.95), 0.0])
+    assert np.linalg.norm(follower.filter.r - truth) < 0.06

@@ -101,6 +101,13 @@ class RelativeFilter:
         self.accepted += 1
         return True
 
+    def shift(self, correction_ne: np.ndarray) -> None:
+        """Move the estimate (and its record) by what the relative motion was found to be
+        since, beyond what it was propagated with."""
+        if self.r is not None:
+            self.r = self.r + correction_ne
+            self._corrections = self._corrections + correction_ne
+
     def state(self, t_s: float) -> str:
         """'relative' while fixes come in and the estimate is sure; 'relative_degraded' for
         a while after they stop or while it is not sure; 'gnss' (the estimate is not to

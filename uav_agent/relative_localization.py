@@ -19,6 +19,7 @@ from .relative_fusion import FusionSettings, RelativeFilter, horizontal_fix
 from .trajectory import prediction_at
 
 LEADER_STATE_MAX_AGE_S = 0.5
+REPORT_GAP_S = 0.5           # the leader's velocity reports further apart say nothing of its motion between them
 # state: index in messages.LOCALIZATION; uwb_range_m: the mean UWB range to the leader over UWB_WINDOW_S
 FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state", "rel_down_m", "uwb_range_m"]
 UWB_WINDOW_S = 2.0
@@ -42,6 +43,9 @@ class FollowerLocalizer:
         self._bias_samples: deque[float] = deque(maxlen=fusion.height_window)
         self._estimated_down: deque[tuple[float, float]] = deque(maxlen=200)   # (t, follower - leader by estimates)
         self._step_lead: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (-1.0, None)
+        self._reports: deque[tuple[float, np.ndarray]] = deque(maxlen=200)   # the leader's velocities, as they came
+        self._last_report: tuple[float, np.ndarray] | None = None
+        self._used: deque[tuple[float, float, np.ndarray]] = deque(maxlen=400)   # (mid-time, dt, leader velocity)
         self._lock = threading.Lock()
         self._fix_rows: list[tuple] = []              # relloc.csv rows of this step's fixes, written after it
         out = Path(out_dir) if out_dir else None
@@ -57,6 +61,8 @@ class FollowerLocalizer:
 
     def note_leader_state(self, s: UavState) -> None:
         self.leader_state = s
+        with self._lock:
+            self._reports.append((s.t_s, np.array([s.vn_m_s, s.ve_m_s])))
 
     def note_own_height(self, t_s: float, down_m: float) -> None:
         """This step's altitude estimate, against the leader's at the same time: what each
@@ -118,8 +124,34 @@ class FollowerLocalizer:
         lead = self.leader_at(t_s)
         self._step_lead = (t_s, lead)
         if lead is not None:
-            self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
+            f = self.filter
+            if f.r is not None and f.t_s is not None and t_s > f.t_s:
+                moved = min(t_s - f.t_s, f.cfg.bridge_s)
+                self._used.append((t_s - moved / 2, moved, lead[1]))
+            f.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
+        self._correct_leader_motion()
         return self.filter.state(t_s) if lead is not None else "gnss"
+
+    def _correct_leader_motion(self) -> None:
+        """The filter moved with the leader's velocity as predicted then; its reported
+        velocities come later over the link. Each interval they span is moved again by
+        the difference (exact for the additive model), so a stale prediction does not
+        stay in the relative position."""
+        with self._lock:
+            reports, self._reports = sorted(self._reports, key=lambda r: r[0]), deque(maxlen=200)
+        correction = np.zeros(2)
+        for t1, v1 in reports:
+            last = self._last_report
+            if last is not None and t1 <= last[0]:
+                continue
+            while self._used and self._used[0][0] <= t1:
+                t_mid, dt, v_used = self._used.popleft()
+                if last is not None and t_mid > last[0] and t1 - last[0] <= REPORT_GAP_S:
+                    v_reported = last[1] + (v1 - last[1]) * (t_mid - last[0]) / (t1 - last[0])
+                    correction += (v_used - v_reported) * dt
+            self._last_report = (t1, v1)
+        if correction.any():
+            self.filter.shift(correction)
 
     def fold_fixes(self) -> None:
         """Fold the fixes that came in into the filter (each at its own time: a fix
