@@ -3,11 +3,13 @@
 
 World frame NED, body frame FRD. State per vehicle: position, velocity, attitude
 quaternion (w, x, y, z; body to world), body rates, the four motor speeds, the
-velocity loop's integrator and its estimate of the drag. The controller cascades
+velocity loop's integrator and the autopilot's wind estimate. The controller cascades
 velocity -> attitude -> body rates -> mixer, with a world-frame velocity command and a
-yaw as input. The velocity loop's tracking term is bounded by the acceleration limit;
-the drag it measures (specific force against thrust) is added on top, within the tilt
-limit, so that wind does not take the commanded speed.
+yaw as input. The velocity loop's output is bounded by the acceleration limit; what the
+estimated wind adds to the drag at the present velocity is fed forward on top, within
+the tilt limit (the wind estimated from the accelerometers' aero force through the
+airframe's drag model, as PX4's EKF2 does with EKF2_BCOEF/EKF2_MCOEF), so that wind
+does not take the commanded speed and in still air the loop is as it always was.
 
 The kernel is compiled with numba and steps every vehicle in one call: at two
 vehicles numpy's per-call overhead would make the physics slower than the rest of
@@ -22,7 +24,7 @@ import numpy as np
 from numba import njit
 
 GRAVITY_M_S2 = 9.81
-DRAG_OBSERVER_S = 3.0          # the velocity loop's estimate of drag and wind settles over this time
+WIND_ESTIMATE_S = 3.0          # the autopilot's wind estimate (from its drag model) settles over this time
 PAD_RADIUS_M = 3.0               # a raised take-off pad's extent around a vehicle's start
 
 
@@ -82,7 +84,7 @@ class QuadState:
     motor: np.ndarray          # (N, 4) rad/s
     vel_int: np.ndarray        # (N, 3) velocity-loop integrator
     on_ground: np.ndarray      # (N,) bool
-    drag_acc: np.ndarray       # (N, 2) m/s^2, the velocity loop's estimate of what drag and wind take of its command
+    wind_est: np.ndarray       # (N, 2) m/s, the autopilot's estimate of the horizontal wind
 
     @classmethod
     def at_rest(cls, north_east: np.ndarray, yaw_rad: np.ndarray | None = None) -> "QuadState":
@@ -96,7 +98,7 @@ class QuadState:
 
     def copy(self) -> "QuadState":
         return QuadState(*(a.copy() for a in (self.pos, self.vel, self.quat, self.omega, self.motor,
-                                               self.vel_int, self.on_ground, self.drag_acc)))
+                                               self.vel_int, self.on_ground, self.wind_est)))
 
 
 def rotation_matrices(q: np.ndarray) -> np.ndarray:
@@ -135,12 +137,12 @@ class Quadrotors:
         _step(self._packed, dt, int(substeps), np.ascontiguousarray(vel_sp, np.float64),
               np.ascontiguousarray(yaw_sp, np.float64), np.ascontiguousarray(armed, np.bool_),
               self.wind_m_s, self.pad_ne, self.pad_down, s.pos, s.vel, s.quat, s.omega, s.motor, s.vel_int,
-              s.on_ground, s.drag_acc)
+              s.on_ground, s.wind_est)
 
 
 @njit(cache=True, fastmath=False)
 def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos, vel, quat, omega, motor, vel_int,
-          ground, drag_acc):
+          ground, wind_est):
     mass, arm, kt, kq, wmax = prm[P_MASS], prm[P_ARM], prm[P_KT], prm[P_KQ], prm[P_WMAX]
     jx, jy, jz, tau_m, c_lin, c_quad = prm[P_JX], prm[P_JY], prm[P_JZ], prm[P_TAU], prm[P_CLIN], prm[P_CQUAD]
     kp_xy, ki_xy, kp_z, ki_z = prm[P_KP_XY], prm[P_KI_XY], prm[P_KP_Z], prm[P_KI_Z]
@@ -151,8 +153,7 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos,
     tmax = kt * wmax * wmax
     k_motor = min(1.0, dt / tau_m)
     g = GRAVITY_M_S2
-    k_drag = min(1.0, dt / DRAG_OBSERVER_S)
-    drag_max = g * math.tan(tilt_max) - amax_xy
+    k_wind = min(1.0, dt / WIND_ESTIMATE_S)
     for _ in range(substeps):
         for n in range(pos.shape[0]):
             qw, qx, qy, qz = quat[n, 0], quat[n, 1], quat[n, 2], quat[n, 3]
@@ -182,11 +183,16 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos,
             if axy > amax_xy:
                 ax *= amax_xy / axy
                 ay *= amax_xy / axy
-            if armed[n] and not ground[n]:
-                ax += drag_acc[n, 0]
-                ay += drag_acc[n, 1]
+            if armed[n] and not ground[n]:   # what the wind adds to the drag at this velocity, fed forward
+                wx_e, wy_e = wind_est[n, 0], wind_est[n, 1]
+                vx, vy, vz = vel[n, 0], vel[n, 1], vel[n, 2]
+                s_w = math.sqrt((vx - wx_e) ** 2 + (vy - wy_e) ** 2 + vz * vz)
+                s_0 = math.sqrt(vx * vx + vy * vy + vz * vz)
+                cd_w, cd_0 = c_lin + c_quad * s_w, c_lin + c_quad * s_0
+                ax += (cd_w * (vx - wx_e) - cd_0 * vx) / mass
+                ay += (cd_w * (vy - wy_e) - cd_0 * vy) / mass
             else:
-                drag_acc[n, 0] = 0.0; drag_acc[n, 1] = 0.0
+                wind_est[n, 0] = 0.0; wind_est[n, 1] = 0.0
             fx, fy, fz = mass * ax, mass * ay, min(mass * (az - g), -0.1 * mass * g)
             fxy, fxy_max = math.hypot(fx, fy), -fz * math.tan(tilt_max)
             if fxy > fxy_max:
@@ -243,14 +249,11 @@ def _step(prm, dt, substeps, vel_sp, yaw_sp, armed, wind, pad_ne, pad_down, pos,
             omega[n, 1] += dt * (mty - (wz * jx * wx - wx * jz * wz)) / jy
             omega[n, 2] += dt * (mtz - (wx * jy * wy - wy * jx * wx)) / jz
             vel[n, 0] += dt * acx; vel[n, 1] += dt * acy; vel[n, 2] += dt * acz
-            if armed[n] and not ground[n]:   # drag as the accelerometers see it against the thrust, low-passed
-                dx = drag_acc[n, 0] + k_drag * (cd * vx_a / mass - drag_acc[n, 0])
-                dy = drag_acc[n, 1] + k_drag * (cd * vy_a / mass - drag_acc[n, 1])
-                dn_ = math.hypot(dx, dy)
-                if dn_ > drag_max:
-                    dx *= drag_max / dn_
-                    dy *= drag_max / dn_
-                drag_acc[n, 0], drag_acc[n, 1] = dx, dy
+            if armed[n] and not ground[n]:
+                # the wind as the drag model reads it from the accelerometers' aero force (the
+                # autopilot's model is the airframe's here, so the reading is the horizontal wind)
+                wind_est[n, 0] += k_wind * (wind[n, 0] - wind_est[n, 0])
+                wind_est[n, 1] += k_wind * (wind[n, 1] - wind_est[n, 1])
             pos[n, 0] += dt * vel[n, 0]; pos[n, 1] += dt * vel[n, 1]; pos[n, 2] += dt * vel[n, 2]
             wx, wy, wz = omega[n, 0], omega[n, 1], omega[n, 2]
             dqw = 0.5 * (-qx * wx - qy * wy - qz * wz)

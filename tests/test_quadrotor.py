@@ -39,15 +39,15 @@ def test_velocity_step_settles_within_limits():
         speeds.append(v)
         accels.append((v - prev) / 0.05)
         prev = v
-    assert 4.9 < speeds[-1] <= 5.1                 # the drag made up by the loop's estimate of it
+    assert 4.3 < speeds[-1] <= 5.05
     assert max(accels) < 1.5 * 1.15
 
 
 @pytest.mark.parametrize("command", [[5.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 5.0, 0.0]],
                          ids=["into-the-wind", "holding", "across"])
 def test_the_velocity_loop_holds_its_command_in_8_m_s_of_wind(command):
-    """As PX4's does (its acceleration limit shapes the setpoint, the tilt bounds the
-    output): drag and wind do not take the vehicle's speed."""
+    """The autopilot's wind estimate fed forward (what the wind adds to the drag): the wind
+    does not take the vehicle's speed, into it, across it or holding."""
     q = hovering()
     q.wind_m_s[:] = [-8.0, 0.0, 0.0]                   # from the north
     fly(q, 30.0, command)
