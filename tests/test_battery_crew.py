@@ -110,3 +110,23 @@ def test_a_sortie_that_captures_something_resets_the_count():
         crew.on_status(_landed(1, t + 20.0))
         crew.work()
     assert len(gs.calls) == 6 and not crew.given_up and not crew.done()
+
+
+def test_the_lowest_pack_is_the_lowest_in_flight_not_on_the_ground_waiting_for_its_swap():
+    """Two flights with a minute on the ground between them: the pack drains on (the
+    avionics) until its swap, below the reserve, but it flies no more; the report's
+    lowest is the lowest from each take-off to just after each touchdown."""
+    import numpy as np
+    from ground_station.reports.run_report import Track
+    from ground_station.reports.sortie_report import battery_summary
+    t = np.arange(0.0, 300.0, 0.5)
+    up = ((t > 10) & (t < 120)) | ((t > 200) & (t < 290))
+    pos = np.zeros((len(t), 3))
+    pos[up, 2] = -30.0
+    every = {u: Track(t, pos, np.zeros_like(pos), np.zeros_like(pos)) for u in PLAN.uavs}
+    first = 100.0 - 0.6 * np.minimum(t, 125.0) - 0.1 * np.clip(t - 125.0, 0.0, None)   # 25 % 5 s after touchdown
+    pct = np.where(t < 195, first, 100.0 - 0.6 * np.clip(t - 200.0, 0.0, None))      # 18 % at the swap
+    battery = {"t_s": np.tile(t, 2), "uav": np.repeat([1.0, 2.0], len(t)), "remaining_pct": np.tile(pct, 2)}
+    summary = battery_summary(PLAN, battery, [], every)
+    assert summary["battery_min_pct"] == {"1": 25.0, "2": 25.0}
+    assert summary["battery_above_reserve"]

@@ -281,7 +281,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
     summary["min_roof_clearance_m"] = roof_clearance_m(plan, every)
     battery = read_csv(run / "battery.csv") if (run / "battery.csv").exists() else {}
     if len(battery.get("t_s", [])):
-        summary.update(battery_summary(plan, battery, flights(plan, every, verdicts, battery)))
+        summary.update(battery_summary(plan, battery, flights(plan, every, verdicts, battery), every))
     if len(plan.uavs) > 2:
         summary["views"] = plan.views
         summary["formation_error_by_uav_m"] = {str(u): stats(tr.errors[working[tr.team], j])

@@ -16,6 +16,7 @@ import numpy as np
 from protocol.plan import Plan
 
 AIRBORNE_M = 0.5               # above its pad by this much: in the air
+DISARMED_S = 5.0               # a vehicle is disarmed this soon after its touchdown (PX4: COM_DISARM_LAND 2 s)
 
 
 @dataclass(frozen=True)
@@ -95,11 +96,17 @@ def working_mask(plan: Plan, team_index: int, lead, verdicts: list) -> np.ndarra
     return mask
 
 
-def battery_summary(plan: Plan, battery: dict, found: list[Flight]) -> dict:
-    """Each UAV's lowest charge, the reserve, and every flight."""
+def battery_summary(plan: Plan, battery: dict, found: list[Flight], every: dict) -> dict:
+    """Each UAV's lowest charge in flight (its own take-offs to DISARMED_S after each
+    touchdown, by truth: a pack waiting on the ground for its swap still feeds the
+    avionics, but it flies no more), the reserve, and every flight."""
     lows = {}
     for u in plan.uavs:
         sel = battery["uav"] == u if len(battery.get("t_s", [])) else np.zeros(0, bool)
+        spans = airborne_spans(every[u].t, every[u].pos[:, 2]) if u in every else []
+        if spans and sel.any():
+            t = battery["t_s"]
+            sel = sel & np.any([(t >= up) & (t <= down + DISARMED_S) for up, down in spans], axis=0)
         lows[str(u)] = round(float(battery["remaining_pct"][sel].min()), 2) if sel.any() else None
     reserve = 100.0 * plan.battery.reserve if plan.battery is not None else None
     known = [v for v in lows.values() if v is not None]
