@@ -60,12 +60,13 @@ class RelativeFilter:
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)   # (t, r less the corrections then)
         self._corrections = np.zeros(2)               # the fixes' corrections since the record began
 
-    def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> None:
-        """Move the estimate to t_s with the relative velocity (follower minus leader). Over
-        a gap in the leader's data longer than ``bridge_s`` (a lossy or cut link), the
-        velocity of its end says nothing of the gap: the estimate moves by its last
-        ``bridge_s`` only and its covariance grows by ``gap_sigma_m_s`` for the rest, so
-        the next fix is believed over it."""
+    def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> float:
+        """Move the estimate to t_s with the relative velocity (follower minus leader); the
+        seconds it moved with it (before t_s). Over a gap in the leader's data longer than
+        ``bridge_s`` (a lossy or cut link), the velocity of its end says nothing of the
+        gap: the estimate moves by its last ``bridge_s`` only and its covariance grows by
+        ``gap_sigma_m_s`` for the rest, so the next fix is believed over it."""
+        moved = 0.0
         if self.r is not None and self.t_s is not None and t_s > self.t_s:
             dt = t_s - self.t_s
             moved = min(dt, self.cfg.bridge_s)
@@ -75,6 +76,7 @@ class RelativeFilter:
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
         if self.r is not None:
             self._history.append((self.t_s, self.r - self._corrections))
+        return moved
 
     def fix(self, t_fix_s: float, rel_ne: np.ndarray) -> bool:
         """Fold in a relative fix of time t_fix_s; whether it was accepted."""

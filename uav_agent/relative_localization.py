@@ -124,11 +124,9 @@ class FollowerLocalizer:
         lead = self.leader_at(t_s)
         self._step_lead = (t_s, lead)
         if lead is not None:
-            f = self.filter
-            if f.r is not None and f.t_s is not None and t_s > f.t_s:
-                moved = min(t_s - f.t_s, f.cfg.bridge_s)
+            moved = self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
+            if moved > 0:
                 self._used.append((t_s - moved / 2, moved, lead[1]))
-            f.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
         self._correct_leader_motion()
         return self.filter.state(t_s) if lead is not None else "gnss"
 
@@ -138,9 +136,9 @@ class FollowerLocalizer:
         the difference (exact for the additive model), so a stale prediction does not
         stay in the relative position."""
         with self._lock:
-            reports, self._reports = sorted(self._reports, key=lambda r: r[0]), deque(maxlen=200)
+            reports, self._reports = self._reports, deque(maxlen=200)
         correction = np.zeros(2)
-        for t1, v1 in reports:
+        for t1, v1 in sorted(reports, key=lambda r: r[0]):
             last = self._last_report
             if last is not None and t1 <= last[0]:
                 continue
