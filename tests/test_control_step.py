@@ -87,3 +87,16 @@ def test_a_measurement_that_jumps_restarts_the_estimate_and_noise_does_not():
     assert abs(step.estimate(near, _meas(near))[0] - 10.0) < 0.5
     far = _tel(2.05, 10.0, 15.0)                         # ten metres: a new source (relative localization back)
     assert abs(step.estimate(far, _meas(far))[3] - 15.0) < 1e-9
+
+
+def test_a_change_of_position_source_restarts_the_estimate_on_the_new_one():
+    """From GNSS to the leader's estimate plus the relative position, the 1.3 m between
+    them is the GNSS bias, not motion: the follower flies on the new one at once."""
+    step = ControlStep(load_model(), ControlSettings())
+    for k in range(40):
+        tel = _tel(0.05 * k, 10.0, 5.0)
+        step.estimate(tel, _meas(tel))
+    tel = _tel(2.0, 10.0, 5.0)
+    relative = Measurement(np.array([11.3, 5.0]), 0.05, Localization.RELATIVE)
+    assert abs(step.estimate(tel, relative)[0] - 11.3) < 1e-9
+    assert abs(step.estimate(_tel(2.05, 10.0, 5.0), _meas(_tel(2.05, 10.0, 5.0)))[0] - 10.0) < 1e-9

@@ -40,4 +40,4 @@ def test_a_follower_with_fixes_flies_on_the_fused_relative_position(state):
 def test_a_follower_falls_back_to_gnss_without_fixes_or_a_fused_position():
     assert PositionSource(Relative("gnss", np.ones(2))).measure(GNSS, VEL, 1.0, False).position_ne_m is GNSS
     m = PositionSource(Relative("relative", None)).measure(GNSS, VEL, 1.0, False)
-    assert m.position_ne_m is GNSS and m.localization == Localization.RELATIVE
+    assert m.position_ne_m is GNSS and m.localization == Localization.GNSS, "what it is on: GNSS"

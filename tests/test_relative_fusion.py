@@ -54,20 +54,34 @@ def test_an_outlier_is_gated_and_counted():
     assert f.rejected >= 1 and errs[210:260].max() < 0.3
 
 
-def test_a_wrong_start_is_recovered_by_restarting():
+def test_a_wrong_start_is_never_flown_on_and_the_agreeing_fixes_start_it():
     f = RelativeFilter()
     f.propagate(0.0, np.zeros(2))
-    f.fix(0.0, np.array([30.0, 0.0]))                 # a wrong first fix
+    assert not f.fix(0.0, np.array([30.0, 0.0]))       # a wrong first fix is not believed alone
+    assert f.state(0.0) == "gnss"
     errs = fly(f, Swing(), 30.0, np.random.default_rng(4))
-    assert f.rejected >= FusionSettings().restart_after_rejections - 1
-    assert errs[-100:].max() < 0.3
+    assert f.state(30.0) == "relative" and errs[-100:].max() < 0.3
+
+
+def test_a_run_of_rejections_acquires_again_from_agreeing_fixes():
+    f = RelativeFilter()
+    fly(f, Swing(), 10.0, np.random.default_rng(5))
+    f.shift(np.array([3.0, 0.0]))                       # the estimate is wrong: every fix is rejected
+    n = f.cfg.restart_after_rejections
+    for k in range(n):
+        f.propagate(10.0 + 0.2 * k, Swing().vel(10.0 + 0.2 * k))
+        assert not f.fix(10.0 + 0.2 * k, Swing().pos(10.0 + 0.2 * k))
+    assert f.state(10.0 + 0.2 * n) == "gnss"
+    errs = fly(f, Swing(), 20.0, np.random.default_rng(6))
+    assert errs[-50:].max() < 0.3
 
 
 def test_state_degrades_then_falls_back_to_gnss():
     f = RelativeFilter(FusionSettings(degraded_after_s=2.0, fallback_after_s=10.0))
     assert f.state(0.0) == "gnss"
     f.propagate(0.0, np.zeros(2))
-    f.fix(0.0, np.array([5.0, 0.0]))
+    for _ in range(f.cfg.acquire_fixes):
+        f.fix(0.0, np.array([5.0, 0.0]))
     assert f.state(1.0) == "relative"
     assert f.state(5.0) == "relative_degraded"
     assert f.state(11.0) == "gnss"
@@ -84,7 +98,7 @@ def test_a_fix_keeps_its_range_and_direction_with_the_filtered_height():
     assert np.hypot(*h) > 3.0                                             # the noise no longer shortens it
 
 
-def test_a_gap_in_the_leaders_data_is_bridged_honestly_and_the_next_fix_believed():
+def test_a_gap_in_the_leaders_data_is_bridged_honestly_and_agreeing_fixes_believed():
     f = RelativeFilter()
     for k in range(40):                                   # settled on fixes at 10 Hz, still
         f.propagate(0.1 * k, np.zeros(2))
@@ -92,7 +106,11 @@ def test_a_gap_in_the_leaders_data_is_bridged_honestly_and_the_next_fix_believed
     assert f.state(3.9) == "relative"
     f.propagate(16.9, np.array([4.0, 0.0]))              # 13 s without the leader, then it is back, moving
     assert np.allclose(f.r, [4.0 * f.cfg.bridge_s, 6.0], atol=0.05), "no 13 s of the velocity at the gap's end"
-    assert f.state(16.9) == "relative_degraded", "not sure of it after the gap, though a fix came 13 s ago"
     assert math.sqrt(f.P[0, 0]) > 10.0, "its uncertainty: about the gap's length at 1 m/s"
-    assert f.fix(16.9, np.array([8.0, 4.0])), "the fix after the gap is believed, not gated"
-    assert np.allclose(f.r, [8.0, 4.0], atol=0.05) and f.state(16.9) == "relative"
+    assert f.state(16.9) == "gnss", "too unsure after the gap to fly on"
+    assert not f.fix(16.9, np.array([8.0, 4.0])), "one fix after the gap is not believed alone"
+    f.fix(17.0, np.array([30.0, 4.0]))                   # nor a wrong one among them
+    f.fix(17.1, np.array([8.05, 4.0]))
+    assert not f.fix(17.2, np.array([7.95, 4.0])) and f.state(17.2) == "gnss"
+    assert f.fix(17.3, np.array([8.0, 4.0])), "the last three agree"
+    assert np.allclose(f.r, [8.0, 4.0], atol=0.06) and f.state(17.3) == "relative"

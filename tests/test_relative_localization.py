@@ -149,7 +149,7 @@ def test_a_climb_between_rare_fixes_does_not_bend_their_horizontal_part(pair):
 def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
     """A fix that passed its image checks but puts the follower 5.5 m below the leader
     while both altitude estimates say they fly level: rejected, so it neither starts
-    the filter nor enters the height difference; the true fixes after it do."""
+    the filter nor enters the height difference; the three true fixes after it start it."""
     bus, _, follower = pair
     lead = UavState(uav_id=1, t_s=0.0, north_m=0.0, east_m=0.0, down_m=-8.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0,
                     yaw_deg=0.0, step=0, phase="takeoff", pose_error_m=0.0, localization="gnss")
@@ -168,7 +168,7 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
     follower.close()
     assert follower.filter.accepted == 3 and follower.down_m == pytest.approx(-0.15)
     assert np.linalg.norm(follower.position(t) - np.array([0.0, 6.0])) < 0.01
-    assert [r.split(",")[-1] for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]] == ["0", "1", "1", "1"]
+    assert [r.split(",")[-1] for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]] == ["0", "0", "0", "1"]
 
 
 def test_a_busy_worker_keeps_the_newest_item_of_each_slot():

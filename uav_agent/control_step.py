@@ -81,6 +81,7 @@ class ControlStep:
         self.u_prev = np.zeros(2)
         self.yaw_cmd: float | None = None
         self.solve_times = StepTimes()
+        self._on_relative = False
 
     def restart_estimate(self) -> None:
         """The frame moved (the mission's origin came with a plan): start the filters anew."""
@@ -88,12 +89,17 @@ class ControlStep:
         self.vertical = VerticalFilter()
 
     def estimate(self, tel: Telemetry, meas: Measurement) -> np.ndarray:
-        """The state from the step's measurement. A measurement this far from the estimate
-        is a new source, not noise (relative localization back after an outage, a
-        restarted relative filter): the filter starts again from it rather than crawl there."""
+        """The state from the step's measurement. A measurement from another source than
+        the last (GNSS, or the leader's estimate plus the relative position: their
+        difference is the GNSS bias, not motion), or this far from the estimate (a
+        restarted relative filter), starts the filter again from it rather than crawl
+        there, as an autopilot's estimator resets its position when its aiding changes."""
         x = self.kf.x
-        if x is not None and float(np.hypot(*(np.asarray(meas.position_ne_m) - x[[0, 3]]))) > POSITION_JUMP_M:
+        on_relative = meas.localization != Localization.GNSS
+        if on_relative != self._on_relative or (
+                x is not None and float(np.hypot(*(np.asarray(meas.position_ne_m) - x[[0, 3]]))) > POSITION_JUMP_M):
             self.kf.forget()
+        self._on_relative = on_relative
         return self.kf.update(meas.position_ne_m, np.array([tel.vn_m_s, tel.ve_m_s]), tel.t_s, self.u_prev,
                               meas.noise_m)
 

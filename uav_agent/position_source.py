@@ -40,5 +40,5 @@ class PositionSource:
         state = Localization(self.relative.update(t_s, velocity_ne_m_s))
         fused = self.relative.position(t_s)
         if state == Localization.GNSS or fused is None:
-            return Measurement(gnss_ne_m, gnss_noise, state)
+            return Measurement(gnss_ne_m, gnss_noise, Localization.GNSS)
         return Measurement(fused, RELATIVE_POSITION_NOISE_M, state)

@@ -7,7 +7,9 @@ precise as the fixes averaged over the filter's memory. A fix arrives late (imag
 processing, transport); its innovation is taken against the filter's own value at
 the fix's time and applied now, which is exact for this additive model. Fixes far
 outside the filter's uncertainty are rejected (gate); a run of rejections means the
-filter is wrong, not the fixes, and it restarts from the next fix.
+filter is wrong, not the fixes. The filter (re)starts only from fixes that agree
+with each other (``acquire_fixes`` of them), at the start, after such a run, and
+after a gap that left it too unsure to fly on: one wrong fix is never believed alone.
 """
 from __future__ import annotations
 
@@ -33,6 +35,9 @@ class FusionSettings:
     bridge_s: float = 0.5                  # a longer gap in the leader's data is not extrapolated over
     gap_sigma_m_s: float = 1.0             # the relative motion's uncertainty over such a gap, per axis
     max_sigma_m: float = 0.3               # a larger uncertainty is degraded, whatever the fixes' age
+    usable_sigma_m: float = 1.0            # a larger one is not flown on (gnss): the filter acquires again
+    acquire_fixes: int = 3                 # consecutive fixes that (re)start the filter if they agree ...
+    acquire_spread_m: float = 0.3          # ... each this close to their median (after the relative motion)
 
 
 def horizontal_fix(rel_ned_m: np.ndarray, down_m: float) -> np.ndarray:
@@ -59,6 +64,8 @@ class RelativeFilter:
         self.accepted = self.rejected = 0
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=200)   # (t, r less the corrections then)
         self._corrections = np.zeros(2)               # the fixes' corrections since the record began
+        self._restarting = True
+        self._candidates: deque[np.ndarray] = deque(maxlen=cfg.acquire_fixes)   # innovations while acquiring
 
     def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> float:
         """Move the estimate to t_s with the relative velocity (follower minus leader); the
@@ -81,9 +88,8 @@ class RelativeFilter:
     def fix(self, t_fix_s: float, rel_ne: np.ndarray) -> bool:
         """Fold in a relative fix of time t_fix_s; whether it was accepted."""
         rel_ne = np.asarray(rel_ne, float)
-        if self.r is None:
-            self._restart(t_fix_s, rel_ne)
-            return True
+        if self.acquiring():
+            return self._acquire(t_fix_s, rel_ne)
         then = self._at(t_fix_s)
         innovation = rel_ne - then
         S = self.P + _I2 * self.cfg.fix_sigma_m ** 2
@@ -91,7 +97,8 @@ class RelativeFilter:
             self.rejected += 1
             self.rejected_in_row += 1
             if self.rejected_in_row >= self.cfg.restart_after_rejections:
-                self._restart(t_fix_s, rel_ne + (self.r - then))
+                self._restarting = True
+                self._candidates.clear()
             return False
         K = self.P @ np.linalg.inv(S)
         correction = K @ innovation
@@ -115,20 +122,41 @@ class RelativeFilter:
         a while after they stop or while it is not sure; 'gnss' (the estimate is not to
         be used) after the fallback limit."""
         age = t_s - self.last_fix_t
-        if self.r is None or age > self.cfg.fallback_after_s:
+        if self.acquiring() or age > self.cfg.fallback_after_s:
             return "gnss"
-        sure = float(np.sqrt(np.linalg.eigvalsh(self.P)[-1])) <= self.cfg.max_sigma_m
+        sure = self._sigma_m() <= self.cfg.max_sigma_m
         return "relative" if age <= self.cfg.degraded_after_s and sure else "relative_degraded"
 
-    def _restart(self, t_fix_s: float, rel_ne: np.ndarray) -> None:
-        self.r = rel_ne.copy()
+    def acquiring(self) -> bool:
+        """Whether the estimate waits for agreeing fixes before it is used again."""
+        return self.r is None or self._restarting or self._sigma_m() > self.cfg.usable_sigma_m
+
+    def _sigma_m(self) -> float:
+        return float(np.sqrt(np.linalg.eigvalsh(self.P)[-1]))
+
+    def _acquire(self, t_fix_s: float, rel_ne: np.ndarray) -> bool:
+        """Keep the fix's innovation; (re)start if the last ``acquire_fixes`` agree
+        (innovations against the propagated estimate of each fix's time are comparable
+        while the UAVs move), from the newest: the motion propagated since it is the
+        shortest. As sure as one fix: the agreement only rules out a wrong one."""
+        if self.r is None:
+            self.r, self.P = rel_ne.copy(), _I2 * (2.0 * self.cfg.usable_sigma_m) ** 2
+            self._history.clear()
+            self._corrections = np.zeros(2)
+            self.t_s = max(self.t_s or t_fix_s, t_fix_s)
+        self._candidates.append(rel_ne - self._at(t_fix_s))
+        median = np.median(np.array(self._candidates), axis=0)
+        if len(self._candidates) < self.cfg.acquire_fixes or \
+                max(np.linalg.norm(c - median) for c in self._candidates) > self.cfg.acquire_spread_m:
+            return False
+        self.shift(self._candidates[-1])
         self.P = _I2 * self.cfg.fix_sigma_m ** 2
-        self._history.clear()
-        self._corrections = np.zeros(2)
-        self.t_s = max(self.t_s or t_fix_s, t_fix_s)
-        self.last_fix_t = t_fix_s
+        self._restarting = False
+        self.accepted += len(self._candidates)
+        self._candidates.clear()
+        self.last_fix_t = max(self.last_fix_t, t_fix_s)
         self.rejected_in_row = 0
-        self.accepted += 1
+        return True
 
     def _at(self, t_s: float) -> np.ndarray:
         """The estimate as it was at t_s, corrected since (the first one recorded at or
