@@ -19,7 +19,8 @@ import numpy as np
 from .document import Reader
 from .downward_camera import DownwardCamera
 from .errors import PlanError
-from .scene import Battery, Camera, Cuboid, ErrorBudget, Footprint, Origin, Wind, battery, error_budget, wind
+from .scene import (Battery, Camera, Capture, Cuboid, ErrorBudget, Footprint, Origin, Wind, battery, capture,
+                    error_budget, wind)
 
 VERSIONS = (1, 2)
 DEFAULT_UAVS = (1, 2)
@@ -127,6 +128,7 @@ class Leg:
     descent_radius_m: float | None = None    # the descent to the capture altitude begins this close to the pose
     home_altitude_m: float | None = None     # the way home from anywhere on the leg: clears the roofs
     wait_for: tuple[int, int] | None = None  # the wait is for (this team, to have finished this constellation)
+    pass_speed_m_s: float = 0.0              # fly-through: the team's speed through the poses that end it
 
 
 @dataclass(frozen=True)
@@ -187,6 +189,7 @@ class Plan:
     battery: Battery | None = None      # the scene's: its teams fly sorties
     wind: Wind | None = None            # the scene's: planned for
     error_budget: ErrorBudget = field(default_factory=ErrorBudget)   # the scene's: what the depths are expected off by
+    capture: Capture = field(default_factory=Capture)                 # the scene's: hold or fly through
 
     # ------------------------------------------------------------ the whole fleet
     @property
@@ -339,7 +342,8 @@ def parse_plan(doc: Any) -> Plan:
         fence_m=_fence(d["fence"]) if "fence" in d else None,
         battery=battery(d["battery"], _read) if "battery" in d else None,
         wind=wind(d["wind"], _read) if "wind" in d else None,
-        error_budget=error_budget(d.get("error_budget", {}), _read, strict=False))
+        error_budget=error_budget(d.get("error_budget", {}), _read, strict=False),
+        capture=capture(d.get("capture", {}), _read))
 
 
 def _is_int(v: Any) -> bool:
@@ -497,7 +501,8 @@ def _leg(v: Any, key: str) -> Leg:
                _optional_number(leg, "cruise_altitude_m", f"{key}."),
                _optional_number(leg, "descent_radius_m", f"{key}."),
                _optional_number(leg, "home_altitude_m", f"{key}."),
-               _wait_for(leg.get("wait_for"), f"{key}.wait_for"))
+               _wait_for(leg.get("wait_for"), f"{key}.wait_for"),
+               _read.number(leg.get("pass_speed_m_s", 0.0), f"{key}.pass_speed_m_s", lo=0.0, hi=15.0))
 
 
 def _wait_for(v: Any, key: str) -> tuple[int, int] | None:
@@ -624,7 +629,8 @@ def _plan_doc(p: Plan) -> dict:
                                "cruise_altitude_m": leg.cruise_altitude_m,
                                "descent_radius_m": leg.descent_radius_m, "home_altitude_m": leg.home_altitude_m,
                                "wait_for": ({"team": leg.wait_for[0], "constellation": leg.wait_for[1]}
-                                            if leg.wait_for else None)})
+                                            if leg.wait_for else None),
+                               "pass_speed_m_s": leg.pass_speed_m_s or None})
                    for leg in p.legs]
     if p.fence_m is not None:
         doc["fence"] = {"max_distance_from_home_m": p.fence_m}
@@ -634,5 +640,7 @@ def _plan_doc(p: Plan) -> dict:
         doc["wind"] = p.wind.to_doc()
     if p.error_budget != ErrorBudget():
         doc["error_budget"] = p.error_budget.to_doc()
+    if p.capture != Capture():
+        doc["capture"] = p.capture.to_doc()
     doc["planner"] = _drop_none(vars(p.planner).copy())
     return _drop_none(doc)

@@ -111,6 +111,26 @@ class Wind:
         return {"speed_m_s": self.speed_m_s, "from_deg": self.from_deg, "gust_m_s": self.gust_m_s}
 
 
+CAPTURE_MODES = ("hold", "fly_through")
+
+
+@dataclass(frozen=True)
+class Capture:
+    """How a team captures: ``hold`` (the paper's: it stops, holds, captures) or
+    ``fly_through`` (it passes each constellation at up to ``pass_speed_m_s`` and every
+    camera fires at one agreed instant); the exposure blurs a moving camera's image."""
+    mode: str = "hold"
+    exposure_ms: float = 1.0
+    pass_speed_m_s: float = 3.0
+
+    @property
+    def fly_through(self) -> bool:
+        return self.mode == "fly_through"
+
+    def to_doc(self) -> dict:
+        return {"mode": self.mode, "exposure_ms": self.exposure_ms, "pass_speed_m_s": self.pass_speed_m_s}
+
+
 @dataclass(frozen=True)
 class Cuboid:
     center: tuple[float, float]
@@ -157,6 +177,7 @@ class Scene:
     wind: Wind | None = None
     min_capture_altitude_m: float = DEFAULT_MIN_CAPTURE_ALTITUDE_M
     error_budget: ErrorBudget = field(default_factory=ErrorBudget)
+    capture: Capture = field(default_factory=Capture)
 
     @property
     def teams(self) -> int:
@@ -167,6 +188,12 @@ class Scene:
         if model is None:
             return self
         return dataclasses.replace(self, error_budget=dataclasses.replace(self.error_budget, model=model))
+
+    def with_capture_mode(self, mode: str | None) -> "Scene":
+        """The same scene captured ``mode`` (hold or fly_through; None: as it is)."""
+        if mode is None:
+            return self
+        return dataclasses.replace(self, capture=dataclasses.replace(self.capture, mode=mode))
 
 
 def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ...]
@@ -179,7 +206,7 @@ def building_outlines(cuboids: tuple[Cuboid, ...], polygons: tuple[Footprint, ..
 
 _TOP = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "weights", "start",
         "cuboids", "min_distance_m", "min_baseline_m", "downward_camera", "origin", "views",
-        "polygons", "geojson", "battery", "wind", "min_capture_altitude_m", "error_budget"}
+        "polygons", "geojson", "battery", "wind", "min_capture_altitude_m", "error_budget", "capture"}
 _REQUIRED = {"name", "flight_altitude_m", "camera", "min_resolution_px_per_m", "start"}
 
 
@@ -232,7 +259,8 @@ def parse_scene(data: Any, base_dir: Path | None = None) -> Scene:
         wind=wind(m["wind"], _read) if "wind" in m else None,
         min_capture_altitude_m=_read.number(m.get("min_capture_altitude_m", DEFAULT_MIN_CAPTURE_ALTITUDE_M),
                                             "min_capture_altitude_m", positive=True),
-        error_budget=error_budget(m.get("error_budget", {}), _read))
+        error_budget=error_budget(m.get("error_budget", {}), _read),
+        capture=capture(m.get("capture", {}), _read))
     _check_starts(scene)
     return scene
 
@@ -353,6 +381,15 @@ def wind(value: Any, reader: Reader) -> Wind:
     return Wind(reader.number(w["speed_m_s"], "wind.speed_m_s", 0.0, 40.0),
                 reader.number(w.get("from_deg", 0.0), "wind.from_deg", -360.0, 360.0) % 360.0,
                 reader.number(w.get("gust_m_s", 0.0), "wind.gust_m_s", 0.0, 20.0))
+
+
+def capture(value: Any, reader: Reader) -> Capture:
+    """A scene's or a plan's ``capture``."""
+    c = reader.mapping(value, "capture", {"mode", "exposure_ms", "pass_speed_m_s"}, set())
+    d = Capture()
+    return Capture(reader.choice(c.get("mode", d.mode), "capture.mode", CAPTURE_MODES),
+                   reader.number(c.get("exposure_ms", d.exposure_ms), "capture.exposure_ms", 0.01, 100.0),
+                   reader.number(c.get("pass_speed_m_s", d.pass_speed_m_s), "capture.pass_speed_m_s", 0.0, 15.0))
 
 
 def _cuboid(value: Any, key: str) -> Cuboid:

@@ -29,6 +29,8 @@ WALL_TEXTURE_PX = 512
 GROUND_M_PER_PX = 0.1
 MAX_RANGE_M = 250.0
 SKY_GREY = 215
+BLUR_STEP_PX = 0.5           # an exposure is rendered once per this much motion blur ...
+MAX_EXPOSURE_RENDERS = 16    # ... up to this many times
 
 # camera axes (x right, y down, z forward) in the body frame (FRD)
 BODY_FROM_FORWARD_CAMERA = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -111,6 +113,29 @@ class SceneRenderer:
 
     def render(self, pos_ned: np.ndarray, r_world_from_camera: np.ndarray) -> np.ndarray:
         """The (rows_px, resolution_px) uint8 image from ``pos_ned`` looking along R."""
+        image, _ = self._render(pos_ned, r_world_from_camera)
+        return np.clip(image, 0, 255).astype(np.uint8)
+
+    def expose(self, pos_ned: np.ndarray, r_world_from_camera: np.ndarray, vel_ned_m_s: np.ndarray,
+               exposure_s: float) -> tuple[np.ndarray, float]:
+        """The image integrated over an exposure centred on the instant, the camera moving
+        at ``vel_ned_m_s``, and its motion blur (pixels at the median depth): one render
+        per ``BLUR_STEP_PX`` of blur, averaged (a still or slow camera: one)."""
+        centre, depth = self._render(pos_ned, r_world_from_camera)
+        v_cam = r_world_from_camera.T @ np.asarray(vel_ned_m_s, float)
+        seen = np.isfinite(depth)
+        blur = float(np.hypot(v_cam[0], v_cam[1]) * exposure_s * K(self.cam)[0, 0] / np.median(depth[seen])) \
+            if seen.any() else 0.0
+        n = min(int(math.ceil(blur / BLUR_STEP_PX)), MAX_EXPOSURE_RENDERS)
+        if n <= 1:
+            return np.clip(centre, 0, 255).astype(np.uint8), blur
+        offsets = (np.arange(n) + 0.5) / n - 0.5
+        frames = [self._render(np.asarray(pos_ned, float) + np.asarray(vel_ned_m_s, float) * exposure_s * f,
+                               r_world_from_camera)[0] for f in offsets]
+        return np.clip(np.mean(frames, axis=0), 0, 255).astype(np.uint8), blur
+
+    def _render(self, pos_ned: np.ndarray, r_world_from_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The image (float) and each pixel's range (inf: sky)."""
         c = np.asarray(pos_ned, float)
         rays = (self._rays_cam @ r_world_from_camera.T).astype(np.float32)
         depth = np.full(rays.shape[:2], np.inf, np.float32)
@@ -122,7 +147,7 @@ class SceneRenderer:
             for wall in self.walls:
                 if self._in_view(c, r_world_from_camera, wall):
                     self._wall(c, rays, wall, depth, image)
-        return np.clip(image, 0, 255).astype(np.uint8)
+        return image, depth
 
     def _ground(self, c, rays, depth, image) -> None:
         t = np.where(rays[..., 2] > 1e-6, -c[2] / rays[..., 2], np.inf).astype(np.float32)
@@ -221,7 +246,8 @@ class CaptureWriter:
         self._thread.start()
 
     def add(self, constellation: int, uav: int, t_s: float, true_pos: np.ndarray, true_euler: np.ndarray,
-            est_pos: np.ndarray, est_euler: np.ndarray, gimbal_pitch_deg: float) -> None:
+            est_pos: np.ndarray, est_euler: np.ndarray, gimbal_pitch_deg: float,
+            true_vel: np.ndarray | None = None) -> None:
         r_true, r_believed = camera_attitudes(true_euler, est_euler, gimbal_pitch_deg)
         pose = lambda p, r: {"position_ned_m": [round(float(v), 4) for v in p],
                              "R_world_from_camera": [[round(float(v), 7) for v in row] for row in r]}
@@ -229,17 +255,19 @@ class CaptureWriter:
                  "t_s": round(t_s, 3), "gimbal_pitch_deg": round(gimbal_pitch_deg, 3),
                  "true": pose(true_pos, r_true), "autopilot": pose(est_pos, r_believed)}
         entry["believed"] = entry["autopilot"]
-        self._jobs.put((entry, np.asarray(true_pos, float), r_true))
+        vel = np.zeros(3) if true_vel is None else np.asarray(true_vel, float)
+        self._jobs.put((entry, np.asarray(true_pos, float), r_true, vel))
 
     def _run(self) -> None:
         while True:
             job = self._jobs.get()
             if job is None:
                 return
-            entry, pos, rot = job
+            entry, pos, rot, vel = job
             if self._renderer is None:
                 self._renderer = SceneRenderer(self.scene, self.seed)
-            image = self._renderer.render(pos, rot)
+            image, blur = self._renderer.expose(pos, rot, vel, self.scene.capture.exposure_ms * 1e-3)
+            entry["motion_blur_px"] = round(blur, 3)
             tmp = self.dir / (entry["file"] + ".tmp.png")
             cv2.imwrite(str(tmp), image)
             tmp.replace(self.dir / entry["file"])

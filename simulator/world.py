@@ -319,7 +319,7 @@ class World:
             self.log.captures.flush()
         if self.captures is not None:
             self.captures.add(cap.sequence - 1, i + 1, cap.t_s, s.pos[i].copy(), self._euler[i].copy(),
-                              self._nav_pos[i].copy(), self._nav_att[i].copy(), cap.gimbal_pitch_deg)
+                              self._nav_pos[i].copy(), self._nav_att[i].copy(), cap.gimbal_pitch_deg, s.vel[i].copy())
 
     # ------------------------------------------------------------ time and links
     def poll(self, timeout_s: float) -> None:

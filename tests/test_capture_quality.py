@@ -6,6 +6,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -253,3 +254,35 @@ def test_the_heading_of_a_capture_is_its_autopilots_averaged_over_the_hold():
     turned = on_heading(r, math.radians(31.0))
     assert math.degrees(math.atan2(turned[1, 2], turned[0, 2])) == pytest.approx(31.0)
     assert turned[2, 2] == pytest.approx(r[2, 2]), "the pitch stays"
+
+
+def _moving_pair(folder: Path, exposure_ms: float, speed_m_s: float = 3.0) -> Path:
+    """Constellation 0's pair rendered from its poses, both cameras moving along the wall."""
+    scene = parse_scene({**BASE, "capture": {"mode": "fly_through", "exposure_ms": exposure_ms}})
+    c = PLAN.constellation(0)
+    along = np.subtract(c.poses[1].ne, c.poses[0].ne)
+    vel = np.array([*(speed_m_s * along / np.linalg.norm(along)), 0.0])
+    writer = CaptureWriter(folder, scene)
+    for uav, pose in zip(PLAN.teams[0].uavs, c.poses):
+        pos = np.array([pose.north_m, pose.east_m, -PLAN.altitude_m(pose)])
+        euler = np.array([0.0, 0.0, math.radians(pose.yaw_deg)])
+        writer.add(0, uav, 10.0, pos, euler, pos, euler, pose.gimbal_pitch_deg, vel)
+    writer.close()
+    (folder / "plan.json").write_text(PLAN.to_json())
+    return folder
+
+
+@pytest.mark.heavy
+def test_the_exposure_blurs_a_moving_pair_and_the_assessment_reports_it(tmp_path):
+    """At 3 m/s a 1 ms exposure moves the image a tenth of a pixel, 20 ms about two: the
+    images are smeared along the motion. Both cameras move alike, along the baseline, so
+    the smear lies along the epipolar lines and the depths barely change."""
+    sharp = assess(_moving_pair(tmp_path / "1ms", 1.0))[0]
+    smeared = assess(_moving_pair(tmp_path / "20ms", 20.0))[0]
+    assert sharp.motion_blur_px < 0.5 and smeared.motion_blur_px == pytest.approx(20 * sharp.motion_blur_px, rel=0.02)
+    assert smeared.motion_blur_px > 1.5
+    assert smeared.to_doc()["motion_blur_px"] == round(smeared.motion_blur_px, 3)
+    img = lambda run: cv2.imread(str(run / "captures" / "c0_uav1.png"), cv2.IMREAD_GRAYSCALE).astype(float)
+    sharpness = lambda im: float(np.var(cv2.Laplacian(im, cv2.CV_64F)))
+    assert sharpness(img(tmp_path / "20ms")) < 0.7 * sharpness(img(tmp_path / "1ms")), "the long exposure smears"
+    assert smeared.coverage > 0.9 and abs(smeared.median_m - sharp.median_m) < 0.25 * sharp.median_m

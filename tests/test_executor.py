@@ -6,7 +6,7 @@ import pytest
 from conftest import DATA
 
 from ground_station.planning.planner import make_plan
-from protocol.config import MissionSettings
+from protocol.config import MissionSettings, Settings
 from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
 from protocol.scene import load_scene
@@ -422,3 +422,62 @@ def test_a_planned_wait_for_another_team_is_stretched_while_that_team_is_late():
     at(14.0, 2)                                                   # it has passed: the leg is planned
     at(14.1, 2)
     assert ex.leg is not None
+
+
+def _fly_ideally(ex, t0, t1, follower_acknowledges=True):
+    """The leader on its reference exactly, its follower holding every order it is given
+    (or none): (t, decision) of every step from t0 to t1."""
+    x, yaw, out, order = np.zeros(6), ex.pose(ex.step - 1)[1], [], None
+    x[[0, 3]] = ex.pose(ex.step - 1)[0]
+    for k in range(int(round((t1 - t0) / ex.cfg.period_s))):
+        t = t0 + k * ex.cfg.period_s
+        phase = "capturing" if order is not None and follower_acknowledges and order.step == ex.step else "transit"
+        fol = replace(_state(2, x[0], x[3] + 6.0, phase, step=ex.step, t_s=t), down_m=-ex.capture_altitude_m())
+        d = ex.decide(Observation(t, x.copy(), -ex.capture_altitude_m(), yaw, True, True, True,
+                                  follower_states={2: fol}))
+        yaw, order = d.yaw_rad, d.capture_order or order
+        if d.ref_pos is not None:
+            x[[0, 3]], x[[1, 4]] = d.ref_pos[0], d.ref_vel[0]
+        out.append((t, d))
+    return out
+
+
+FLY_THROUGH = make_plan(load_scene(DATA / "long_wall.yaml"))
+
+
+def _fly_through_leader():
+    ex = MissionExecutor("leader", FLY_THROUGH, "m1", ExecutorSettings.of(Settings(), FLY_THROUGH))
+    ex.phase, ex.ready_since, ex.step, ex.takeoff_step = "transit", 0.0, 1, 1
+    ex.capture_done.add(0)
+    return ex
+
+
+def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_through_the_poses():
+    """On a long wall the team passes constellation 2 at its pass speed: the capture is
+    agreed as the leg to it begins, for the control step the team reaches its poses, and
+    the next leg goes on from there at once, at that speed."""
+    ex = _fly_through_leader()
+    steps = _fly_ideally(ex, 10.0, 45.0)
+    orders = [(t, d.capture_order) for t, d in steps if d.capture_order is not None]
+    captures = [(t, d.capture_sequence - 1) for t, d in steps if d.capture_sequence is not None]
+    assert [c for _, c in captures][:3] == [1, 2, 3]
+    for cid in (1, 2, 3):
+        ordered_at, order = next((t, o) for t, o in orders if o.constellation == cid)
+        fired_at = next(t for t, c in captures if c == cid)
+        assert order.capture_t_s - ordered_at > 5.0, "agreed a whole leg ahead"
+        assert abs(fired_at - order.capture_t_s) < 1e-6, "fired at the agreed control step"
+    at_pass = next(d for t, d in steps if d.capture_sequence == 3)
+    pass_speed = FLY_THROUGH.leg_to(2).pass_speed_m_s
+    assert pass_speed > 2.0
+    assert np.linalg.norm(at_pass.ref_vel[0]) == pytest.approx(pass_speed, abs=0.1), "flies on through"
+    stops = [t for t, d in steps if d.ref_vel is not None and np.linalg.norm(d.ref_vel[0]) < 1e-6
+             and captures[0][0] < t < captures[2][0]]
+    assert len(stops) <= 2, f"no stop between the captures of 1 and 3 but at 1's own pose: {stops}"
+
+
+def test_a_pass_whose_follower_does_not_hold_the_order_is_missed_and_captured_holding():
+    ex = _fly_through_leader()
+    steps = _fly_ideally(ex, 10.0, 30.0, follower_acknowledges=False)
+    assert not any(d.capture_sequence for _, d in steps), "nobody captures alone"
+    warnings = [e for _, d in steps for e in d.events if "pass missed" in e[2]]
+    assert warnings and 1 in ex.hold_steps and ex.step == 1, "the constellation is captured holding instead"

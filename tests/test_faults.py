@@ -25,15 +25,15 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
-def _start_mission(stack, bus):
+def _start_mission(stack, bus, scene=SCENE):
     """Simulator and both agents on lockstep, a plan uploaded and started, run until
     a second after the first capture (mid-leg); the ground station, plan, mission id,
     the events as they come, a 'complete' flag and the simulated time the agents last
     reported (a list of one)."""
-    stack.start_sim(SCENE, ["--no-capture-images", "--lockstep", "--no-gnss-error"])
+    stack.start_sim(scene, ["--no-capture-images", "--lockstep", "--no-gnss-error"])
     stack.start_agent(1, "leader")
     stack.start_agent(2, "follower")
-    plan = make_plan(load_scene(SCENE))
+    plan = make_plan(load_scene(scene))
     (stack.out_dir / "plan.json").write_text(plan.to_json())
     gs = GroundStation(bus, Keys(stack.fleet))
     events: list[MissionEvent] = []
@@ -53,10 +53,12 @@ def _start_mission(stack, bus):
     return gs, plan, mission, events, done, sim_t
 
 
-def _fly_and_kill(stack, bus, victim: int):
+def _fly_and_kill(stack, bus, victim: int, scene=SCENE, events_out=None):
     """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
     restart it 3 s later; the plan and the other agent's lost and back events."""
-    gs, plan, mission, events, done, _ = _start_mission(stack, bus)
+    gs, plan, mission, events, done, _ = _start_mission(stack, bus, scene)
+    if events_out is not None:
+        events_out.append(events)
     survivor = 3 - victim
     stack.kill(f"agent{victim}")
     killed_at = time.monotonic()
@@ -87,6 +89,22 @@ def _check_once_each_and_held(stack, plan, lost, back):
 @pytest.mark.timeout(240)
 def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
     _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=2))
+
+
+@pytest.mark.timeout(240)
+def test_a_follower_killed_mid_pass_is_captured_holding_and_nothing_twice_or_out_of_sync(stack, bus):
+    """A fly-through (the long wall): the follower's agent dies on the way to a pass.
+    The pass is dropped (no camera fires alone); once the follower is back the team
+    captures that constellation holding and flies on through the rest."""
+    from ground_station.reports.run_report import summarize
+    seen = []
+    plan, lost, back = _fly_and_kill(stack, bus, victim=2, scene=str(DATA / "long_wall.yaml"), events_out=seen)
+    assert plan.capture.fly_through
+    _check_once_each_and_held(stack, plan, lost, back)
+    assert any(e.kind == "warning" and "pass missed" in e.detail for e in seen[0]), "the pass is dropped, said so"
+    summary, verdicts = summarize(stack.out_dir, gnss_error=False)
+    assert summary["captures_within_tolerance"] == summary["constellations"], \
+        [(v.constellation, v.problems) for v in verdicts if not v.ok]
 
 
 @pytest.mark.timeout(240)

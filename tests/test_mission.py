@@ -266,3 +266,26 @@ def test_a_fleet_of_own_frames_clocks_and_homes_flies_the_mission_by_truth(tmp_p
     logs = {u: (run / "logs" / f"agent{u}.log").read_text() for u in (1, 2)}
     origins = {u: re.search(r"EKF origin ([\d.]+), ([\d.]+), ([\d.]+) m", logs[u]).groups() for u in (1, 2)}
     assert origins[1] != origins[2] and origins[1][2] == "300.00" and origins[2][2] == "302.50"
+
+
+@pytest.mark.timeout(300)
+def test_a_fly_through_mission_captures_on_the_move_within_tolerance_by_truth(tmp_path):
+    """A long wall (its scene says ``capture: {mode: fly_through}``): the team passes the
+    middle constellations of each side at speed, every pair of images taken at one
+    instant, the team's velocities together, its relative position on the planned one."""
+    from ground_station.reports.run_report import summarize
+    run = tmp_path / "run"
+    r = subprocess.run([exe("mc-demo"), "--scene", str(DATA / "long_wall.yaml"), "--out", str(run), "--lockstep",
+                        "--capture-images", "off", "--fleet", f"pass{time.monotonic_ns() % 100000}",
+                        "--timeout", "260"], capture_output=True, text=True, timeout=290, start_new_session=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary, verdicts = summarize(run)
+    assert summary["captures_within_tolerance"] == summary["constellations"] == 8, \
+        [(v.constellation, v.problems) for v in verdicts if not v.ok]
+    plan = json.loads((run / "plan.json").read_text())
+    passes = {leg["to"] for leg in plan["legs"] if leg.get("pass_speed_m_s", 0) > 2.0}
+    assert len(passes) == 2
+    for v in verdicts:
+        assert v.sync_s <= 0.002 and v.velocity_spread_m_s <= 0.1 and v.formation_error_m <= 0.2
+        if v.constellation in passes:
+            assert min(v.speeds_m_s) > 2.0, f"constellation {v.constellation} passed at {v.speeds_m_s} m/s"

@@ -35,6 +35,7 @@ FRESH_S = 0.5                  # the follower is holding only on a state younger
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
+REORDER_S = 0.5                # a pass's order is sent again this often until every follower holds it
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
@@ -132,13 +133,15 @@ class ExecutorSettings:
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
+    fly_through: bool = False             # the plan's capture: each constellation captured as the team passes
 
     @classmethod
     def of(cls, settings: Settings, plan: Plan) -> "ExecutorSettings":
         """The process settings and what the plan says of its legs."""
         c = settings.control
         return cls(horizon=c.horizon, period_s=c.period_s, mission=settings.mission, transitions=plan.transitions,
-                   transition=plan.transition, stale_prediction_s=c.stale_prediction_periods * c.period_s)
+                   transition=plan.transition, stale_prediction_s=c.stale_prediction_periods * c.period_s,
+                   fly_through=plan.capture.fly_through)
 
 
 class MissionExecutor:
@@ -192,6 +195,10 @@ class MissionExecutor:
         self.battery_short = False                 # its battery has just enough left to get home and land
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
         self.height_bias: float | None = None      # follower: the altitude correction it flies with
+        self.passing = False                       # leader: the current step's capture is a pass, ordered
+        self.next_leg: Transition | None = None    # ... and the leg after it, flown on without a stop
+        self.hold_steps: set[int] = set()          # steps whose pass was missed: captured holding
+        self.order_sent_s = -math.inf
 
     @property
     def phase(self) -> Phase:
@@ -351,6 +358,7 @@ class MissionExecutor:
         if not ob.peer_alive:
             self._hold_here(ob, d, "peer lost")
             self.hold_since = None                     # the capture rule starts again
+            self._drop_pass(ob, d)
             return
         if self.hold_reason in ("paused", "peer lost"):
             self.hold_reason = None
@@ -463,7 +471,14 @@ class MissionExecutor:
 
     def _fly_leg(self, ob: Observation, d: Decision, leg: Transition) -> None:
         """The reference and the followers' rows along a planned leg, from now over the horizon."""
-        ref = leg.sample(ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1))
+        t = ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1)
+        ref = leg.sample(t)
+        beyond = t > leg.t0_s + leg.duration_s
+        after = self._leg_after(leg) if leg is self.leg and beyond.any() else None
+        if after is not None:                         # a pass: the reference flies on through the poses
+            more = after.sample(t[beyond])
+            for key, value in ref.items():
+                value[beyond] = more[key]
         d.ref_pos, d.ref_vel = ref["pos"][1:], ref["vel"][1:]
         d.yaw_rad = float(ref["leader_yaw"][0])
         rows = np.concatenate([ref["offsets"][1:], np.degrees(ref["follower_yaws"][1:])[..., None]], axis=2)
@@ -714,7 +729,7 @@ class MissionExecutor:
 
     def _order_capture(self, ob: Observation, d: Decision, lead_s: float) -> None:
         self.capture_at, self.capture_lead = ob.t_s + lead_s, lead_s
-        self.orders_sent += 1
+        self.orders_sent, self.order_sent_s = self.orders_sent + 1, ob.t_s
         c = self.steps[self.step]
         d.capture_order = CaptureOrder(mission_id=self.mission_id, step=self.step, constellation=c.id,
                                        capture_t_s=self.capture_at)
@@ -727,7 +742,13 @@ class MissionExecutor:
         armed = {u for u, f in zip(self.followers, fols)
                  if f is not None and f.step == self.step and f.phase == Phase.CAPTURING}
         self.seen_armed |= armed
+        if self.passing and len(self.seen_armed) < len(self.followers) and ob.t_s - self.order_sent_s >= REORDER_S \
+                and ob.t_s + 1e-9 < self.capture_at:
+            self._order_capture(ob, d, self.capture_at - ob.t_s)        # the same instant, once more
         if ob.t_s + 1e-9 < self.capture_at:
+            return
+        if self.passing and len(self.seen_armed) < len(self.followers):
+            self._missed_pass(ob, d)
             return
         if len(armed) < len(self.followers) and (len(self.seen_armed) < len(self.followers)) \
                 and self.orders_sent < MAX_CAPTURE_ORDERS:
@@ -767,6 +788,8 @@ class MissionExecutor:
             self._hold_here(ob, d, self.wait_reason or "announcing the leg")
             d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
+        if self._passes(self.step) and not self.passing:
+            self._order_pass(ob, d, leg)
         self._fly_leg(ob, d, leg)
 
     def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, list[float]]:
@@ -786,6 +809,10 @@ class MissionExecutor:
         prediction that shows the start then reaches the follower before the start,
         even as the delay varies, and both UAVs start together. None while waiting."""
         if self.leg is not None and self.leg_step == self.step:
+            return self.leg
+        if self.next_leg is not None and self.leg_step == self.step - 1 and self.step - 1 in self.capture_done \
+                and ob.t_s - self.next_leg.t0_s <= 2 * self.cfg.period_s:        # not after a climb
+            self.leg, self.leg_step, self.next_leg = self.next_leg, self.step, None    # flown on from the pass
             return self.leg
         if self.step_started_s is None:
             self.step_started_s, self.team_wait_since = ob.t_s, None
@@ -809,9 +836,64 @@ class MissionExecutor:
         self.leg = Transition.plan(
             ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, offs0, self.offsets(self.step),
             (ob.yaw_rad, *fyaws0), (yaw, *self.follower_yaws(self.step)), self.cfg.transition.speed_m_s,
-            self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s, leg.baseline_dip)
-        self.leg_step, self.hold_reason = self.step, None
+            self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s, leg.baseline_dip,
+            (0.0, self._pass_speed(self.step)))
+        self.leg_step, self.hold_reason, self.next_leg = self.step, None, None
         return self.leg
+
+    # ------------------------------------------------------------ fly-through
+    def _passes(self, step: int) -> bool:
+        """Whether this step is captured as the team passes (not holding)."""
+        return self.cfg.fly_through and step not in self.hold_steps
+
+    def _pass_speed(self, step: int) -> float:
+        """The team's planned speed through this step's poses (0: it passes at rest)."""
+        last = step + 1 >= len(self.steps) or step in self.sortie_ends
+        return 0.0 if last or not self._passes(step) else self.plan.leg_to(self.steps[step].id).pass_speed_m_s
+
+    def _leg_after(self, leg: Transition) -> Transition | None:
+        """The next step's leg, flown on from the end of ``leg`` (the current step's) at
+        its pass speed, at once; None where the team goes home after it or the next leg
+        waits for another team (its own rules: :meth:`_transition`)."""
+        nxt = self.step + 1
+        if not self._passes(self.step) or nxt >= len(self.steps) or self.step in self.sortie_ends:
+            return None
+        planned = self.plan.leg_to(self.steps[nxt].id)
+        if planned.wait_s > 0 or planned.wait_for is not None:
+            return None
+        if self.next_leg is None:
+            _, yaw = self.pose(self.step)
+            target, yaw_to = self.pose(nxt)
+            self.next_leg = Transition.plan(
+                leg.t0_s + leg.duration_s, leg.end_ne, target, self.offsets(self.step), self.offsets(nxt),
+                (yaw, *self.follower_yaws(self.step)), (yaw_to, *self.follower_yaws(nxt)),
+                self.cfg.transition.speed_m_s, self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s,
+                self.plan.baseline_dip(self.steps[nxt].id), (leg.end_speed_m_s, self._pass_speed(nxt)))
+        return self.next_leg
+
+    def _order_pass(self, ob: Observation, d: Decision, leg: Transition) -> None:
+        """Agree the pass's capture instant with the followers as soon as the leg is
+        planned: the first control step at or after the team reaches its poses."""
+        period = self.cfg.period_s
+        arrive = leg.t0_s + leg.duration_s
+        self.phase, self.orders_sent, self.seen_armed, self.passing = Phase.CAPTURING, 0, set(), True
+        self._order_capture(ob, d, max(math.ceil((arrive - ob.t_s) / period - 1e-6), 1) * period)
+
+    def _drop_pass(self, ob: Observation, d: Decision) -> None:
+        """A team mate lost: no pass goes on without it. The leader captures the step
+        holding once the team is whole; a follower forgets a pass order not yet due."""
+        if self.passing:
+            self._missed_pass(ob, d)
+        if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
+            self.last_order = None
+
+    def _missed_pass(self, ob: Observation, d: Decision) -> None:
+        """A follower did not hold the order at the instant (lost, restarted): nobody
+        captured; the team comes back to this constellation and captures it holding."""
+        self.hold_steps.add(self.step)
+        self.leg, self.next_leg, self.passing, self.capture_at = None, None, False, None
+        self.step_started_s, self.phase = None, Phase.TRANSIT
+        d.events.append((EventKind.WARNING, self.steps[self.step].id, "pass missed: captured holding instead"))
 
     def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
         """The capture rule on this UAV's estimates, inside the tolerances by the margins."""
@@ -831,7 +913,7 @@ class MissionExecutor:
                 and self.steps[order.step].id == order.constellation)
 
     def _advance(self, d: Decision) -> None:
-        self.hold_since, self.capture_at = None, None
+        self.hold_since, self.capture_at, self.passing = None, None, False
         ends_sortie = self.step in self.sortie_ends
         if self.step + 1 >= len(self.steps) or not self.remaining:
             d.events.append((EventKind.MISSION_COMPLETE, -1, f"{len(self.steps)} constellations captured"))

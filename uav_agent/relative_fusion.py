@@ -37,7 +37,7 @@ class FusionSettings:
     max_sigma_m: float = 0.3               # a larger uncertainty is degraded, whatever the fixes' age
     usable_sigma_m: float = 1.0            # a larger one is not flown on (gnss): the filter acquires again
     acquire_fixes: int = 3                 # consecutive fixes that (re)start the filter if they agree ...
-    acquire_spread_m: float = 0.3          # ... each this close to their median (after the relative motion)
+    acquire_spread_m: float = 0.5          # ... each this close to their median (after the relative motion)
 
 
 def horizontal_fix(rel_ned_m: np.ndarray, down_m: float) -> np.ndarray:

@@ -76,6 +76,7 @@ class WallQuality:
     as_believed: "WallQuality | None" = None     # the same with the poses exactly as believed
     cloud: Cloud = Cloud.empty()  # the wall's points as believed, for the scene model
     reason: str = ""              # why a wall has few or no points, when it is known
+    motion_blur_px: float = 0.0   # the most any of its images moved during the exposure
 
     def to_doc(self) -> dict:
         doc = {"segment": self.segment, "constellation": self.constellation, "coverage": round(self.coverage, 4),
@@ -84,6 +85,8 @@ class WallQuality:
                "time_s": round(self.time_s, 3)}
         if self.reason:
             doc["reason"] = self.reason
+        if self.motion_blur_px:
+            doc["motion_blur_px"] = round(self.motion_blur_px, 3)
         if self.as_believed is not None:
             b = self.as_believed
             doc["as_believed"] = {"coverage": round(b.coverage, 4), "points": b.points,
@@ -358,7 +361,8 @@ def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, by
     q = _wall_quality(seg, cid, predicted, wall, refined, time.perf_counter() - t0)
     if not q.points and not reason:
         reason = "no point of the wall was matched between the images"
-    return replace(q, as_believed=as_believed, cloud=Cloud.join([p.cloud for p in refined]), reason=reason)
+    return replace(q, as_believed=as_believed, cloud=Cloud.join([p.cloud for p in refined]), reason=reason,
+                   motion_blur_px=max(shot.motion_blur_px for _, shot in images.values()))
 
 
 def assess(run: Path, plan: Plan | None = None, progress=None, engine: InProcess | None = None) -> list[WallQuality]:

@@ -39,6 +39,7 @@ class CaptureImage:
     true: CameraPose
     believed: CameraPose
     uwb_range_m: float = math.nan       # a follower's mean UWB range to its leader before the capture
+    motion_blur_px: float = 0.0         # how far the image moved during the exposure (the simulator's)
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,8 @@ def load_cameras(run: Path) -> Cameras:
             file = run / "captures" / str(e["file"])
             images.append(CaptureImage(file, int(e["constellation"]), int(e["uav"]), float(e["t_s"]),
                                        _pose(e["true"], f"{at}.true"), _pose(e["believed"], f"{at}.believed"),
-                                       float(e["believed"].get("uwb_range_m", math.nan))))
+                                       float(e["believed"].get("uwb_range_m", math.nan)),
+                                       float(e.get("motion_blur_px", 0.0))))
         except (KeyError, TypeError, ValueError):
             raise RunError(f"{at}: needs file, constellation, uav, t_s, true and believed") from None
     return Cameras(k, w, h, tuple(images))

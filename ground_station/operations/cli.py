@@ -7,7 +7,7 @@ from pathlib import Path
 
 from protocol.errors import MulticoverError
 
-from protocol.scene import DEPTH_MODELS, load_scene
+from protocol.scene import CAPTURE_MODES, DEPTH_MODELS, Scene, load_scene
 
 from ..reports.figures import plot_plan
 from ..planning.planner import make_plan
@@ -44,8 +44,21 @@ def add_depth_model_option(p: argparse.ArgumentParser) -> None:
                         "paper's quantisation bound alone (the baseline)")
 
 
+def add_capture_option(p: argparse.ArgumentParser) -> None:
+    """``--capture``: hold (stop and capture) or fly_through (mc-gs plan and mc-demo)."""
+    p.add_argument("--capture", choices=CAPTURE_MODES, default=None,
+                   help="hold: the team stops at each constellation and captures after 2 s (the paper's); "
+                        "fly_through: it captures as it passes, every camera at one agreed instant "
+                        "(default: the scene's capture.mode, else hold)")
+
+
+def scene_of(args: argparse.Namespace) -> Scene:
+    """The scene file with the command line's planner options."""
+    return load_scene(args.scene).with_depth_model(args.depth_model).with_capture_mode(args.capture)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene).with_depth_model(args.depth_model)
+    scene = scene_of(args)
     with PlanProgress() as progress:
         plan = make_plan(scene, args.tour, args.time_budget, args.transitions,
                          tuple(args.uavs) if args.uavs else None, max_extent_m=args.max_extent,
@@ -117,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="smooth: planned formation transitions, tour by flight time (default); paper: the "
                         "paper's straight lines and formation jumps, tour by distance")
     add_depth_model_option(p)
+    add_capture_option(p)
     p.add_argument("--time-budget", type=float, default=1.0, metavar="S",
                    help="time for the heuristic tour search (default 1 s)")
     p.add_argument("--uavs", type=int, nargs="+", metavar="ID",

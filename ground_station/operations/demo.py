@@ -26,11 +26,10 @@ from protocol.plan import load_plan
 from protocol.keys import Keys
 from protocol.mavlink_signing import write_signing_key
 from protocol.messages import EventKind, MissionEvent
-from protocol.scene import load_scene
 from protocol.shell import rt_priority
 
 from .battery_crew import BatteryCrew
-from .cli import add_depth_model_option
+from .cli import add_capture_option, add_depth_model_option, scene_of
 from ..reports.figures import plot_plan, plot_run
 from .launcher import Stack
 from .commands import GroundStation, new_mission_id, plan_agents
@@ -55,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="smooth (default): each leg one planned motion of the formation; paper: the paper's "
                         "straight lines and formation jumps, the baseline")
     add_depth_model_option(p)
+    add_capture_option(p)
     p.add_argument("--gnss-error", choices=("on", "off", "rtk"), default="on",
                    help="simulate GNSS noise and a drifting bias of about 1 m per UAV (default on), none (off), "
                         "or a survey receiver with RTK corrections: about 2 cm horizontal, 3 cm vertical (rtk)")
@@ -113,7 +113,7 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.ui:
         from .live_view import listening
         where = listening(args.http, settings)
-    scene = load_scene(args.scene).with_depth_model(args.depth_model)
+    scene = scene_of(args)
     plan = load_plan(args.plan) if args.plan else make_plan(scene, transitions=args.transitions)
     if len(plan.uavs) != len(scene.start):
         raise ConfigError(f"--plan {args.plan}: {len(plan.uavs)} UAVs for the scene's {len(scene.start)} starts")

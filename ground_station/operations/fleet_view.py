@@ -20,7 +20,7 @@ import numpy as np
 from protocol.messages import AgentStatus, MissionEvent, UavState
 from protocol.plan import Plan
 
-from ..planning.team_timeline import CAPTURE_S
+from ..planning.team_timeline import capture_s
 from .record import MissionRecord
 
 STALE_AFTER_S = 1.0          # no message from the fleet for this long: the link is stale
@@ -44,7 +44,7 @@ def time_left_s(plan: Plan, held: frozenset[int]) -> dict[int, float]:
     for team in plan.teams:
         rest = [c for c in team.order if c not in held]
         out[team.id] = sum((legs[c].duration_s + legs[c].wait_s) if c in legs else 0.0 for c in rest) + \
-            CAPTURE_S * len(rest)
+            capture_s(plan.capture) * len(rest)
     return out
 
 

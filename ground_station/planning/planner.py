@@ -18,7 +18,7 @@ from protocol.scene import Origin, Scene, building_outlines
 
 from . import sortie_energy
 from . import sorties as sortie_plan
-from . import team_routes, team_timeline, tour
+from . import fly_through, team_routes, team_timeline, tour
 from .constellation import Limits, plan_constellations_3d
 from .leg_check import check_legs
 from .roof_clearance import Roofs
@@ -105,12 +105,12 @@ def make_plan(scene: Scene, tour_method: str = "auto", time_budget_s: float = 1.
         min_resolution_px_per_m=scene.min_resolution_px_per_m, limits=lim.for_plan(), transitions=transitions,
         transition=limits, legs=legs, cuboids=scene.cuboids, polygons=scene.polygons,
         downward_camera=scene.downward_camera, makespan_s=makespan, min_team_separation_m=min_team_separation_m,
-        battery=scene.battery, wind=scene.wind, error_budget=scene.error_budget,
+        battery=scene.battery, wind=scene.wind, error_budget=scene.error_budget, capture=scene.capture,
         leader_path_m=round(float(np.linalg.norm(np.diff(leader_pts, axis=0), axis=1).sum()), 3),
         cost_m=round(sum(tour.route_length(s, poses, t.order) for s, t in zip(starts, teams)), 3),
         planner=replace(info, time_s=round(time.perf_counter() - t0, 4)))
     fence = max(draft.farthest_from_start(u)[0] for u in draft.uavs) + FENCE_MARGIN_M
-    return parse_plan(replace(draft, fence_m=round(fence, 1)).to_doc())
+    return parse_plan(fly_through.with_pass_speeds(replace(draft, fence_m=round(fence, 1))).to_doc())
 
 
 def _leg_times(starts: list[np.ndarray], poses: np.ndarray, yaws: np.ndarray, limits: TransitionLimits):
@@ -127,7 +127,8 @@ def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellat
     alts = np.array([_pose_alts(scene, c) for c in consts], float)
     if not by_energy:
         lowest = float(alts.min()) if alts.size and alts.min() < scene.flight_altitude_m else None
-        pairs = [sortie_energy.by_time(t, scene.battery, scene.flight_altitude_m, lowest, team_timeline.CAPTURE_S)
+        pairs = [sortie_energy.by_time(t, scene.battery, scene.flight_altitude_m, lowest,
+                                       team_timeline.capture_s(scene.capture))
                  for t in times]
         return [c for c, _ in pairs], pairs[0][1]
     conditions = _conditions(scene.battery, scene.wind)
@@ -137,7 +138,7 @@ def sortie_costs(scene: Scene, starts: list[np.ndarray], consts: list[Constellat
     for start, t in zip(starts, times):
         home = np.array([sortie_energy.home_altitude_m(roofs, ne, start, scene.flight_altitude_m) for ne in poses])
         costs.append(sortie_energy.leg_costs(start, poses, alts, home, t, conditions))
-    return costs, sortie_energy.sortie_model(scene.battery, conditions, team_timeline.CAPTURE_S
+    return costs, sortie_energy.sortie_model(scene.battery, conditions, team_timeline.capture_s(scene.capture)
                                                           + sortie_energy.HOLD_S_PER_GUST_M_S * conditions.gust_m_s)
 
 
@@ -296,7 +297,7 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
     """Several teams: the split and orders (:mod:`team_routes`), sorties with a battery,
     every leg checked, and the waits that keep the teams apart (:mod:`team_timeline`)."""
     k = scene.views
-    routes = team_routes.route_teams(times, team_timeline.CAPTURE_S, time_budget_s,
+    routes = team_routes.route_teams(times, team_timeline.capture_s(scene.capture), time_budget_s,
                                      np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts]))
     teams = [Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order))
              for t, order in enumerate(routes.orders)]
@@ -308,7 +309,8 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
         checked = [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, teams)]
     steps = [[consts[i] for i in t.order] for t in teams]
     cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
-    waits, tracks, waits_for = team_timeline.separate(starts, steps, limits, separation_m, sortie_starts=cuts,
+    waits, tracks, waits_for = team_timeline.separate(starts, steps, limits, separation_m,
+                                                      team_timeline.capture_s(scene.capture), sortie_starts=cuts,
                                            ground_s=model.overhead_s + model.swap_s if model else 0.0)
     legs = []
     for team_legs, wait, why in zip(checked, waits, waits_for):

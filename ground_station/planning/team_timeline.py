@@ -18,13 +18,20 @@ import numpy as np
 
 from protocol.errors import PlanningError
 from protocol.plan import Constellation, TransitionLimits
+from protocol.scene import Capture
 from protocol.transition import Transition
 
 SAMPLE_S = 0.5
 CAPTURE_S = 3.0                 # a constellation's hold and capture: the 2 s hold, settling and the lead
+PASS_CAPTURE_S = 0.05           # a fly-through's: at most a control period after the team reaches its poses
 WAIT_STEP_S = 2.0
 LANDING_S = 60.0                # from the last capture to the ground (50 m at 1 m/s, and a margin)
 MAX_ROUNDS = 200
+
+
+def capture_s(capture: Capture) -> float:
+    """What a constellation's capture costs on top of the legs: holding, or passing."""
+    return PASS_CAPTURE_S if capture.fly_through else CAPTURE_S
 
 
 @dataclass(frozen=True)

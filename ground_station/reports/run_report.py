@@ -19,6 +19,7 @@ from .sortie_report import battery_summary, flights, working_mask
 
 
 SYNC_TOL_S = 0.1
+PASS_SYNC_TOL_S = 0.002       # a fly-through's images
 POS_TOL_M = 0.2
 GNSS_TOL_M = 3.0       # the leader's absolute error with GNSS error on, where captures.csv has no nav_error_m
 SPEED_TOL_M_S = 0.1
@@ -59,6 +60,7 @@ class CaptureVerdict:
     problems: list[str] = field(default_factory=list)
     team: int = 0
     formation_errors_m: tuple[float, ...] = ()     # per follower
+    velocity_spread_m_s: float = 0.0               # the worst follower's velocity against the leader's
 
 
 def fleet_tracks(truth: dict[str, np.ndarray]) -> dict[int, Track]:
@@ -104,7 +106,7 @@ def judge_captures(plan: Plan, caps: dict[str, np.ndarray], every: dict[int, Tra
         v = _verdict(plan, cid, step, team, times, every)
         if any(sum(1 for r in rows if r[1] == u) > 1 for u in uavs):
             v.problems.append("captured more than once")
-        v.problems += _tolerance_problems(v)
+        v.problems += _tolerance_problems(v, plan.capture.fly_through)
         tol = abs_tol_m
         if "nav_error_m" in caps and abs_tol_m > POS_TOL_M:      # its GNSS error at that moment, as simulated
             tol = float(caps["nav_error_m"][[i for _, u, i in rows if u == uavs[0]][0]]) + NAV_SMOOTHING_TOL_M
@@ -124,7 +126,9 @@ def _verdict(plan: Plan, cid: int, step: int, team: int, times: dict[int, float]
              every: dict[int, Track]) -> CaptureVerdict:
     uavs, c = plan.teams[team].uavs, plan.by_id[cid]
     at = {u: int(np.argmin(np.abs(every[u].t - times[u]))) for u in uavs}
-    pos = {u: every[u].pos[at[u], :2] for u in uavs}
+    interp = lambda u, x: np.array([np.interp(times[u], every[u].t, x[:, i]) for i in range(x.shape[1])])
+    pos = {u: interp(u, every[u].pos[:, :2]) for u in uavs}          # a moving team's capture instant
+    vel = {u: interp(u, every[u].vel[:, :2]) for u in uavs}
     lead = uavs[0]
     formation = tuple(float(np.linalg.norm(pos[u] - pos[lead] - plan.offset(cid, j)))
                       for j, u in enumerate(uavs) if j)
@@ -133,16 +137,20 @@ def _verdict(plan: Plan, cid: int, step: int, team: int, times: dict[int, float]
         step, cid, float(times[lead]), max(times.values()) - min(times.values()), max(formation), pose_err[0],
         max(pose_err[1:]), tuple(float(np.linalg.norm(every[u].vel[at[u]])) for u in uavs),
         tuple(angle_diff_deg(every[u].att_deg[at[u], 2], c.poses[j].yaw_deg) for j, u in enumerate(uavs)), True,
-        team=team, formation_errors_m=formation)
+        team=team, formation_errors_m=formation,
+        velocity_spread_m_s=max(float(np.linalg.norm(vel[u] - vel[lead])) for u in uavs[1:]))
 
 
-def _tolerance_problems(v: CaptureVerdict) -> list[str]:
+def _tolerance_problems(v: CaptureVerdict, fly_through: bool = False) -> list[str]:
+    """design.md's capture rule; a fly-through's team moves, together, its images within 2 ms."""
     problems = []
-    if v.sync_s > SYNC_TOL_S:
-        problems.append(f"captures {v.sync_s:.2f} s apart")
+    if v.sync_s > (PASS_SYNC_TOL_S if fly_through else SYNC_TOL_S):
+        problems.append(f"captures {1000 * v.sync_s:.0f} ms apart")
     if v.formation_error_m > POS_TOL_M:
         problems.append(f"formation error {v.formation_error_m:.2f} m")
-    if max(v.speeds_m_s) > SPEED_TOL_M_S:
+    if fly_through and v.velocity_spread_m_s > SPEED_TOL_M_S:
+        problems.append(f"velocities {v.velocity_spread_m_s:.2f} m/s apart")
+    if not fly_through and max(v.speeds_m_s) > SPEED_TOL_M_S:
         problems.append(f"moving at {max(v.speeds_m_s):.2f} m/s")
     if max(v.heading_errors_deg) > HEADING_TOL_DEG:
         problems.append(f"heading off by {max(v.heading_errors_deg):.1f} deg")
@@ -423,11 +431,22 @@ def leg_time_lower_bound_s(distance_m: float, speed_m_s: float = 5.0, accel_m_s2
     return 2.0 * speed_m_s / accel_m_s2 + (distance_m - d_ramp) / speed_m_s
 
 
-def mission_time_lower_bound_s(plan: Plan, hold_s: float = 2.0) -> float:
-    """The plan's legs (each the longer UAV leg) flown at 5 m/s and 1.5 m/s^2, plus
-    the hold before every capture; the first leg starts where the UAVs reached altitude."""
+def _leg_lengths_m(plan: Plan) -> list[float]:
+    """The first team's legs, each its longest UAV leg; the first from the starts."""
     pts = [np.array(plan.teams[0].start, float)]
     for c in plan.steps():
         pts.append(np.array([[p.north_m, p.east_m] for p in c.poses]))
-    legs = [float(np.linalg.norm(b - a, axis=1).max()) for a, b in zip(pts[:-1], pts[1:])]
+    return [float(np.linalg.norm(b - a, axis=1).max()) for a, b in zip(pts[:-1], pts[1:])]
+
+
+def mission_time_lower_bound_s(plan: Plan, hold_s: float = 2.0) -> float:
+    """The plan's legs (each the longer UAV leg) flown at 5 m/s and 1.5 m/s^2, plus
+    the hold before every capture; the first leg starts where the UAVs reached altitude."""
+    legs = _leg_lengths_m(plan)
+    return sum(leg_time_lower_bound_s(d) for d in legs) + hold_s * len(legs)
+
+
+def capture_span_lower_bound_s(plan: Plan, hold_s: float = 2.0) -> float:
+    """Stop and go from the first capture to the last, as :func:`mission_time_lower_bound_s`."""
+    legs = _leg_lengths_m(plan)[1:]
     return sum(leg_time_lower_bound_s(d) for d in legs) + hold_s * len(legs)
