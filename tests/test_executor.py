@@ -481,3 +481,18 @@ def test_a_pass_whose_follower_does_not_hold_the_order_is_missed_and_captured_ho
     assert not any(d.capture_sequence for _, d in steps), "nobody captures alone"
     warnings = [e for _, d in steps for e in d.events if "pass missed" in e[2]]
     assert warnings and 1 in ex.hold_steps and ex.step == 1, "the constellation is captured holding instead"
+
+
+def test_a_pause_mid_pass_drops_the_pass_on_both_sides():
+    ex = _fly_through_leader()
+    steps = _fly_ideally(ex, 10.0, 12.0)
+    order = next(d.capture_order for _, d in steps if d.capture_order is not None)
+    assert ex.passing and order.capture_t_s > 14.0
+    ex.decide(Observation(12.0, np.zeros(6), -ex.capture_altitude_m(), 0.0, True, True, True, commands=["pause"]))
+    assert not ex.passing and ex.step in ex.hold_steps and ex.phase == "paused"
+    fol = _follower()
+    fol.cfg = replace(fol.cfg, fly_through=True)
+    fol.last_order = replace(order, step=0, constellation=fol.steps[0].id)
+    fol.phase = "capturing"
+    fol.decide(Observation(12.0, np.zeros(6), -30.0, 0.0, True, True, True, commands=["pause"]))
+    assert fol.last_order is None, "a follower does not fire a dropped pass after the pause"

@@ -543,6 +543,7 @@ class MissionExecutor:
             self.separation_hold = here + step_aside
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.separation_hold, self.cfg.horizon)
         self.hold_since = None
+        self._drop_pass(ob, d)
 
     def _other_team_late(self, ob: Observation, leg) -> bool:
         """The team this leg's planned wait is for has not finished the constellation it
@@ -617,6 +618,7 @@ class MissionExecutor:
                              f"a reference beyond the fence of {fence:.0f} m from home: holding"))
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.fence_hold, self.cfg.horizon)
         self.hold_since = None                             # no capture while fenced
+        self._drop_pass(ob, d)
 
     def _finish(self, d: Decision) -> Decision:
         d.phase, d.step = self.phase, self.step
@@ -632,6 +634,7 @@ class MissionExecutor:
             d.events.append((EventKind.STARTED, -1, f"{self.role} starting sortie {self.sortie + 1}"
                              if self.team.sorties else f"{self.role} starting"))
         elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
+            self._drop_pass(ob, d)
             self.paused_from, self.phase = self.phase, Phase.PAUSED
             self.hold_pos = ob.state[[0, 3]].copy()
             self.paused_down_m = ob.down_m + ob.vd_m_s * abs(ob.vd_m_s) / (2 * self.cfg.brake_accel_m_s2)
@@ -880,8 +883,9 @@ class MissionExecutor:
         self._order_capture(ob, d, max(math.ceil((arrive - ob.t_s) / period - 1e-6), 1) * period)
 
     def _drop_pass(self, ob: Observation, d: Decision) -> None:
-        """A team mate lost: no pass goes on without it. The leader captures the step
-        holding once the team is whole; a follower forgets a pass order not yet due."""
+        """The team stops short of its pass (a team mate lost, a pause, another team in
+        the way, the fence): the leader captures the step holding once it goes on; a
+        follower forgets a pass order not yet due."""
         if self.passing:
             self._missed_pass(ob, d)
         if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
