@@ -751,7 +751,7 @@ class MissionExecutor:
         if ob.t_s + 1e-9 < self.capture_at:
             return
         if self.passing and len(self.seen_armed) < len(self.followers):
-            self._missed_pass(ob, d)
+            self._missed_pass(d)
             return
         if len(armed) < len(self.followers) and (len(self.seen_armed) < len(self.followers)) \
                 and self.orders_sent < MAX_CAPTURE_ORDERS:
@@ -887,11 +887,11 @@ class MissionExecutor:
         the way, the fence): the leader captures the step holding once it goes on; a
         follower forgets a pass order not yet due."""
         if self.passing:
-            self._missed_pass(ob, d)
+            self._missed_pass(d)
         if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
             self.last_order = None
 
-    def _missed_pass(self, ob: Observation, d: Decision) -> None:
+    def _missed_pass(self, d: Decision) -> None:
         """A follower did not hold the order at the instant (lost, restarted): nobody
         captured; the team comes back to this constellation and captures it holding."""
         self.hold_steps.add(self.step)
