@@ -118,17 +118,20 @@ CAPTURE_MODES = ("hold", "fly_through")
 class Capture:
     """How a team captures: ``hold`` (the paper's: it stops, holds, captures) or
     ``fly_through`` (it passes each constellation at up to ``pass_speed_m_s`` and every
-    camera fires at one agreed instant); the exposure blurs a moving camera's image."""
+    camera fires at one agreed instant; where it passes at rest, ``settle_s`` after it
+    arrives); the exposure blurs a moving camera's image."""
     mode: str = "hold"
     exposure_ms: float = 1.0
     pass_speed_m_s: float = 3.0
+    settle_s: float = 1.0
 
     @property
     def fly_through(self) -> bool:
         return self.mode == "fly_through"
 
     def to_doc(self) -> dict:
-        return {"mode": self.mode, "exposure_ms": self.exposure_ms, "pass_speed_m_s": self.pass_speed_m_s}
+        return {"mode": self.mode, "exposure_ms": self.exposure_ms, "pass_speed_m_s": self.pass_speed_m_s,
+                "settle_s": self.settle_s}
 
 
 @dataclass(frozen=True)
@@ -385,11 +388,12 @@ def wind(value: Any, reader: Reader) -> Wind:
 
 def capture(value: Any, reader: Reader) -> Capture:
     """A scene's or a plan's ``capture``."""
-    c = reader.mapping(value, "capture", {"mode", "exposure_ms", "pass_speed_m_s"}, set())
+    c = reader.mapping(value, "capture", {"mode", "exposure_ms", "pass_speed_m_s", "settle_s"}, set())
     d = Capture()
     return Capture(reader.choice(c.get("mode", d.mode), "capture.mode", CAPTURE_MODES),
                    reader.number(c.get("exposure_ms", d.exposure_ms), "capture.exposure_ms", 0.01, 100.0),
-                   reader.number(c.get("pass_speed_m_s", d.pass_speed_m_s), "capture.pass_speed_m_s", 0.0, 15.0))
+                   reader.number(c.get("pass_speed_m_s", d.pass_speed_m_s), "capture.pass_speed_m_s", 0.0, 15.0),
+                   reader.number(c.get("settle_s", d.settle_s), "capture.settle_s", 0.0, 10.0))
 
 
 def _cuboid(value: Any, key: str) -> Cuboid:

@@ -470,9 +470,12 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
     pass_speed = FLY_THROUGH.leg_to(2).pass_speed_m_s
     assert pass_speed > 2.0
     assert np.linalg.norm(at_pass.ref_vel[0]) == pytest.approx(pass_speed, abs=0.1), "flies on through"
-    stops = [t for t, d in steps if d.ref_vel is not None and np.linalg.norm(d.ref_vel[0]) < 1e-6
-             and captures[0][0] < t < captures[2][0]]
-    assert len(stops) <= 2, f"no stop between the captures of 1 and 3 but at 1's own pose: {stops}"
+    fired = dict((c, t) for t, c in captures)
+    speed_at = lambda t0: min(np.linalg.norm(d.ref_vel[0]) for t, d in steps if abs(t - t0) < 1.0)
+    assert speed_at(fired[2]) > 1.0, "no slowing down through the pass"
+    still = [t for t, d in steps if np.linalg.norm(d.ref_vel[0]) < 1e-6 and fired[2] < t < fired[3]]
+    assert still and fired[3] - still[0] == pytest.approx(ex.cfg.pass_settle_s, abs=0.11), \
+        "at 3, a corner, the team stops: the cameras fire once its motion died out"
 
 
 def test_a_pass_whose_follower_does_not_hold_the_order_is_missed_and_captured_holding():

@@ -134,6 +134,7 @@ class ExecutorSettings:
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
     fly_through: bool = False             # the plan's capture: each constellation captured as the team passes
+    pass_settle_s: float = 1.0            # ... where it passes at rest, this long after it arrives
 
     @classmethod
     def of(cls, settings: Settings, plan: Plan) -> "ExecutorSettings":
@@ -141,7 +142,7 @@ class ExecutorSettings:
         c = settings.control
         return cls(horizon=c.horizon, period_s=c.period_s, mission=settings.mission, transitions=plan.transitions,
                    transition=plan.transition, stale_prediction_s=c.stale_prediction_periods * c.period_s,
-                   fly_through=plan.capture.fly_through)
+                   fly_through=plan.capture.fly_through, pass_settle_s=plan.capture.settle_s)
 
 
 class MissionExecutor:
@@ -868,19 +869,23 @@ class MissionExecutor:
             _, yaw = self.pose(self.step)
             target, yaw_to = self.pose(nxt)
             self.next_leg = Transition.plan(
-                leg.t0_s + leg.duration_s, leg.end_ne, target, self.offsets(self.step), self.offsets(nxt),
+                self._pass_instant(leg), leg.end_ne, target, self.offsets(self.step), self.offsets(nxt),
                 (yaw, *self.follower_yaws(self.step)), (yaw_to, *self.follower_yaws(nxt)),
                 self.cfg.transition.speed_m_s, self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s,
                 self.plan.baseline_dip(self.steps[nxt].id), (leg.end_speed_m_s, self._pass_speed(nxt)))
         return self.next_leg
 
+    def _pass_instant(self, leg: Transition) -> float:
+        """When the team is at the poses that end ``leg``: as it reaches them at speed, or
+        once its motion died out where it stops (the settle), and the next leg begins."""
+        return leg.t0_s + leg.duration_s + (0.0 if leg.end_speed_m_s > 0.0 else self.cfg.pass_settle_s)
+
     def _order_pass(self, ob: Observation, d: Decision, leg: Transition) -> None:
         """Agree the pass's capture instant with the followers as soon as the leg is
-        planned: the first control step at or after the team reaches its poses."""
+        planned: the first control step at or after the pass's instant."""
         period = self.cfg.period_s
-        arrive = leg.t0_s + leg.duration_s
         self.phase, self.orders_sent, self.seen_armed, self.passing = Phase.CAPTURING, 0, set(), True
-        self._order_capture(ob, d, max(math.ceil((arrive - ob.t_s) / period - 1e-6), 1) * period)
+        self._order_capture(ob, d, max(math.ceil((self._pass_instant(leg) - ob.t_s) / period - 1e-6), 1) * period)
 
     def _drop_pass(self, ob: Observation, d: Decision) -> None:
         """The team stops short of its pass (a team mate lost, a pause, another team in

@@ -30,8 +30,9 @@ MAX_ROUNDS = 200
 
 
 def capture_s(capture: Capture) -> float:
-    """What a constellation's capture costs on top of the legs: holding, or passing."""
-    return PASS_CAPTURE_S if capture.fly_through else CAPTURE_S
+    """What a constellation's capture costs on top of the legs: holding, or passing (as
+    if at rest: the settle counted for every one)."""
+    return PASS_CAPTURE_S + capture.settle_s if capture.fly_through else CAPTURE_S
 
 
 @dataclass(frozen=True)
