@@ -752,7 +752,10 @@ class MissionExecutor:
         if ob.t_s + 1e-9 < self.capture_at:
             return
         if self.passing and len(self.seen_armed) < len(self.followers):
-            self._missed_pass(d)
+            self._missed_pass(d, "a follower does not hold the order")
+            return
+        if self.passing and not self._settled_for_a_rest_pass(ob):
+            self._missed_pass(d, "the team is not settled on its poses yet")
             return
         if len(armed) < len(self.followers) and (len(self.seen_armed) < len(self.followers)) \
                 and self.orders_sent < MAX_CAPTURE_ORDERS:
@@ -892,17 +895,22 @@ class MissionExecutor:
         the way, the fence): the leader captures the step holding once it goes on; a
         follower forgets a pass order not yet due."""
         if self.passing:
-            self._missed_pass(d)
+            self._missed_pass(d, "the team stopped short of it")
         if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
             self.last_order = None
 
-    def _missed_pass(self, d: Decision) -> None:
-        """A follower did not hold the order at the instant (lost, restarted): nobody
-        captured; the team comes back to this constellation and captures it holding."""
+    def _settled_for_a_rest_pass(self, ob: Observation) -> bool:
+        """A pass at speed fires as planned (its legs are level); one at rest only on the
+        capture altitude (a leg over the roofs may still be descending), by its estimate."""
+        return self.leg is None or self.leg.end_speed_m_s > 0.0 or self._at_altitude(ob)
+
+    def _missed_pass(self, d: Decision, why: str) -> None:
+        """No camera fired (a follower did not hold the order at the instant, the team
+        was not there): the team comes back to this constellation and captures it holding."""
         self.hold_steps.add(self.step)
         self.leg, self.next_leg, self.passing, self.capture_at = None, None, False, None
         self.step_started_s, self.phase = None, Phase.TRANSIT
-        d.events.append((EventKind.WARNING, self.steps[self.step].id, "pass missed: captured holding instead"))
+        d.events.append((EventKind.WARNING, self.steps[self.step].id, f"pass missed ({why}): captured holding"))
 
     def _still_on_pose(self, error_m: float, speed_m_s: float) -> bool:
         """The capture rule on this UAV's estimates, inside the tolerances by the margins."""
