@@ -56,3 +56,13 @@ def test_a_blur_is_speed_times_exposure_over_the_ground_sample():
     cam = plan.camera
     focal_px = cam.resolution_px / (2 * math.tan(math.radians(cam.aperture_deg) / 2))
     assert fly_through.blur_px(3.0, 1.0, cam, 20.0) == pytest.approx(3.0 * 1e-3 * focal_px / 20.0)
+
+
+def test_a_passing_team_is_judged_on_moving_together_and_its_images_within_2_ms():
+    from ground_station.reports.run_report import CaptureVerdict, _tolerance_problems
+    v = CaptureVerdict(0, 0, 10.0, 0.0, 0.05, 0.3, 0.3, (3.0, 3.02), (1.0, 1.0), True, velocity_spread_m_s=0.04)
+    assert _tolerance_problems(v, fly_through=True) == []
+    assert _tolerance_problems(v) == ["moving at 3.02 m/s"], "holding: the team must be still"
+    late = replace(v, sync_s=0.004, velocity_spread_m_s=0.15)
+    assert _tolerance_problems(late, fly_through=True) == ["captures 4 ms apart", "velocities 0.15 m/s apart"]
+    assert _tolerance_problems(replace(v, speeds_m_s=(0.0, 0.0), sync_s=0.004)) == [], "holding: 0.1 s of sync"

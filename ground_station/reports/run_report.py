@@ -128,14 +128,14 @@ def _verdict(plan: Plan, cid: int, step: int, team: int, times: dict[int, float]
     at = {u: int(np.argmin(np.abs(every[u].t - times[u]))) for u in uavs}
     interp = lambda u, x: np.array([np.interp(times[u], every[u].t, x[:, i]) for i in range(x.shape[1])])
     pos = {u: interp(u, every[u].pos[:, :2]) for u in uavs}          # a moving team's capture instant
-    vel = {u: interp(u, every[u].vel[:, :2]) for u in uavs}
+    vel = {u: interp(u, every[u].vel) for u in uavs}
     lead = uavs[0]
     formation = tuple(float(np.linalg.norm(pos[u] - pos[lead] - plan.offset(cid, j)))
                       for j, u in enumerate(uavs) if j)
     pose_err = [float(np.linalg.norm(pos[u] - c.poses[j].ne)) for j, u in enumerate(uavs)]
     return CaptureVerdict(
         step, cid, float(times[lead]), max(times.values()) - min(times.values()), max(formation), pose_err[0],
-        max(pose_err[1:]), tuple(float(np.linalg.norm(every[u].vel[at[u]])) for u in uavs),
+        max(pose_err[1:]), tuple(float(np.linalg.norm(vel[u])) for u in uavs),
         tuple(angle_diff_deg(every[u].att_deg[at[u], 2], c.poses[j].yaw_deg) for j, u in enumerate(uavs)), True,
         team=team, formation_errors_m=formation,
         velocity_spread_m_s=max(float(np.linalg.norm(vel[u] - vel[lead])) for u in uavs[1:]))
