@@ -15,13 +15,10 @@ from protocol.model import UavModel
 
 from .autopilot_client import Telemetry
 from .estimator import HorizontalKalman, VerticalFilter
-from .executor import Decision, MissionExecutor, Observation
+from .executor import ALTITUDE_GAIN_1_S, CLIMB_MAX_M_S, SINK_MAX_M_S, Decision, MissionExecutor, Observation
 from .formation_mpc import FormationMpc, MpcSettings
 from .position_source import Measurement
 from .step_timing import StepTimes
-
-ALTITUDE_GAIN_1_S = 0.5
-CLIMB_MAX_M_S, SINK_MAX_M_S = 2.0, 1.0
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,8 @@ ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
 MAX_HEIGHT_BIAS_M = 3.0        # the most a follower corrects its height by its relative measurement
 ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
+ALTITUDE_GAIN_1_S = 0.5        # the vertical: a commanded rate toward the target height (control_step) ...
+CLIMB_MAX_M_S, SINK_MAX_M_S = 2.0, 1.0     # ... within these
 HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to its start, and slow
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
@@ -754,9 +756,6 @@ class MissionExecutor:
         if self.passing and len(self.seen_armed) < len(self.followers):
             self._missed_pass(d, "a follower does not hold the order")
             return
-        if self.passing and not self._settled_for_a_rest_pass(ob):
-            self._missed_pass(d, "the team is not settled on its poses yet")
-            return
         if len(armed) < len(self.followers) and (len(self.seen_armed) < len(self.followers)) \
                 and self.orders_sent < MAX_CAPTURE_ORDERS:
             self._order_capture(ob, d, min(2.0 * self.capture_lead, LEAD_MAX_S))
@@ -879,9 +878,17 @@ class MissionExecutor:
         return self.next_leg
 
     def _pass_instant(self, leg: Transition) -> float:
-        """When the team is at the poses that end ``leg``: as it reaches them at speed, or
-        once its motion died out where it stops (the settle), and the next leg begins."""
-        return leg.t0_s + leg.duration_s + (0.0 if leg.end_speed_m_s > 0.0 else self.cfg.pass_settle_s)
+        """When the team is at the poses that end ``leg`` (the current step's), and the next
+        leg begins: as it reaches them at speed (a level leg), or where it stops once its
+        motion died out (the settle) and it came down from the leg's cruise altitude (at
+        most the whole descent's time: it may begin before the end)."""
+        if leg.end_speed_m_s > 0.0:
+            return leg.t0_s + leg.duration_s
+        drop_m = self.plan.cruise_altitude_m(self._cid()) - self.capture_altitude_m()
+        descent_s = 0.0 if drop_m <= ALTITUDE_TOL_M else \
+            max(drop_m - SINK_MAX_M_S / ALTITUDE_GAIN_1_S, 0.0) / SINK_MAX_M_S + \
+            math.log(min(drop_m, SINK_MAX_M_S / ALTITUDE_GAIN_1_S) / ALTITUDE_TOL_M) / ALTITUDE_GAIN_1_S
+        return leg.t0_s + leg.duration_s + max(self.cfg.pass_settle_s, descent_s)
 
     def _order_pass(self, ob: Observation, d: Decision, leg: Transition) -> None:
         """Agree the pass's capture instant with the followers as soon as the leg is
@@ -898,11 +905,6 @@ class MissionExecutor:
             self._missed_pass(d, "the team stopped short of it")
         if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
             self.last_order = None
-
-    def _settled_for_a_rest_pass(self, ob: Observation) -> bool:
-        """A pass at speed fires as planned (its legs are level); one at rest only on the
-        capture altitude (a leg over the roofs may still be descending), by its estimate."""
-        return self.leg is None or self.leg.end_speed_m_s > 0.0 or self._at_altitude(ob)
 
     def _missed_pass(self, d: Decision, why: str) -> None:
         """No camera fired (a follower did not hold the order at the instant, the team
