@@ -183,7 +183,8 @@ class Transition:
         scale = float(np.max(path_scale_m(move, offset_from, offset_to, baseline_dip, rigid)))
         per_path = scale / max(float(np.linalg.norm(end_ne - start_ne)), 1e-9)   # path units per leader metre
         v0, v1 = (min(v * per_path, speed_m_s) for v in pass_m_s)
-        leg = cls(t0_s, start_ne, end_ne, Trapezoid(scale, speed_m_s, accel_m_s2, v0, v1), scale, offset_from,
+        cruise = min(speed_m_s, max(v0, v1)) if v1 > 0 else speed_m_s      # a pass is reached at a steady speed
+        leg = cls(t0_s, start_ne, end_ne, Trapezoid(scale, cruise, accel_m_s2, v0, v1), scale, offset_from,
                   offset_to, tuple(yaw_from), tuple(yaw_to), yaw_rate_rad_s, baseline_dip, rigid)
         if v1 > 0 and leg.turn_s > leg.profile.duration_s + 1e-9:      # the heading would still turn there: stop
             return cls.plan(t0_s, start_ne, end_ne, offset_from, offset_to, yaw_from, yaw_to, speed_m_s, accel_m_s2,
