@@ -817,7 +817,7 @@ class MissionExecutor:
         if self.leg is not None and self.leg_step == self.step:
             return self.leg
         if self.next_leg is not None and self.leg_step == self.step - 1 and self.step - 1 in self.capture_done \
-                and ob.t_s - self.next_leg.t0_s <= 2 * self.cfg.period_s:        # not after a climb
+                and ob.t_s - self.next_leg.t0_s <= 2 * self.cfg.period_s + 1e-6:   # not after a climb
             self.leg, self.leg_step, self.next_leg = self.next_leg, self.step, None    # flown on from the pass
             return self.leg
         if self.step_started_s is None:
