@@ -35,9 +35,11 @@ def test_the_middle_constellations_of_a_long_wall_are_passed_at_speed_and_the_co
 def test_the_pass_is_no_faster_than_the_exposure_blurs_half_a_pixel():
     plan = make_plan(LONG_WALL)
     limit = fly_through.pass_speed_limit_m_s(plan)
+    blur_bound = fly_through.BLUR_MAX_PX / fly_through.blur_px(1.0, plan.capture.exposure_ms, plan.camera,
+                                                               plan.limits.d_min_m)
+    assert limit == pytest.approx(min(plan.capture.pass_speed_m_s, plan.transition.speed_m_s, blur_bound))
     assert fly_through.blur_px(limit, plan.capture.exposure_ms, plan.camera, plan.limits.d_min_m) \
-        == pytest.approx(fly_through.BLUR_MAX_PX) or limit == min(plan.capture.pass_speed_m_s,
-                                                                   plan.transition.speed_m_s)
+        <= fly_through.BLUR_MAX_PX + 1e-9
     slow = make_plan(replace(LONG_WALL, capture=replace(LONG_WALL.capture, exposure_ms=10.0)))
     assert 0 < fly_through.pass_speed_limit_m_s(slow) < limit / 5
     assert max(leg.pass_speed_m_s for leg in slow.legs) == pytest.approx(fly_through.pass_speed_limit_m_s(slow),

@@ -26,8 +26,7 @@ LEVEL_M = 0.1
 
 def blur_px(speed_m_s: float, exposure_ms: float, camera: Camera, depth_m: float) -> float:
     """How far the image of a wall ``depth_m`` away moves during the exposure (pixels)."""
-    focal_px = camera.resolution_px / (2.0 * camera.tan_half_h)
-    return speed_m_s * exposure_ms * 1e-3 * focal_px / max(depth_m, 1e-6)
+    return speed_m_s * exposure_ms * 1e-3 * camera.focal_px / max(depth_m, 1e-6)
 
 
 def pass_speed_limit_m_s(plan: Plan) -> float:
@@ -56,7 +55,8 @@ def _passable(plan: Plan, team: Team) -> list[int]:
     out = []
     for chain in team.sorties or (team.order,):
         for a, b, c in zip(chain, chain[1:], chain[2:]):
-            if _in_line(plan, a, b, c) and plan.leg_to(c).wait_s == 0.0:
+            after = plan.leg_to(c)
+            if _in_line(plan, a, b, c) and after.wait_s == 0.0 and after.wait_for is None:  # as the executor chains
                 out.append(b)
     return out
 
