@@ -88,20 +88,6 @@ def fly(scene_path: Path, out: Path, seed: int) -> dict:
     return {"exit": done.returncode, "wall_s": wall, "summary": summary}
 
 
-def flown_pct(out: Path, uavs, takeoff_s: float, landing_s: float) -> float:
-    """The hungriest UAV's charge used over a flight (% of a full pack), from its pack
-    before arming (the most it held in the 15 s before it left the ground: after a swap,
-    the new pack) to disarmed (5 s after it is down), as the plan counts a sortie."""
-    b = np.genfromtxt(out / "battery.csv", delimiter=",", names=True)
-    used = []
-    for u in uavs:
-        sel = b["uav"] == u
-        t, pct = b["t_s"][sel], b["remaining_pct"][sel]
-        before = np.interp(np.linspace(takeoff_s - 15.0, takeoff_s, 31), t, pct).max()
-        used.append(float(before - np.interp(landing_s + 5.0, t, pct)))
-    return max(used)
-
-
 def run_case(name: str, scene_path: Path, work: Path, seed: int) -> dict:
     scene = load_scene(scene_path)
     make_plan(scene)                                                    # a PlanningError before any flight
@@ -116,7 +102,7 @@ def run_case(name: str, scene_path: Path, work: Path, seed: int) -> dict:
         i = f["flight"] - 1
         planned = team.sorties[i] if i < len(team.sorties) else ()
         as_planned = tuple(sorted(f["captures"])) == tuple(sorted(planned))
-        flown = flown_pct(out, team.uavs, f["takeoff_s"], f["landing_s"])
+        flown = f["battery_used_pct"]
         rows.append({"sortie": f["flight"], "planned_pct": team.sortie_energy_pct[i] if as_planned else None,
                      "flown_pct": round(flown, 2), "as_planned": as_planned})
     lowest = min((v for v in s.get("battery_min_pct", {}).values() if v is not None), default=math.nan)

@@ -130,3 +130,17 @@ def test_the_lowest_pack_is_the_lowest_in_flight_not_on_the_ground_waiting_for_i
     summary = battery_summary(PLAN, battery, [], every)
     assert summary["battery_min_pct"] == {"1": 25.0, "2": 25.0}
     assert summary["battery_above_reserve"]
+
+
+def test_a_flights_charge_used_counts_its_drain_not_the_swap_just_before_its_take_off():
+    """Sampled every 2 s, a pack swapped 0.4 s before the take-off: interpolating the
+    charge at the take-off would take 8 points off what the flight drew."""
+    import numpy as np
+    from ground_station.reports.sortie_report import drained_pct
+    t = np.arange(0.0, 300.0, 2.0)
+    pct = np.where(t < 207.0, 100.0 - 0.3 * t, 100.0 - 0.3 * (t - 207.0))       # swapped at 207 s
+    battery = {"t_s": t, "uav": np.ones(len(t)), "remaining_pct": pct}
+    assert drained_pct(battery, 1, 207.4 - 15.0, 280.0) == pytest.approx(0.3 * (280.0 - 207.0) + 0.3 * (207.0 - 192.4),
+                                                                        abs=0.7)
+    assert drained_pct(battery, 1, 210.0, 280.0) == pytest.approx(0.3 * 70.0)
+    assert np.isnan(drained_pct(battery, 2, 0.0, 10.0))

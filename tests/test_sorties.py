@@ -5,7 +5,6 @@ import json
 import subprocess
 import time
 
-import numpy as np
 import pytest
 from conftest import DATA, exe, succeeds, wait_for
 
@@ -171,14 +170,8 @@ def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_pl
     assert summary["battery_above_reserve"], summary["battery_min_pct"]
     flights = summary["flights"]
     assert [sorted(f["captures"]) for f in flights] == [sorted(s) for s in team.sorties], "flown as planned"
-    battery = np.genfromtxt(run / "battery.csv", delimiter=",", names=True)
     for f, planned in zip(flights, team.sortie_energy_pct):
-        used = []
-        for u in team.uavs:
-            sel = battery["uav"] == u
-            at = lambda t: np.interp(t, battery["t_s"][sel], battery["remaining_pct"][sel])
-            used.append(at(f["takeoff_s"]) - at(f["landing_s"]))
-        assert planned == pytest.approx(max(used), rel=0.10), f"sortie {f['flight']}"
+        assert planned == pytest.approx(f["battery_used_pct"], rel=0.10), f"sortie {f['flight']}"
     caps = rows(run / "captures.csv")
     for uav in ("1", "2"):
         assert sorted(int(c["constellation"]) for c in caps if c["uav"] == uav) == sorted(plan.order)

@@ -17,6 +17,7 @@ from protocol.plan import Plan
 
 AIRBORNE_M = 0.5               # above its pad by this much: in the air
 DISARMED_S = 5.0               # a vehicle is disarmed this soon after its touchdown (PX4: COM_DISARM_LAND 2 s)
+ARMED_S = 15.0                 # ... and armed at most this long before it leaves the ground
 
 
 @dataclass(frozen=True)
@@ -27,11 +28,13 @@ class Flight:
     landing_s: float
     captures: tuple[int, ...]
     battery_at_landing_pct: float      # the team's lowest
+    battery_used_pct: float            # the team's hungriest, armed to disarmed (as the plan counts a sortie)
 
     def to_doc(self) -> dict:
         return {"team": self.team, "flight": self.index + 1, "takeoff_s": round(self.takeoff_s, 2),
                 "landing_s": round(self.landing_s, 2), "time_s": round(self.landing_s - self.takeoff_s, 2),
-                "captures": list(self.captures), "battery_at_landing_pct": _r(self.battery_at_landing_pct)}
+                "captures": list(self.captures), "battery_at_landing_pct": _r(self.battery_at_landing_pct),
+                "battery_used_pct": _r(self.battery_used_pct)}
 
 
 def _r(x: float) -> float | None:
@@ -62,6 +65,17 @@ def battery_at(battery: dict, uav: int, t_s: float) -> float:
     return float(np.interp(t_s, battery["t_s"][sel], battery["remaining_pct"][sel])) if sel.any() else math.nan
 
 
+def drained_pct(battery: dict, uav: int, t0_s: float, t1_s: float) -> float:
+    """A UAV's charge drawn between ``t0_s`` and ``t1_s`` (% of a full pack; NaN without
+    battery.csv): its samples' drops, each weighed by its share of the span. A swap, the
+    one rise, counts nothing, so a span may begin before it."""
+    if not len(battery.get("t_s", [])) or not (sel := battery["uav"] == uav).any():
+        return math.nan
+    t, pct = battery["t_s"][sel], battery["remaining_pct"][sel]
+    inside = np.clip(np.minimum(t[1:], t1_s) - np.maximum(t[:-1], t0_s), 0.0, None) / np.maximum(np.diff(t), 1e-9)
+    return float(np.sum(np.maximum(pct[:-1] - pct[1:], 0.0) * inside))
+
+
 def flights(plan: Plan, every: dict, verdicts: list, battery: dict) -> list[Flight]:
     out = []
     for ti, team in enumerate(plan.teams):
@@ -70,7 +84,8 @@ def flights(plan: Plan, every: dict, verdicts: list, battery: dict) -> list[Flig
         for k, (up, down) in enumerate(airborne_spans(lead.t, lead.pos[:, 2])):
             mine = tuple(c for t, c in sorted(caps) if up <= t <= down)
             low = min((battery_at(battery, u, down) for u in team.uavs), default=math.nan)
-            out.append(Flight(ti, k, up, down, mine, low))
+            used = max((drained_pct(battery, u, up - ARMED_S, down + DISARMED_S) for u in team.uavs), default=math.nan)
+            out.append(Flight(ti, k, up, down, mine, low, used))
     return out
 
 
