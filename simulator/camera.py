@@ -38,15 +38,24 @@ def ground_texture(seed: int = 1, size_px: int = 2048, m_per_px: float = 0.1) ->
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+WRAP_MARGIN = 0.5              # the texture padded by this share of itself each side, wrapped
+
+
 class GroundRenderer:
-    """Renders downward images of the textured ground."""
+    """Renders downward images of the textured ground. The texture padded with its own
+    wrap makes any image within the padding a plain warp (OpenCV's wrapped border is
+    three times slower); a wider one takes the wrapped border."""
 
     def __init__(self, cam: DownwardCamera, seed: int = 1, size_px: int = 2048,
                  m_per_px: float = 0.1) -> None:
         self.cam = cam
         self.texture = ground_texture(seed, size_px, m_per_px)
+        self.margin_px = int(size_px * WRAP_MARGIN)
+        self.padded = np.pad(self.texture, self.margin_px, mode="wrap")
         self.m_per_px = m_per_px
         self.period_m = size_px * m_per_px
+        w, h = cam.width_px, cam.height_px
+        self._corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float).T
 
     def render(self, pos: np.ndarray, euler: np.ndarray) -> np.ndarray:
         """A (height, width) uint8 image from the camera at ``pos`` with attitude ``euler``."""
@@ -55,7 +64,14 @@ class GroundRenderer:
         h_ground = ground_homography(self.cam, local, euler)
         # texture pixel (col, row) = (east, north) / m_per_px
         tex_to_ground = np.array([[0.0, self.m_per_px, 0.0], [self.m_per_px, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        h = h_ground @ tex_to_ground
-        return cv2.warpPerspective(self.texture, np.linalg.inv(h), (self.cam.width_px, self.cam.height_px),
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        image_to_tex = np.linalg.inv(h_ground @ tex_to_ground)
+        size = (self.cam.width_px, self.cam.height_px)
+        corners = image_to_tex @ self._corners
+        seen = corners[:2] / corners[2]
+        m = self.margin_px
+        if (corners[2] > 0).all() and (seen > 1 - m).all() and (seen < self.texture.shape[0] + m - 2).all():
+            shifted = np.array([[1.0, 0.0, m], [0.0, 1.0, m], [0.0, 0.0, 1.0]]) @ image_to_tex
+            return cv2.warpPerspective(self.padded, shifted, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                       borderMode=cv2.BORDER_REPLICATE)
+        return cv2.warpPerspective(self.texture, image_to_tex, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                    borderMode=cv2.BORDER_WRAP)

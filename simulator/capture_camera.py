@@ -26,6 +26,7 @@ from .camera import ground_texture
 
 WALL_M_PER_TEXEL = 0.04
 WALL_TEXTURE_PX = 512
+TILE_ROWS_MAX = 1 << 20        # a tile (i, j) keyed as i * TILE_ROWS_MAX + j
 GROUND_M_PER_PX = 0.1
 MAX_RANGE_M = 250.0
 SKY_GREY = 215
@@ -195,18 +196,23 @@ class SceneRenderer:
 
     @staticmethod
     def _wall_texels(wall: Wall, along_m: np.ndarray, down_m: np.ndarray, hit: np.ndarray) -> np.ndarray:
-        """The wall's texture at (along, down from its top): tiles of WALL_TEXTURE_PX, each
-        its own seed, so that no pattern repeats on a wall."""
+        """The wall's texture at (along, down from its top) where ``hit``: tiles of
+        WALL_TEXTURE_PX, each its own seed, so that no pattern repeats on a wall."""
         size = WALL_TEXTURE_PX
-        u, v = along_m / WALL_M_PER_TEXEL, down_m / WALL_M_PER_TEXEL
-        ti, tj = (u // size).astype(int), (v // size).astype(int)
-        out = np.zeros(u.shape, np.float32)
+        u, v = along_m[hit] / WALL_M_PER_TEXEL, down_m[hit] / WALL_M_PER_TEXEL
+        ti, tj = (u // size).astype(np.int64), (v // size).astype(np.int64)
         mx, my = (u - ti * size).astype(np.float32), (v - tj * size).astype(np.float32)
-        pairs = np.unique(np.stack([ti[hit], tj[hit]], axis=1), axis=0)
-        for i, j in pairs:
-            tile = hit & (ti == i) & (tj == j)
+        tiles, which = np.unique(ti * TILE_ROWS_MAX + tj, return_inverse=True)
+        order = np.argsort(which, kind="stable")
+        bounds = np.searchsorted(which[order], np.arange(len(tiles) + 1))
+        texels = np.empty(len(u), np.float32)
+        for k, key in enumerate(tiles):
+            idx = order[bounds[k]:bounds[k + 1]]
+            i, j = divmod(int(key), TILE_ROWS_MAX)
             tex = wall_texture(wall.seed * 4099 + 97 * i + j)
-            out[tile] = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)[tile]
+            texels[idx] = _sample(tex, mx[idx], my[idx])
+        out = np.zeros(hit.shape, np.float32)
+        out[hit] = texels
         return out
 
     def _roof(self, c, rays, ring: np.ndarray, h: float, depth, image) -> None:
@@ -224,6 +230,15 @@ class SceneRenderer:
         idx = cand[inside]
         image.ravel()[idx] = 120.0
         depth.ravel()[idx] = tt[inside]
+
+
+def _sample(tex: np.ndarray, x: np.ndarray, y: np.ndarray, row: int = 4096) -> np.ndarray:
+    """``tex`` at the points (x, y), bilinear, mirrored at its edges (cv2.remap on maps
+    folded into rows: its maps must be narrower than 32767)."""
+    n = len(x)
+    pad = -n % row
+    fold = lambda a: np.concatenate([a, np.zeros(pad, np.float32)]).reshape(-1, row)
+    return cv2.remap(tex, fold(x), fold(y), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT).ravel()[:n]
 
 
 class CaptureWriter:

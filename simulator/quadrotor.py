@@ -103,20 +103,22 @@ class QuadState:
 
 def rotation_matrices(q: np.ndarray) -> np.ndarray:
     """(N, 3, 3) body-to-world rotations of unit quaternions (N, 4)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    w, x, y, z = q.T
+    r = np.empty((len(q), 3, 3))
+    r[:, 0, 0], r[:, 0, 1], r[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r[:, 1, 0], r[:, 1, 1], r[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r[:, 2, 0], r[:, 2, 1], r[:, 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return r
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
     """(N, 3) roll, pitch, yaw (rad, ZYX) of quaternions (N, 4)."""
-    r = rotation_matrices(q)
-    roll = np.arctan2(r[:, 2, 1], r[:, 2, 2])
-    pitch = -np.arcsin(np.clip(r[:, 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
-    return np.stack([roll, pitch, yaw], -1)
+    w, x, y, z = q.T
+    out = np.empty((len(q), 3))
+    out[:, 0] = np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    out[:, 1] = -np.arcsin(np.clip(2 * (x * z - w * y), -1.0, 1.0))
+    out[:, 2] = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return out
 
 
 class Quadrotors:

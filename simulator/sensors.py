@@ -143,14 +143,13 @@ class DrydenGusts:
 
     def step(self, dt: float) -> np.ndarray:
         if dt not in self._step_for:
-            self._step_for[dt] = self._discrete(dt)
-            first = self._step_for[dt]
-            self.state[:, :, 0] *= np.array([f[3] for f in first])      # the first draw, at its spread
+            parts = self._discrete(dt)
+            self.state[:, :, 0] *= np.array([f[3] for f in parts])      # the first draw, at its spread
+            self._step_for[dt] = tuple(np.stack([f[k] for f in parts]) for k in range(3))   # per axis, stacked
+        phi, ell, c = self._step_for[dt]
         noise = self.rng.standard_normal((self.n, 3))
-        for axis, (phi, ell, c, _) in enumerate(self._step_for[dt]):
-            x = self.state[:, axis] @ phi.T + np.outer(noise[:, axis], ell[:, 0])
-            self.state[:, axis] = x
-            self.value[:, axis] = x @ c
+        self.state = np.einsum("naj,aij->nai", self.state, phi) + noise[:, :, None] * ell[None, :, :, 0]
+        self.value = np.einsum("nai,ai->na", self.state, c)
         return self.value
 
 

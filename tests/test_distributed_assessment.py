@@ -53,6 +53,7 @@ def test_a_scheduler_that_does_not_answer_is_a_clear_error_within_the_timeout():
     assert time.monotonic() - t0 < 10
 
 
-def test_auto_works_here_for_a_few_constellations():
+def test_auto_works_here_for_a_few_constellations_or_on_two_cores():
     assert isinstance(engine_for("auto", 3), InProcess) and not isinstance(engine_for("auto", 3), DaskCluster)
+    assert type(engine_for("auto", 100, workers=2)) is InProcess
     assert type(engine_for("none", 1000)) is InProcess

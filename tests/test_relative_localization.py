@@ -4,7 +4,6 @@ leader's state)."""
 import dataclasses
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -72,8 +71,7 @@ def test_the_follower_fixes_its_position_relative_to_the_leader(pair, tmp_path):
         bus.deliver(KEYS.uwb(2), UwbRange(t_s=t, uav_a=1, uav_b=2, range_m=float(np.linalg.norm(offset))))
         bus.deliver(KEYS.camera(2), _frame(renderer, 2, t, lead_pos + offset, att))
         bus.deliver(KEYS.camera(1), _frame(renderer, 1, t, lead_pos, att))
-        time.sleep(0.3)
-    assert wait_for(lambda: len(follower.fixes) >= 2, 5.0), "a fix from each pair of frames"
+        assert wait_for(lambda: len(follower.fixes) >= k + 1, 5.0), "a fix from each pair of frames"
     assert KEYS.features(1) in bus.published, "the leader published its features"
     assert all(f.uav_id == 2 and f.leader_id == 1 for f in bus.published[KEYS.relative_fix(2)])
     follower.note_leader_state(UavState(uav_id=1, t_s=10.4, north_m=lead_pos[0], east_m=lead_pos[1], down_m=-50.0,

@@ -15,7 +15,7 @@ import queue
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,7 @@ FORMATION_COLUMNS = ["t_s", "step", "follower", "offset_north_m", "offset_east_m
 NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_deg"]
 NAVIGATION_EVERY = 2                       # control steps between two rows (10 Hz)
 FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
+RECENT_PREDICTIONS = 4         # a team mate's last predictions kept, for lockstep's choice of one
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
 ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
 VEHICLE_FACTS = ("SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
@@ -64,6 +65,14 @@ class Peer:
     state: UavState | None = None
     alive: bool = False
     seen: bool = False
+    recent: deque = field(default_factory=lambda: deque(maxlen=RECENT_PREDICTIONS))
+
+    def prediction_until(self, t_s: float) -> PredictedTrajectory | None:
+        """The newest prediction made at ``t_s`` or before (else the newest)."""
+        for p in reversed(list(self.recent)):
+            if p.t0_s <= t_s + 1e-6:
+                return p
+        return self.prediction
 
 
 class Agent:
@@ -143,6 +152,7 @@ class Agent:
 
     def on_prediction(self, msg: PredictedTrajectory) -> None:
         self.peers[msg.uav_id].prediction = msg
+        self.peers[msg.uav_id].recent.append(msg)
         if self.lockstep is not None:
             self.lockstep.note_prediction(msg.t0_s)
         if isinstance(self.localizer, FollowerLocalizer):
@@ -214,7 +224,7 @@ class Agent:
                     self._learn_the_vehicle()           # what the backlog held
                 self.tel = self.frame.telemetry(c.position, self.clock)
                 if self.lockstep is not None and self._flying_with_peer():
-                    self.lockstep.wait_for(self.tel.t_s)
+                    self.lockstep.wait_for(self.tel.t_s - self.period_s)
                 t0 = self.setpoint_sent = time.perf_counter()
                 self.control_step()
                 if self.setpoint_sent > t0:                 # telemetry in to setpoint out (design.md)
@@ -319,8 +329,9 @@ class Agent:
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.note_own_height(tel.t_s, tel.down_m)
             bias = self.localizer.height_bias_m if self.localization != Localization.GNSS else None
+        prediction = leader.prediction if self.lockstep is None else leader.prediction_until(tel.t_s - self.period_s)
         peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
-                          leader.prediction if self.role == Role.FOLLOWER else None,
+                          prediction if self.role == Role.FOLLOWER else None,
                           {u: p.state for u, p in self.peers.items() if p.state is not None}, order, tuple(commands),
                           self._other_teams(tel.t_s), bias)
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)

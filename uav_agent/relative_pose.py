@@ -26,6 +26,8 @@ MIN_INLIER_RATIO = 0.25
 MAX_RESIDUAL_DEG = 0.5
 YAW_SEARCH_DEG = 10.0          # the relative heading error searched for, either way
 MAX_MISFIT_M = 0.3             # rms epipolar residual (unit normals) times the range: a wrong heading or fit
+ORB_FEATURES = 500
+ORB_LEVELS = 2                 # the two frames are seen from one altitude: scale hardly differs
 
 
 @dataclass(frozen=True)
@@ -47,10 +49,10 @@ class RelativeFix:
 _ORB = None
 
 
-def extract(image: np.ndarray, n_features: int = 1000) -> Features:
+def extract(image: np.ndarray) -> Features:
     global _ORB
     if _ORB is None:
-        _ORB = cv2.ORB_create(nfeatures=n_features, fastThreshold=10)
+        _ORB = cv2.ORB_create(nfeatures=ORB_FEATURES, fastThreshold=10, nlevels=ORB_LEVELS)
     kps, desc = _ORB.detectAndCompute(image, None)
     if desc is None or not kps:
         return Features(np.zeros((0, 2)), np.zeros((0, 32), np.uint8))

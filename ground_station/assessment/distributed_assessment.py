@@ -20,7 +20,8 @@ from typing import Callable, Iterable
 
 from protocol.errors import RunError
 
-LOCAL_FROM = 4                  # constellations: from this many, a local cluster by default
+LOCAL_FROM = 16                 # constellations: from this many, a local cluster by default ...
+LOCAL_CORES_MIN = 3             # ... on a machine of this many cores (on two its start and transfers cost more)
 IN_FLIGHT_PER_WORKER = 3        # tasks submitted ahead of the results, per worker (bounded memory)
 
 
@@ -97,8 +98,8 @@ class DaskCluster(InProcess):
 
 def engine_for(scheduler: str, constellations: int, workers: int | None = None, timeout_s: float = 10.0):
     """``scheduler``: ``auto`` (a local cluster from LOCAL_FROM constellations on a machine
-    of several cores, else here), ``local``, ``none`` (here) or a scheduler's address."""
+    of LOCAL_CORES_MIN cores, else here), ``local``, ``none`` (here) or a scheduler's address."""
     cores = workers or os.cpu_count() or 1
-    if scheduler == "none" or (scheduler == "auto" and (constellations < LOCAL_FROM or cores < 2)):
+    if scheduler == "none" or (scheduler == "auto" and (constellations < LOCAL_FROM or cores < LOCAL_CORES_MIN)):
         return InProcess()
     return DaskCluster(None if scheduler in ("auto", "local") else scheduler, workers, timeout_s)
