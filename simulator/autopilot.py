@@ -118,6 +118,7 @@ class Autopilot:
         self._intervals = {link.name: dict(DEFAULT_INTERVALS_S.get(link.name, DEFAULT_INTERVALS_S["gcs"]))
                            for link in links}
         self._next_due: dict[tuple[str, int], float] = {}
+        self._soonest: dict[str, float] = {}          # per link: when its first stream is due next
         self.stream_phase_s = 0.0                # every stream's instants, past the world clock's multiples
         self._pending: list[tuple[UdpLink, object]] = []
 
@@ -317,6 +318,7 @@ class Autopilot:
         else:
             return mav.MAV_RESULT_DENIED
         self._next_due.pop((link.name, msg_id), None)
+        self._soonest.pop(link.name, None)
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_gimbal(self, p, link, view) -> int:
@@ -496,6 +498,9 @@ class Autopilot:
             for link, msg in self.missions.retries({link.name: link for link in self.links}, view.t_s):
                 link.send(msg)
         for link in self.links:
+            if view.t_s + 1e-9 < self._soonest.get(link.name, -math.inf):
+                continue
+            soonest = math.inf
             for msg_id, interval in self._intervals[link.name].items():
                 key = (link.name, msg_id)
                 phase = self.stream_phase_s
@@ -504,12 +509,15 @@ class Autopilot:
                     msg = self._message(msg_id, link, view)
                     if msg is not None:
                         link.send(msg)
-                    self._next_due[key] = due + interval if view.t_s - due < interval else view.t_s + interval
+                    due = self._next_due[key] = due + interval if view.t_s - due < interval else view.t_s + interval
+                soonest = min(soonest, due)
+            self._soonest[link.name] = soonest
 
     def set_stream_phase(self, phase_s: float) -> None:
         """Stream at the world clock's multiples of each interval plus ``phase_s``."""
         self.stream_phase_s = phase_s
         self._next_due.clear()
+        self._soonest.clear()
 
     def _statustext(self, text: str) -> None:
         for link in self.links:

@@ -112,13 +112,11 @@ def rotation_matrices(q: np.ndarray) -> np.ndarray:
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
-    """(N, 3) roll, pitch, yaw (rad, ZYX) of quaternions (N, 4)."""
-    w, x, y, z = q.T
-    out = np.empty((len(q), 3))
-    out[:, 0] = np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-    out[:, 1] = -np.arcsin(np.clip(2 * (x * z - w * y), -1.0, 1.0))
-    out[:, 2] = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-    return out
+    """(N, 3) roll, pitch, yaw (rad, ZYX) of quaternions (N, 4); a few vehicles, so per row."""
+    return np.array([(math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+                      -math.asin(min(max(2 * (x * z - w * y), -1.0), 1.0)),
+                      math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))) for w, x, y, z in q.tolist()],
+                    float).reshape(len(q), 3)
 
 
 class Quadrotors:
