@@ -27,13 +27,13 @@ RANGE_TOLERANCE_S = 0.12
 VISION_NICE = 10               # below the control loop on a busy core
 
 
-def background_priority() -> None:
-    """This thread below the process's others for the kernel's scheduler (Linux keeps a
-    niceness per thread), and OpenCV without a thread pool of its own: images wait,
-    control does not."""
+def background_priority(nice: int = VISION_NICE) -> None:
+    """This thread ``nice`` below the process's others for the kernel's scheduler (Linux
+    keeps a niceness per thread), and OpenCV without a thread pool of its own: images
+    wait, control does not."""
     cv2.setNumThreads(1)
     try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), VISION_NICE)
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
     except (AttributeError, OSError):           # not Linux: the process's priority for all its threads
         pass
 
@@ -43,8 +43,8 @@ class LatestWorker:
     follower's own frame does not give way to the leader's features that came after
     it), in the order they were handed in."""
 
-    def __init__(self, name: str, fn) -> None:
-        self._fn, self._items, self._cv = fn, {}, threading.Condition()
+    def __init__(self, name: str, fn, nice: int = VISION_NICE) -> None:
+        self._fn, self._items, self._cv, self._nice = fn, {}, threading.Condition(), nice
         self._stop = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
@@ -55,7 +55,7 @@ class LatestWorker:
             self._cv.notify()
 
     def _run(self) -> None:
-        background_priority()
+        background_priority(self._nice)
         while True:
             with self._cv:
                 while not self._items and not self._stop:
@@ -84,10 +84,10 @@ def frame_features(frame: DownwardFrame) -> tuple[Features, np.ndarray]:
 class LeaderFeatures:
     """Leader side: features of every own frame, published as FeatureSet."""
 
-    def __init__(self, bus, keys, uav_id: int) -> None:
+    def __init__(self, bus, keys, uav_id: int, nice: int = VISION_NICE) -> None:
         self.uav_id = uav_id
         self.pub = bus.publisher(keys.features(uav_id), FeatureSet)
-        self.worker = LatestWorker("features", self._process)
+        self.worker = LatestWorker("features", self._process, nice)
         bus.subscribe(keys.camera(uav_id), DownwardFrame, self.worker.put, inline=True)
 
     def _process(self, frame: DownwardFrame) -> None:
@@ -104,7 +104,7 @@ class FollowerFixes:
     """Follower side: an own frame paired with the leader's features of the same time
     and a UWB range of that time gives a fix, published as RelativeFixReport."""
 
-    def __init__(self, bus, keys, uav_id: int, leader_id: int) -> None:
+    def __init__(self, bus, keys, uav_id: int, leader_id: int, nice: int = VISION_NICE) -> None:
         self.uav_id, self.leader_id = uav_id, leader_id
         self.leader_sets: deque[FeatureSet] = deque(maxlen=10)
         self.ranges: deque[UwbRange] = deque(maxlen=30)
@@ -112,7 +112,7 @@ class FollowerFixes:
         self._paired: deque[float] = deque(maxlen=20)
         self.cam: DownwardCamera | None = None
         self.pub = bus.publisher(keys.relative_fix(uav_id), RelativeFixReport)
-        self.worker = LatestWorker("relloc", self._process)
+        self.worker = LatestWorker("relloc", self._process, nice)
         bus.subscribe(keys.camera(uav_id), DownwardFrame, lambda f: self.worker.put(f, "frame"), inline=True)
         bus.subscribe(keys.features(leader_id), FeatureSet, self._on_leader_set, inline=True)
         bus.subscribe(keys.uwb(uav_id), UwbRange, self.ranges.append, inline=True)
@@ -162,8 +162,10 @@ def fix_report(uav_id: int, leader_id: int, t_s: float, fix: RelativeFix) -> Rel
                              yaw_correction_deg=fix.yaw_correction_deg)
 
 
-def start_vision(bus, keys, uav_id: int, role: Role, leader_id: int | None) -> LeaderFeatures | FollowerFixes:
-    """The image work of one agent, on ``bus``: a leader's features or a follower's fixes."""
+def start_vision(bus, keys, uav_id: int, role: Role, leader_id: int | None,
+                 nice: int = VISION_NICE) -> LeaderFeatures | FollowerFixes:
+    """The image work of one agent, on ``bus``: a leader's features or a follower's fixes,
+    ``nice`` below the control loop."""
     if role == Role.LEADER:
-        return LeaderFeatures(bus, keys, uav_id)
-    return FollowerFixes(bus, keys, uav_id, leader_id)
+        return LeaderFeatures(bus, keys, uav_id, nice)
+    return FollowerFixes(bus, keys, uav_id, leader_id, nice)

@@ -32,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--role", choices=("leader", "follower"), required=True)
     p.add_argument("--peer", type=int, help="a follower's leader")
     p.add_argument("--parent", type=int, required=True, help="the agent's process id: ends when it has gone")
+    p.add_argument("--lockstep", action="store_true",
+                   help="a lockstep simulator waits for this work: it runs at the control loop's priority")
     add_common_options(p)
     return p
 
@@ -48,12 +50,13 @@ def serve(ctx: ProcessContext) -> int:
     if a.role == "follower" and a.peer is None:
         log.error("--peer: a follower's vision needs its leader")
         return 2
-    run_below_others(VISION_NICE, own_session=True)        # before the bus: its threads too
+    nice = 0 if a.lockstep else VISION_NICE
+    run_below_others(nice, own_session=True)                # before the bus: its threads too
     threading.Thread(target=_watch_parent, args=(ctx, a.parent), name="parent", daemon=True).start()
     bus = ctx.open_bus()
     if bus is None:
         return 0
-    part = start_vision(bus, ctx.keys, a.id, Role(a.role), a.peer)
+    part = start_vision(bus, ctx.keys, a.id, Role(a.role), a.peer, nice)
     log.info("vision of UAV %d (%s) running", a.id, a.role)
     try:
         ctx.stop.wait()
@@ -78,6 +81,7 @@ class VisionProcess:
     def of(cls, agent_args: argparse.Namespace, uav_id: int, role: Role, leader_id: int | None) -> VisionProcess:
         """The vision process of this agent (``agent_args``: its command line)."""
         peer = ["--peer", str(leader_id)] if role == Role.FOLLOWER else []
+        peer += ["--lockstep"] if getattr(agent_args, "lockstep", False) else []
         return cls([sys.executable, "-m", __name__, "--id", str(uav_id), "--role", str(role), *peer,
                     "--parent", str(os.getpid()), *helper_options(agent_args)])
 
