@@ -64,6 +64,21 @@ def footprint(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.nda
     return pos[:2] + rays[:, :2] * scale[:, None]
 
 
+def footprints(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`footprint` of many poses at once, ``pos`` and ``euler`` (n, 3): the (n, 4, 2)
+    corners, and whether each camera sees only the ground (the others' corners are 0)."""
+    pos, euler = np.asarray(pos, float), np.asarray(euler, float)
+    cr, sr, cp, sp, cy, sy = (f(euler[:, i]) for i in (0, 1, 2) for f in (np.cos, np.sin))
+    r = np.stack([np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], -1),
+                  np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], -1),
+                  np.stack([-sp, sr * cp, cr * cp], -1)], -2) @ BODY_FROM_CAMERA
+    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
+    rays = np.einsum("nij,kj->nki", r, np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]))
+    ground = (rays[:, :, 2] > 1e-6).all(axis=1) & (pos[:, 2] < 0)
+    scale = np.where(ground[:, None], -pos[:, 2, None] / np.where(ground[:, None], rays[:, :, 2], 1.0), 0.0)
+    return np.where(ground[:, None, None], pos[:, None, :2] + rays[:, :, :2] * scale[..., None], 0.0), ground
+
+
 def level_footprints(cam: DownwardCamera, ne: np.ndarray, altitude_m: float, yaw_rad: np.ndarray) -> np.ndarray:
     """(n, 4, 2) ground corners of level cameras at ``ne`` (n, 2), one altitude, headings
     ``yaw_rad`` (n,): :func:`footprint` of many poses at once."""
@@ -75,58 +90,12 @@ def level_footprints(cam: DownwardCamera, ne: np.ndarray, altitude_m: float, yaw
     return np.asarray(ne, float)[:, None, :] + altitude_m * np.stack([north, east], axis=-1) / rays[:, 2][:, None]
 
 
-def polygon_overlap(a: np.ndarray, b: np.ndarray) -> float:
-    """Area of the intersection of two convex polygons over the area of the smaller
-    (Sutherland-Hodgman clipping: exact also when edges are collinear, as footprints
-    of equal headings are)."""
-    if len(a) < 3 or len(b) < 3:
-        return 0.0
-    smaller = min(abs(_area(a)), abs(_area(b)))
-    return float(abs(_area(_clip(a, b))) / smaller) if smaller > 0 else 0.0
-
-
 def overlaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """:func:`polygon_overlap` of many pairs at once: ``a`` and ``b`` (n, m, 2) rings of
-    convex polygons (shapely's vectorised intersection)."""
+    """The area of each pair's intersection over the area of the smaller: ``a`` and ``b``
+    (n, m, 2) rings of convex polygons (shapely's vectorised intersection)."""
     pa, pb = shapely.polygons(np.asarray(a, float)), shapely.polygons(np.asarray(b, float))
     smaller = np.minimum(shapely.area(pa), shapely.area(pb))
     inter = shapely.area(shapely.intersection(pa, pb))
     return np.where(smaller > 0, inter / np.where(smaller > 0, smaller, 1.0), 0.0)
 
 
-def _area(poly: np.ndarray) -> float:
-    if len(poly) < 3:
-        return 0.0
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
-def _clip(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
-    """``subject`` clipped by the convex polygon ``clip``."""
-    sign = 1.0 if _area(clip) > 0 else -1.0
-    out = [np.asarray(p, float) for p in subject]
-    for p0, p1 in zip(clip, np.roll(clip, -1, axis=0)):
-        edge = p1 - p0
-        inside = lambda q: sign * (edge[0] * (q[1] - p0[1]) - edge[1] * (q[0] - p0[0])) >= -1e-9
-        pts, out = out, []
-        for k, cur in enumerate(pts):
-            prev = pts[k - 1]
-            if inside(cur):
-                if not inside(prev):
-                    out.append(_cross_point(prev, cur, p0, p1))
-                out.append(cur)
-            elif inside(prev):
-                out.append(_cross_point(prev, cur, p0, p1))
-        if not out:
-            return np.zeros((0, 2))
-    return np.array(out)
-
-
-def _cross_point(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    """Where segment a-b crosses the line p0-p1."""
-    d, e = b - a, p1 - p0
-    denom = d[0] * e[1] - d[1] * e[0]
-    if abs(denom) < 1e-12:
-        return b
-    t = ((p0[0] - a[0]) * e[1] - (p0[1] - a[1]) * e[0]) / denom
-    return a + t * d

@@ -1,6 +1,7 @@
 """Lockstep: the messages between the agents are part of the simulated step. A
 follower in flight waits, a bounded wall time, for the leader's prediction of the
-instant it is about to command; after a miss it waits again only once the leader is
+period before the one it is about to command (as it has it in real time, and so the
+two step side by side); after a miss it waits again only once the leader is
 heard from anew (a dead or slow leader must not slow every step)."""
 from __future__ import annotations
 

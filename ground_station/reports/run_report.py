@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from protocol.downward_camera import footprint, polygon_overlap
+from protocol.downward_camera import footprints, overlaps
 from protocol.messages import LOCALIZATION
 from protocol.plan import Plan, load_plan
 from protocol.scene import building_outlines
@@ -365,13 +365,15 @@ def _least_overlap(plan: Plan, every: dict[int, Track], working: dict[int, np.nd
     """At each time a team works (``working[team]``), the least downward-camera overlap of
     any of its followers with its leader; every team's times one after the other."""
     cam = plan.downward_camera
-    fp = lambda tr, k: footprint(cam, tr.pos[k], np.radians(tr.att_deg[k]))
     per_team = []
     for ti, team in enumerate(plan.teams):
         ks = np.flatnonzero(working[ti])
-        if len(ks):
-            per_team.append(np.min([[polygon_overlap(fp(every[team.uavs[0]], k), fp(every[u], k)) for k in ks]
-                                    for u in team.uavs[1:]], axis=0))
+        if not len(ks):
+            continue
+        rings = {u: footprints(cam, every[u].pos[ks], np.radians(every[u].att_deg[ks])) for u in team.uavs}
+        (lead, lead_ok) = rings[team.uavs[0]]
+        per_team.append(np.min([np.where(lead_ok & ok, overlaps(lead, ring), 0.0)
+                                for ring, ok in (rings[u] for u in team.uavs[1:])], axis=0))
     return np.concatenate(per_team) if per_team else np.zeros(0)
 
 
