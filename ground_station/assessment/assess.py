@@ -447,16 +447,17 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     ax.set_title("Depth error per wall: measured (rendered images, believed poses refined on them) and predicted")
     ax.legend(fontsize=8, ncol=4)
     ax.grid(alpha=0.3, which="both")
+    top = max(1.0, 100 * np.nanpercentile(np.concatenate([q.covered.ravel() for q in maps]), 95)) if maps else 1.0
     for i, w in enumerate(maps):
         a = fig.add_subplot(grid[1 + i // cols, i % cols])
-        im = a.imshow(w.covered * 100, cmap="viridis", vmin=0, vmax=max(1.0, 100 * np.nanpercentile(
-            [v for q in maps for v in q.covered.ravel()], 95)), extent=(0, w.covered.shape[1] * CELL_M,
-                                                                        0, w.covered.shape[0] * CELL_M))
+        im = a.imshow(w.covered * 100, cmap="viridis", vmin=0, vmax=top,
+                      extent=(0, w.covered.shape[1] * CELL_M, 0, w.covered.shape[0] * CELL_M))
         a.set_facecolor("#d62728")
         a.set_title(f"c{w.constellation}: {100 * w.coverage:.1f} % covered", fontsize=9)
         a.set_xlabel("along the wall [m]", fontsize=8)
         a.set_ylabel("height in the row [m]", fontsize=8)
-        fig.colorbar(im, ax=a, label="|error| [cm]", shrink=0.8)
+        if i % cols == cols - 1 or i == len(maps) - 1:          # one scale a row: they share it
+            fig.colorbar(im, ax=a, label="|error| [cm]", shrink=0.8)
     if len(walls) > len(maps):
         fig.suptitle(f"coverage maps of the first {len(maps)} of {len(walls)} walls (red: no point)", fontsize=9)
     fig.tight_layout()

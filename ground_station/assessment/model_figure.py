@@ -14,7 +14,7 @@ from .model_quality import ModelQuality
 from .point_cloud import Cloud
 from .true_surface import TrueSurface
 
-SHOWN_POINTS = 80_000
+SHOWN_POINTS = 30_000          # a panel of a few hundred pixels a side: more only costs the drawing
 MAX_BUILDINGS = 4
 ERROR_SCALE_M = 0.2
 
@@ -55,7 +55,8 @@ def _from_above(ax, truth: TrueSurface, building: int, pts: np.ndarray, err: np.
     x, y = truth.footprints[building].exterior.xy
     ax.fill(y, x, color="0.85", edgecolor="0.3", lw=0.8)
     order = np.argsort(err)
-    sc = ax.scatter(pts[order, 1], pts[order, 0], c=err[order], s=0.3, cmap="turbo", vmin=0, vmax=ERROR_SCALE_M, rasterized=True)
+    sc = ax.scatter(pts[order, 1], pts[order, 0], c=err[order], s=0.5, cmap="turbo", vmin=0, vmax=ERROR_SCALE_M,
+                    linewidths=0, rasterized=True)
     ax.set_aspect("equal")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
@@ -71,7 +72,8 @@ def _unrolled(ax, truth: TrueSurface, building: int, pts: np.ndarray, err: np.nd
     ring = truth.footprints[building].exterior
     along = shapely.line_locate_point(ring, shapely.points(aligned[:, 0], aligned[:, 1]))
     order = np.argsort(err)
-    sc = ax.scatter(along[order], -aligned[order, 2], c=err[order], s=0.5, cmap="turbo", vmin=0, vmax=ERROR_SCALE_M, rasterized=True)
+    sc = ax.scatter(along[order], -aligned[order, 2], c=err[order], s=0.8, cmap="turbo", vmin=0, vmax=ERROR_SCALE_M,
+                    linewidths=0, rasterized=True)
     corners = np.cumsum([0.0] + [float(np.hypot(*np.subtract(p, q))) for p, q in zip(ring.coords, ring.coords[1:])])
     for c in corners:
         ax.axvline(c, color="0.5", lw=0.6)
