@@ -186,8 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plan", help="the mission's plan (default: RUN/plan.json)")
     p.add_argument("--scheduler", default="auto", metavar="auto|local|none|ADDRESS",
                    help="where the constellations are worked on, one task each: auto (a local Dask cluster from 16 "
-                        "constellations on 3 cores or more, the default), local, none (in this process) or a Dask scheduler's "
-                        "address (tcp://HOST:8786; `dask worker tcp://HOST:8786` on each machine)")
+                        "constellations on 3 cores or more, the default), local, none (in this process) or a Dask "
+                        "scheduler's address (tcp://HOST:8786; `dask worker tcp://HOST:8786` on each machine)")
     p.add_argument("--workers", type=int, metavar="N", help="the local cluster's worker processes (default: cores)")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="how long to wait for the scheduler to answer (default 10 s)")
