@@ -118,8 +118,8 @@ CAPTURE_MODES = ("hold", "fly_through")
 class Capture:
     """How a team captures: ``hold`` (the paper's: it stops, holds, captures) or
     ``fly_through`` (it passes each constellation at up to ``pass_speed_m_s`` and every
-    camera fires at one agreed instant; where it passes at rest, ``settle_s`` after it
-    arrives); the exposure blurs a moving camera's image."""
+    camera fires at one agreed instant; where it passes at rest, it holds still ``settle_s``
+    and captures as a hold does); the exposure blurs a moving camera's image."""
     mode: str = "hold"
     exposure_ms: float = 1.0
     pass_speed_m_s: float = 3.0

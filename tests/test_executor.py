@@ -431,7 +431,8 @@ def _fly_ideally(ex, t0, t1, follower_acknowledges=True):
     x[[0, 3]] = ex.pose(ex.step - 1)[0]
     for k in range(int(round((t1 - t0) / ex.cfg.period_s))):
         t = t0 + k * ex.cfg.period_s
-        phase = "capturing" if order is not None and follower_acknowledges and order.step == ex.step else "transit"
+        phase = "capturing" if order is not None and follower_acknowledges and order.step == ex.step else \
+            "holding" if follower_acknowledges and not x[[1, 4]].any() else "transit"
         fol = replace(_state(2, x[0], x[3] + 6.0, phase, step=ex.step, t_s=t), down_m=-ex.capture_altitude_m())
         d = ex.decide(Observation(t, x.copy(), -ex.capture_altitude_m(), yaw, True, True, True,
                                   follower_states={2: fol}))
@@ -445,11 +446,14 @@ def _fly_ideally(ex, t0, t1, follower_acknowledges=True):
 FLY_THROUGH = make_plan(load_scene(DATA / "long_wall.yaml"))
 
 
-def _fly_through_leader():
+def _fly_through_leader(step: int = 1):
     ex = MissionExecutor("leader", FLY_THROUGH, "m1", ExecutorSettings.of(Settings(), FLY_THROUGH))
-    ex.phase, ex.ready_since, ex.step, ex.takeoff_step = "transit", 0.0, 1, 1
-    ex.capture_done.add(0)
+    ex.phase, ex.ready_since, ex.step, ex.takeoff_step = "transit", 0.0, step, 1
+    ex.capture_done.update(range(step))
     return ex
+
+
+PASSED_AT_SPEED = 2                       # the long wall's step whose leg ends at speed
 
 
 def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_through_the_poses():
@@ -464,7 +468,10 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
     for cid in (1, 2, 3):
         ordered_at, order = next((t, o) for t, o in orders if o.constellation == cid)
         fired_at = next(t for t, c in captures if c == cid)
-        assert order.capture_t_s - ordered_at > 5.0, "agreed a whole leg ahead"
+        if cid == 2:
+            assert order.capture_t_s - ordered_at > 5.0, "a pass at speed: agreed a whole leg ahead"
+        else:
+            assert order.capture_t_s - ordered_at < 0.5, "a pass at rest: by the hold rule"
         assert abs(fired_at - order.capture_t_s) < 1e-6, "fired at the agreed control step"
     at_pass = next(d for t, d in steps if d.capture_sequence == 3)
     pass_speed = FLY_THROUGH.leg_to(2).pass_speed_m_s
@@ -474,28 +481,29 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
     speed_at = lambda t0: min(np.linalg.norm(d.ref_vel[0]) for t, d in steps if abs(t - t0) < 1.0)
     assert speed_at(fired[2]) > 1.0, "no slowing down through the pass"
     still = [t for t, d in steps if np.linalg.norm(d.ref_vel[0]) < 1e-6 and fired[2] < t < fired[3]]
-    assert still and fired[3] - still[0] == pytest.approx(ex.cfg.pass_settle_s, abs=0.11), \
-        "at 3, a corner, the team stops: the cameras fire once its motion died out"
+    ordered_at = next(t for t, o in orders if o.constellation == 3)
+    assert still and ordered_at - still[0] == pytest.approx(ex.cfg.pass_settle_s, abs=0.11), \
+        "at 3, a corner, the team stops: the capture is ordered once it held still for the settle"
 
 
 def test_a_pass_whose_follower_does_not_hold_the_order_is_missed_and_captured_holding():
-    ex = _fly_through_leader()
+    ex = _fly_through_leader(PASSED_AT_SPEED)
     steps = _fly_ideally(ex, 10.0, 30.0, follower_acknowledges=False)
     assert not any(d.capture_sequence for _, d in steps), "nobody captures alone"
     warnings = [e for _, d in steps for e in d.events if "pass missed" in e[2]]
-    assert warnings and 1 in ex.hold_steps and ex.step == 1, "the constellation is captured holding instead"
+    assert warnings and PASSED_AT_SPEED in ex.hold_steps and ex.step == PASSED_AT_SPEED, \
+        "the constellation is captured holding instead"
 
 
 def test_a_pause_mid_pass_drops_the_pass_on_both_sides():
-    ex = _fly_through_leader()
+    ex = _fly_through_leader(PASSED_AT_SPEED)
     steps = _fly_ideally(ex, 10.0, 12.0)
     order = next(d.capture_order for _, d in steps if d.capture_order is not None)
     assert ex.passing and order.capture_t_s > 14.0
     ex.decide(Observation(12.0, np.zeros(6), -ex.capture_altitude_m(), 0.0, True, True, True, commands=["pause"]))
     assert not ex.passing and ex.step in ex.hold_steps and ex.phase == "paused"
-    fol = _follower()
-    fol.cfg = replace(fol.cfg, fly_through=True)
-    fol.last_order = replace(order, step=0, constellation=fol.steps[0].id)
+    fol = MissionExecutor("follower", FLY_THROUGH, "m1", ExecutorSettings.of(Settings(), FLY_THROUGH))
+    fol.last_order = order
     fol.phase = "capturing"
     fol.decide(Observation(12.0, np.zeros(6), -30.0, 0.0, True, True, True, commands=["pause"]))
     assert fol.last_order is None, "a follower does not fire a dropped pass after the pause"

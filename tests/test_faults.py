@@ -25,9 +25,9 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
-def _start_mission(stack, bus, scene=SCENE):
+def _start_mission(stack, bus, scene=SCENE, captures=1):
     """Simulator and both agents on lockstep, a plan uploaded and started, run until
-    a second after the first capture (mid-leg); the ground station, plan, mission id,
+    a second after the leader's ``captures``-th capture (mid-leg); the ground station, plan, mission id,
     the events as they come, a 'complete' flag and the simulated time the agents last
     reported (a list of one)."""
     stack.start_sim(scene, ["--no-capture-images", "--lockstep", "--no-gnss-error"])
@@ -48,15 +48,15 @@ def _start_mission(stack, bus, scene=SCENE):
     mission = new_mission_id(plan)
     assert wait_for(lambda: succeeds(lambda: gs.upload(plan, mission, timeout_s=2.0)), 60.0, 0.5)
     gs.command("start", mission, [1, 2])
-    assert wait_for(lambda: any(e.kind == "capture" and e.uav_id == 1 for e in events), 150.0, 0.2)
+    assert wait_for(lambda: sum(e.kind == "capture" and e.uav_id == 1 for e in events) >= captures, 150.0, 0.2)
     time.sleep(1.0)                                   # mid-leg, on the way to the second constellation
     return gs, plan, mission, events, done, sim_t
 
 
-def _fly_and_kill(stack, bus, victim: int, scene=SCENE, events_out=None):
-    """Start a mission, SIGKILL agent ``victim`` mid-leg after the first capture,
+def _fly_and_kill(stack, bus, victim: int, scene=SCENE, events_out=None, captures=1):
+    """Start a mission, SIGKILL agent ``victim`` mid-leg after the ``captures``-th capture,
     restart it 3 s later; the plan and the other agent's lost and back events."""
-    gs, plan, mission, events, done, _ = _start_mission(stack, bus, scene)
+    gs, plan, mission, events, done, _ = _start_mission(stack, bus, scene, captures)
     if events_out is not None:
         events_out.append(events)
     survivor = 3 - victim
@@ -93,12 +93,15 @@ def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
 
 @pytest.mark.timeout(240)
 def test_a_follower_killed_mid_pass_is_captured_holding_and_nothing_twice_or_out_of_sync(stack, bus):
-    """A fly-through (the long wall): the follower's agent dies on the way to a pass.
-    The pass is dropped (no camera fires alone); once the follower is back the team
-    captures that constellation holding and flies on through the rest."""
+    """A fly-through (the long wall): the follower's agent dies on the way to a pass at
+    speed (the third constellation, after a corner at rest). The pass is dropped (no
+    camera fires alone); once the follower is back the team captures that constellation
+    holding and flies on through the rest."""
     from ground_station.reports.run_report import summarize
     seen = []
-    plan, lost, back = _fly_and_kill(stack, bus, victim=2, scene=str(DATA / "long_wall.yaml"), events_out=seen)
+    plan, lost, back = _fly_and_kill(stack, bus, victim=2, scene=str(DATA / "long_wall.yaml"), events_out=seen,
+                                     captures=2)
+    assert plan.leg_to(plan.order[2]).pass_speed_m_s > 0
     assert plan.capture.fly_through
     _check_once_each_and_held(stack, plan, lost, back)
     assert any(e.kind == "warning" and "pass missed" in e.detail for e in seen[0]), "the pass is dropped, said so"

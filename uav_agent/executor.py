@@ -136,7 +136,7 @@ class ExecutorSettings:
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
     fly_through: bool = False             # the plan's capture: each constellation captured as the team passes
-    pass_settle_s: float = 1.0            # ... where it passes at rest, this long after it arrives
+    pass_settle_s: float = 1.0            # ... where it passes at rest, it holds still this long
 
     @classmethod
     def of(cls, settings: Settings, plan: Plan) -> "ExecutorSettings":
@@ -727,11 +727,16 @@ class MissionExecutor:
         self.phase = Phase.HOLDING if err < 2.0 else Phase.TRANSIT
         if mine and theirs:
             self.hold_since = self.hold_since if self.hold_since is not None else ob.t_s
-            if ob.t_s - self.hold_since + 1e-9 >= m.capture_hold_s:
+            if ob.t_s - self.hold_since + 1e-9 >= self._hold_s():
                 self.phase, self.orders_sent, self.seen_armed = Phase.CAPTURING, 0, set()
                 self._order_capture(ob, d, self._capture_lead_s())
         else:
             self.hold_since = None
+
+    def _hold_s(self) -> float:
+        """How long the team holds still before a capture: the plan's settle where it passes
+        a constellation at rest, the hold (which averages more relative fixes) elsewhere."""
+        return self.cfg.pass_settle_s if self._passes(self.step) else self.cfg.mission.capture_hold_s
 
     def _order_capture(self, ob: Observation, d: Decision, lead_s: float) -> None:
         self.capture_at, self.capture_lead = ob.t_s + lead_s, lead_s
@@ -794,7 +799,7 @@ class MissionExecutor:
             self._hold_here(ob, d, self.wait_reason or "announcing the leg")
             d.formation = np.tile(self.formation_rows(offs0, fyaws0), (self.cfg.horizon, 1))
             return
-        if self._passes(self.step) and not self.passing:
+        if leg.end_speed_m_s > 0.0 and not self.passing:
             self._order_pass(ob, d, leg)
         self._fly_leg(ob, d, leg)
 
@@ -858,11 +863,12 @@ class MissionExecutor:
         return 0.0 if last or not self._passes(step) else self.plan.leg_to(self.steps[step].id).pass_speed_m_s
 
     def _leg_after(self, leg: Transition) -> Transition | None:
-        """The next step's leg, flown on from the end of ``leg`` (the current step's) at
-        its pass speed, at once; None where the team goes home after it or the next leg
-        waits for another team (its own rules: :meth:`_transition`)."""
+        """The next step's leg, flown on from the end of ``leg`` (the current step's, a pass
+        at speed) at once; None where the team stops there (it is captured by the hold
+        rule), goes home after it or the next leg waits for another team (its own rules:
+        :meth:`_transition`)."""
         nxt = self.step + 1
-        if not self._passes(self.step) or nxt >= len(self.steps) or self.step in self.sortie_ends:
+        if leg.end_speed_m_s <= 0.0 or nxt >= len(self.steps) or self.step in self.sortie_ends:
             return None
         planned = self.plan.leg_to(self.steps[nxt].id)
         if planned.wait_s > 0 or planned.wait_for is not None:
@@ -877,22 +883,14 @@ class MissionExecutor:
                 self.plan.baseline_dip(self.steps[nxt].id), (leg.end_speed_m_s, self._pass_speed(nxt)))
         return self.next_leg
 
-    def _pass_instant(self, leg: Transition) -> float:
-        """When the team is at the poses that end ``leg`` (the current step's), and the next
-        leg begins: as it reaches them at speed (a level leg), or where it stops once its
-        motion died out (the settle) and it came down from the leg's cruise altitude (at
-        most the whole descent's time: it may begin before the end)."""
-        if leg.end_speed_m_s > 0.0:
-            return leg.t0_s + leg.duration_s
-        drop_m = self.plan.cruise_altitude_m(self._cid()) - self.capture_altitude_m()
-        descent_s = 0.0 if drop_m <= ALTITUDE_TOL_M else \
-            max(drop_m - SINK_MAX_M_S / ALTITUDE_GAIN_1_S, 0.0) / SINK_MAX_M_S + \
-            math.log(min(drop_m, SINK_MAX_M_S / ALTITUDE_GAIN_1_S) / ALTITUDE_TOL_M) / ALTITUDE_GAIN_1_S
-        return leg.t0_s + leg.duration_s + max(self.cfg.pass_settle_s, descent_s)
+    @staticmethod
+    def _pass_instant(leg: Transition) -> float:
+        """When the team is at the poses that end ``leg`` (a pass at speed), and the next leg begins."""
+        return leg.t0_s + leg.duration_s
 
     def _order_pass(self, ob: Observation, d: Decision, leg: Transition) -> None:
-        """Agree the pass's capture instant with the followers as soon as the leg is
-        planned: the first control step at or after the pass's instant."""
+        """Agree the pass's capture instant with the followers as soon as the leg (one that
+        ends at speed) is planned: the first control step at or after the pass's instant."""
         period = self.cfg.period_s
         self.phase, self.orders_sent, self.seen_armed, self.passing = Phase.CAPTURING, 0, set(), True
         self._order_capture(ob, d, max(math.ceil((self._pass_instant(leg) - ob.t_s) / period - 1e-6), 1) * period)
@@ -903,7 +901,8 @@ class MissionExecutor:
         follower forgets a pass order not yet due."""
         if self.passing:
             self._missed_pass(d, "the team stopped short of it")
-        if self.last_order is not None and self.cfg.fly_through and ob.t_s + 1e-9 < self.last_order.capture_t_s:
+        o = self.last_order
+        if o is not None and self.cfg.fly_through and ob.t_s + 1e-9 < o.capture_t_s and self._pass_speed(o.step) > 0:
             self.last_order = None
 
     def _missed_pass(self, d: Decision, why: str) -> None:

@@ -16,8 +16,8 @@ _ON_POSE = {Phase.PAUSED: "pause", Phase.LANDING: "abort; complete (land)", Phas
 TRANSITIONS: dict[Phase, dict[Phase, str]] = {
     Phase.PLANNED: {Phase.TAKEOFF: "start", Phase.LANDING: "abort"},
     Phase.TAKEOFF: {Phase.TRANSIT: "airborne, offboard", Phase.PAUSED: "pause", Phase.LANDING: "abort"},
-    Phase.TRANSIT: {Phase.HOLDING: "near its pose", Phase.CAPTURING: "capture ordered (a pass: as the leg begins)",
-                    **_ON_POSE},
+    Phase.TRANSIT: {Phase.HOLDING: "near its pose",
+                    Phase.CAPTURING: "capture ordered (a pass at speed: as the leg begins)", **_ON_POSE},
     Phase.HOLDING: {Phase.TRANSIT: "off its pose", Phase.CAPTURING: "held: capture ordered", **_ON_POSE},
     Phase.CAPTURING: {Phase.TRANSIT: "captured: next leg; a pass missed", Phase.HOLDING: "order not taken",
                       **_ON_POSE},

@@ -22,8 +22,9 @@ from protocol.scene import Capture
 from protocol.transition import Transition
 
 SAMPLE_S = 0.5
-CAPTURE_S = 3.0                 # a constellation's hold and capture: the 2 s hold, settling and the lead
-PASS_CAPTURE_S = 0.05           # a fly-through's: at most a control period after the team reaches its poses
+HOLD_S = 2.0                    # the paper's hold before a capture
+ARRIVAL_S = 1.0                 # coming to rest on the poses, and the capture's lead
+CAPTURE_S = HOLD_S + ARRIVAL_S  # a constellation's hold and capture
 WAIT_STEP_S = 2.0
 LANDING_S = 60.0                # from the last capture to the ground (50 m at 1 m/s, and a margin)
 MAX_ROUNDS = 200
@@ -31,8 +32,8 @@ MAX_ROUNDS = 200
 
 def capture_s(capture: Capture) -> float:
     """What a constellation's capture costs on top of the legs: holding, or passing (as
-    if at rest: the settle counted for every one)."""
-    return PASS_CAPTURE_S + capture.settle_s if capture.fly_through else CAPTURE_S
+    if at rest, where the team holds the settle: counted for every one)."""
+    return ARRIVAL_S + capture.settle_s if capture.fly_through else CAPTURE_S
 
 
 @dataclass(frozen=True)
