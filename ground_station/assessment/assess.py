@@ -127,18 +127,30 @@ def relative_pose(left: CameraPose, right: CameraPose) -> tuple[np.ndarray, np.n
     return R, right.r_world_from_camera.T @ (left.position_ned_m - right.position_ned_m)
 
 
+def _features(sift, image: np.ndarray) -> tuple[list, np.ndarray | None]:
+    """SIFT on the image at half its resolution: OpenCV's SIFT doubles its input first, so
+    this is the full resolution's detail at a quarter of the work, and as accurate
+    (docs/benchmarks.md, "The assessment's time")."""
+    return sift.detectAndCompute(cv2.pyrDown(image), None)
+
+
+def _full_resolution(points_px: np.ndarray) -> np.ndarray:
+    """Pixel coordinates in a :func:`_features` image, in the full image."""
+    return 2.0 * points_px + 0.5
+
+
 def _matches(img_l: np.ndarray, img_r: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """SIFT matches of the pair that agree with one essential matrix (RANSAC, 1 px)."""
     sift = cv2.SIFT_create(nfeatures=REFINE_FEATURES)
-    (kl, dl), (kr, dr) = sift.detectAndCompute(img_l, None), sift.detectAndCompute(img_r, None)
+    (kl, dl), (kr, dr) = _features(sift, img_l), _features(sift, img_r)
     if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
         return None
     pairs = cv2.BFMatcher(cv2.NORM_L2).knnMatch(dl, dr, k=2)
     good = [m for m, n in (p for p in pairs if len(p) == 2) if m.distance < 0.75 * n.distance]
     if len(good) < MIN_REFINE_INLIERS:
         return None
-    pl = np.float64([kl[m.queryIdx].pt for m in good])
-    pr = np.float64([kr[m.trainIdx].pt for m in good])
+    pl = _full_resolution(np.float64([kl[m.queryIdx].pt for m in good]))
+    pr = _full_resolution(np.float64([kr[m.trainIdx].pt for m in good]))
     _, mask = cv2.findEssentialMat(pl, pr, K, cv2.RANSAC, 0.9999, 1.0)
     if mask is None or mask.sum() < MIN_REFINE_INLIERS:
         return None
@@ -197,14 +209,15 @@ def image_relative_pose(img_l: np.ndarray, img_r: np.ndarray, K: np.ndarray, lef
 
 
 def pair_points(left: tuple[np.ndarray, CaptureImage], right: tuple[np.ndarray, CaptureImage], K: np.ndarray,
-                wall: WallRow, refine: bool = False) -> PairPoints | None:
+                wall: WallRow, refine: bool = False, cloud: bool = True) -> PairPoints | None:
     """Triangulate the wall from two images (module docstring) with their believed
-    relative pose, or with ``refine`` its orientation from the images (None if that fails)."""
+    relative pose, or with ``refine`` its orientation from the images (None if that
+    fails); the points for the scene model too with ``cloud``."""
     (img_l, cap_l), (img_r, cap_r) = left, right
     bl = cap_l.believed
     R, T = relative_pose(bl, cap_r.believed)
     if T[0] > 0:                                        # OpenCV's right camera is at -x of its left
-        return pair_points(right, left, K, wall, refine)
+        return pair_points(right, left, K, wall, refine, cloud)
     if refine:
         uwb = cap_r.uwb_range_m if math.isfinite(cap_r.uwb_range_m) else cap_l.uwb_range_m
         found = image_relative_pose(img_l, img_r, K, bl, cap_r.believed, uwb)
@@ -219,11 +232,13 @@ def pair_points(left: tuple[np.ndarray, CaptureImage], right: tuple[np.ndarray, 
                       cv2.INTER_LINEAR)
             for img, Rn, Pn in ((img_l, R1, P1), (img_r, R2, P2))]
     lo, span = _disparity_range(wall, bl, R1, P1, float(np.linalg.norm(T)))
-    disp = _disparity(rect[0], rect[1], lo, span)
+    disp = _disparity(rect[0], rect[1], lo, span, _wall_box(wall, bl, R1, P1, (w, h)))
     v, u = np.nonzero(disp >= lo)
-    pts = cv2.reprojectImageTo3D(disp, Q)[v, u]
+    pts = _reprojected(u, v, disp[v, u], Q)
     ray_l = (np.linalg.inv(P1[:, :3]) @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])).T @ R1   # left camera axes
     measured = _against_truth(ray_l, np.linalg.norm(pts, axis=1), cap_l.true, wall)
+    if not cloud:
+        return measured
     world = (pts @ R1) @ bl.r_world_from_camera.T + bl.position_ned_m
     return replace(measured, cloud=wall_cloud(world, rect[0][v, u], wall, cap_l.constellation))
 
@@ -266,17 +281,49 @@ def _disparity_range(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np
     return lo, max(16, int(np.ceil((d.max() * 1.25 - lo) / 16) * 16))
 
 
-def _disparity(left: np.ndarray, right: np.ndarray, lo: int, span: int) -> np.ndarray:
-    """SGBM disparity (px) of the left image; the left border is padded so that the
-    wall's end near it is matched too. Invalid pixels are below ``lo``."""
-    pad = lo + span
+def _wall_box(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,
+              size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The rows and columns (r0, r1, c0, c1) of the rectified left image that can hold
+    the wall row's points the model keeps (its extent and ``EXTENT_MARGIN_M`` around it);
+    the whole image if a corner is behind the camera."""
+    w, h = size
+    m = EXTENT_MARGIN_M
+    corners = np.array([[*(wall.a + s * wall.dir), -z] for s in (-m, wall.length_m + m)
+                        for z in (wall.bottom_m - m, wall.top_m + m)])
+    cam = (R1 @ believed.r_world_from_camera.T @ (corners - believed.position_ned_m).T)
+    if (cam[2] <= 0.5).any():
+        return 0, h, 0, w
+    px = (P1[:, :3] @ cam)[:2] / cam[2]
+    (c0, r0), (c1, r1) = np.floor(px.min(axis=1)) - BLOCK_PX, np.ceil(px.max(axis=1)) + BLOCK_PX
+    r0, r1, c0, c1 = (int(np.clip(x, 0, n)) for x, n in ((r0, h), (r1, h), (c0, w), (c1, w)))
+    return (r0, r1, c0, c1) if r1 > r0 and c1 > c0 else (0, h, 0, w)
+
+
+def _disparity(left: np.ndarray, right: np.ndarray, lo: int, span: int,
+               box: tuple[int, int, int, int]) -> np.ndarray:
+    """SGBM disparity (px) of the left image within ``box`` (:func:`_wall_box`), the
+    right image's columns that far to the left included (zeros past its border) so that
+    the wall's end near it is matched too. Invalid pixels are below ``lo``."""
+    r0, r1, c0, c1 = box
+    start = c0 - lo - span                                # the left crop's first column that can match
+    pad = max(-start, 0)
     sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=span, blockSize=BLOCK_PX,
                                  P1=8 * BLOCK_PX ** 2, P2=32 * BLOCK_PX ** 2, disp12MaxDiff=1, uniquenessRatio=10,
                                  speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    padded = [cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
-    disp = sgbm.compute(*padded)[:, pad:].astype(np.float32) / 16.0
+    crops = [cv2.copyMakeBorder(np.ascontiguousarray(img[r0:r1, max(start, 0):c1]), 0, 0, pad, 0,
+                                cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
+    disp = np.full(left.shape, lo - 1, np.float32)
+    disp[r0:r1, c0:c1] = sgbm.compute(*crops)[:, lo + span:].astype(np.float32) / 16.0
     disp[left == 0] = lo - 1                              # outside the rectified image
     return disp
+
+
+def _reprojected(u: np.ndarray, v: np.ndarray, d: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """The camera-frame points of rectified pixels (u, v) at disparities ``d`` (as
+    cv2.reprojectImageTo3D, for these pixels only)."""
+    x = np.stack([u, v, d, np.ones(len(u))]).astype(np.float64)
+    h = Q @ x
+    return (h[:3] / h[3]).T
 
 
 def _against_truth(ray_cam: np.ndarray, range_b: np.ndarray, true: CameraPose, wall: WallRow) -> PairPoints:
@@ -350,7 +397,7 @@ def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, by
     images = {u: (decode_image(shots[u].file, data[u], (cams.height_px, cams.width_px)), shots[u])
               for u in team.uavs}
     lead = images[team.uavs[0]]
-    plain = [pair_points(lead, images[u], cams.K, wall) for u in team.uavs[1:]]
+    plain = [pair_points(lead, images[u], cams.K, wall, cloud=False) for u in team.uavs[1:]]
     refined = [pair_points(lead, images[u], cams.K, wall, refine=True) for u in team.uavs[1:]]
     failed = [u for u, r in zip(team.uavs[1:], refined) if r is None]
     reason = "" if not failed else (f"too few image matches agree for the relative orientation of UAV "
@@ -460,8 +507,8 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
             fig.colorbar(im, ax=a, label="|error| [cm]", shrink=0.8)
     if len(walls) > len(maps):
         fig.suptitle(f"coverage maps of the first {len(maps)} of {len(walls)} walls (red: no point)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.07, top=0.92, hspace=0.6, wspace=0.35)
+    fig.savefig(path, dpi=90)                           # a fixed layout: tight_layout draws the figure once more
     plt.close(fig)
     return path
 

@@ -44,8 +44,8 @@ def model_figure(cloud: Cloud, quality: ModelQuality, plan: Plan, path: Path) ->
     fig.suptitle(f"scene model, {len(cloud)} points: F1 at 5 / 10 cm {a.f1[0.05]:.2f} / {a.f1[0.1]:.2f} as written, "
                  f"{b.f1[0.05]:.2f} / {b.f1[0.1]:.2f} aligned per building (recall at 10 cm {b.recall[0.1]:.2f})",
                  fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.06, top=0.93, hspace=0.45, wspace=0.3)
+    fig.savefig(path, dpi=90)                           # a fixed layout: tight_layout draws the figure once more
     plt.close(fig)
     return path
 
