@@ -39,6 +39,7 @@ from .true_surface import WallRow
 
 CELL_M = 0.25
 BLOCK_PX = 5
+DISPARITY_MARGIN = 0.15         # the disparity search beyond the wall's corners' (a share of theirs)
 REFINE_FEATURES = 2500
 MIN_REFINE_INLIERS = 30
 MODEL_VOXEL_M = 0.06            # the scene model's spacing: one point per voxel of this side
@@ -272,13 +273,13 @@ def supported(points: np.ndarray) -> np.ndarray:
 
 def _disparity_range(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,
                      baseline_m: float) -> tuple[int, int]:
-    """The disparities the wall can have in the rectified pair (its corners, 25 % margin)."""
+    """The disparities the wall can have in the rectified pair (its corners, and ``DISPARITY_MARGIN``)."""
     corners = np.array([[*(wall.a + s * wall.dir), -z] for s in (0.0, wall.length_m)
                         for z in (wall.bottom_m, wall.top_m)])
     z = (R1 @ believed.r_world_from_camera.T @ (corners - believed.position_ned_m).T)[2]
     d = P1[0, 0] * baseline_m / np.clip(z, 1.0, None)
-    lo = max(0, int(np.floor(d.min() * 0.75 / 16) * 16))
-    return lo, max(16, int(np.ceil((d.max() * 1.25 - lo) / 16) * 16))
+    lo = max(0, int(np.floor(d.min() * (1 - DISPARITY_MARGIN) / 16) * 16))
+    return lo, max(16, int(np.ceil((d.max() * (1 + DISPARITY_MARGIN) - lo) / 16) * 16))
 
 
 def _wall_box(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,

@@ -8,6 +8,7 @@ is empty and ``colmap feature_extractor`` with ``--image_path RUN/captures`` sta
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,43 +30,60 @@ def export_colmap(run: Path, cams: Cameras | None = None, cloud: Cloud | None = 
         "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
         f"1 PINHOLE {cams.width_px} {cams.height_px} {k[0, 0]:.6f} {k[1, 1]:.6f} {k[0, 2]:.6f} {k[1, 2]:.6f}\n")
     images = sorted(cams.images, key=lambda i: (i.constellation, i.uav))
-    observed, points = _observations(cams, images, cloud if cloud is not None else Cloud.empty())
+    observed, tracks = _observations(cams, images, cloud if cloud is not None else Cloud.empty())
     lines = ["# Image list with two lines of data per image:",
              "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME", "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
     for n, img in enumerate(images, start=1):
         r_cw = img.believed.r_world_from_camera.T
         t = -r_cw @ img.believed.position_ned_m
         qx, qy, qz, qw = Rotation.from_matrix(r_cw).as_quat()
+        uv, pids = observed.get(n, (np.zeros((0, 2)), np.zeros(0, int)))
         lines += [f"{n} {qw:.9f} {qx:.9f} {qy:.9f} {qz:.9f} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} 1 {img.file.name}",
-                  " ".join(f"{x:.2f} {y:.2f} {pid}" for x, y, pid in observed[n])]
+                  " ".join(f"{x:.2f} {y:.2f} {pid}" for (x, y), pid in zip(uv.tolist(), pids.tolist()))]
     (out / "images.txt").write_text("\n".join(lines) + "\n")
     rows = ["# 3D point list with one line of data per point:",
             "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)"]
-    rows += [f"{pid} {x:.4f} {y:.4f} {z:.4f} {g} {g} {g} 1.0 " + " ".join(f"{i} {j}" for i, j in track)
-             for pid, (x, y, z), g, track in points]
+    for t in tracks:
+        rows += [f"{pid} {x:.4f} {y:.4f} {z:.4f} {g} {g} {g} 1.0 " + " ".join(
+                 f"{n} {i}" for n, i in zip(t.image_ids, seen) if i >= 0)
+                 for pid, (x, y, z), g, seen in zip(t.pids.tolist(), t.xyz.tolist(), t.grey.tolist(),
+                                                    t.index.T.tolist())]
     (out / "points3D.txt").write_text("\n".join(rows) + "\n")
     return out
 
 
-def _observations(cams: Cameras, images: list, cloud: Cloud):
-    """Per image id (from 1) its (x, y, point id) list, and the points (id, xyz, grey,
-    track) seen by at least two images of their constellation."""
-    observed: dict[int, list] = {n: [] for n in range(1, len(images) + 1)}
-    points = []
+@dataclass(frozen=True)
+class Tracks:
+    """One constellation's points seen by at least two of its images: their ids, where
+    they are, their grey, and each one's index in each image's observations (-1: not seen)."""
+    image_ids: list[int]
+    pids: np.ndarray
+    xyz: np.ndarray
+    grey: np.ndarray
+    index: np.ndarray                   # (images, points)
+
+
+def _observations(cams: Cameras, images: list, cloud: Cloud) -> tuple[dict[int, tuple], list[Tracks]]:
+    """Per image id (from 1) its observations (x, y, point id), and per constellation
+    the points seen by at least two of its images."""
+    observed: dict[int, tuple] = {}
+    tracks, count = [], 0
     for cid in np.unique(cloud.constellation):
         idx = np.flatnonzero(cloud.constellation == cid)
         idx = idx[np.linspace(0, len(idx) - 1, min(len(idx), POINTS_PER_CONSTELLATION)).astype(int)]
         xyz = cloud.ned_m[idx]
-        seen = [(n, *_project(cams, img, xyz)) for n, img in enumerate(images, start=1) if img.constellation == cid]
-        for j in np.flatnonzero(np.sum([ok for _, _, ok in seen], axis=0) >= 2):
-            pid = len(points) + 1
-            track = []
-            for n, uv, ok in seen:
-                if ok[j]:
-                    track.append((n, len(observed[n])))
-                    observed[n].append((uv[j, 0], uv[j, 1], pid))
-            points.append((pid, xyz[j], int(cloud.intensity[idx[j]]), track))
-    return observed, points
+        ids = [n for n, img in enumerate(images, start=1) if img.constellation == cid]
+        seen = [_project(cams, images[n - 1], xyz) for n in ids]
+        keep = np.flatnonzero(np.sum([ok for _, ok in seen], axis=0) >= 2)
+        pids = count + 1 + np.arange(len(keep))
+        count += len(keep)
+        index = np.full((len(ids), len(keep)), -1)
+        for row, (n, (uv, ok)) in enumerate(zip(ids, seen)):
+            mine = ok[keep]
+            observed[n] = (uv[keep[mine]], pids[mine])
+            index[row, mine] = np.arange(mine.sum())
+        tracks.append(Tracks(ids, pids, xyz[keep], cloud.intensity[idx[keep]].astype(int), index))
+    return observed, tracks
 
 
 def _project(cams: Cameras, img, xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -84,6 +84,7 @@ class TrueSurface:
         self.b = np.concatenate(b) if b else np.zeros((0, 2))
         self.edge_height_m = np.array(h, float)
         self.edge_owner = np.array(owner, int)
+        self.edges_of = [np.flatnonzero(self.edge_owner == b) for b in range(len(outlines))]
         for poly in self.footprints:
             shapely.prepare(poly)
         self.boxes = [(np.array(poly.bounds[:2]) - CULL_M, np.array(poly.bounds[2:]) + CULL_M)
@@ -122,23 +123,25 @@ class TrueSurface:
             best[better] = np.abs(up[better] - self.heights_m[i])
             closest[better] = np.column_stack([p[better, :2], np.full(len(better), -self.heights_m[i])])
             owner[inside] = i
-        for i in range(len(self.a)):                            # walls: one edge at a time, near ones only
-            a, ab = self.a[i], self.b[i] - self.a[i]
-            rows = self._in_box(p, self.edge_owner[i])
-            q = p[rows]
-            t = np.clip(((q[:, :2] - a) @ ab) / (ab @ ab), 0.0, 1.0)
-            c = a + t[:, None] * ab
-            zc = np.clip(-q[:, 2], 0.0, self.edge_height_m[i])
-            d = np.sqrt(((q[:, :2] - c) ** 2).sum(axis=1) + (-q[:, 2] - zc) ** 2)
-            better = d < best[rows]
-            r = rows[better]
-            best[r] = d[better]
-            closest[r] = np.column_stack([c[better], -zc[better]])
-            unit = ab / np.linalg.norm(ab)
-            normal[r] = [unit[1], -unit[0], 0.0]
-            nearer = d < wall_best[rows]
-            wall_best[rows[nearer]] = d[nearer]
-            near_owner[rows[nearer]] = self.edge_owner[i]
+        for b in range(self.buildings):                         # walls: a building's edges, its near points only
+            rows = self._in_box(p, b)
+            q, zq = p[rows, :2], -p[rows, 2]
+            lb, lc, ln, lw = best[rows], closest[rows], normal[rows], wall_best[rows]
+            for i in self.edges_of[b]:
+                a, ab = self.a[i], self.b[i] - self.a[i]
+                t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
+                c = a + t[:, None] * ab
+                zc = np.clip(zq, 0.0, self.edge_height_m[i])
+                d = np.sqrt(((q - c) ** 2).sum(axis=1) + (zq - zc) ** 2)
+                better = d < lb
+                lb[better] = d[better]
+                lc[better] = np.column_stack([c[better], -zc[better]])
+                unit = ab / np.linalg.norm(ab)
+                ln[better] = [unit[1], -unit[0], 0.0]
+                lw = np.minimum(lw, d)
+            nearer = lw < wall_best[rows]
+            best[rows], closest[rows], normal[rows], wall_best[rows] = lb, lc, ln, lw
+            near_owner[rows[nearer]] = b
         owner = np.where(owner < 0, near_owner, owner)
         return best, closest, normal, owner
 
