@@ -1,8 +1,8 @@
 """Lockstep speed: where each simulated second's CPU goes, per process.
 
 Flies the default demo (paper-like scene) in lockstep twice in one run: bare (no
-relative localization, no capture images: the simulator, the agents and the bus) as
-the baseline, and with everything on (the vision at the camera's rate, the capture
+relative localization, no capture images, no GNSS error: the simulator, the agents and
+the bus) as the baseline, and with everything on (the vision at the camera's rate, the capture
 images rendered and assessed). The process tree's CPU is sampled every 0.2 s
 (psutil); each process's CPU seconds per simulated second, the demo's real-time
 factor (simulated seconds over the flight's wall time) and the whole run's wall time.
@@ -22,7 +22,8 @@ from pathlib import Path
 import psutil
 
 ROOT = Path(__file__).resolve().parent.parent
-CASES = (("bare", ["--relloc", "off", "--capture-images", "off"]), ("everything on", []))
+CASES = (("bare", ["--relloc", "off", "--capture-images", "off", "--gnss-error", "off"]),   # GNSS-only with
+         ("everything on", []))                                  # its error, a pair is metres off: judged failed
 
 
 def role(p: psutil.Process) -> str:
@@ -86,7 +87,8 @@ def main() -> None:
             results[name].append(r)
     rtf = {name: sum(r["rtf"] or 0.0 for r in rs) / len(rs) for name, rs in results.items()}
     print(f"real-time factor, everything on / bare: {rtf['everything on'] / rtf['bare']:.2f} "
-          f"({rtf['everything on']:.2f}x against {rtf['bare']:.2f}x; target >= 5x with everything on)")
+          f"({rtf['everything on']:.2f}x against {rtf['bare']:.2f}x; target with everything on: the default "
+          f"demo >= 5x, two teams >= 3x)")
 
 
 if __name__ == "__main__":
