@@ -490,10 +490,11 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     raw = [w.as_believed.median_m if w.as_believed else np.nan for w in walls]
     ax.plot(x - 0.2, raw, "rv", label="median with the poses as believed")
     ax.set_yscale("log")
+    ax.set_ylim(top=6.0 * float(np.nanmax([1.0, *raw, *np.nan_to_num(p95)])))     # room for the legend above them
     ax.set_xticks(x, [f"c{w.constellation}" for w in walls], rotation=90 if len(walls) > 24 else 0)
     ax.set_ylabel("depth error [m]")
     ax.set_title("Depth error per wall: measured (rendered images, believed poses refined on them) and predicted")
-    ax.legend(fontsize=8, ncol=4)
+    ax.legend(fontsize=8, ncol=4, loc="upper right")
     ax.grid(alpha=0.3, which="both")
     top = max(1.0, 100 * np.nanpercentile(np.concatenate([q.covered.ravel() for q in maps]), 95)) if maps else 1.0
     for i, w in enumerate(maps):
@@ -508,7 +509,8 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
             fig.colorbar(im, ax=a, label="|error| [cm]", shrink=0.8)
     if len(walls) > len(maps):
         fig.suptitle(f"coverage maps of the first {len(maps)} of {len(walls)} walls (red: no point)", fontsize=9)
-    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.07, top=0.92, hspace=0.6, wspace=0.35)
+    fig.subplots_adjust(left=0.06, right=0.97, bottom=0.07, top=0.92 if len(walls) > len(maps) else 0.95,
+                        hspace=0.6, wspace=0.35)
     fig.savefig(path, dpi=90)                           # a fixed layout: tight_layout draws the figure once more
     plt.close(fig)
     return path
