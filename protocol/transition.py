@@ -204,6 +204,11 @@ class Transition:
     def duration_s(self) -> float:
         return max(self.profile.duration_s, self.turn_s)
 
+    @property
+    def end_s(self) -> float:
+        """When the formation reaches the leg's end poses (on the common clock)."""
+        return self.t0_s + self.duration_s
+
     def sample(self, t: np.ndarray) -> dict[str, np.ndarray]:
         """At absolute times ``t``: leader position and velocity (n, 2), every follower's
         offset ``offsets`` (n, m, 2) and heading ``follower_yaws`` (n, m), the leader's

@@ -476,7 +476,7 @@ class MissionExecutor:
         """The reference and the followers' rows along a planned leg, from now over the horizon."""
         t = ob.t_s + self.cfg.period_s * np.arange(self.cfg.horizon + 1)
         ref = leg.sample(t)
-        beyond = t > leg.t0_s + leg.duration_s
+        beyond = t > leg.end_s
         after = self._leg_after(leg) if leg is self.leg and beyond.any() else None
         if after is not None:                         # a pass: the reference flies on through the poses
             more = after.sample(t[beyond])
@@ -877,23 +877,18 @@ class MissionExecutor:
             _, yaw = self.pose(self.step)
             target, yaw_to = self.pose(nxt)
             self.next_leg = Transition.plan(
-                self._pass_instant(leg), leg.end_ne, target, self.offsets(self.step), self.offsets(nxt),
+                leg.end_s, leg.end_ne, target, self.offsets(self.step), self.offsets(nxt),
                 (yaw, *self.follower_yaws(self.step)), (yaw_to, *self.follower_yaws(nxt)),
                 self.cfg.transition.speed_m_s, self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s,
                 self.plan.baseline_dip(self.steps[nxt].id), (leg.end_speed_m_s, self._pass_speed(nxt)))
         return self.next_leg
 
-    @staticmethod
-    def _pass_instant(leg: Transition) -> float:
-        """When the team is at the poses that end ``leg`` (a pass at speed), and the next leg begins."""
-        return leg.t0_s + leg.duration_s
-
     def _order_pass(self, ob: Observation, d: Decision, leg: Transition) -> None:
         """Agree the pass's capture instant with the followers as soon as the leg (one that
-        ends at speed) is planned: the first control step at or after the pass's instant."""
+        ends at speed) is planned: the first control step at or after the leg's end."""
         period = self.cfg.period_s
         self.phase, self.orders_sent, self.seen_armed, self.passing = Phase.CAPTURING, 0, set(), True
-        self._order_capture(ob, d, max(math.ceil((self._pass_instant(leg) - ob.t_s) / period - 1e-6), 1) * period)
+        self._order_capture(ob, d, max(math.ceil((leg.end_s - ob.t_s) / period - 1e-6), 1) * period)
 
     def _drop_pass(self, ob: Observation, d: Decision) -> None:
         """The team stops short of its pass (a team mate lost, a pause, another team in

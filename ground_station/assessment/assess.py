@@ -274,12 +274,22 @@ def supported(points: np.ndarray) -> np.ndarray:
 def _disparity_range(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,
                      baseline_m: float) -> tuple[int, int]:
     """The disparities the wall can have in the rectified pair (its corners, and ``DISPARITY_MARGIN``)."""
-    corners = np.array([[*(wall.a + s * wall.dir), -z] for s in (0.0, wall.length_m)
-                        for z in (wall.bottom_m, wall.top_m)])
-    z = (R1 @ believed.r_world_from_camera.T @ (corners - believed.position_ned_m).T)[2]
+    z = _rectified(_corners(wall), believed, R1)[2]
     d = P1[0, 0] * baseline_m / np.clip(z, 1.0, None)
     lo = max(0, int(np.floor(d.min() * (1 - DISPARITY_MARGIN) / 16) * 16))
     return lo, max(16, int(np.ceil((d.max() * (1 + DISPARITY_MARGIN) - lo) / 16) * 16))
+
+
+def _corners(wall: WallRow, margin_m: float = 0.0) -> np.ndarray:
+    """The wall row's four corners (NED), ``margin_m`` beyond its ends, foot and top."""
+    m = margin_m
+    return np.array([[*(wall.a + s * wall.dir), -z] for s in (-m, wall.length_m + m)
+                     for z in (wall.bottom_m - m, wall.top_m + m)])
+
+
+def _rectified(points_ned_m: np.ndarray, believed: CameraPose, R1: np.ndarray) -> np.ndarray:
+    """Points (N, 3) in the rectified left camera's axes, (3, N)."""
+    return R1 @ believed.r_world_from_camera.T @ (points_ned_m - believed.position_ned_m).T
 
 
 def _wall_box(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarray,
@@ -288,10 +298,7 @@ def _wall_box(wall: WallRow, believed: CameraPose, R1: np.ndarray, P1: np.ndarra
     the wall row's points the model keeps (its extent and ``EXTENT_MARGIN_M`` around it);
     the whole image if a corner is behind the camera."""
     w, h = size
-    m = EXTENT_MARGIN_M
-    corners = np.array([[*(wall.a + s * wall.dir), -z] for s in (-m, wall.length_m + m)
-                        for z in (wall.bottom_m - m, wall.top_m + m)])
-    cam = (R1 @ believed.r_world_from_camera.T @ (corners - believed.position_ned_m).T)
+    cam = _rectified(_corners(wall, EXTENT_MARGIN_M), believed, R1)
     if (cam[2] <= 0.5).any():
         return 0, h, 0, w
     px = (P1[:, :3] @ cam)[:2] / cam[2]
