@@ -20,7 +20,6 @@ POINTS_PER_CONSTELLATION = 5000
 
 
 def export_colmap(run: Path, cams: Cameras | None = None, cloud: Cloud | None = None) -> Path:
-    from scipy.spatial.transform import Rotation
     run = Path(run)
     cams = cams or load_cameras(run)
     out = run / "colmap"
@@ -31,6 +30,13 @@ def export_colmap(run: Path, cams: Cameras | None = None, cloud: Cloud | None = 
         f"1 PINHOLE {cams.width_px} {cams.height_px} {k[0, 0]:.6f} {k[1, 1]:.6f} {k[0, 2]:.6f} {k[1, 2]:.6f}\n")
     images = sorted(cams.images, key=lambda i: (i.constellation, i.uav))
     observed, tracks = _observations(cams, images, cloud if cloud is not None else Cloud.empty())
+    _write_images(out / "images.txt", images, observed)
+    _write_points(out / "points3D.txt", tracks)
+    return out
+
+
+def _write_images(path: Path, images: list, observed: dict[int, tuple]) -> None:
+    from scipy.spatial.transform import Rotation
     lines = ["# Image list with two lines of data per image:",
              "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME", "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
     for n, img in enumerate(images, start=1):
@@ -40,7 +46,10 @@ def export_colmap(run: Path, cams: Cameras | None = None, cloud: Cloud | None = 
         uv, pids = observed.get(n, (np.zeros((0, 2)), np.zeros(0, int)))
         lines += [f"{n} {qw:.9f} {qx:.9f} {qy:.9f} {qz:.9f} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} 1 {img.file.name}",
                   " ".join(f"{x:.2f} {y:.2f} {pid}" for (x, y), pid in zip(uv.tolist(), pids.tolist()))]
-    (out / "images.txt").write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _write_points(path: Path, tracks: list["Tracks"]) -> None:
     rows = ["# 3D point list with one line of data per point:",
             "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)"]
     for t in tracks:
@@ -48,8 +57,7 @@ def export_colmap(run: Path, cams: Cameras | None = None, cloud: Cloud | None = 
                  f"{n} {i}" for n, i in zip(t.image_ids, seen) if i >= 0)
                  for pid, (x, y, z), g, seen in zip(t.pids.tolist(), t.xyz.tolist(), t.grey.tolist(),
                                                     t.index.T.tolist())]
-    (out / "points3D.txt").write_text("\n".join(rows) + "\n")
-    return out
+    path.write_text("\n".join(rows) + "\n")
 
 
 @dataclass(frozen=True)
