@@ -329,9 +329,8 @@ class Agent:
         if isinstance(self.localizer, FollowerLocalizer):
             self.localizer.note_own_height(tel.t_s, tel.down_m)
             bias = self.localizer.height_bias_m if self.localization != Localization.GNSS else None
-        prediction = leader.prediction if self.lockstep is None else leader.prediction_until(tel.t_s - self.period_s)
         peer = PeerInputs(all(p.alive or not p.seen for p in self.peers.values()),
-                          prediction if self.role == Role.FOLLOWER else None,
+                          self._leader_prediction(leader, tel.t_s) if self.role == Role.FOLLOWER else None,
                           {u: p.state for u, p in self.peers.items() if p.state is not None}, order, tuple(commands),
                           self._other_teams(tel.t_s), bias)
         r = self.control.step(tel, meas, yaw, vehicle, peer, self.executor)
@@ -393,6 +392,11 @@ class Agent:
                 c.set_mode(px4.OFFBOARD)
             elif action == LAND:
                 c.land()
+
+    def _leader_prediction(self, leader: Peer, t_s: float) -> PredictedTrajectory | None:
+        """The leader's prediction a follower steps on: the newest, or in lockstep the one
+        of the period before (both agents then step at once, as in real time)."""
+        return leader.prediction if self.lockstep is None else leader.prediction_until(t_s - self.period_s)
 
     def _publish_state(self, tel, x, yaw, phase: Phase, step: int, err: float) -> None:
         if self.pubs is None:
