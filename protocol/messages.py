@@ -50,6 +50,11 @@ class Phase(StrEnum):
     def on_pose(self) -> bool:
         return self in (Phase.HOLDING, Phase.CAPTURING)
 
+    @property
+    def holds_still(self) -> bool:
+        """Holding a place in the air: on its pose, or paused by the operator."""
+        return self.on_pose or self == Phase.PAUSED
+
 
 class EventKind(StrEnum):
     PLAN_ACCEPTED = "plan_accepted"

@@ -311,7 +311,7 @@ class Agent:
     def control_step(self) -> None:
         commands, order = self._drain_inbox()              # a plan may move the frame: telemetry after it
         c, tel = self.client, self.tel
-        holding = self.executor is not None and self.executor.phase.on_pose
+        holding = self.executor is not None and self.executor.phase.holds_still
         meas = self.position_source.measure(np.array([tel.north_m, tel.east_m]), np.array([tel.vn_m_s, tel.ve_m_s]),
                                             tel.t_s, holding)
         if meas.localization != self.localization:

@@ -11,8 +11,8 @@ import numpy as np
 from protocol.messages import Localization
 
 RELATIVE_POSITION_NOISE_M = 0.05
-HOLDING_GNSS_NOISE_M = 5.0     # holding for a capture, a UAV on GNSS leans on its velocity: chasing the
-                               # position's drifting bias would move it (by up to 0.05 m/s)
+HOLDING_GNSS_NOISE_M = 5.0     # holding for a capture or paused, a UAV on GNSS leans on its velocity: chasing
+                               # the position's drifting bias would move it (by up to 0.1 m/s)
 
 
 class RelativeSource(Protocol):
