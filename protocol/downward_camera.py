@@ -33,13 +33,18 @@ class DownwardCamera:
         return np.array([[f, 0.0, self.width_px / 2], [0.0, f, self.height_px / 2], [0.0, 0.0, 1.0]])
 
 
+def rotations_from_euler(euler: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) body-to-world rotations (ZYX) of roll, pitch, yaw rows (n, 3)."""
+    euler = np.asarray(euler, float).reshape(-1, 3)
+    cr, sr, cp, sp, cy, sy = (f(euler[:, i]) for i in (0, 1, 2) for f in (np.cos, np.sin))
+    return np.stack([np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], -1),
+                     np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], -1),
+                     np.stack([-sp, sr * cp, cr * cp], -1)], -2)
+
+
 def rotation_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Body-to-world rotation (ZYX)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    return np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
-                     [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
-                     [-sp, sr * cp, cr * cp]])
+    return rotations_from_euler(np.array([roll, pitch, yaw]))[0]
 
 
 def world_from_camera(euler: np.ndarray) -> np.ndarray:
@@ -52,28 +57,25 @@ def ground_homography(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -
     return cam.K @ np.column_stack([r_cw[:, 0], r_cw[:, 1], -r_cw @ pos])
 
 
+def _corner_rays(cam: DownwardCamera) -> np.ndarray:
+    """(4, 3) rays of the image's corners in the camera's axes (z = 1)."""
+    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
+    return np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)])
+
+
 def footprint(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> np.ndarray:
     """(4, 2) ground corners (north, east) of the image, or an empty array if the
     camera sees the horizon."""
-    r_wc = world_from_camera(euler)
-    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
-    rays = np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]) @ r_wc.T
-    if (rays[:, 2] <= 1e-6).any() or pos[2] >= 0:
-        return np.zeros((0, 2))
-    scale = -pos[2] / rays[:, 2]
-    return pos[:2] + rays[:, :2] * scale[:, None]
+    rings, ground = footprints(cam, np.asarray(pos, float)[None], np.asarray(euler, float)[None])
+    return rings[0] if ground[0] else np.zeros((0, 2))
 
 
 def footprints(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`footprint` of many poses at once, ``pos`` and ``euler`` (n, 3): the (n, 4, 2)
-    corners, and whether each camera sees only the ground (the others' corners are 0)."""
-    pos, euler = np.asarray(pos, float), np.asarray(euler, float)
-    cr, sr, cp, sp, cy, sy = (f(euler[:, i]) for i in (0, 1, 2) for f in (np.cos, np.sin))
-    r = np.stack([np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], -1),
-                  np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], -1),
-                  np.stack([-sp, sr * cp, cr * cp], -1)], -2) @ BODY_FROM_CAMERA
-    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
-    rays = np.einsum("nij,kj->nki", r, np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]))
+    """The ground corners of many poses at once, ``pos`` and ``euler`` (n, 3): (n, 4, 2),
+    and whether each camera sees only the ground (the others' corners are 0)."""
+    pos = np.asarray(pos, float)
+    r = rotations_from_euler(euler) @ BODY_FROM_CAMERA
+    rays = np.einsum("nij,kj->nki", r, _corner_rays(cam))
     ground = (rays[:, :, 2] > 1e-6).all(axis=1) & (pos[:, 2] < 0)
     scale = np.where(ground[:, None], -pos[:, 2, None] / np.where(ground[:, None], rays[:, :, 2], 1.0), 0.0)
     return np.where(ground[:, None, None], pos[:, None, :2] + rays[:, :, :2] * scale[..., None], 0.0), ground
@@ -82,8 +84,7 @@ def footprints(cam: DownwardCamera, pos: np.ndarray, euler: np.ndarray) -> tuple
 def level_footprints(cam: DownwardCamera, ne: np.ndarray, altitude_m: float, yaw_rad: np.ndarray) -> np.ndarray:
     """(n, 4, 2) ground corners of level cameras at ``ne`` (n, 2), one altitude, headings
     ``yaw_rad`` (n,): :func:`footprint` of many poses at once."""
-    corners = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
-    rays = np.column_stack([(corners - cam.K[:2, 2]) / cam.focal_px, np.ones(4)]) @ BODY_FROM_CAMERA.T
+    rays = _corner_rays(cam) @ BODY_FROM_CAMERA.T
     c, s = np.cos(yaw_rad)[:, None], np.sin(yaw_rad)[:, None]
     north = c * rays[:, 0] - s * rays[:, 1]
     east = s * rays[:, 0] + c * rays[:, 1]

@@ -15,17 +15,20 @@ def test_overlap_of_footprints_with_collinear_edges_is_exact():
     assert abs(one(square, square[::-1] + [3.0, 4.0]) - 0.42) < 1e-9     # either orientation
 
 
-def test_footprints_at_once_are_each_poses_footprint_and_a_camera_that_sees_the_sky_has_none():
-    from protocol.downward_camera import DownwardCamera, footprint, footprints
+def test_footprints_are_where_the_image_corners_see_the_ground_and_a_camera_that_sees_the_sky_has_none():
+    from protocol.downward_camera import DownwardCamera, footprint, footprints, ground_homography
     cam = DownwardCamera()
+    corners_px = np.array([[0, 0], [cam.width_px, 0], [cam.width_px, cam.height_px], [0, cam.height_px]], float)
     rng = np.random.default_rng(4)
     pos = np.column_stack([rng.uniform(-50, 50, (6, 2)), -rng.uniform(5, 60, 6)])
     euler = np.radians(np.column_stack([rng.uniform(-8, 8, (6, 2)), rng.uniform(-180, 180, 6)]))
     pos[4, 2], euler[5, 1] = 1.0, np.radians(80.0)                  # below the ground; looking at the horizon
     rings, ground = footprints(cam, pos, euler)
     assert ground.tolist() == [True] * 4 + [False, False]
-    for i in range(4):
-        assert np.allclose(rings[i], footprint(cam, pos[i], euler[i]), atol=1e-9)
+    for i in range(4):                                              # the ground maps back onto the corners
+        seen = np.column_stack([rings[i], np.ones(4)]) @ ground_homography(cam, pos[i], euler[i]).T
+        assert np.allclose(seen[:, :2] / seen[:, 2:], corners_px, atol=1e-6)
+        assert np.allclose(footprint(cam, pos[i], euler[i]), rings[i])
     assert len(footprint(cam, pos[5], euler[5])) == 0
 
 
