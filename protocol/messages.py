@@ -92,7 +92,9 @@ _ID = {"min": 1, "max": 255}
 
 @message("uav_state")
 class UavState:
-    """A UAV's own estimate of its state, published every control step."""
+    """A UAV's own estimate of its state, published every control step; the horizontal
+    velocity is the autopilot's measured one (what a follower's relative filter moves
+    with), the position the agent's estimate."""
     uav_id: int = field(metadata=_ID)
     t_s: float
     north_m: float

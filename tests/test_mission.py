@@ -236,6 +236,7 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     fused = summary["relloc_fused_error_m"]
     assert fused["on_relative_fraction"] > 0.9
     assert fused["holding"]["rms"] < 0.15
+    assert 0.0 <= summary["relloc_error_m"]["age_median_s"] < 1.0     # fixes paired and taken as they come
 
 
 @pytest.mark.timeout(240)

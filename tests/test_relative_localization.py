@@ -166,7 +166,9 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
     follower.close()
     assert follower.filter.accepted == 3 and follower.down_m == pytest.approx(-0.15)
     assert np.linalg.norm(follower.position(t) - np.array([0.0, 6.0])) < 0.01
-    assert [r.split(",")[-1] for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]] == ["0", "0", "0", "1"]
+    rows = [r.split(",") for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]]
+    assert [r[6] for r in rows] == ["0", "0", "0", "1"]
+    assert [float(r[7]) for r in rows] == [0.0] * 4          # each folded at its own step
 
 
 def test_a_busy_worker_keeps_the_newest_item_of_each_slot():

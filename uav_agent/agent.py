@@ -49,7 +49,7 @@ HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "follower", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 # the navigation solution as the autopilot reported it (mission frame): a leader's georeferences the images
 NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_deg"]
-NAVIGATION_EVERY = 2                       # control steps between two rows (10 Hz)
+NAVIGATION_PERIOD_S = 0.1                  # between two rows (10 Hz, by time: a late step does not thin it)
 FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
 RECENT_PREDICTIONS = 4         # a team mate's last predictions kept, for lockstep's choice of one
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
@@ -92,7 +92,7 @@ class Agent:
                               if out_dir and self.role == Role.LEADER else None)
         self.navigation_log = CsvLog(Path(out_dir) / f"navigation_uav{uav_id}.csv", NAVIGATION_COLUMNS) \
             if out_dir else None
-        self._steps = 0
+        self._navigation_t_s = -math.inf
         self.localizer = None
         self.position_source = PositionSource()
         self.localization = Localization.GNSS
@@ -341,8 +341,8 @@ class Agent:
         if isinstance(self.localizer, FollowerLocalizer):   # after the setpoint: it waits for no fix and no log
             self.localizer.fold_fixes()
             self.localizer.record_fused(tel.t_s, r.state[[0, 3]], self.localization)
-        self._steps += 1
-        if self.navigation_log is not None and self._steps % NAVIGATION_EVERY == 0:
+        if self.navigation_log is not None and tel.t_s - self._navigation_t_s >= 0.75 * NAVIGATION_PERIOD_S:
+            self._navigation_t_s = tel.t_s
             self.navigation_log.row(tel.t_s, tel.north_m, tel.east_m, tel.down_m, tel.vn_m_s, tel.ve_m_s, tel.vd_m_s,
                                     math.degrees(yaw))
 
@@ -402,8 +402,10 @@ class Agent:
         if self.pubs is None:
             return
         ex = self.executor
+        # the velocity as the autopilot measured it: a follower's relative filter moves with it, and the
+        # estimate's own (drawn by its position's corrections) integrates into twice the drift
         self.pubs.state.put(UavState(uav_id=self.id, t_s=tel.t_s, north_m=float(x[0]), east_m=float(x[3]),
-                                     down_m=tel.down_m, vn_m_s=float(x[1]), ve_m_s=float(x[4]),
+                                     down_m=tel.down_m, vn_m_s=tel.vn_m_s, ve_m_s=tel.ve_m_s,
                                      vd_m_s=tel.vd_m_s, yaw_deg=math.degrees(yaw), step=step, phase=phase,
                                      pose_error_m=float(err), localization=self.localization,
                                      battery_pct=self.client.battery_pct,

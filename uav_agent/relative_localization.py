@@ -23,7 +23,8 @@ REPORT_GAP_S = 0.5           # the leader's velocity reports further apart say n
 # state: index in messages.LOCALIZATION; uwb_range_m: the mean UWB range to the leader over UWB_WINDOW_S
 FUSED_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "state", "rel_down_m", "uwb_range_m"]
 UWB_WINDOW_S = 2.0
-RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid"]
+# age_s: how old the fix was when the filter took it (its latency over the link and the vision)
+RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid", "age_s"]
 
 
 class FollowerLocalizer:
@@ -156,12 +157,14 @@ class FollowerLocalizer:
         folded a step later gives the same estimate from then on)."""
         with self._lock:
             fixes, self.fixes = list(self.fixes), deque()
+        now_s = self._step_lead[0]
         for fix in fixes:
             rel = np.array([fix.rel_north_m, fix.rel_east_m, fix.rel_down_m])
             down = self._fold_height(fix.t_s, fix.rel_down_m) if fix.valid else None
             used = down is not None and self.filter.fix(fix.t_s, horizontal_fix(rel, down))
             if self._fixes_log:
-                self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used)))
+                self._fix_rows.append((f"{fix.t_s:.3f}", *map(float, rel), fix.matches, fix.inliers, int(used),
+                                       f"{now_s - fix.t_s:.3f}"))
 
     def leader_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The leader's estimated position and velocity at t_s: from its prediction

@@ -382,20 +382,26 @@ def _r(x: float) -> float | None:
 
 
 def _relloc_error(paths: list[Path], pairs: list[tuple[Track, Track]]) -> dict:
-    """Every follower's relative fixes (relloc.csv) against truth, pooled."""
-    errors = []
+    """Every follower's relative fixes (relloc.csv) against truth, pooled, and how old
+    they were when the filter took them."""
+    errors, ages = [], []
     for path, (lead, fol) in zip(paths, pairs):
         r = read_csv(path) if path.exists() else {}
         if len(r.get("t_s", [])) == 0:
             continue
         valid = r["valid"] > 0.5
+        if "age_s" in r:
+            ages.append(r["age_s"])
         true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(3)])
         est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
         errors.append(np.linalg.norm((est - true_rel)[valid, :2], axis=1))
     if not errors:
-        return {"rms": None, "p95": None, "max": None, "fixes": 0}
+        return {"rms": None, "p95": None, "max": None, "fixes": 0, "age_median_s": None, "age_p95_s": None}
     e = np.concatenate(errors)
-    return {**stats(e), "fixes": int(len(e))}
+    age = np.concatenate(ages) if ages else np.zeros(0)
+    return {**stats(e), "fixes": int(len(e)),
+            "age_median_s": round(float(np.median(age)), 3) if len(age) else None,
+            "age_p95_s": round(float(np.percentile(age, 95)), 3) if len(age) else None}
 
 
 def _fused_error(run: Path, plan: Plan, every: dict[int, Track], teams: list[TeamRun],
