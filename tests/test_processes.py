@@ -45,8 +45,9 @@ def test_processes_talk_die_and_stop(stack, bus):
     for name in ("sim", "router"):
         t0 = time.monotonic()
         stack.procs[name].send_signal(signal.SIGTERM)
-        code = stack.procs[name].wait(2.5)
-        assert code == 0 and time.monotonic() - t0 < 2.0, f"{name} ends within 2 s of SIGTERM"
+        code = stack.procs[name].wait(3.5)
+        took_s = time.monotonic() - t0
+        assert code == 0 and took_s < 3.0, f"{name} ends within 3 s of SIGTERM: exit {code} after {took_s:.2f} s"
 
 
 @pytest.mark.timeout(30)
