@@ -93,11 +93,12 @@ def _check_recording(run, plan):
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time / 1e9)
     truth = rows(run / "truth.csv")
-    span = float(truth[-1]["t_s"]) - float(truth[0]["t_s"])
+    start = min(times["/events"])              # the mission's first event: the world may tick before the agents are up
+    span = float(truth[-1]["t_s"]) - start
     for uav in (1, 2):
         for kind in ("truth", "believed", "gnss"):
-            t = times[f"/uav/{uav}/{kind}"]
-            assert max(t) - min(t) >= 0.95 * span and len(t) / span >= 9.5, (uav, kind)
+            t = [x for x in times[f"/uav/{uav}/{kind}"] if x >= start]
+            assert max(t) - min(t) >= 0.95 * span and len(t) / span >= 9.5, (uav, kind, min(t), start, len(t), span)
         captures = [r for r in rows(run / "captures.csv") if int(r["uav"]) == uav]
         assert len(times[f"/uav/{uav}/camera/image"]) == len(captures) == len(times[f"/uav/{uav}/camera/calibration"])
     assert {"/scene", "/events", "/uav/1/battery", "/uav/2/battery"} <= times.keys()

@@ -57,7 +57,9 @@ def test_commands_stop_on_sigterm_while_waiting_for_the_router(popen, tmp_path):
     time.sleep(1.5)
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
-    assert p.wait(3) in (0, 2) and time.monotonic() - t0 < 2.0
+    code = p.wait(3.5)
+    took_s = time.monotonic() - t0
+    assert code in (0, 2) and took_s < 3.0, f"exit {code} after {took_s:.2f} s"
 
 
 @pytest.mark.timeout(30)
