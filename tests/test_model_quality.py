@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ground_station.assessment.model_quality import align_rigid, judge_model
-from ground_station.assessment.point_cloud import Cloud, read_ply_xyz, voxel_thin, write_ply
+from ground_station.assessment.point_cloud import Cloud, cell_means, read_ply_xyz, voxel_thin, write_ply
 from ground_station.assessment.true_surface import TrueSurface, visible_wall_samples
 from ground_station.planning.planner import make_plan
 from protocol.errors import RunError
@@ -73,6 +73,21 @@ def test_precision_counts_points_off_the_surface_once_per_centimetre_voxel():
     q = judge_model(np.concatenate([MODEL, junk]), PLAN)
     assert q.absolute.precision[0.2] > 0.99
     assert voxel_thin(junk, 0.01).size == 1
+
+
+def test_a_walls_cells_average_its_pixels_noise_away():
+    """A pair's points in one cell of the wall's plane become their mean: 36 pixels a cell
+    with 3 cm of noise across the wall give one point a cell with a sixth of it."""
+    rng = np.random.default_rng(1)
+    along, up = np.meshgrid(np.arange(0, 6, 0.01), np.arange(0, 3, 0.01), indexing="ij")
+    plane = np.column_stack([along.ravel(), up.ravel()])
+    depth = 0.03 * rng.standard_normal(len(plane))
+    grey = rng.integers(0, 256, len(plane)).astype(float)
+    points, mean_grey = cell_means(plane, 0.06, np.column_stack([plane, depth]), grey)
+    assert len(points) == 100 * 50
+    assert np.std(points[:, 2]) == pytest.approx(0.03 / 6, rel=0.1)
+    assert abs(np.mean(mean_grey) - np.mean(grey)) < 0.5 and 0 <= mean_grey.min() <= mean_grey.max() <= 255
+    assert all(len(v) == 0 for v in cell_means(np.zeros((0, 2)), 0.06, np.zeros((0, 3))))
 
 
 def test_the_ground_and_roof_are_true_surface_too():

@@ -34,7 +34,7 @@ from ..planning.depth_budget import predicted_error_m
 from .capture_poses import CameraPose, CaptureImage, Cameras, load_cameras
 from .distributed_assessment import InProcess
 from .model_quality import ModelQuality
-from .point_cloud import Cloud, voxel_keys, voxel_thin
+from .point_cloud import Cloud, cell_means, voxel_keys
 from .true_surface import WallRow
 
 CELL_M = 0.25
@@ -247,7 +247,8 @@ def pair_points(left: tuple[np.ndarray, CaptureImage], right: tuple[np.ndarray, 
 def wall_cloud(world_ned_m: np.ndarray, grey: np.ndarray, wall: WallRow, constellation: int) -> Cloud:
     """A pair's points on its wall row, as believed: those within the row's extent (a
     margin for the georeferencing) and within ``WALL_BAND_M`` of the pair's own median
-    plane (sky, ground and speckles off it are dropped), thinned to ``MODEL_VOXEL_M``."""
+    plane (sky, ground and speckles off it are dropped), one point per ``MODEL_VOXEL_M``
+    cell of the wall's plane: the mean of the pixels seen there (their noise averaged)."""
     rel = world_ned_m[:, :2] - wall.a
     s, off, z = rel @ wall.dir, rel @ wall.normal, -world_ned_m[:, 2]
     m = EXTENT_MARGIN_M
@@ -255,9 +256,9 @@ def wall_cloud(world_ned_m: np.ndarray, grey: np.ndarray, wall: WallRow, constel
     if not inside.any():
         return Cloud.empty()
     keep = inside & (np.abs(off - np.median(off[inside])) <= WALL_BAND_M)
-    pts = world_ned_m[keep]
-    thin = voxel_thin(pts, MODEL_VOXEL_M)
-    cloud = Cloud(pts[thin], grey[keep][thin].astype(np.uint8), np.full(len(thin), constellation, np.int32))
+    cells = np.column_stack([s[keep], z[keep]])
+    pts, grey_mean = cell_means(cells, MODEL_VOXEL_M, world_ned_m[keep], grey[keep].astype(float))
+    cloud = Cloud(pts, np.round(grey_mean).astype(np.uint8), np.full(len(pts), constellation, np.int32))
     return cloud.take(supported(cloud.ned_m))
 
 

@@ -46,11 +46,13 @@ class Cloud:
 
 
 def voxel_keys(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """One integer per point naming its voxel of side ``voxel_m`` (equal for equal voxels)."""
+    """One integer per point (N, D) naming its cell of side ``voxel_m`` (equal for equal cells)."""
     cells = np.floor(points / voxel_m).astype(np.int64)
     cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
-    return (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    key = cells[:, 0]
+    for d, span in enumerate(cells.max(axis=0)[1:] + 1, start=1):
+        key = key * span + cells[:, d]
+    return key
 
 
 def voxel_thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -59,6 +61,21 @@ def voxel_thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
         return np.zeros(0, int)
     _, first = np.unique(voxel_keys(points, voxel_m), return_index=True)
     return np.sort(first)
+
+
+def cell_means(coords: np.ndarray, cell_m: float, *values: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The mean of each of ``values`` (per point, any trailing shape) over the points of
+    each occupied cell of side ``cell_m`` in ``coords`` (N, D), one row per cell."""
+    if not len(coords):
+        return tuple(v[:0] for v in values)
+    _, inverse, counts = np.unique(voxel_keys(coords, cell_m), return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    means = []
+    for v in values:
+        flat = v.reshape(len(v), -1)
+        sums = np.column_stack([np.bincount(inverse, flat[:, j], len(counts)) for j in range(flat.shape[1])])
+        means.append((sums / counts[:, None]).reshape((len(counts),) + v.shape[1:]))
+    return tuple(means)
 
 
 def write_ply(path: Path, cloud: Cloud) -> Path:
