@@ -34,7 +34,7 @@ from ..planning.depth_budget import predicted_error_m
 from .capture_poses import CameraPose, CaptureImage, Cameras, load_cameras
 from .distributed_assessment import InProcess
 from .model_quality import ModelQuality
-from .point_cloud import Cloud, cell_means, voxel_keys
+from .point_cloud import Cloud, cell_index, cell_means, voxel_keys
 from .true_surface import WallRow
 
 CELL_M = 0.25
@@ -42,7 +42,7 @@ BLOCK_PX = 5
 DISPARITY_MARGIN = 0.15         # the disparity search beyond the wall's corners' (a share of theirs)
 REFINE_FEATURES = 2500
 MIN_REFINE_INLIERS = 30
-MODEL_VOXEL_M = 0.06            # the scene model's spacing: one point per voxel of this side
+MODEL_VOXEL_M = 0.06            # the scene model's spacing: a pair's cells on its wall, the fusion's voxels
 EXTENT_MARGIN_M = 1.5           # a pair's points kept this far past its row's ends (georeferencing)
 WALL_BAND_M = 0.6               # ... and this near the pair's own median wall plane
 SUPPORT_CELL_M = 0.18           # the outlier filter (:func:`supported`)
@@ -268,7 +268,7 @@ def supported(points: np.ndarray) -> np.ndarray:
     speckle's few)."""
     if not len(points):
         return np.zeros(0, bool)
-    _, inverse, counts = np.unique(voxel_keys(points, SUPPORT_CELL_M), return_inverse=True, return_counts=True)
+    inverse, counts = cell_index(voxel_keys(points, SUPPORT_CELL_M))
     return counts[inverse] >= MIN_SUPPORT
 
 

@@ -63,13 +63,25 @@ def voxel_thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
     return np.sort(first)
 
 
+def cell_index(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each key's index among the distinct keys, in their order, and how many each has
+    (``np.unique``'s inverse and counts; by counting where the keys span little more than
+    the points, which spares the sort)."""
+    span = int(keys.max()) + 1
+    if span > 4 * len(keys) + 1_000_000:
+        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+        return inverse.ravel(), counts
+    counts = np.bincount(keys, minlength=span)
+    rank = np.cumsum(counts > 0) - 1
+    return rank[keys], counts[counts > 0]
+
+
 def cell_means(coords: np.ndarray, cell_m: float, *values: np.ndarray) -> tuple[np.ndarray, ...]:
     """The mean of each of ``values`` (per point, any trailing shape) over the points of
     each occupied cell of side ``cell_m`` in ``coords`` (N, D), one row per cell."""
     if not len(coords):
         return tuple(v[:0] for v in values)
-    _, inverse, counts = np.unique(voxel_keys(coords, cell_m), return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
+    inverse, counts = cell_index(voxel_keys(coords, cell_m))
     means = []
     for v in values:
         flat = v.reshape(len(v), -1)
