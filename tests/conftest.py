@@ -25,16 +25,17 @@ TIERS = ("unit", "process", "mission", "network")
 
 def pytest_collection_modifyitems(config, items):
     """Every test belongs to exactly one tier (pyproject.toml: markers). Under
-    ``pytest -n 3 --dist loadgroup`` (make test) the network tier runs in order on one
-    worker, beside the others: its missions fly in real time across emulated links and
-    mostly wait, so the other two workers share the CPUs with it."""
+    ``pytest -n 2 --dist loadgroup`` (make test) the network tier runs on a worker of
+    its own beside the others: its missions fly in real time across emulated links and
+    mostly wait, where the others are lockstep missions that keep the CPUs busy: two of
+    them beside it starve its real-time vision (the lossy link's relative error went
+    from 0.07-0.09 m rms alone to 0.15 m)."""
     for item in items:
         tiers = [t for t in TIERS if item.get_closest_marker(t)]
         if len(tiers) != 1:
             raise pytest.UsageError(f"{item.nodeid}: needs exactly one tier marker of {', '.join(TIERS)}, "
                                     f"has {tiers or 'none'}")
-        if tiers[0] == "network":
-            item.add_marker(pytest.mark.xdist_group("real-time"))
+        item.add_marker(pytest.mark.xdist_group("real-time" if tiers[0] == "network" else "the-rest"))
 
 
 def exe(name: str) -> str:
