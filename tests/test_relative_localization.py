@@ -171,6 +171,27 @@ def test_a_fix_both_altitude_estimates_contradict_is_not_taken(pair, tmp_path):
     assert [float(r[7]) for r in rows] == [0.0] * 4          # each folded at its own step
 
 
+def test_a_fix_that_comes_late_is_logged_with_its_age(pair, tmp_path):
+    """Fixes that reach the follower two control steps after their frames' time (a slow
+    link or vision): relloc.csv says they were 0.1 s old when the filter took them."""
+    bus, _, follower = pair
+    lead = UavState(uav_id=1, t_s=0.0, north_m=0.0, east_m=0.0, down_m=-8.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0,
+                    yaw_deg=0.0, step=0, phase="takeoff", pose_error_m=0.0, localization="gnss")
+    for k in range(20):
+        t = 0.05 * k
+        follower.note_leader_state(dataclasses.replace(lead, t_s=t))
+        follower.note_own_height(t, -8.0)
+        if k >= 2 and k % 4 == 0:
+            bus.deliver(KEYS.relative_fix(2), RelativeFixReport(uav_id=2, leader_id=1, t_s=0.05 * (k - 2),
+                                                                rel_north_m=0.0, rel_east_m=6.0, rel_down_m=0.0,
+                                                                matches=63, inliers=34, valid=True))
+        follower.update(t, np.zeros(2))
+        follower.fold_fixes()
+    follower.close()
+    rows = [r.split(",") for r in (tmp_path / "relloc.csv").read_text().splitlines()[1:]]
+    assert len(rows) == 4 and [float(r[7]) for r in rows] == pytest.approx([0.1] * 4)
+
+
 def test_a_busy_worker_keeps_the_newest_item_of_each_slot():
     """An own frame waiting behind a busy worker is not replaced by the leader's features
     that came after it; a newer frame does replace it."""

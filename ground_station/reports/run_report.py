@@ -395,13 +395,13 @@ def _relloc_error(paths: list[Path], pairs: list[tuple[Track, Track]]) -> dict:
         true_rel = np.column_stack([np.interp(r["t_s"], lead.t, fol.pos[:, i] - lead.pos[:, i]) for i in range(3)])
         est = np.column_stack([r["rel_north_m"], r["rel_east_m"], r["rel_down_m"]])
         errors.append(np.linalg.norm((est - true_rel)[valid, :2], axis=1))
-    if not errors:
-        return {"rms": None, "p95": None, "max": None, "fixes": 0, "age_median_s": None, "age_p95_s": None}
-    e = np.concatenate(errors)
     age = np.concatenate(ages) if ages else np.zeros(0)
-    return {**stats(e), "fixes": int(len(e)),
-            "age_median_s": round(float(np.median(age)), 3) if len(age) else None,
-            "age_p95_s": round(float(np.percentile(age, 95)), 3) if len(age) else None}
+    age_s = {"age_median_s": _r(np.median(age)) if len(age) else None,
+             "age_p95_s": _r(np.percentile(age, 95)) if len(age) else None}
+    if not errors:
+        return {"rms": None, "p95": None, "max": None, "fixes": 0, **age_s}
+    e = np.concatenate(errors)
+    return {**stats(e), "fixes": int(len(e)), **age_s}
 
 
 def _fused_error(run: Path, plan: Plan, every: dict[int, Track], teams: list[TeamRun],
