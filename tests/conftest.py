@@ -25,17 +25,19 @@ TIERS = ("unit", "process", "mission", "network")
 
 def pytest_collection_modifyitems(config, items):
     """Every test belongs to exactly one tier (pyproject.toml: markers). Under
-    ``pytest -n 2 --dist loadgroup`` (make test) the network tier runs on a worker of
-    its own beside the others: its missions fly in real time across emulated links and
-    mostly wait, where the others are lockstep missions that keep the CPUs busy: two of
-    them beside it starve its real-time vision (the lossy link's relative error went
-    from 0.07-0.09 m rms alone to 0.15 m)."""
+    ``pytest -n 2 --dist loadgroup`` (make test) the network tier is one group, the
+    largest, so one worker starts with it and runs it in order while the other takes
+    the rest one test at a time; it joins them when the network tier is done. Its
+    missions fly in real time across emulated links and mostly wait; two lockstep
+    missions beside it would starve its real-time vision (the lossy link's relative
+    error went from 0.07-0.09 m rms alone to 0.15 m), one does not."""
     for item in items:
         tiers = [t for t in TIERS if item.get_closest_marker(t)]
         if len(tiers) != 1:
             raise pytest.UsageError(f"{item.nodeid}: needs exactly one tier marker of {', '.join(TIERS)}, "
                                     f"has {tiers or 'none'}")
-        item.add_marker(pytest.mark.xdist_group("real-time" if tiers[0] == "network" else "the-rest"))
+        if tiers[0] == "network":
+            item.add_marker(pytest.mark.xdist_group("real-time"))
 
 
 def exe(name: str) -> str:
