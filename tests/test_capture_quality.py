@@ -1,5 +1,6 @@
 """3D captures: walls in rows at altitudes with a gimbal pitch, rendered capture images,
 and ``mc-gs assess`` measuring each wall's depth error and coverage against truth."""
+import atexit
 import json
 import math
 import shutil
@@ -42,6 +43,7 @@ def _run(tmp_path, plan, scene, cids, shift_follower_m=np.zeros(3)):
     key = (id(scene), id(plan.constellations), tuple(cids))
     if key not in _RENDERED:
         folder = Path(tempfile.mkdtemp(prefix="mc-rendered-"))
+        atexit.register(shutil.rmtree, folder, True)
         writer = CaptureWriter(folder, scene)
         for cid in cids:
             c = plan.constellation(cid)

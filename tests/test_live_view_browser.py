@@ -54,8 +54,8 @@ def test_the_page_follows_the_fleet_and_its_controls_fly_it(stack, tmp_path):
     subprocess.run([exe("mc-gs"), "plan", SCENE, "--out", str(plan)], check=True, timeout=60, capture_output=True)
     stack.start_router()
     stack.start_sim(SCENE, ["--no-capture-images", "--lockstep"])
-    stack.start_agent(1, "leader")
-    stack.start_agent(2, "follower")
+    stack.start_agent(1, "leader", ["--relloc", "off"])      # the page is the question here
+    stack.start_agent(2, "follower", ["--relloc", "off"])
     common = ["--data", str(data), *stack.common()]
     assert wait_for(lambda: subprocess.run([exe("mc-gs"), "upload", str(plan), "--timeout", "2", *common],
                                            capture_output=True, timeout=30).returncode == 0, 60.0, 0.5)

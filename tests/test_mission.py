@@ -174,8 +174,8 @@ def test_operator_commands_and_the_record_survive_a_killed_ground_station(stack,
     subprocess.run([exe("mc-gs"), "plan", SCENE, "--out", str(plan_file)], check=True, timeout=60)
     stack.start_router()
     stack.start_sim(SCENE, ["--no-capture-images", "--lockstep", "--no-gnss-error"])
-    stack.start_agent(1, "leader")
-    stack.start_agent(2, "follower")
+    stack.start_agent(1, "leader", ["--relloc", "off"])      # the commands and the record are the question
+    stack.start_agent(2, "follower", ["--relloc", "off"])
     common = ["--data", str(data), "--fleet", stack.fleet, "--connect", stack.endpoint]
 
     def gs(*args, timeout=60):

@@ -23,6 +23,7 @@ pytestmark = pytest.mark.mission
 
 SORTIES = str(DATA / "one_building_sorties.yaml")     # endurance 120 s: two sorties
 ONE = str(DATA / "one_building.yaml")
+AGENT_OPTIONS = ["--relloc", "off"]
 
 
 class Station:
@@ -33,7 +34,8 @@ class Station:
         self.gs = GroundStation(self.bus, Keys(stack.fleet))
         self.record = MissionRecord(record_path)
         self.events: list[MissionEvent] = []
-        self.gs.follow(self._on_event)
+        self.sim_t_s = 0.0                       # the simulated time the agents last reported
+        self.gs.follow(self._on_event, lambda st: setattr(self, "sim_t_s", max(self.sim_t_s, st.t_s)))
 
     def _on_event(self, e: MissionEvent) -> None:
         self.events.append(e)
@@ -56,12 +58,13 @@ class Station:
 
 
 def _flying(stack, scene: str, sim_args=()) -> tuple:
-    """Router, lockstep simulator and a pair's agents; the plan of ``scene`` in the run
-    folder and a new mission id."""
+    """Router, lockstep simulator and a pair's agents (exact GNSS, no relative
+    localization: the sorties are the question here, tests/test_faults.py kills agents
+    that localise); the plan of ``scene`` in the run folder and a new mission id."""
     stack.start_router()
     stack.start_sim(scene, ["--no-capture-images", "--lockstep", "--no-gnss-error", *sim_args])
-    stack.start_agent(1, "leader")
-    stack.start_agent(2, "follower")
+    stack.start_agent(1, "leader", AGENT_OPTIONS)
+    stack.start_agent(2, "follower", AGENT_OPTIONS)
     plan = make_plan(load_scene(scene))
     (stack.out_dir / "plan.json").write_text(plan.to_json())
     return plan, new_mission_id(plan)
@@ -105,16 +108,16 @@ def test_both_agents_killed_mid_leg_go_on_from_the_record_and_capture_nothing_tw
     plan, mission = _flying(stack, ONE)
     station = Station(stack, tmp_path / "record.sqlite")
     station.fly(plan, mission)
-    assert wait_for(lambda: len([e for e in station.events if e.kind == "capture" and e.uav_id == 2]) >= 2,
-                    150.0, 0.1)
-    time.sleep(1.0)                                   # mid-leg to the third constellation
+    second = lambda: [e for e in station.events if e.kind == "capture" and e.uav_id == 2][1:2]
+    assert wait_for(second, 150.0, 0.05)
+    assert wait_for(lambda: station.sim_t_s >= second()[0].t_s + 2.0, 30.0, 0.02)   # mid-leg to the third
     stack.kill("agent1")
     stack.kill("agent2")
     held = station.record.held(mission)
     assert len(held) == 2
     time.sleep(2.0)
-    stack.start_agent(1, "leader")
-    stack.start_agent(2, "follower")
+    stack.start_agent(1, "leader", AGENT_OPTIONS)
+    stack.start_agent(2, "follower", AGENT_OPTIONS)
     station.fly(plan, mission)
     done = lambda: len({e.constellation for e in station.events if e.kind == "capture" and e.uav_id == 1}) == 4
     assert wait_for(done, 200.0, 0.2), [(e.uav_id, e.kind, e.detail) for e in station.events]
@@ -153,7 +156,8 @@ WINDY = DATA / "far_building_wind.yaml"      # 280 m out into 8 m/s of wind, a 3
 def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_planned(tmp_path):
     """The plan by time flies the building in one sortie that, priced in the wind, lands
     below the 20 % reserve; the plan by energy cuts two, and both are flown as planned
-    (no early return), each within 10 % of its predicted energy, every pack above the reserve."""
+    (no early return), each within 10 % of its predicted energy, every pack above the reserve.
+    Flown with exact GNSS and no relative localization: the energy is the question here."""
     scene = load_scene(WINDY)
     priced, by_time = priced_by_time_in_the_wind(scene)
     assert len(by_time.teams[0].sorties) == 1 and max(priced) > 80.0
@@ -162,7 +166,7 @@ def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_pl
     assert len(team.sorties) == 2 and max(team.sortie_energy_pct) < 80.0
     run = tmp_path / "run"
     r = subprocess.run([exe("mc-demo"), "--scene", str(WINDY), "--out", str(run), "--lockstep", "--gnss-error", "off",
-                        "--capture-images", "off", "--fleet", f"wind{time.monotonic_ns() % 100000}",
+                        "--capture-images", "off", "--relloc", "off", "--fleet", f"wind{time.monotonic_ns() % 100000}",
                         "--timeout", "290"],
                        capture_output=True, text=True, timeout=320, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -61,8 +61,10 @@ def test_the_tour_from_poses_alone_is_as_good_as_on_the_full_matrix_and_above_it
     lead = rng.uniform(0, 800, (400, 2))
     poses = np.stack([lead, lead + rng.uniform(-10, 10, (400, 2))], 1)
     start = np.array([[0.0, 0.0], [0.0, 10.0]])
-    sparse = tour.solve_poses(start, poses, time_budget_s=0.3)
-    dense = tour.solve(tour.leg_costs(start, poses), "heuristic", time_budget_s=0.3)
+    # budgets of wall time: 1 s each, so that a loaded machine (two lockstep missions
+    # beside) still leaves the search more than its first round (at 0.1 s: 1.01-1.03)
+    sparse = tour.solve_poses(start, poses, time_budget_s=1.0)
+    dense = tour.solve(tour.leg_costs(start, poses), "heuristic", time_budget_s=1.0)
     assert sorted(sparse.order) == list(range(400))
     assert sparse.cost == pytest.approx(tour.route_length(start, poses, sparse.order))
     assert sparse.cost <= dense.cost * 1.03
