@@ -97,6 +97,16 @@ def test_the_ground_and_roof_are_true_surface_too():
     assert np.allclose(near.normal_ned[:2], [[0, 0, -1], [0, 0, -1]])
 
 
+def test_the_distances_alone_are_the_distances_and_buildings_of_the_whole_answer():
+    truth = TrueSurface(PLAN)
+    rng = np.random.default_rng(2)
+    pts = np.column_stack([rng.uniform(-10, 70, 20_000), rng.uniform(-10, 70, 20_000), -rng.uniform(-1, 35, 20_000)])
+    whole, alone = truth.nearest(pts), truth.nearest(pts, closest=False)
+    assert np.array_equal(whole.distance_m, alone.distance_m) and np.array_equal(whole.building, alone.building)
+    assert alone.closest_ned_m is None and alone.normal_ned is None
+    assert np.allclose(np.linalg.norm(whole.closest_ned_m - pts, axis=1), whole.distance_m)
+
+
 def test_a_cloud_round_trips_through_ply_as_east_north_up(tmp_path):
     pts = np.array([[1.0, 2.0, -3.0], [4.5, -6.0, -0.25]])
     write_ply(tmp_path / "m.ply", Cloud(pts, np.array([10, 200], np.uint8), np.array([0, 3], np.int32)))

@@ -42,7 +42,7 @@ BLOCK_PX = 5
 DISPARITY_MARGIN = 0.15         # the disparity search beyond the wall's corners' (a share of theirs)
 REFINE_FEATURES = 2500
 MIN_REFINE_INLIERS = 30
-MODEL_VOXEL_M = 0.06            # the scene model's spacing: a pair's cells on its wall, the fusion's voxels
+MODEL_VOXEL_M = 0.04            # the scene model's spacing: a pair's cells on its wall, the fusion's voxels
 EXTENT_MARGIN_M = 1.5           # a pair's points kept this far past its row's ends (georeferencing)
 WALL_BAND_M = 0.6               # ... and this near the pair's own median wall plane
 SUPPORT_CELL_M = 0.18           # the outlier filter (:func:`supported`)
@@ -264,7 +264,7 @@ def wall_cloud(world_ned_m: np.ndarray, grey: np.ndarray, wall: WallRow, constel
 
 def supported(points: np.ndarray) -> np.ndarray:
     """The points in a cell of ``SUPPORT_CELL_M`` that holds at least ``MIN_SUPPORT``
-    points (an outlier filter: a cell on a wall holds about 9 of the model's points, a
+    points (an outlier filter: a cell on a wall holds about 20 of the model's points, a
     speckle's few)."""
     if not len(points):
         return np.zeros(0, bool)
@@ -507,7 +507,7 @@ def quality_figure(walls: list[WallQuality], path: Path, max_maps: int = 8) -> P
     top = max(1.0, 100 * np.nanpercentile(np.concatenate([q.covered.ravel() for q in maps]), 95)) if maps else 1.0
     for i, w in enumerate(maps):
         a = fig.add_subplot(grid[1 + i // cols, i % cols])
-        im = a.imshow(w.covered * 100, cmap="viridis", vmin=0, vmax=top,
+        im = a.imshow(w.covered * 100, cmap="viridis", vmin=0, vmax=top, interpolation="nearest",
                       extent=(0, w.covered.shape[1] * CELL_M, 0, w.covered.shape[0] * CELL_M))
         a.set_facecolor("#d62728")
         a.set_title(f"c{w.constellation}: {100 * w.coverage:.1f} % covered", fontsize=9)

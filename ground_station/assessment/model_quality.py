@@ -127,7 +127,7 @@ def judge_model(points_ned: np.ndarray, plan: Plan) -> ModelQuality:
     truth = TrueSurface(plan)
     samples, _ = visible_wall_samples(plan, RECALL_SPACING_M)
     pts = points_ned[voxel_thin(points_ned, PRECISION_VOXEL_M)]
-    near = truth.nearest(pts)
+    near = truth.nearest(pts, closest=False)
     aligned = pts.copy()
     motions = []
     for b in range(truth.buildings):
@@ -135,6 +135,6 @@ def judge_model(points_ned: np.ndarray, plan: Plan) -> ModelQuality:
         R, t = align_rigid(pts[mine], truth) if mine.sum() >= 10 else (np.eye(3), np.zeros(3))
         aligned[mine] = pts[mine] @ R.T + t
         motions.append((R, t))
-    aligned_error = truth.nearest(aligned).distance_m
+    aligned_error = truth.nearest(aligned, closest=False).distance_m
     return ModelQuality(score(pts, near.distance_m, samples), score(aligned, aligned_error, samples), pts,
                         near.distance_m, aligned_error, near.building, tuple(motions))

@@ -58,12 +58,12 @@ def building_height(plan: Plan, seg: Segment) -> float:
 
 @dataclass(frozen=True)
 class Nearest:
-    """For each point: its distance to the true surface, the closest point on it, that
-    face's unit normal (NED) and the building it belongs to (the nearest building for a
-    point on the ground)."""
+    """For each point: its distance to the true surface, the closest point on it and
+    that face's unit normal (NED; None where only the distances were asked for) and the
+    building it belongs to (the nearest building for a point on the ground)."""
     distance_m: np.ndarray
-    closest_ned_m: np.ndarray
-    normal_ned: np.ndarray
+    closest_ned_m: np.ndarray | None
+    normal_ned: np.ndarray | None
     building: np.ndarray
 
 
@@ -94,23 +94,26 @@ class TrueSurface:
     def buildings(self) -> int:
         return len(self.footprints)
 
-    def nearest(self, ned_m: np.ndarray) -> Nearest:
+    def nearest(self, ned_m: np.ndarray, closest: bool = True) -> Nearest:
+        """Each point's :class:`Nearest`; with ``closest`` False its distance and building
+        only (in about half the time)."""
         ned_m = np.asarray(ned_m, float).reshape(-1, 3)
+        if not len(ned_m):
+            empty = np.zeros((0, 3)) if closest else None
+            return Nearest(np.zeros(0), empty, empty, np.zeros(0, int))
         order = np.argsort(ned_m[:, 0], kind="stable")            # by north: a building's box is one slice
         by_north = ned_m[order]
-        parts = [self._nearest(by_north[i:i + CHUNK_POINTS]) for i in range(0, len(ned_m), CHUNK_POINTS)]
-        if not parts:
-            return Nearest(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, int))
+        parts = [self._nearest(by_north[i:i + CHUNK_POINTS], closest) for i in range(0, len(ned_m), CHUNK_POINTS)]
         back = np.empty_like(order)
         back[order] = np.arange(len(order))
-        return Nearest(*(np.concatenate(x)[back] for x in zip(*parts)))
+        return Nearest(*(np.concatenate(x)[back] if x[0] is not None else None for x in zip(*parts)))
 
-    def _nearest(self, p: np.ndarray):
+    def _nearest(self, p: np.ndarray, want_closest: bool):
         n = len(p)
         up = -p[:, 2]
         best = np.abs(up)                                       # the ground, unless inside a footprint
-        closest = np.column_stack([p[:, :2], np.zeros(n)])
-        normal = np.tile([0.0, 0.0, -1.0], (n, 1))
+        closest = np.column_stack([p[:, :2], np.zeros(n)]) if want_closest else None
+        normal = np.tile([0.0, 0.0, -1.0], (n, 1)) if want_closest else None
         owner = np.full(n, -1)
         near_owner = np.zeros(n, int)                            # the building of the nearest wall
         wall_best = np.full(n, np.inf)
@@ -121,26 +124,31 @@ class TrueSurface:
             d = np.abs(up[inside] - self.heights_m[i])
             better = inside[d < best[inside]]
             best[better] = np.abs(up[better] - self.heights_m[i])
-            closest[better] = np.column_stack([p[better, :2], np.full(len(better), -self.heights_m[i])])
+            if want_closest:
+                closest[better] = np.column_stack([p[better, :2], np.full(len(better), -self.heights_m[i])])
             owner[inside] = i
         for b in range(self.buildings):                         # walls: a building's edges, its near points only
             rows = self._in_box(p, b)
             q, zq = p[rows, :2], -p[rows, 2]
-            lb, lc, ln, lw = best[rows], closest[rows], normal[rows], wall_best[rows]
+            lw = wall_best[rows]
+            lc, ln = (closest[rows], normal[rows]) if want_closest else (None, None)
             for i in self.edges_of[b]:
                 a, ab = self.a[i], self.b[i] - self.a[i]
                 t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
                 c = a + t[:, None] * ab
                 zc = np.clip(zq, 0.0, self.edge_height_m[i])
                 d = np.sqrt(((q - c) ** 2).sum(axis=1) + (zq - zc) ** 2)
-                better = d < lb
-                lb[better] = d[better]
-                lc[better] = np.column_stack([c[better], -zc[better]])
-                unit = ab / np.linalg.norm(ab)
-                ln[better] = [unit[1], -unit[0], 0.0]
+                if want_closest:
+                    better = d < np.minimum(best[rows], lw)
+                    lc[better] = np.column_stack([c[better], -zc[better]])
+                    unit = ab / np.linalg.norm(ab)
+                    ln[better] = [unit[1], -unit[0], 0.0]
                 lw = np.minimum(lw, d)
             nearer = lw < wall_best[rows]
-            best[rows], closest[rows], normal[rows], wall_best[rows] = lb, lc, ln, lw
+            best[rows] = np.minimum(best[rows], lw)
+            wall_best[rows] = lw
+            if want_closest:
+                closest[rows], normal[rows] = lc, ln
             near_owner[rows[nearer]] = b
         owner = np.where(owner < 0, near_owner, owner)
         return best, closest, normal, owner
