@@ -51,6 +51,9 @@ class AutopilotSettings:
     home_reached_m: float = 1.0              # a return is over its home within this
     speed_absurd_m_s: float = 30.0           # setpoints above this are rejected
     position_absurd_m: float = 1e5
+    gnss_h_acc_m: float = 1.4                # the receiver's stated accuracy (GPS_RAW_INT h_acc, v_acc) ...
+    gnss_v_acc_m: float = 0.7
+    gnss_fix_type: int = mav.GPS_FIX_TYPE_3D_FIX     # ... and fix (GPS_FIX_TYPE_RTK_FIXED with corrections)
 
 
 @dataclass
@@ -580,7 +583,9 @@ class Autopilot:
             lat, lon, alt = self._geodetic(v.pos)
             speed = int(math.hypot(v.vel[0], v.vel[1]) * 100)
             cog = int(math.degrees(math.atan2(v.vel[1], v.vel[0])) % 360 * 100)
-            return m.gps_raw_int_encode(self._unix_us(v.t_s), 3, lat, lon, alt, 80, 120, speed, cog, 12)
+            c = self.cfg
+            return m.gps_raw_int_encode(self._unix_us(v.t_s), c.gnss_fix_type, lat, lon, alt, 80, 120, speed, cog, 12,
+                                        h_acc=int(round(c.gnss_h_acc_m * 1000)), v_acc=int(round(c.gnss_v_acc_m * 1000)))
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
             fence = GEOFENCE if self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0 else 0
             healthy = SENSORS | (0 if self.fence_breached else GEOFENCE) | (

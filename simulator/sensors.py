@@ -33,6 +33,12 @@ class NoiseSettings:
     wind_gust_m_s: float = 0.0
     wind_height_m: float = 30.0         # the height the gusts' scales are taken at (Dryden)
 
+    def gnss_accuracy_m(self) -> tuple[float, float]:
+        """The receiver's stated 1-sigma horizontal and vertical accuracy (GPS_RAW_INT's
+        h_acc and v_acc): its bias and white noise together."""
+        per_axis = math.hypot(self.gnss_bias_m, self.gnss_white_m)
+        return math.sqrt(2.0) * per_axis, self.gnss_vertical_factor * per_axis
+
     @classmethod
     def rtk(cls) -> "NoiseSettings":
         """A survey receiver with RTK corrections (docs/captures.md, "RTK"): about 2 cm

@@ -7,10 +7,11 @@ import math
 import select
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from threading import Event
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from protocol import px4
 from protocol.downward_camera import DownwardCamera
@@ -66,6 +67,17 @@ class SimConfig:
 
     def pad_height_m(self, i: int) -> float:
         return self.pad_heights_m[i] if i < len(self.pad_heights_m) else 0.0
+
+
+RTK_ACCURACY_M = 0.1            # a receiver stated this good horizontally reports an RTK fix
+
+
+def with_receiver(settings: AutopilotSettings, noise: NoiseSettings) -> AutopilotSettings:
+    """The autopilot's settings with its GNSS receiver's stated accuracy and fix type
+    (GPS_RAW_INT) as the simulated error is."""
+    h, v = noise.gnss_accuracy_m()
+    fix = mav.GPS_FIX_TYPE_RTK_FIXED if h <= RTK_ACCURACY_M else mav.GPS_FIX_TYPE_3D_FIX
+    return replace(settings, gnss_h_acc_m=max(h, 0.001), gnss_v_acc_m=max(v, 0.001), gnss_fix_type=fix)
 
 
 class World:
@@ -147,7 +159,8 @@ class World:
         if c.gcs_link:
             links.append(UdpLink("gcs", (host, px4.autopilot_gcs_port(i, c.port_offset)),
                                  (host, px4.gcs_port(c.port_offset)), i + 1, signing_key=c.signing_key))
-        return Autopilot(i + 1, links, c.autopilot, on_capture=lambda cap, i=i: self._on_capture(i, cap),
+        return Autopilot(i + 1, links, with_receiver(c.autopilot, c.noise),
+                         on_capture=lambda cap, i=i: self._on_capture(i, cap),
                          origin=self.origins[i], boot_s=-i * c.boot_stagger_s)
 
     # ------------------------------------------------------------ the loop

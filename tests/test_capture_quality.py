@@ -229,6 +229,26 @@ def test_the_leaders_track_dead_reckoned_on_its_gnss_keeps_the_captures_where_th
     assert at(-5.0) is None and dead_reckoned({})(10.0) is None
 
 
+def test_with_a_survey_receiver_the_track_is_placed_on_it_within_seconds():
+    """An RTK receiver's 2 cm beat the integral's drift (a centimetre per root second)
+    after two seconds: the track is placed on the positions near each time, not over
+    the whole log, when the log says how good the receiver is."""
+    from ground_station.assessment.capture_poses import anchor_half_window_s, dead_reckoned
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 200.0, 0.1)
+    true = np.column_stack([3.0 * t, 20.0 * np.sin(t / 30.0), -20.0 + 0 * t])
+    vel = np.gradient(true, t, axis=0)
+    gnss = true + [0.014, -0.01, 0.02] + rng.normal(0.0, 0.005, true.shape)
+    nav = {"t_s": t, **{k: gnss[:, i] for i, k in enumerate(("north_m", "east_m", "down_m"))},
+           **{k: vel[:, i] + rng.normal(0.0, 0.03, len(t)) for i, k in enumerate(("vn_m_s", "ve_m_s", "vd_m_s"))}}
+    bias = np.array([0.014, -0.01, 0.02])
+    worst = lambda at: max(np.linalg.norm(at(t[i]) - true[i] - bias) for i in range(0, len(t), 50))
+    assert worst(dead_reckoned(nav)) > 0.06, "over the whole log the integral drifts"
+    assert worst(dead_reckoned({**nav, "gnss_h_acc_m": np.full(len(t), 0.021)})) < 0.025, "the receiver's bias only"
+    assert 2.0 < anchor_half_window_s(0.021) < 2.5 and anchor_half_window_s(1.4) > 3600
+    assert anchor_half_window_s(float("nan")) == float("inf")
+
+
 @pytest.mark.heavy
 def test_a_wall_whose_images_do_not_match_is_reported_with_its_reason_and_the_rest_is_modelled(tmp_path):
     import cv2

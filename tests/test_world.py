@@ -172,6 +172,17 @@ def test_rtk_gnss_error_is_a_survey_receivers_about_2_cm_horizontal_and_3_cm_ver
     vertical = np.sqrt((err[..., 2] ** 2).mean())
     assert 0.015 <= horizontal <= 0.025
     assert 0.022 <= vertical <= 0.036
+    h, v = NoiseSettings.rtk().gnss_accuracy_m()
+    assert h == pytest.approx(horizontal, rel=0.25) and v == pytest.approx(vertical, rel=0.25), "as it says"
+
+
+def test_each_autopilot_states_its_receivers_accuracy_and_fix_as_simulated():
+    from pymavlink.dialects.v20 import common as mav
+    from simulator.autopilot import AutopilotSettings
+    from simulator.world import with_receiver
+    rtk, metre = (with_receiver(AutopilotSettings(), n) for n in (NoiseSettings.rtk(), NoiseSettings()))
+    assert rtk.gnss_fix_type == mav.GPS_FIX_TYPE_RTK_FIXED and 0.015 < rtk.gnss_h_acc_m < 0.03
+    assert metre.gnss_fix_type == mav.GPS_FIX_TYPE_3D_FIX and 1.0 < metre.gnss_h_acc_m < 2.0
 
 
 def test_a_swap_accepted_on_the_ground_happens_even_if_the_vehicle_arms_within_the_tick(world):

@@ -48,7 +48,7 @@ log = logging.getLogger(__name__)
 HISTORY_EVENTS = 5000
 FORMATION_COLUMNS = ["t_s", "step", "follower", "offset_north_m", "offset_east_m", "follower_yaw_deg"]
 # the navigation solution as the autopilot reported it (mission frame): a leader's georeferences the images
-NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_deg"]
+NAVIGATION_COLUMNS = ["t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_deg", "gnss_h_acc_m"]
 NAVIGATION_PERIOD_S = 0.1                  # between two rows (10 Hz, by time: a late step does not thin it)
 FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
 RECENT_PREDICTIONS = 4         # a team mate's last predictions kept, for lockstep's choice of one
@@ -344,7 +344,7 @@ class Agent:
         if self.navigation_log is not None and tel.t_s - self._navigation_t_s >= 0.75 * NAVIGATION_PERIOD_S:
             self._navigation_t_s = tel.t_s
             self.navigation_log.row(tel.t_s, tel.north_m, tel.east_m, tel.down_m, tel.vn_m_s, tel.ve_m_s, tel.vd_m_s,
-                                    math.degrees(yaw))
+                                    math.degrees(yaw), self.client.gnss_h_acc_m)
 
     def _other_teams(self, t_s: float) -> tuple[UavState, ...]:
         """Fresh states of the UAVs of other teams (none before a plan names them)."""

@@ -87,6 +87,8 @@ class AutopilotClient:
         self.system_time: tuple[int, int] | None = None     # SYSTEM_TIME: (time_unix_usec, time_boot_ms)
         self.timesync_rtt_s: float | None = None            # TIMESYNC: round trip to the autopilot
         self.timesync_boot_minus_mono_ns: int | None = None  # its boot clock minus this host's monotonic one
+        self.gnss_h_acc_m = math.nan                        # GPS_RAW_INT: the receiver's stated accuracy (NaN: not said)
+        self.gnss_fix_type = mav.GPS_FIX_TYPE_NO_GPS
 
     @property
     def battery_low(self) -> bool:
@@ -147,6 +149,9 @@ class AutopilotClient:
             if -1 <= msg.battery_remaining <= 100:
                 self.battery_pct, self.battery_state = float(msg.battery_remaining), msg.charge_state
                 self.battery_left_s = float(msg.time_remaining) if 0 < msg.time_remaining < 10 ** 6 else -1.0
+        elif kind == "GPS_RAW_INT":
+            self.gnss_fix_type = msg.fix_type
+            self.gnss_h_acc_m = msg.h_acc / 1000.0 if 0 < msg.h_acc < 10 ** 6 else math.nan
         elif kind == "GPS_GLOBAL_ORIGIN":
             if _plausible_geodetic(msg.latitude, msg.longitude, msg.altitude):
                 self.ekf_origin = Origin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)

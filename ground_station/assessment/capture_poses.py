@@ -120,34 +120,51 @@ def _relative_at(r: dict, t_s: float) -> tuple[np.ndarray | None, float]:
 
 
 GAP_S = 0.5                    # a navigation log's rows farther apart than this start a new piece
+DRIFT_M_PER_SQRT_S = 0.01      # the integrated velocity's random walk, per axis (the simulator's 3 cm/s of
+                               # velocity noise at 10 Hz: 0.95 cm/sqrt(s); fit a vehicle's from its log)
+ANCHOR_MIN_S = 1.0
+
+
+def anchor_half_window_s(h_acc_m: float) -> float:
+    """How far around a time the integrated velocity is placed on the reported positions:
+    as long as it takes to drift as far as the receiver's stated accuracy (per axis), at
+    least ANCHOR_MIN_S; without a stated accuracy, forever (the whole unbroken piece)."""
+    if not math.isfinite(h_acc_m):
+        return math.inf
+    return max(ANCHOR_MIN_S, (h_acc_m / math.sqrt(2.0) / DRIFT_M_PER_SQRT_S) ** 2)
 
 
 def dead_reckoned(nav: dict) -> Callable[[float], np.ndarray | None]:
     """The leader's position at any time of its navigation log (``navigation_uav<N>.csv``):
-    its reported velocity integrated, placed on its reported positions (their median
-    offset over each unbroken piece of the log). The autopilot's velocity is good to a
-    few centimetres per second and carries no GNSS bias, its position carries the bias,
-    which drifts over minutes: so the captures of a mission stand where each other are
-    to the integrated velocity's error (a few centimetres over a minute), all together
-    where the GNSS's mean bias puts them. None outside the log."""
+    its reported velocity integrated, placed on its reported positions by their median
+    offset over the rows within :func:`anchor_half_window_s` of the time in its unbroken
+    piece of the log. The velocity carries no GNSS bias but drifts when integrated
+    (about a centimetre per root second); a metre-class receiver's bias wanders more than
+    that over minutes, so with one the whole piece places the track and the captures of
+    a mission stand where each other are to a few centimetres, all together where the
+    mean bias puts them. A survey receiver (RTK, 2 cm) is better than the integral after
+    two seconds, and places it within them. None outside the log."""
     t = np.asarray(nav.get("t_s", ()), float)
     if len(t) < 2:
         return lambda t_s: None
     p = np.column_stack([nav["north_m"], nav["east_m"], nav["down_m"]])
     v = np.column_stack([nav["vn_m_s"], nav["ve_m_s"], nav["vd_m_s"]])
+    h_acc = np.asarray(nav.get("gnss_h_acc_m", np.full(len(t), np.nan)), float)
     dt = np.diff(t)
     step = 0.5 * (v[1:] + v[:-1]) * dt[:, None]
     step[dt > GAP_S] = 0.0
     d = np.vstack([np.zeros(3), np.cumsum(step, axis=0)])
     piece = np.concatenate([[0], np.cumsum(dt > GAP_S)])
-    for k in np.unique(piece):
-        mine = piece == k
-        d[mine] += np.median(p[mine] - d[mine], axis=0)
 
     def at(t_s: float) -> np.ndarray | None:
         if not t[0] - GAP_S <= t_s <= t[-1] + GAP_S:
             return None
-        return np.array([np.interp(t_s, t, d[:, i]) for i in range(3)])
+        i = int(np.clip(np.searchsorted(t, t_s), 0, len(t) - 1))
+        mine = piece == piece[i]
+        near = mine & (np.abs(t - t_s) <= anchor_half_window_s(h_acc[i]))
+        rows = near if near.sum() >= 3 else mine
+        offset = np.median(p[rows] - d[rows], axis=0)
+        return np.array([np.interp(t_s, t[mine], d[mine, k]) for k in range(3)]) + offset
     return at
 
 
