@@ -583,9 +583,9 @@ class Autopilot:
             lat, lon, alt = self._geodetic(v.pos)
             speed = int(math.hypot(v.vel[0], v.vel[1]) * 100)
             cog = int(math.degrees(math.atan2(v.vel[1], v.vel[0])) % 360 * 100)
-            c = self.cfg
+            c, mm = self.cfg, lambda metres: int(round(metres * 1000))
             return m.gps_raw_int_encode(self._unix_us(v.t_s), c.gnss_fix_type, lat, lon, alt, 80, 120, speed, cog, 12,
-                                        h_acc=int(round(c.gnss_h_acc_m * 1000)), v_acc=int(round(c.gnss_v_acc_m * 1000)))
+                                        h_acc=mm(c.gnss_h_acc_m), v_acc=mm(c.gnss_v_acc_m))
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
             fence = GEOFENCE if self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0 else 0
             healthy = SENSORS | (0 if self.fence_breached else GEOFENCE) | (

@@ -7,8 +7,9 @@ import time
 import numpy as np
 import pytest
 
-from ground_station.assessment.assess import assess
+from ground_station.assessment.assess import assess, assess_run
 from ground_station.assessment.distributed_assessment import DaskCluster, InProcess, engine_for
+from ground_station.assessment.point_cloud import read_ply_xyz
 from protocol.errors import RunError
 
 from test_capture_quality import PLAN, SCENE, _run
@@ -32,6 +33,23 @@ def test_a_local_cluster_assesses_each_constellation_as_one_process_does(tmp_pat
     assert [w.constellation for w in there] == [0, 1, 2] == [w.constellation for w in seen]
     for a, b in zip(here, there):
         _same(a, b)
+
+
+@pytest.mark.timeout(240)
+def test_the_scene_models_buildings_judged_on_a_cluster_score_as_in_one_process(tmp_path):
+    """The paper-like scene's two buildings (a wall of each), each one task."""
+    from ground_station.planning.planner import make_plan
+    from protocol.scene import load_scene
+    scene = load_scene("scenes/paper.yaml")
+    plan = make_plan(scene)
+    here_run, there_run = (_run(tmp_path / side, plan, scene, [0, 4]) for side in ("here", "there"))
+    here = assess_run(here_run, engine=InProcess())
+    with DaskCluster(workers=2) as engine:
+        there = assess_run(there_run, engine=engine)
+    assert here.model.to_doc() == there.model.to_doc()
+    assert len(set(here.model.building.tolist())) == 2, "both buildings judged"
+    ply = lambda run: np.sort(read_ply_xyz(run / "model" / "scene.ply"), axis=0)
+    assert np.array_equal(ply(here_run), ply(there_run))
 
 
 @pytest.mark.timeout(120)

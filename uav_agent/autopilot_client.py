@@ -87,7 +87,7 @@ class AutopilotClient:
         self.system_time: tuple[int, int] | None = None     # SYSTEM_TIME: (time_unix_usec, time_boot_ms)
         self.timesync_rtt_s: float | None = None            # TIMESYNC: round trip to the autopilot
         self.timesync_boot_minus_mono_ns: int | None = None  # its boot clock minus this host's monotonic one
-        self.gnss_h_acc_m = math.nan                        # GPS_RAW_INT: the receiver's stated accuracy (NaN: not said)
+        self.gnss_h_acc_m = math.nan                        # GPS_RAW_INT: the receiver's stated accuracy
         self.gnss_fix_type = mav.GPS_FIX_TYPE_NO_GPS
 
     @property

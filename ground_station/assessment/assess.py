@@ -431,7 +431,7 @@ def assess(run: Path, plan: Plan | None = None, progress=None, engine: InProcess
     unknown = [c for c in cids if c not in {k.id for k in plan.constellations}]
     if unknown:
         raise RunError(f"{run / 'captures' / 'cameras.json'}: constellation {unknown[0]} is not in the plan")
-    return (engine or InProcess()).map(assess_constellation, plan, cams,
+    return (engine or InProcess()).map(assess_constellation, (plan, cams),
                                        ((cid, constellation_images(plan, cams, cid)) for cid in cids), progress)
 
 
@@ -547,7 +547,7 @@ def assess_run(run: Path, plan: Plan | None = None, progress=None, engine: InPro
     walls = assess(run, plan, progress, engine)
     cloud, model, points = None, None, 0
     if walls:
-        cloud, model = build_model(run, plan, [w.cloud for w in walls], MODEL_VOXEL_M)
+        cloud, model = build_model(run, plan, [(w.segment, w.cloud) for w in walls], MODEL_VOXEL_M, engine)
         points = len(cloud)
         quality_figure(walls, run / "quality.png")
         model_figure(cloud, model, plan, run / "model.png")

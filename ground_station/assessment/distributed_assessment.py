@@ -5,6 +5,8 @@ a few constellations), or any cluster's scheduler (``mc-gs assess --scheduler
 tcp://HOST:8786``, with ``dask worker tcp://HOST:8786`` on each machine). Each task
 carries its constellation's image bytes, so that the workers need no shared disk;
 the results come back in the constellations' order and are the same as in one process.
+The scene model's buildings are tasks of the same engine, after them
+(:func:`model_quality.judge_buildings`).
 
 Dask distributed rather than Ray: pure Python wheels of a few megabytes on top of the
 NumPy stack already here, a scheduler that any machine with the package runs
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import uuid
 from collections import deque
 from typing import Callable, Iterable
 
@@ -28,10 +31,11 @@ IN_FLIGHT_PER_WORKER = 3        # tasks submitted ahead of the results, per work
 class InProcess:
     """Every task here, in order."""
 
-    def map(self, fn: Callable, plan, cams, items: Iterable[tuple[int, dict]], progress=None) -> list:
+    def map(self, fn: Callable, shared: tuple, items: Iterable[tuple[int, object]], progress=None) -> list:
+        """``fn(*shared, key, data)`` for each (key, data) of ``items``, in their order."""
         out = []
-        for cid, data in items:
-            out.append(fn(plan, cams, cid, data))
+        for key, data in items:
+            out.append(fn(*shared, key, data))
             if progress:
                 progress(out[-1])
         return out
@@ -68,12 +72,12 @@ class DaskCluster(InProcess):
                            f"{timeout_s:g} s ({exc})") from None
         self.workers = len(self.client.scheduler_info().get("workers", {})) or workers or 1
 
-    def map(self, fn: Callable, plan, cams, items: Iterable[tuple[int, dict]], progress=None) -> list:
-        plan_f, cams_f = self.client.scatter(plan, broadcast=True), self.client.scatter(cams, broadcast=True)
+    def map(self, fn: Callable, shared: tuple, items: Iterable[tuple[int, object]], progress=None) -> list:
+        sent = [self.client.scatter(x, broadcast=True) for x in shared]
         pending: deque = deque()
         out = []
-        for cid, data in items:
-            pending.append(self.client.submit(fn, plan_f, cams_f, cid, data, key=f"constellation-{cid}",
+        for key, data in items:
+            pending.append(self.client.submit(fn, *sent, key, data, key=f"{fn.__name__}-{key}-{uuid.uuid4().hex[:8]}",
                                               pure=False))
             while len(pending) >= IN_FLIGHT_PER_WORKER * self.workers:
                 out.append(self._next(pending, progress))

@@ -10,6 +10,11 @@
 ``absolute`` judges the model as written, in the mission frame; ``aligned`` after one
 rigid motion per building fitted to its true surface (robust point-to-plane ICP): the
 gap between the two is the georeferencing's, the rest the model's own shape.
+
+Each building is judged on its own (:func:`judge_building`: its points, its walls'
+samples, its alignment), so that a city's buildings can be tasks of the assessment's
+engine (:mod:`scene_model`), and the scores are their sums (:func:`combine`), the same
+wherever they ran.
 """
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ from scipy.spatial import cKDTree
 from protocol.plan import Plan
 
 from .point_cloud import voxel_thin
-from .true_surface import TrueSurface, visible_wall_samples
+from .true_surface import TrueSurface, WallRow, visible_wall_samples
 
 THRESHOLDS_M = (0.02, 0.05, 0.1, 0.2)
 PRECISION_VOXEL_M = 0.01
@@ -71,19 +76,24 @@ class ModelQuality:
         return {"absolute": self.absolute.to_doc(), "aligned": self.aligned.to_doc()}
 
 
-def score(points_ned: np.ndarray, distance_m: np.ndarray, samples_ned: np.ndarray) -> Score:
+def sample_gaps(points_ned: np.ndarray, samples_ned: np.ndarray) -> np.ndarray:
+    """Each sample's distance to the nearest of ``points_ned`` (inf beyond the largest
+    threshold)."""
+    if not len(points_ned) or not len(samples_ned):
+        return np.full(len(samples_ned), np.inf)
+    tree = cKDTree(points_ned, balanced_tree=False, compact_nodes=False)   # built and queried in half the time
+    return tree.query(samples_ned, distance_upper_bound=max(THRESHOLDS_M) * 1.01, workers=-1)[0]
+
+
+def score(distance_m: np.ndarray, gap_m: np.ndarray) -> Score:
     """Precision, recall and accuracy (module docstring) of thinned model points whose
-    distances to the true surface are ``distance_m``."""
+    distances to the true surface are ``distance_m``, the wall samples' distances to the
+    model being ``gap_m``."""
     d = distance_m
     precision = {t: float((d <= t).mean()) if len(d) else 0.0 for t in THRESHOLDS_M}
-    if len(points_ned) and len(samples_ned):
-        tree = cKDTree(points_ned, balanced_tree=False, compact_nodes=False)   # built and queried in half the time
-        gap, _ = tree.query(samples_ned, distance_upper_bound=max(THRESHOLDS_M) * 1.01, workers=-1)
-    else:
-        gap = np.full(len(samples_ned), np.inf)
-    recall = {t: float((gap <= t).mean()) if len(gap) else 0.0 for t in THRESHOLDS_M}
+    recall = {t: float((gap_m <= t).mean()) if len(gap_m) else 0.0 for t in THRESHOLDS_M}
     med, p95 = (float(np.median(d)), float(np.percentile(d, 95))) if len(d) else (np.nan, np.nan)
-    return Score(len(points_ned), med, p95, precision, recall)
+    return Score(len(d), med, p95, precision, recall)
 
 
 def _small_motion(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -122,19 +132,66 @@ def align_rigid(points_ned: np.ndarray, truth: TrueSurface) -> tuple[np.ndarray,
     return R, t + centre - R @ centre
 
 
-def judge_model(points_ned: np.ndarray, plan: Plan) -> ModelQuality:
-    """The model's absolute and aligned scores against the plan's true surface."""
+@dataclass(frozen=True)
+class BuildingJudgement:
+    """One building's part of the judging: its thinned points, their distances as
+    written and after its alignment, that alignment, and its wall samples' distances to
+    its points (as written and aligned)."""
+    building: int
+    points_ned_m: np.ndarray
+    error_m: np.ndarray
+    aligned_error_m: np.ndarray
+    motion: tuple[np.ndarray, np.ndarray]
+    gap_m: np.ndarray
+    aligned_gap_m: np.ndarray
+
+
+def judge_building(plan: Plan, building: int, points_ned: np.ndarray, segments: tuple[int, ...]) -> BuildingJudgement:
+    """The judging of one building's model points against the true surface, its recall
+    over the rows of ``segments`` (its walls)."""
     truth = TrueSurface(plan)
-    samples, _ = visible_wall_samples(plan, RECALL_SPACING_M)
+    samples, _ = visible_wall_samples(plan, RECALL_SPACING_M, set(segments))
     pts = points_ned[voxel_thin(points_ned, PRECISION_VOXEL_M)]
-    near = truth.nearest(pts, closest=False)
-    aligned = pts.copy()
-    motions = []
-    for b in range(truth.buildings):
-        mine = near.building == b
-        R, t = align_rigid(pts[mine], truth) if mine.sum() >= 10 else (np.eye(3), np.zeros(3))
-        aligned[mine] = pts[mine] @ R.T + t
-        motions.append((R, t))
+    error = truth.nearest(pts, closest=False).distance_m
+    R, t = align_rigid(pts, truth) if len(pts) >= 10 else (np.eye(3), np.zeros(3))
+    aligned = pts @ R.T + t
     aligned_error = truth.nearest(aligned, closest=False).distance_m
-    return ModelQuality(score(pts, near.distance_m, samples), score(aligned, aligned_error, samples), pts,
-                        near.distance_m, aligned_error, near.building, tuple(motions))
+    return BuildingJudgement(building, pts, error, aligned_error, (R, t), sample_gaps(pts, samples),
+                             sample_gaps(aligned, samples))
+
+
+def combine(parts: list[BuildingJudgement], buildings: int) -> ModelQuality:
+    """The model's scores from its buildings' judgings (any order)."""
+    parts = sorted(parts, key=lambda j: j.building)
+    join = lambda name: np.concatenate([getattr(j, name) for j in parts]) if parts else np.zeros(0)
+    error, aligned_error = join("error_m"), join("aligned_error_m")
+    points = np.concatenate([j.points_ned_m for j in parts]) if parts else np.zeros((0, 3))
+    owner = np.concatenate([np.full(len(j.error_m), j.building) for j in parts]) if parts else np.zeros(0, int)
+    motions = {j.building: j.motion for j in parts}
+    return ModelQuality(score(error, join("gap_m")), score(aligned_error, join("aligned_gap_m")), points, error,
+                        aligned_error, owner, tuple(motions.get(b, (np.eye(3), np.zeros(3))) for b in range(buildings)))
+
+
+def segment_buildings(plan: Plan, truth: TrueSurface | None = None) -> dict[int, int]:
+    """Each visible wall row's building (of the true surface's): the nearest to a point
+    just off the row's middle."""
+    truth = truth or TrueSurface(plan)
+    if not plan.segments:
+        return {}
+    probes = []
+    for seg in plan.segments:
+        w = WallRow.of(seg, plan)
+        mid = w.a + 0.5 * w.length_m * w.dir + 0.05 * w.normal
+        probes.append([*mid, -0.5 * (w.bottom_m + w.top_m)])
+    owner = truth.nearest(np.array(probes), closest=False).building
+    return {seg.id: int(b) for seg, b in zip(plan.segments, owner)}
+
+
+def judge_model(points_ned: np.ndarray, plan: Plan) -> ModelQuality:
+    """The model's absolute and aligned scores against the plan's true surface, each
+    point judged with the building nearest it."""
+    truth = TrueSurface(plan)
+    owner = truth.nearest(points_ned, closest=False).building if len(points_ned) else np.zeros(0, int)
+    walls = segment_buildings(plan, truth)
+    return combine([judge_building(plan, b, points_ned[owner == b], tuple(s for s, o in walls.items() if o == b))
+                    for b in range(truth.buildings)], truth.buildings)

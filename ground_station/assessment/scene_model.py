@@ -2,10 +2,12 @@
 believed them, fused into one georeferenced cloud, written and judged.
 
 Each constellation's pairs give their wall's points (``assess.wall_cloud``: dense
-stereo with the refined relative orientation, cropped to the row, outliers dropped);
-here they are joined and thinned once more where neighbouring rows and walls overlap.
-``model/scene.ply`` is east, north, up from the plan's origin; ``model/scene.json``
-says so.
+stereo with the refined relative orientation, cropped to the row, outliers dropped).
+Here each building's walls are joined and thinned once more where its rows and walls
+overlap, and judged (``model_quality.judge_building``): one task per building of the
+assessment's engine, after the walls' (a city's buildings spread over the cluster as
+its constellations do). ``model/scene.ply`` is every building's, east, north, up from
+the plan's origin; ``model/scene.json`` says so.
 """
 from __future__ import annotations
 
@@ -14,8 +16,10 @@ from pathlib import Path
 
 from protocol.plan import Plan
 
-from .model_quality import ModelQuality, judge_model
+from .distributed_assessment import InProcess
+from .model_quality import BuildingJudgement, ModelQuality, combine, judge_building, segment_buildings
 from .point_cloud import Cloud, voxel_thin, write_ply
+from .true_surface import TrueSurface
 
 MODEL_DIR = "model"
 
@@ -40,8 +44,27 @@ def write_model(run: Path, plan: Plan, cloud: Cloud) -> Path:
     return out / "scene.ply"
 
 
-def build_model(run: Path, plan: Plan, clouds: list[Cloud], voxel_m: float) -> tuple[Cloud, ModelQuality]:
-    """Fuse, write and judge the scene model of a run folder."""
+def model_building(plan: Plan, voxel_m: float, building: int,
+                   walls: tuple[tuple[int, ...], list[Cloud]]) -> tuple[Cloud, BuildingJudgement]:
+    """One building's part of the model, fused, and its judging (an engine's task)."""
+    segments, clouds = walls
     cloud = fuse(clouds, voxel_m)
+    return cloud, judge_building(plan, building, cloud.ned_m, segments)
+
+
+def build_model(run: Path, plan: Plan, walls: list[tuple[int, Cloud]], voxel_m: float,
+                engine: InProcess | None = None) -> tuple[Cloud, ModelQuality]:
+    """Fuse, write and judge the scene model of a run folder from its walls' clouds
+    (segment id, cloud), each building one task of ``engine`` (None: here)."""
+    truth = TrueSurface(plan)
+    owner = segment_buildings(plan, truth)
+    items = []
+    for b in range(truth.buildings):
+        segments = tuple(s for s, o in owner.items() if o == b)
+        clouds = [c for s, c in walls if owner.get(s) == b]
+        if clouds:
+            items.append((b, (segments, clouds)))
+    parts = (engine or InProcess()).map(model_building, (plan, voxel_m), items)
+    cloud = Cloud.join([c for c, _ in parts])
     write_model(run, plan, cloud)
-    return cloud, judge_model(cloud.ned_m, plan)
+    return cloud, combine([j for _, j in parts], truth.buildings)

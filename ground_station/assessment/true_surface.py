@@ -162,11 +162,15 @@ class TrueSurface:
         return a + np.flatnonzero((east >= lo[1]) & (east <= hi[1]))
 
 
-def visible_wall_samples(plan: Plan, spacing_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+def visible_wall_samples(plan: Plan, spacing_m: float = 0.05,
+                         segments: set[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Samples every ``spacing_m`` over the plan's visible walls, ground to roof (its
-    segments, each row of a wall once): (N, 3) NED, and each sample's segment id."""
+    segments, or those of ``segments``; each row of a wall once): (N, 3) NED, and each
+    sample's segment id."""
     pts, seg_ids = [], []
     for seg in plan.segments:
+        if segments is not None and seg.id not in segments:
+            continue
         s = WallRow.of(seg, plan).samples(spacing_m)
         pts.append(s)
         seg_ids.append(np.full(len(s), seg.id))
