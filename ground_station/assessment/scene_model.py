@@ -58,12 +58,8 @@ def build_model(run: Path, plan: Plan, walls: list[tuple[int, Cloud]], voxel_m: 
     (segment id, cloud), each building one task of ``engine`` (None: here)."""
     truth = TrueSurface(plan)
     owner = segment_buildings(plan, truth)
-    items = []
-    for b in range(truth.buildings):
-        segments = tuple(s for s, o in owner.items() if o == b)
-        clouds = [c for s, c in walls if owner.get(s) == b]
-        if clouds:
-            items.append((b, (segments, clouds)))
+    items = [(b, (tuple(s for s, o in owner.items() if o == b), [c for s, c in walls if owner.get(s) == b]))
+             for b in range(truth.buildings)]              # every building: one not captured counts in the recall
     parts = (engine or InProcess()).map(model_building, (plan, voxel_m), items)
     cloud = Cloud.join([c for c, _ in parts])
     write_model(run, plan, cloud)
