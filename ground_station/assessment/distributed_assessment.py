@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import os
 import uuid
+import warnings
 from collections import deque
 from typing import Callable, Iterable
 
@@ -58,6 +59,7 @@ class DaskCluster(InProcess):
         from dask.distributed import Client, LocalCluster
         for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker"):
             logging.getLogger(name).setLevel(logging.ERROR)
+        warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
         self.cluster = None
         try:
             if address is None:
@@ -76,7 +78,7 @@ class DaskCluster(InProcess):
         sent = [self.client.scatter(x, broadcast=True) for x in shared]
         pending: deque = deque()
         out = []
-        for key, data in items:
+        for key, data in items:    # in the task graph: scattering each item first was slower (a round trip each)
             pending.append(self.client.submit(fn, *sent, key, data, key=f"{fn.__name__}-{key}-{uuid.uuid4().hex[:8]}",
                                               pure=False))
             while len(pending) >= IN_FLIGHT_PER_WORKER * self.workers:
