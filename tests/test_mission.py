@@ -238,6 +238,8 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     assert fused["on_relative_fraction"] > 0.9
     assert fused["holding"]["rms"] < 0.15
     assert 0.0 <= summary["relloc_error_m"]["age_median_s"] < 1.0     # fixes paired and taken as they come
+    stated = {float(r["gnss_h_acc_m"]) for r in rows(run / "navigation_uav1.csv")[20:]}
+    assert stated == {1.421}, "the receiver's accuracy as its autopilot states it (GPS_RAW_INT h_acc)"
 
 
 @pytest.mark.timeout(240)

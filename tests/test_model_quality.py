@@ -42,7 +42,7 @@ def test_a_building_not_captured_counts_in_the_models_recall(tmp_path):
     """The paper-like scene's two buildings, the walls of the first alone captured: the
     scene model's recall is that building's share of the walls, each building judged on
     its own (scene_model.build_model)."""
-    from ground_station.assessment.model_quality import segment_buildings
+    from ground_station.assessment.model_quality import segment_buildings, walls_of
     from ground_station.assessment.scene_model import build_model
     plan = make_plan(load_scene("scenes/paper.yaml"))
     pts, seg = _walls_model(plan, spacing_m=0.06)
@@ -51,7 +51,7 @@ def test_a_building_not_captured_counts_in_the_models_recall(tmp_path):
     walls = [(s, Cloud(pts[seg == s], np.zeros((seg == s).sum(), np.uint8), np.zeros((seg == s).sum(), np.int32)))
              for s in owner if owner[s] == 0]
     cloud, q = build_model(tmp_path, plan, walls, 0.04)
-    samples = lambda b: len(visible_wall_samples(plan, 0.05, {s for s, o in owner.items() if o == b})[0])
+    samples = lambda b: len(visible_wall_samples(plan, 0.05, set(walls_of(owner, b)))[0])
     assert q.absolute.recall[0.1] == pytest.approx(samples(0) / (samples(0) + samples(1)), abs=0.02)
     assert q.absolute.precision[0.1] > 0.99 and set(q.building.tolist()) == {0}
     assert len(read_ply_xyz(tmp_path / "model" / "scene.ply")) == len(cloud)

@@ -6,7 +6,7 @@ tcp://HOST:8786``, with ``dask worker tcp://HOST:8786`` on each machine). Each t
 carries its constellation's image bytes, so that the workers need no shared disk;
 the results come back in the constellations' order and are the same as in one process.
 The scene model's buildings are tasks of the same engine, after them
-(:func:`model_quality.judge_buildings`).
+(:func:`scene_model.build_model`).
 
 Dask distributed rather than Ray: pure Python wheels of a few megabytes on top of the
 NumPy stack already here, a scheduler that any machine with the package runs

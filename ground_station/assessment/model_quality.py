@@ -187,11 +187,16 @@ def segment_buildings(plan: Plan, truth: TrueSurface | None = None) -> dict[int,
     return {seg.id: int(b) for seg, b in zip(plan.segments, owner)}
 
 
+def walls_of(owner: dict[int, int], building: int) -> tuple[int, ...]:
+    """The wall rows (segment ids) of ``building``, by :func:`segment_buildings`."""
+    return tuple(s for s, b in owner.items() if b == building)
+
+
 def judge_model(points_ned: np.ndarray, plan: Plan) -> ModelQuality:
     """The model's absolute and aligned scores against the plan's true surface, each
     point judged with the building nearest it."""
     truth = TrueSurface(plan)
     owner = truth.nearest(points_ned, closest=False).building if len(points_ned) else np.zeros(0, int)
     walls = segment_buildings(plan, truth)
-    return combine([judge_building(plan, b, points_ned[owner == b], tuple(s for s, o in walls.items() if o == b))
+    return combine([judge_building(plan, b, points_ned[owner == b], walls_of(walls, b))
                     for b in range(truth.buildings)], truth.buildings)

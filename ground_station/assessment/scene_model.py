@@ -17,7 +17,7 @@ from pathlib import Path
 from protocol.plan import Plan
 
 from .distributed_assessment import InProcess
-from .model_quality import BuildingJudgement, ModelQuality, combine, judge_building, segment_buildings
+from .model_quality import BuildingJudgement, ModelQuality, combine, judge_building, segment_buildings, walls_of
 from .point_cloud import Cloud, voxel_thin, write_ply
 from .true_surface import TrueSurface
 
@@ -58,7 +58,7 @@ def build_model(run: Path, plan: Plan, walls: list[tuple[int, Cloud]], voxel_m: 
     (segment id, cloud), each building one task of ``engine`` (None: here)."""
     truth = TrueSurface(plan)
     owner = segment_buildings(plan, truth)
-    items = [(b, (tuple(s for s, o in owner.items() if o == b), [c for s, c in walls if owner.get(s) == b]))
+    items = [(b, (walls_of(owner, b), [c for s, c in walls if owner.get(s) == b]))
              for b in range(truth.buildings)]              # every building: one not captured counts in the recall
     parts = (engine or InProcess()).map(model_building, (plan, voxel_m), items)
     cloud = Cloud.join([c for c, _ in parts])
