@@ -75,7 +75,9 @@ class DaskCluster(InProcess):
         self.workers = len(self.client.scheduler_info().get("workers", {})) or workers or 1
 
     def map(self, fn: Callable, shared: tuple, items: Iterable[tuple[int, object]], progress=None) -> list:
-        sent = [self.client.scatter(x, broadcast=True) for x in shared]
+        # keys of their own, not of their content: a map after another of the same plan would
+        # share its key, which the scheduler forgets when the first map's futures go
+        sent = [self.client.scatter(x, broadcast=True, hash=False) for x in shared]
         pending: deque = deque()
         out = []
         for key, data in items:    # in the task graph: scattering each item first was slower (a round trip each)
