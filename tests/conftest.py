@@ -82,6 +82,20 @@ def wait_for(predicate, timeout_s: float, step_s: float = 0.05) -> bool:
     return predicate()
 
 
+def read_until(proc: subprocess.Popen, text: str, timeout_s: float) -> str:
+    """What ``proc`` wrote to its stdout until a line holding ``text`` (or the timeout,
+    or its end)."""
+    import select
+    out, t_end = b"", time.monotonic() + timeout_s
+    while text.encode() not in out and time.monotonic() < t_end:
+        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, t_end - time.monotonic()))
+        chunk = os.read(proc.stdout.fileno(), 4096) if ready else b""
+        if ready and not chunk:
+            break
+        out += chunk
+    return out.decode(errors="replace")
+
+
 @pytest.fixture
 def popen():
     """Start a process in its own group; every one is killed at teardown."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DATA, exe, wait_for
+from conftest import DATA, exe, read_until, wait_for
 
 from protocol import codec
 from protocol.keys import Keys
@@ -54,7 +54,8 @@ def test_processes_talk_die_and_stop(stack, bus):
 def test_commands_stop_on_sigterm_while_waiting_for_the_router(popen, tmp_path):
     p = popen([exe("mc-agent"), "--id", "1", "--role", "leader", "--connect", "tcp/127.0.0.1:9",
                "--port-offset", "2900"])
-    time.sleep(1.5)
+    said = read_until(p, "waiting for the zenoh router", 20.0)      # past its imports, in the wait
+    assert "waiting for the zenoh router" in said, said
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
     code = p.wait(3.5)

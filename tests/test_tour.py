@@ -57,18 +57,22 @@ def test_another_start_changes_only_the_start_row_of_the_leg_times():
 
 
 def test_the_tour_from_poses_alone_is_as_good_as_on_the_full_matrix_and_above_its_bound():
+    from ground_station.planning import tour_search
     rng = np.random.default_rng(3)
     lead = rng.uniform(0, 800, (400, 2))
     poses = np.stack([lead, lead + rng.uniform(-10, 10, (400, 2))], 1)
     start = np.array([[0.0, 0.0], [0.0, 10.0]])
-    # budgets of wall time: 1 s each, so that a loaded machine (two lockstep missions
-    # beside) still leaves the search more than its first round (at 0.1 s: 1.01-1.03)
-    sparse = tour.solve_poses(start, poses, time_budget_s=1.0)
-    dense = tour.solve(tour.leg_costs(start, poses), "heuristic", time_budget_s=1.0)
-    assert sorted(sparse.order) == list(range(400))
-    assert sparse.cost == pytest.approx(tour.route_length(start, poses, sparse.order))
-    assert sparse.cost <= dense.cost * 1.03
-    assert dense.lower_bound * 0.8 <= sparse.lower_bound <= min(sparse.cost, dense.cost)
+    matrix = tour.leg_costs(start, poses)
+    pts = np.concatenate([start[None], poses])
+    # the same search on either costs, 100 kicks each: the same work on a loaded machine
+    sparse_costs, dense_costs = tour_search.EdgeCosts.of_poses(pts), tour_search.EdgeCosts.of_matrix(matrix)
+    _, sparse_cost = tour_search.search(sparse_costs, tour_search.nearest_neighbour(sparse_costs, pts), 60.0, kicks=100)
+    _, dense_cost = tour_search.search(dense_costs, tour_search.nearest_neighbour(dense_costs), 60.0, kicks=100)
+    assert sparse_cost <= dense_cost * 1.03
+    planned = tour.solve_poses(start, poses, time_budget_s=0.3)
+    assert sorted(planned.order) == list(range(400))
+    assert planned.cost == pytest.approx(tour.route_length(start, poses, planned.order))
+    assert tour.lower_bound(matrix) * 0.8 <= planned.lower_bound <= min(planned.cost, dense_cost)
 
 
 def test_the_local_search_keeps_its_cost_and_polishes_a_subset():

@@ -52,15 +52,14 @@ class EdgeCosts:
     @classmethod
     def of_poses(cls, pts: np.ndarray, k: int = NEIGHBOURS) -> "EdgeCosts":
         """``pts`` (n+1, k, 2): each node's UAV positions; a leg costs its longest UAV leg."""
-        m, views = pts.shape[0], pts.shape[1]
+        m = pts.shape[0]
         flat = pts.reshape(m, -1)
         k = min(k, m - 1)
         _, near = cKDTree(flat).query(flat, k + 1)
-        xy = flat.tolist()
+        xy = np.asarray(pts, float).tolist()                     # [node][view][north, east]
 
         def cost(a: int, b: int) -> float:
-            pa, pb = xy[a], xy[b]
-            return max(math.hypot(pa[2 * v] - pb[2 * v], pa[2 * v + 1] - pb[2 * v + 1]) for v in range(views))
+            return max(map(math.dist, xy[a], xy[b]))
         near = np.atleast_2d(near)
         return cls(m, cost, [[int(j) for j in row if j != i][:k] for i, row in enumerate(near.tolist())])
 
@@ -211,14 +210,18 @@ def nearest_neighbour(costs: EdgeCosts, pts: np.ndarray | None = None) -> np.nda
     return np.array(order, int)
 
 
-def search(costs: EdgeCosts, first: np.ndarray, time_budget_s: float, seed: int = 0) -> tuple[np.ndarray, float]:
-    """Local search from ``first``, then kicks while the time budget lasts."""
+def search(costs: EdgeCosts, first: np.ndarray, time_budget_s: float, seed: int = 0,
+           kicks: int | None = None) -> tuple[np.ndarray, float]:
+    """Local search from ``first``, then kicks while the time budget lasts (and at most
+    ``kicks`` of them: the same result on any machine, within the budget)."""
     rng = np.random.default_rng(seed)
     t_end = time.perf_counter() + time_budget_s
     p = OpenPath(first, costs)
     improve(p, deque(range(1, len(p.path))))
     n = len(p.path)
-    while n > 8 and time.perf_counter() < t_end:
+    kicked = 0
+    while n > 8 and time.perf_counter() < t_end and (kicks is None or kicked < kicks):
+        kicked += 1
         saved, saved_pos, saved_cost = p.path.copy(), p.pos.copy(), p.cost
         touched = _double_bridge(p, rng)
         improve(p, deque(touched), t_end)
