@@ -140,6 +140,16 @@ def _full_resolution(points_px: np.ndarray) -> np.ndarray:
     return 2.0 * points_px + 0.5
 
 
+def _halved(shot: tuple[np.ndarray, CaptureImage]) -> tuple[np.ndarray, CaptureImage]:
+    """An image at half its resolution (with :func:`_halved_camera`)."""
+    return cv2.pyrDown(shot[0]), shot[1]
+
+
+def _halved_camera(K: np.ndarray) -> np.ndarray:
+    """The camera matrix of :func:`_halved` images (the inverse of :func:`_full_resolution`)."""
+    return np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ K
+
+
 def _matches(img_l: np.ndarray, img_r: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """SIFT matches of the pair that agree with one essential matrix (RANSAC, 1 px)."""
     sift = cv2.SIFT_create(nfeatures=REFINE_FEATURES)
@@ -406,7 +416,8 @@ def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, by
     images = {u: (decode_image(shots[u].file, data[u], (cams.height_px, cams.width_px)), shots[u])
               for u in team.uavs}
     lead = images[team.uavs[0]]
-    plain = [pair_points(lead, images[u], cams.K, wall, cloud=False) for u in team.uavs[1:]]
+    plain = [pair_points(_halved(lead), _halved(images[u]), _halved_camera(cams.K), wall, cloud=False)
+             for u in team.uavs[1:]]                # as believed: a measure of the poses' error, at a quarter of the work
     refined = [pair_points(lead, images[u], cams.K, wall, refine=True) for u in team.uavs[1:]]
     failed = [u for u, r in zip(team.uavs[1:], refined) if r is None]
     reason = "" if not failed else (f"too few image matches agree for the relative orientation of UAV "

@@ -76,13 +76,17 @@ class ModelQuality:
         return {"absolute": self.absolute.to_doc(), "aligned": self.aligned.to_doc()}
 
 
-def sample_gaps(points_ned: np.ndarray, samples_ned: np.ndarray) -> np.ndarray:
+def sample_gaps(points_ned: np.ndarray, samples_ned: np.ndarray,
+                motion: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Each sample's distance to the nearest of ``points_ned`` (inf beyond the largest
-    threshold)."""
+    threshold), and to the nearest of them moved by ``motion`` (R, t: R x + t), for which
+    the samples are moved back instead (one tree)."""
     if not len(points_ned) or not len(samples_ned):
-        return np.full(len(samples_ned), np.inf)
+        return np.full(len(samples_ned), np.inf), np.full(len(samples_ned), np.inf)
     tree = cKDTree(points_ned, balanced_tree=False, compact_nodes=False)   # built and queried in half the time
-    return tree.query(samples_ned, distance_upper_bound=max(THRESHOLDS_M) * 1.01, workers=-1)[0]
+    gaps = lambda q: tree.query(q, distance_upper_bound=max(THRESHOLDS_M) * 1.01, workers=-1)[0]
+    R, t = motion
+    return gaps(samples_ned), gaps((samples_ned - t) @ R)
 
 
 def score(distance_m: np.ndarray, gap_m: np.ndarray) -> Score:
@@ -156,8 +160,7 @@ def judge_building(plan: Plan, building: int, points_ned: np.ndarray, segments: 
     R, t = align_rigid(pts, truth) if len(pts) >= 10 else (np.eye(3), np.zeros(3))
     aligned = pts @ R.T + t
     aligned_error = truth.nearest(aligned, closest=False).distance_m
-    return BuildingJudgement(building, pts, error, aligned_error, (R, t), sample_gaps(pts, samples),
-                             sample_gaps(aligned, samples))
+    return BuildingJudgement(building, pts, error, aligned_error, (R, t), *sample_gaps(pts, samples, (R, t)))
 
 
 def combine(parts: list[BuildingJudgement], buildings: int) -> ModelQuality:

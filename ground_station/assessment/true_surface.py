@@ -130,28 +130,45 @@ class TrueSurface:
         for b in range(self.buildings):                         # walls: a building's edges, its near points only
             rows = self._in_box(p, b)
             q, zq = p[rows, :2], -p[rows, 2]
-            lw = wall_best[rows]
-            lc, ln = (closest[rows], normal[rows]) if want_closest else (None, None)
-            for i in self.edges_of[b]:
-                a, ab = self.a[i], self.b[i] - self.a[i]
-                t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
-                c = a + t[:, None] * ab
-                zc = np.clip(zq, 0.0, self.edge_height_m[i])
-                d = np.sqrt(((q - c) ** 2).sum(axis=1) + (zq - zc) ** 2)
-                if want_closest:
-                    better = d < np.minimum(best[rows], lw)
-                    lc[better] = np.column_stack([c[better], -zc[better]])
-                    unit = ab / np.linalg.norm(ab)
-                    ln[better] = [unit[1], -unit[0], 0.0]
-                lw = np.minimum(lw, d)
+            if want_closest:
+                lw, closest[rows], normal[rows] = self._closest_wall(q, zq, b, best[rows],
+                                                                     wall_best[rows], closest[rows], normal[rows])
+            else:
+                lw = np.minimum(wall_best[rows], self._wall_distance(q, zq, b))
             nearer = lw < wall_best[rows]
             best[rows] = np.minimum(best[rows], lw)
             wall_best[rows] = lw
-            if want_closest:
-                closest[rows], normal[rows] = lc, ln
             near_owner[rows[nearer]] = b
         owner = np.where(owner < 0, near_owner, owner)
         return best, closest, normal, owner
+
+    def _wall_distance(self, q: np.ndarray, zq: np.ndarray, building: int) -> np.ndarray:
+        """Each point's (north, east ``q``, height ``zq``) distance to the building's walls."""
+        h2 = np.full(len(q), np.inf)
+        for i in self.edges_of[building]:
+            a, ab = self.a[i], self.b[i] - self.a[i]
+            rel = q - a
+            t = np.clip((rel @ ab) / (ab @ ab), 0.0, 1.0)
+            dn, de = rel[:, 0] - t * ab[0], rel[:, 1] - t * ab[1]
+            h2 = np.minimum(h2, dn * dn + de * de)
+        dz = zq - np.clip(zq, 0.0, self.heights_m[building])      # its walls share its height
+        return np.sqrt(h2 + dz * dz)
+
+    def _closest_wall(self, q, zq, building, best, lw, lc, ln):
+        """As :meth:`_wall_distance` from ``lw``, and where a wall is nearer than ``best``,
+        its closest point and normal in ``lc`` and ``ln``."""
+        for i in self.edges_of[building]:
+            a, ab = self.a[i], self.b[i] - self.a[i]
+            t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
+            c = a + t[:, None] * ab
+            zc = np.clip(zq, 0.0, self.edge_height_m[i])
+            d = np.sqrt(((q - c) ** 2).sum(axis=1) + (zq - zc) ** 2)
+            better = d < np.minimum(best, lw)
+            lc[better] = np.column_stack([c[better], -zc[better]])
+            unit = ab / np.linalg.norm(ab)
+            ln[better] = [unit[1], -unit[0], 0.0]
+            lw = np.minimum(lw, d)
+        return lw, lc, ln
 
     def _in_box(self, p: np.ndarray, building: int) -> np.ndarray:
         """The indices of the points (sorted by north) within CULL_M of the building's
