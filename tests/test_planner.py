@@ -109,12 +109,16 @@ def test_a_scene_with_too_many_walls_is_refused_before_any_work(monkeypatch):
 def test_walls_solved_by_several_processes_and_legs_checked_so_give_the_same_plan(monkeypatch):
     import ground_station.planning.constellation as constellation
     import ground_station.planning.leg_check as leg_check
+    import ground_station.planning.tour_search as tour_search
+    searched = tour_search.search                 # the tour by its kicks, not by seconds: the same on a loaded machine
+    monkeypatch.setattr(tour_search, "search", lambda *a, **k: searched(*a, **k, kicks=20))
     scene = load_scene("scenes/city_block.yaml")
-    serial = make_plan(scene)
+    serial = make_plan(scene, time_budget_s=120.0)
     monkeypatch.setattr(constellation, "PARALLEL_FROM", 1)
     monkeypatch.setattr(leg_check, "PARALLEL_FROM", 1)
     steps = []
-    parallel = make_plan(scene, progress=lambda step, done, total: steps.append((step, done, total)))
+    parallel = make_plan(scene, time_budget_s=120.0,
+                         progress=lambda step, done, total: steps.append((step, done, total)))
     assert parallel.constellations == serial.constellations and parallel.legs == serial.legs
     assert parallel.teams == serial.teams
     assert {s for s, _, _ in steps} >= {"walls", "tour", "leg checks"}
