@@ -25,19 +25,20 @@ TIERS = ("unit", "process", "mission", "network")
 
 def pytest_collection_modifyitems(config, items):
     """Every test belongs to exactly one tier (pyproject.toml: markers). Under
-    ``pytest -n 2 --dist loadgroup`` (make test) the network tier is one group, the
-    largest, so one worker starts with it and runs it in order while the other takes
-    the rest one test at a time; it joins them when the network tier is done. Its
-    missions fly in real time across emulated links and mostly wait; two lockstep
-    missions beside it would starve its real-time vision (the lossy link's relative
-    error went from 0.07-0.09 m rms alone to 0.15 m), one does not."""
+    ``pytest -n 2 --dist loadgroup`` (make test) the mission tier is one group and the
+    network tier another, so each worker starts with one and runs it in order, and both
+    take the rest one test at a time. At most one lockstep mission flies at a time: two
+    side by side starve each other's vision and control on two cores (a fly-through's
+    team 0.10 m/s apart at a pass, its bound 0.1), and two beside the network tier's
+    real-time missions starve theirs (the lossy link's relative error went from
+    0.07-0.09 m rms alone to 0.15 m); one does not."""
     for item in items:
         tiers = [t for t in TIERS if item.get_closest_marker(t)]
         if len(tiers) != 1:
             raise pytest.UsageError(f"{item.nodeid}: needs exactly one tier marker of {', '.join(TIERS)}, "
                                     f"has {tiers or 'none'}")
-        if tiers[0] == "network":
-            item.add_marker(pytest.mark.xdist_group("real-time"))
+        if tiers[0] in ("network", "mission"):
+            item.add_marker(pytest.mark.xdist_group(tiers[0]))
 
 
 def exe(name: str) -> str:
