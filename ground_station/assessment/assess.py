@@ -416,8 +416,8 @@ def assess_constellation(plan: Plan, cams: Cameras, cid: int, data: dict[int, by
     images = {u: (decode_image(shots[u].file, data[u], (cams.height_px, cams.width_px)), shots[u])
               for u in team.uavs}
     lead = images[team.uavs[0]]
-    plain = [pair_points(_halved(lead), _halved(images[u]), _halved_camera(cams.K), wall, cloud=False)
-             for u in team.uavs[1:]]                # as believed: a measure of the poses' error, a quarter of the work
+    half_lead, half_K = _halved(lead), _halved_camera(cams.K)   # as believed: the poses' error, a quarter of the work
+    plain = [pair_points(half_lead, _halved(images[u]), half_K, wall, cloud=False) for u in team.uavs[1:]]
     refined = [pair_points(lead, images[u], cams.K, wall, refine=True) for u in team.uavs[1:]]
     failed = [u for u, r in zip(team.uavs[1:], refined) if r is None]
     reason = "" if not failed else (f"too few image matches agree for the relative orientation of UAV "

@@ -146,21 +146,24 @@ class TrueSurface:
         """Each point's (north, east ``q``, height ``zq``) distance to the building's walls."""
         h2 = np.full(len(q), np.inf)
         for i in self.edges_of[building]:
-            a, ab = self.a[i], self.b[i] - self.a[i]
-            rel = q - a
-            t = np.clip((rel @ ab) / (ab @ ab), 0.0, 1.0)
+            rel, ab, t = self._along_edge(q, i)
             dn, de = rel[:, 0] - t * ab[0], rel[:, 1] - t * ab[1]
             h2 = np.minimum(h2, dn * dn + de * de)
         dz = zq - np.clip(zq, 0.0, self.heights_m[building])      # its walls share its height
         return np.sqrt(h2 + dz * dz)
 
+    def _along_edge(self, q: np.ndarray, edge: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The points (north, east) from the edge's start, the edge, and where along it
+        (0..1) each point's foot falls."""
+        rel, ab = q - self.a[edge], self.b[edge] - self.a[edge]
+        return rel, ab, np.clip((rel @ ab) / (ab @ ab), 0.0, 1.0)
+
     def _closest_wall(self, q, zq, building, best, lw, lc, ln):
         """As :meth:`_wall_distance` from ``lw``, and where a wall is nearer than ``best``,
         its closest point and normal in ``lc`` and ``ln``."""
         for i in self.edges_of[building]:
-            a, ab = self.a[i], self.b[i] - self.a[i]
-            t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
-            c = a + t[:, None] * ab
+            _, ab, t = self._along_edge(q, i)
+            c = self.a[i] + t[:, None] * ab
             zc = np.clip(zq, 0.0, self.edge_height_m[i])
             d = np.sqrt(((q - c) ** 2).sum(axis=1) + (zq - zc) ** 2)
             better = d < np.minimum(best, lw)
