@@ -164,9 +164,10 @@ class ProcessContext:
                             user=b.user, password=read_password(b.password_file) if b.password_file else "",
                             tls_ca_file=b.tls_ca_file, tls_cert_file=b.tls_cert_file, tls_key_file=b.tls_key_file)
 
-    def open_bus(self, wait_s: float | None = None) -> Bus | None:
+    def open_bus(self, wait_s: float | None = None, announce: bool = True) -> Bus | None:
         """Open the bus, waiting for the router (at most ``wait_s``, then LinkError);
-        None if asked to stop meanwhile."""
+        None if asked to stop meanwhile. ``announce``: declare the process's liveliness
+        token at once (else the process calls ``announce`` when it is ready)."""
         conf = zenoh_config(self.zenoh_options())
         result: list = []
         opener = threading.Thread(target=lambda: result.append(_open(conf, self.settings.bus.queue_size)),
@@ -185,8 +186,13 @@ class ProcessContext:
         if isinstance(result[0], Exception):
             raise result[0]
         bus = result[0]
-        bus.declare_token(self.keys.alive(self.kind, self.ident))
+        if announce:
+            self.announce(bus)
         return bus
+
+    def announce(self, bus: Bus) -> None:
+        """Declare this process's liveliness token, ``mc/<fleet>/alive/<kind>/<id>``."""
+        bus.declare_token(self.keys.alive(self.kind, self.ident))
 
     def wait(self, seconds: float) -> bool:
         """Sleep up to ``seconds``; True when the process is asked to stop."""

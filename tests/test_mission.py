@@ -235,7 +235,7 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     assert sum(int(f["valid"]) for f in fixes) >= 0.8 * len(fixes) > 100
     summary = json.loads((run / "summary.json").read_text())
     fused = summary["relloc_fused_error_m"]
-    assert fused["on_relative_fraction"] > 0.9
+    assert fused["on_relative_fraction"] > 0.95, "from the climb on: the mission starts once the visions are up"
     assert fused["holding"]["rms"] < 0.15
     assert 0.0 <= summary["relloc_error_m"]["age_median_s"] < 1.0     # fixes paired and taken as they come
     stated = {float(r["gnss_h_acc_m"]) for r in rows(run / "navigation_uav1.csv")[20:]}

@@ -127,9 +127,14 @@ def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
     bus.subscribe(keys.features(1), FeatureSet, features.append)
     bus.subscribe(keys.relative_fix(2), RelativeFixReport, fixes.append)
     bus.watch_liveliness(keys.root + "/alive/vision/*", lambda k, a: alive.__setitem__(Keys.alive_id(k)[1], a))
+    announced = []
+    bus.watch_liveliness(keys.root + "/alive/*/*", lambda k, a: a and announced.append(Keys.alive_id(k)))
     frames = Frames(bus, keys)
     assert wait_for(lambda: frames.send() and features and fixes, 40.0, step_s=0.2), \
         "the leader's features and the follower's fixes arrive"
+    for u in ("1", "2"):
+        assert announced.index(("vision", u)) < announced.index(("agent", u)), \
+            f"agent {u} announces itself (and takes a plan) once its vision is up: {announced}"
     assert fixes[-1].uav_id == 2 and fixes[-1].leader_id == 1 and fixes[-1].valid
     agents = {u: stack.procs[f"agent{u}"].pid for u in (1, 2)}
     vision = {u: _children(pid) for u, pid in agents.items()}

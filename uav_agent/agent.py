@@ -53,6 +53,7 @@ NAVIGATION_PERIOD_S = 0.1                  # between two rows (10 Hz, by time: a
 FRESH_OTHER_S = 1.0            # another team's UAV state counts for the separation this long
 RECENT_PREDICTIONS = 4         # a team mate's last predictions kept, for lockstep's choice of one
 AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIST): the plan's fence and this
+VISION_START_WAIT_S = 15.0     # an agent waits this long for its vision process before it announces itself
 ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
 VEHICLE_FACTS = ("SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
 IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LANDED_STATE_LANDING)
@@ -137,14 +138,37 @@ class Agent:
         self.bus = bus
         self.plan_desk = PlanDesk(self.id, self.role, self.peer_ids, k, bus.request, self._home_ne)
         self.pubs = wire(bus, k, self.id, self.role, self.peer_ids, self)
-        if not self.relloc:
+        if self.relloc:
+            leader = self.peer_ids[0] if self.role == Role.FOLLOWER else None
+            self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader)
+                           if self.vision_mode == "process" else start_vision(bus, k, self.id, self.role, leader))
+            if self.role == Role.FOLLOWER:
+                self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.out_dir, self.file_suffix)
+                self.position_source = PositionSource(self.localizer)
+        self._announce_when_ready(bus)
+
+    def _announce_when_ready(self, bus) -> None:
+        """Declare the agent's liveliness token, which uploads wait for: at once, or with
+        its vision in a process of its own once that process is up (at most
+        VISION_START_WAIT_S), so that a mission never starts before the fixes can come."""
+        if not isinstance(self.vision, VisionProcess):
+            self.ctx.announce(bus)
             return
-        leader = self.peer_ids[0] if self.role == Role.FOLLOWER else None
-        self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader) if self.vision_mode == "process"
-                       else start_vision(bus, k, self.id, self.role, leader))
-        if self.role == Role.FOLLOWER:
-            self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.out_dir, self.file_suffix)
-            self.position_source = PositionSource(self.localizer)
+        up = threading.Event()
+        unwatch = bus.watch_liveliness(self.ctx.keys.alive("vision", self.id), lambda _key, alive: alive and up.set())
+
+        def announce() -> None:
+            deadline = time.monotonic() + VISION_START_WAIT_S
+            while not up.wait(0.1):
+                if self.ctx.stop.is_set():
+                    return
+                if time.monotonic() > deadline:
+                    log.warning("vision process not up after %.0f s: announcing the agent without it",
+                                VISION_START_WAIT_S)
+                    break
+            unwatch()
+            self.ctx.announce(bus)
+        threading.Thread(target=announce, name="announce", daemon=True).start()
 
     def _home_ne(self, origin) -> np.ndarray | None:
         frame = self.frame

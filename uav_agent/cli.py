@@ -83,7 +83,7 @@ def serve(ctx: ProcessContext) -> int:
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
     agent = Agent(ctx, a.id, a.role, peers, url, relloc=a.relloc == "on", out_dir=a.out,
                   lockstep=a.lockstep, per_uav_files=a.per_uav_files, vision=a.vision)
-    bus = ctx.open_bus()
+    bus = ctx.open_bus(announce=False)          # the agent announces itself when ready (Agent.attach)
     if bus is None:
         return 0
     latency = hold_cpu_latency(a.cpu_latency_us) if a.cpu_latency_us is not None else None

@@ -53,10 +53,11 @@ def serve(ctx: ProcessContext) -> int:
     nice = 0 if a.lockstep else VISION_NICE
     run_below_others(nice, own_session=True)                # before the bus: its threads too
     threading.Thread(target=_watch_parent, args=(ctx, a.parent), name="parent", daemon=True).start()
-    bus = ctx.open_bus()
+    bus = ctx.open_bus(announce=False)
     if bus is None:
         return 0
     part = start_vision(bus, ctx.keys, a.id, Role(a.role), a.peer, nice)
+    ctx.announce(bus)                                       # its agent waits for this
     log.info("vision of UAV %d (%s) running", a.id, a.role)
     try:
         ctx.stop.wait()

@@ -48,14 +48,24 @@ def enu_vector(m, ned) -> object:
     return m.Vector3(x=float(ned[1]), y=float(ned[0]), z=float(-ned[2]))
 
 
-def enu_attitude(m, yaw_rad: float, pitch_rad: float = 0.0, roll_rad: float = 0.0):
-    """The attitude (NED yaw, pitch, roll) as an ENU quaternion of a body x forward, z up."""
+def enu_quaternions(yaw_rad, pitch_rad, roll_rad) -> np.ndarray:
+    """Attitudes (NED yaw, pitch, roll; arrays) as ENU quaternions (x, y, z, w per row)
+    of a body x forward, z up."""
     from scipy.spatial.transform import Rotation
-    ned_from_body = Rotation.from_euler("ZYX", [yaw_rad, pitch_rad, roll_rad])
+    ned_from_body = Rotation.from_euler("ZYX", np.column_stack([yaw_rad, pitch_rad, roll_rad]))
     enu_from_ned = Rotation.from_matrix([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
     flu_from_frd = Rotation.from_matrix([[1, 0, 0], [0, -1, 0], [0, 0, -1]])
-    x, y, z, w = (enu_from_ned * ned_from_body * flu_from_frd.inv()).as_quat()
-    return m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+    return (enu_from_ned * ned_from_body * flu_from_frd.inv()).as_quat()
+
+
+def quaternion(m, xyzw) -> object:
+    x, y, z, w = map(float, xyzw)
+    return m.Quaternion(x=x, y=y, z=z, w=w)
+
+
+def enu_attitude(m, yaw_rad: float, pitch_rad: float = 0.0, roll_rad: float = 0.0):
+    """One attitude (NED yaw, pitch, roll) as an ENU quaternion of a body x forward, z up."""
+    return quaternion(m, enu_quaternions([yaw_rad], [pitch_rad], [roll_rad])[0])
 
 
 def scene_update(m, plan: Plan, t_s: float):
@@ -141,16 +151,25 @@ def _truth(m, ch, context, truth: dict) -> None:
     for u in np.unique(truth.get("uav", np.zeros(0))).astype(int):
         rows = np.flatnonzero(truth["uav"] == u)
         channel = ch.FrameTransformChannel(f"/uav/{u}/truth", context=context)
-        last = -1e9
-        for r in rows:
+        rows = rows[_every(truth["t_s"][rows], 1.0 / TRUTH_HZ)]
+        quats = enu_quaternions(*np.radians([truth["yaw_deg"][rows], truth["pitch_deg"][rows],
+                                             truth["roll_deg"][rows]]))
+        for r, q in zip(rows, quats):
             t = float(truth["t_s"][r])
-            if t - last < 1.0 / TRUTH_HZ - 1e-6:
-                continue
-            last = t
             ned = (truth["north_m"][r], truth["east_m"][r], truth["down_m"][r])
-            q = enu_attitude(m, *np.radians([truth["yaw_deg"][r], truth["pitch_deg"][r], truth["roll_deg"][r]]))
             channel.log(m.FrameTransform(timestamp=timestamp(m, t), parent_frame_id=FRAME, child_frame_id=f"uav{u}",
-                                         translation=enu_vector(m, ned), rotation=q), log_time=nanoseconds(t))
+                                         translation=enu_vector(m, ned), rotation=quaternion(m, q)),
+                        log_time=nanoseconds(t))
+
+
+def _every(t_s: np.ndarray, period_s: float) -> list[int]:
+    """The indices of the times (ascending) kept when a sample is taken at most once per period."""
+    kept, last = [], -1e9
+    for i, t in enumerate(t_s):
+        if t - last >= period_s - 1e-6:
+            kept.append(i)
+            last = t
+    return kept
 
 
 def _believed(m, ch, context, tracks: dict, origin) -> None:
