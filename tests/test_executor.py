@@ -397,31 +397,56 @@ def test_a_team_with_the_right_of_way_goes_on_past_one_that_yields_and_holds_onl
     assert [e[0] for e in d.events] == ["separation_hold"] and "until it yields" in d.events[0][2]
 
 
-def test_a_planned_wait_for_another_team_is_stretched_while_that_team_is_late():
+def _waiting_for_team_0(wait_s: float):
+    """Team 1's leader whose first leg waits ``wait_s`` for team 0 to pass its second
+    constellation; a function of (time, team 0's leader's step and phase) that decides
+    one step."""
     from protocol.plan import Leg
     plan = make_plan(load_scene("scenes/two_teams.yaml"))
     first, theirs = plan.teams[1].order[0], plan.teams[0].order[1]
-    legs = tuple(leg for leg in plan.legs if leg.to != first) + (Leg(first, 10.0, 0.9, 5.0, wait_s=2.0,
+    legs = tuple(leg for leg in plan.legs if leg.to != first) + (Leg(first, 10.0, 0.9, 5.0, wait_s=wait_s,
                                                                      wait_for=(0, theirs)),)
     plan = replace(plan, legs=legs)
     ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
                                                                 plan.transition), uav_id=3)
     ex.phase, ex.ready_since, ex.takeoff_step = "transit", 0.0, -1
     start = np.array([*plan.teams[1].start[0], 0.0])
-
     cruise = plan.cruise_altitude_m(first)
 
-    def at(t, other_step):
-        lead = _state(1, 0.0, 0.0, "transit", step=other_step, t_s=t)
+    def at(t, other_step, other_phase="transit"):
+        lead = _state(1, 0.0, 0.0, other_phase, step=other_step, t_s=t)
         fol = replace(_state(4, start[0], start[1] + 10.0, "transit", t_s=t), down_m=-cruise)
         return ex.decide(Observation(t, np.array([start[0], 0, 0, start[1], 0, 0]), -cruise, 0.0, True, True, True,
                                      follower_states={4: fol}, others=(lead,)))
+    return ex, at
+
+
+def test_a_planned_wait_for_another_team_is_stretched_while_that_team_is_late():
+    ex, at = _waiting_for_team_0(2.0)
     at(10.0, 0)
     at(13.0, 1)                                                   # past the plan's 2 s: team 0 is still at it
     assert ex.leg is None and "waiting for team 0" in ex.hold_reason
     at(14.0, 2)                                                   # it has passed: the leg is planned
     at(14.1, 2)
     assert ex.leg is not None
+
+
+def test_a_planned_wait_for_another_team_ends_once_that_team_is_past_it():
+    """A wait planned against a clock that slipped (a sortie cut short, faults): the
+    team it waits for is past the constellation already, so the team goes at once
+    instead of hovering out the plan's minutes; heard on the ground between its sorties
+    with the constellation still ahead, the planned wait stands."""
+    ex, at = _waiting_for_team_0(200.0)
+    at(10.0, 1, "landed")
+    at(10.1, 1, "landed")
+    assert ex.leg is None, "team 0 not yet past it, on the ground: the plan's wait"
+    at(10.2, 2)
+    at(10.3, 2)
+    assert ex.leg is not None and ex.leg.t0_s < 11.0, "team 0 is past it: the leg at once"
+    ex, at = _waiting_for_team_0(200.0)
+    at(10.0, 5, "done")
+    at(10.1, 5, "done")
+    assert ex.leg is not None, "team 0 done"
 
 
 def _fly_ideally(ex, t0, t1, follower_acknowledges=True):

@@ -548,19 +548,24 @@ class MissionExecutor:
         self.hold_since = None
         self._drop_pass(ob, d)
 
-    def _other_team_late(self, ob: Observation, leg) -> bool:
-        """The team this leg's planned wait is for has not finished the constellation it
-        waits for yet, by its leader's fresh state (none heard: the planned wait alone)."""
+    def _other_team_progress(self, ob: Observation, leg) -> int | None:
+        """How far the team this leg's planned wait is for is past the constellation it
+        waits for, by its leader's fresh state: its steps beyond it (0: at it, negative:
+        on its way there; once done, its whole order); None if not heard or not on its
+        way there now (the planned wait alone)."""
         if leg.wait_for is None:
-            return False
+            return None
         team_id, cid = leg.wait_for
         team = next((t for t in self.plan.teams if t.id == team_id), None)
         lead = next((o for o in ob.others if team is not None and o.uav_id == team.uavs[0]), None)
         if lead is None or cid not in team.order:
-            return False
-        if lead.phase in (Phase.RETURNING, Phase.LANDING, Phase.LANDED, Phase.DONE, Phase.ABORTED):
-            return False
-        return lead.step <= team.order.index(cid)
+            return None
+        if lead.phase in (Phase.DONE, Phase.ABORTED):
+            return len(team.order)
+        progress = lead.step - team.order.index(cid)
+        if progress <= 0 and lead.phase in (Phase.RETURNING, Phase.LANDING, Phase.LANDED):
+            return None                                 # not on its way to it now
+        return progress
 
     def _team_id_of(self, uav_id: int) -> int:
         """Its team's id; a stranger's is this team's + 1: it yields, this team still holds for it."""
@@ -828,10 +833,13 @@ class MissionExecutor:
         if self.step_started_s is None:
             self.step_started_s, self.team_wait_since = ob.t_s, None
         leg = self.plan.leg_to(self.steps[self.step].id)
-        waited = ob.t_s - self.step_started_s - leg.wait_s     # the plan's wait keeps the teams apart
+        waited = ob.t_s - self.step_started_s - leg.wait_s     # the plan's wait keeps the teams apart ...
+        progress = self._other_team_progress(ob, leg)
+        if waited < 0 and progress is not None and progress > 0:
+            self.step_started_s, waited = ob.t_s - leg.wait_s, 0.0    # ... unless that team is past it already
         if waited < 0:
             return None
-        if self._other_team_late(ob, leg):                     # ... as long as the other team is late
+        if progress is not None and progress <= 0:             # ... and as long as that team is late
             self.team_wait_since = self.team_wait_since if self.team_wait_since is not None else ob.t_s
             if ob.t_s - self.team_wait_since < TEAM_WAIT_MAX_S:
                 self.step_started_s = ob.t_s - leg.wait_s
