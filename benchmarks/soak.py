@@ -66,6 +66,7 @@ class Station:
             record_path
         self.complete, self.home, self.now_s = {}, {}, 0.0
         self.idle: set[int] = set()          # agents of the plan without it (restarted on the ground)
+        self.had_plan: set[int] = set()      # agents heard with the plan: idle again means restarted
         self.open()
 
     def open(self) -> None:
@@ -95,8 +96,10 @@ class Station:
 
     def _status(self, s) -> None:
         self.now_s = max(self.now_s, s.t_s)
-        if s.phase == "idle" and s.uav_id in self.plan.uavs:
+        if s.phase == "idle" and s.uav_id in self.had_plan:
             self.idle.add(s.uav_id)
+        elif s.phase != "idle" and s.uav_id in self.plan.uavs:
+            self.had_plan.add(s.uav_id)
         self.record.add_status(s)
         self.crew.on_status(s)
 

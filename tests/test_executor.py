@@ -195,6 +195,23 @@ def test_pause_holds_where_it_was_and_resume_goes_back_to_the_leg():
     assert ex.phase != "paused" and ("resumed", -1, "") in d.events
 
 
+def test_an_agent_restarted_in_flight_goes_offboard_where_it_hovers_and_a_take_off_climbs_first():
+    """A follower's agent restarted mid-air finds its autopilot holding 1.1 m below the
+    take-off altitude (where its failsafe left it, in the wind): offboard at once. It
+    waited for PX4's take-off to reach that altitude, which a holding vehicle never does,
+    and hovered until its battery was empty (the soak). A real take-off still climbs first."""
+    def taking_off(down_m, vd_m_s, above_home_m):
+        ex = _executor()
+        ex.phase, ex.takeoff_step = "takeoff", 0
+        ob = lambda t: replace(_ob(t, True, True), down_m=down_m, offboard=False, vd_m_s=vd_m_s,
+                               above_home_m=above_home_m)
+        return [a for t in np.arange(0.0, 2.0, 0.05) for a in ex.decide(ob(t)).actions]
+    top = -(_executor().takeoff_altitude_m - 1.1)
+    assert "offboard" in taking_off(top, 0.0, -top), "hovering below the take-off altitude: offboard"
+    assert "offboard" not in taking_off(top, -2.5, -top), "climbing in PX4's take-off: not yet"
+    assert "offboard" not in taking_off(-0.8, 0.0, 0.8), "just off the ground: not yet"
+
+
 def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
     ex = _executor()
     ids = [c.id for c in ex.steps]

@@ -38,6 +38,7 @@ MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captur
 REORDER_S = 0.5                # a pass's order is sent again this often until every follower holds it
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
+AIRBORNE_ABOVE_HOME_M = 5.0    # in the air this high and not climbing: up already (a restarted agent), not taking off
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
 MAX_HEIGHT_BIAS_M = 3.0        # the most a follower corrects its height by its relative measurement
 ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
@@ -656,7 +657,9 @@ class MissionExecutor:
             d.events.append((EventKind.ABORTED, -1, "abort commanded: landing"))
 
     def _takeoff(self, ob: Observation, d: Decision) -> None:
-        """Arm, PX4's take-off to the take-off altitude, then offboard: in transit."""
+        """Arm, PX4's take-off to the take-off altitude, then offboard: in transit. A UAV
+        found hovering in the air (an agent restarted in flight, its autopilot holding
+        wherever the failsafe left it) goes offboard at once, at whatever height."""
         self.streaming_since = self.streaming_since if self.streaming_since is not None else ob.t_s
         _, yaw = self.pose(0)
         d.yaw_rad = ob.yaw_rad
@@ -664,7 +667,9 @@ class MissionExecutor:
             if self._once(ARM, ob.t_s, 1.0):
                 d.actions.append(ARM)
             return
-        if not ob.in_air or ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m:
+        below = ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m
+        up_already = ob.above_home_m > AIRBORNE_ABOVE_HOME_M and ob.vd_m_s > -0.3   # hovering: the MPC climbs
+        if not ob.in_air or (below and not up_already):
             if not ob.offboard and ob.above_home_m < 1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
             return

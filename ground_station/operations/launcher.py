@@ -90,7 +90,8 @@ class Stack:
         return ["--connect", self.endpoint, *self._options(fleet)]
 
     def start(self, name: str, program: str, args: list[str], prefix: list[str] = ()) -> subprocess.Popen:
-        logfile = open(self.out_dir / "logs" / f"{name}.log", "w")
+        restart = name in self.procs                   # a restarted process's log goes on after the old one's
+        logfile = open(self.out_dir / "logs" / f"{name}.log", "a" if restart else "w")
         proc = subprocess.Popen([*prefix, *_command(program), *args], stdout=logfile, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
         logfile.close()
