@@ -39,6 +39,7 @@ REORDER_S = 0.5                # a pass's order is sent again this often until e
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
 AIRBORNE_ABOVE_HOME_M = 5.0    # in the air this high and not climbing: up already (a restarted agent), not taking off
+CLIMBING_M_S = 0.3             # ... climbing: PX4's take-off rises faster than this
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
 MAX_HEIGHT_BIAS_M = 3.0        # the most a follower corrects its height by its relative measurement
 ALTITUDE_TOL_M = 0.3           # the capture rule's altitude tolerance (the vertical is the autopilot's hold)
@@ -668,7 +669,7 @@ class MissionExecutor:
                 d.actions.append(ARM)
             return
         below = ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m
-        up_already = ob.above_home_m > AIRBORNE_ABOVE_HOME_M and ob.vd_m_s > -0.3   # hovering: the MPC climbs
+        up_already = ob.above_home_m > AIRBORNE_ABOVE_HOME_M and ob.vd_m_s > -CLIMBING_M_S   # the MPC climbs
         if not ob.in_air or (below and not up_already):
             if not ob.offboard and ob.above_home_m < 1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
