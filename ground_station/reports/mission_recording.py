@@ -221,13 +221,11 @@ def _battery(m, ch, context, run: Path) -> None:
         return
     b = read_csv(run / "battery.csv")
     for u in np.unique(b.get("uav", np.zeros(0))).astype(int):
-        channel, last = ch.Vector3Channel(f"/uav/{u}/battery", context=context), -1e9
-        for r in np.flatnonzero(b["uav"] == u):
-            t = float(b["t_s"][r])
-            if t - last >= 1.0 / BATTERY_HZ - 1e-6:
-                last = t
-                channel.log(battery_vector(m, b["remaining_pct"][r], b["voltage_v"][r], b["current_a"][r]),
-                            log_time=nanoseconds(t))
+        channel = ch.Vector3Channel(f"/uav/{u}/battery", context=context)
+        rows = np.flatnonzero(b["uav"] == u)
+        for r in rows[_every(b["t_s"][rows], 1.0 / BATTERY_HZ)]:
+            channel.log(battery_vector(m, b["remaining_pct"][r], b["voltage_v"][r], b["current_a"][r]),
+                        log_time=nanoseconds(float(b["t_s"][r])))
 
 
 def _events(m, ch, context, run: Path) -> None:
