@@ -349,6 +349,25 @@ def test_a_leg_starts_once_the_team_has_climbed_and_ends_at_the_capture_altitude
     assert d.gimbal_pitch_deg == PLAN.constellation(ex._cid()).poses[0].gimbal_pitch_deg
 
 
+def test_a_team_near_its_pose_flies_its_leg_without_the_climb_it_will_not_make():
+    """A short leg between two constellations of one wall, 2.4 m apart: the team starts
+    it inside the descent radius, where it flies at the capture altitude, so it does not
+    wait to climb to the cruise altitude (the soak: a follower restarted 1.1 m low
+    made the team wait for the climb, both descended meanwhile, and waited for ever)."""
+    from dataclasses import replace
+    ex = MissionExecutor("leader", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                PLAN.transition))
+    ex.phase, ex.ready_since = "transit", 0.0
+    cruise, capture = PLAN.cruise_altitude_m(ex._cid()), ex.capture_altitude_m()
+    (north, east), _ = ex.pose()
+    near = np.array([north + 2.0, 0, 0, east, 0, 0])
+    low = lambda t: replace(_state(2, north + 2.0, east + 6.0, "transit", t_s=t), down_m=-capture)
+    for k in range(3):
+        t = 10.0 + 0.05 * k
+        d = ex.decide(Observation(t, near, -capture, 0.0, True, True, True, follower_states={2: low(t)}))
+    assert cruise > capture + 1.0 and ex.hold_reason != "climbing" and d.down_m == -capture
+
+
 def test_a_follower_on_relative_localization_flies_at_its_leaders_true_height():
     from dataclasses import replace
     ex = _follower()

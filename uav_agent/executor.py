@@ -264,16 +264,20 @@ class MissionExecutor:
         return self.plan.altitude_m(self.steps[self.step if step is None else step].poses[self.index])
 
     def _altitude_for(self, ob: Observation) -> float:
-        """The step's capture altitude near this UAV's pose (within DESCENT_RADIUS_M, and
-        DESCENT_RUN more per metre to descend, but never over the leg's first half), its
-        leg's cruise altitude elsewhere (climbed before the leg, docs/captures.md)."""
+        """The step's capture altitude near this UAV's pose (:meth:`_near_pose`), its leg's
+        cruise altitude elsewhere (climbed before the leg, docs/captures.md)."""
+        return self.capture_altitude_m() if self._near_pose(ob) else self.plan.cruise_altitude_m(self._cid())
+
+    def _near_pose(self, ob: Observation) -> bool:
+        """Within the leg's descent radius of the step's pose (DESCENT_RADIUS_M, and
+        DESCENT_RUN more per metre to descend, but never over the leg's first half)."""
         target, _ = self.pose()
         capture, cruise = self.capture_altitude_m(), self.plan.cruise_altitude_m(self._cid())
         came_from = self.home_ne if self.step == self.takeoff_step else self.pose(self.step - 1)[0]
         planned = self.plan.leg_to(self._cid()).descent_radius_m
         near = min(DESCENT_RADIUS_M + DESCENT_RUN * max(cruise - capture, 0.0) if planned is None else planned,
                    max(DESCENT_RADIUS_M, 0.5 * float(np.linalg.norm(target - came_from))))
-        return capture if float(np.linalg.norm(ob.state[[0, 3]] - target)) <= near else cruise
+        return float(np.linalg.norm(ob.state[[0, 3]] - target)) <= near
 
     def _height_bias(self, ob: Observation) -> float:
         """A follower on relative localization flies at its leader's true height: its altitude
@@ -288,7 +292,11 @@ class MissionExecutor:
         return self.height_bias
 
     def _climbed(self, ob: Observation) -> bool:
-        """Every member of the team at the leg's cruise altitude (or above it)."""
+        """Every member of the team at the leg's cruise altitude (or above it), or the
+        leader near its pose already, where the leg is flown at the capture altitude (a
+        team that waited there for the climb descended meanwhile, and waited for ever)."""
+        if self._near_pose(ob):
+            return True
         need = self.plan.cruise_altitude_m(self._cid()) - CLIMB_TOL_M
         return min([-ob.down_m] + [-f.down_m for f in self._followers(ob) if f is not None]) >= need
 
