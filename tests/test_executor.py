@@ -221,6 +221,17 @@ def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
     assert ex.step == len(ids) - 1
 
 
+def test_an_agent_restarted_on_the_ground_after_the_last_capture_is_done():
+    ex = _executor()
+    ex.resume({c.id for c in ex.steps})
+    d = ex.decide(_ob(1.0, False, False))
+    assert d.phase == "done" and not d.actions, "nothing to fly: done, without arming"
+    assert [k for k, _, _ in d.events] == ["warning"], "not a second mission_complete"
+    ex = _executor()
+    ex.resume({ex.steps[0].id})
+    assert ex.decide(_ob(1.0, False, False)).phase == "planned", "constellations left: it waits for the start"
+
+
 def test_a_reference_beyond_the_fence_holds_and_is_reported_once():
     from dataclasses import replace
     plan = replace(PLAN, fence_m=2.0)          # the next half second of the leg leaves it

@@ -88,7 +88,11 @@ def _check_once_each_and_held(stack, plan, lost, back):
 
 @pytest.mark.timeout(240)
 def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
-    _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=2))
+    plan, lost, back = _fly_and_kill(stack, bus, victim=2)
+    _check_once_each_and_held(stack, plan, lost, back)
+    for name in ("navigation_uav2.csv", "localization.csv"):
+        times = [float(r["t_s"]) for r in rows(stack.out_dir / name)]
+        assert min(times) < lost.t_s - 5.0 and max(times) > back.t_s + 5.0, f"{name}: the rows go on after a restart"
 
 
 @pytest.mark.timeout(240)

@@ -11,6 +11,7 @@ import pytest
 from protocol.downward_camera import DownwardCamera
 from protocol.keys import Keys
 from protocol.messages import DownwardFrame, RelativeFixReport, UavState, UwbRange
+from protocol.run_log import RunFiles
 from simulator.camera import GroundRenderer
 from uav_agent.relative_localization import FollowerLocalizer
 from uav_agent.vision import FollowerFixes, LatestWorker, LeaderFeatures
@@ -55,7 +56,7 @@ def _frame(renderer, uav_id, t_s, pos, euler):
 def pair(tmp_path):
     bus = StandInBus()
     leader, fixes = LeaderFeatures(bus, KEYS, 1), FollowerFixes(bus, KEYS, 2, 1)
-    follower = FollowerLocalizer(bus, KEYS, 2, 1, str(tmp_path))
+    follower = FollowerLocalizer(bus, KEYS, 2, 1, RunFiles(tmp_path))
     yield bus, leader, follower
     for part in (leader, fixes, follower):
         part.close()
@@ -219,7 +220,7 @@ def test_the_leaders_velocity_reported_late_corrects_what_the_filter_moved_with(
     """The leader sets off at 1 m/s; its states reach the follower ``late_s`` late, so the
     filter first moves r with the old velocity (none). When the reports of the start come,
     the intervals they span are moved again: no error stays in r (0.15-0.35 m without)."""
-    follower = FollowerLocalizer(StandInBus(), KEYS, 2, 1, str(tmp_path))
+    follower = FollowerLocalizer(StandInBus(), KEYS, 2, 1, RunFiles(tmp_path))
     follower.filter.fix(0.0, np.array([-5.0, 0.0]))
     leader_north = lambda t: max(t - 1.0, 0.0)
     sent = [(k * 0.05, _leader_state(k * 0.05, leader_north(k * 0.05), 1.0 if k * 0.05 >= 1.0 else 0.0))

@@ -15,7 +15,7 @@ import queue
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +28,7 @@ from protocol.messages import (AgentStatus, CaptureOrder, CommandAck, EventKind,
                                MissionEvent, Phase, PredictedTrajectory, Role, UavState)
 from protocol.mavlink_signing import load_signing_key
 from protocol.model import load_model
-from protocol.run_log import CsvLog
+from protocol.run_log import RunFiles
 from protocol.shell import ProcessContext
 
 from .autopilot_client import AutopilotClient, mav
@@ -79,20 +79,20 @@ class Peer:
 class Agent:
     def __init__(self, ctx: ProcessContext, uav_id: int, role: str, peer_ids: tuple[int, ...], mavlink_url: str,
                  relloc: bool = True, out_dir: str | None = None, lockstep: bool = False,
-                 per_uav_files: bool = False, vision: str = "process") -> None:
+                 per_uav_files: bool = False, vision: str = "process", append_logs: bool = False) -> None:
         """``peer_ids``: a leader's followers, or a follower's leader. ``per_uav_files``: run
-        files named per UAV (``relloc_uav<N>.csv``), for teams other than one pair.
+        files named per UAV (``relloc_uav<N>.csv``), for teams other than one pair;
+        ``append_logs``: they go on after an earlier agent's (a restart).
         ``vision``: relative localization's image work in a process of its own, or on
         threads of this one (``thread``)."""
         self.ctx, self.id, self.role, self.peer_ids = ctx, uav_id, Role(role), tuple(peer_ids)
         self.lockstep = LockstepGate() if lockstep and self.role == Role.FOLLOWER else None
         self.relloc, self.out_dir, self.vision_mode = relloc, out_dir, vision
         self.vision = None                      # the image work: a VisionProcess, or its parts on threads here
-        self.file_suffix = f"_uav{uav_id}" if per_uav_files else ""
-        self.formation_log = (CsvLog(Path(out_dir) / f"formation{self.file_suffix}.csv", FORMATION_COLUMNS)
-                              if out_dir and self.role == Role.LEADER else None)
-        self.navigation_log = CsvLog(Path(out_dir) / f"navigation_uav{uav_id}.csv", NAVIGATION_COLUMNS) \
-            if out_dir else None
+        self.files = RunFiles(Path(out_dir) if out_dir else None, f"_uav{uav_id}" if per_uav_files else "",
+                              append_logs)
+        self.formation_log = self.files.log("formation", FORMATION_COLUMNS) if self.role == Role.LEADER else None
+        self.navigation_log = replace(self.files, suffix=f"_uav{uav_id}").log("navigation", NAVIGATION_COLUMNS)
         self._navigation_t_s = -math.inf
         self.localizer = None
         self.position_source = PositionSource()
@@ -143,7 +143,7 @@ class Agent:
             self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader)
                            if self.vision_mode == "process" else start_vision(bus, k, self.id, self.role, leader))
             if self.role == Role.FOLLOWER:
-                self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.out_dir, self.file_suffix)
+                self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.files)
                 self.position_source = PositionSource(self.localizer)
         self._announce_when_ready(bus)
 

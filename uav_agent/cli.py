@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-uav-files", action="store_true",
                    help="name run files per UAV (relloc_uav<N>.csv, localization_uav<N>.csv, formation_uav<N>.csv), "
                         "for teams other than one pair")
+    p.add_argument("--append-logs", action="store_true",
+                   help="a restart: the run files go on after the earlier agent's rows (default: started afresh)")
     p.add_argument("--lockstep", action="store_true",
                    help="the simulator runs in lockstep: a follower waits (a bounded wall time) for the leader's "
                         "prediction of the same instant before it commands")
@@ -82,7 +84,8 @@ def serve(ctx: ProcessContext) -> int:
         return 2
     url = a.mavlink or f"udpin:127.0.0.1:{px4.offboard_port(a.id - 1, a.port_offset)}"
     agent = Agent(ctx, a.id, a.role, peers, url, relloc=a.relloc == "on", out_dir=a.out,
-                  lockstep=a.lockstep, per_uav_files=a.per_uav_files, vision=a.vision)
+                  lockstep=a.lockstep, per_uav_files=a.per_uav_files, vision=a.vision,
+                  append_logs=a.append_logs)
     bus = ctx.open_bus(announce=False)          # the agent announces itself when ready (Agent.attach)
     if bus is None:
         return 0

@@ -345,8 +345,12 @@ class MissionExecutor:
 
     # ------------------------------------------------------------ the phases' handlers
     def _on_the_ground(self, ob: Observation, d: Decision) -> None:
-        """Planned, landed between sorties, done or aborted: nothing to fly."""
+        """Planned, landed between sorties, done or aborted: nothing to fly. An agent
+        restarted on the ground after its team captured every constellation is done."""
         d.ref_pos = None
+        if self.phase == Phase.PLANNED and self.steps and not self.remaining and not ob.in_air:
+            self.phase = Phase.DONE
+            d.events.append((EventKind.WARNING, -1, f"resumed done: {len(self.steps)} constellations already captured"))
 
     def _landing(self, ob: Observation, d: Decision) -> None:
         """Landing (PX4's land mode) or in the autopilot's failsafe: until it is down and disarmed."""

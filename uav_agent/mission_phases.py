@@ -14,7 +14,7 @@ _ON_POSE = {Phase.PAUSED: "pause", Phase.LANDING: "abort; complete (land)", Phas
             Phase.RETURNING: "sortie's end; battery low"}
 
 TRANSITIONS: dict[Phase, dict[Phase, str]] = {
-    Phase.PLANNED: {Phase.TAKEOFF: "start", Phase.LANDING: "abort"},
+    Phase.PLANNED: {Phase.TAKEOFF: "start", Phase.LANDING: "abort", Phase.DONE: "resumed: all captured"},
     Phase.TAKEOFF: {Phase.TRANSIT: "airborne, offboard", Phase.PAUSED: "pause", Phase.LANDING: "abort"},
     Phase.TRANSIT: {Phase.HOLDING: "near its pose",
                     Phase.CAPTURING: "capture ordered (a pass at speed: as the leg begins)", **_ON_POSE},

@@ -8,12 +8,11 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 
 from protocol.messages import LOCALIZATION, PredictedTrajectory, RelativeFixReport, UavState, UwbRange
-from protocol.run_log import CsvLog
+from protocol.run_log import RunFiles
 
 from .relative_fusion import FusionSettings, RelativeFilter, horizontal_fix
 from .trajectory import prediction_at
@@ -30,7 +29,7 @@ RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "
 class FollowerLocalizer:
     """Follower side: the vision's fixes, filtered into its position."""
 
-    def __init__(self, bus, keys, uav_id: int, leader_id: int, out_dir: str | None, file_suffix: str = "",
+    def __init__(self, bus, keys, uav_id: int, leader_id: int, files: RunFiles = RunFiles(None),
                  fusion: FusionSettings = FusionSettings()) -> None:
         self.uav_id, self.leader_id = uav_id, leader_id
         self.ranges: deque[UwbRange] = deque(maxlen=30)
@@ -49,9 +48,8 @@ class FollowerLocalizer:
         self._used: deque[tuple[float, float, np.ndarray]] = deque(maxlen=400)   # (mid-time, dt, leader velocity)
         self._lock = threading.Lock()
         self._fix_rows: list[tuple] = []              # relloc.csv rows of this step's fixes, written after it
-        out = Path(out_dir) if out_dir else None
-        self._fixes_log = CsvLog(out / f"relloc{file_suffix}.csv", RELLOC_COLUMNS, 1) if out else None
-        self._fused_log = CsvLog(out / f"localization{file_suffix}.csv", FUSED_COLUMNS) if out else None
+        self._fixes_log = files.log("relloc", RELLOC_COLUMNS, 1)
+        self._fused_log = files.log("localization", FUSED_COLUMNS)
         bus.subscribe(keys.relative_fix(uav_id), RelativeFixReport, self._on_fix, inline=True)
         bus.subscribe(keys.uwb(uav_id), UwbRange, self.ranges.append, inline=True)
 

@@ -104,8 +104,8 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for pattern in ("truth.csv", "captures.csv", "relloc*.csv", "localization*.csv", "formation*.csv",
-                    "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json", "battery.*",
-                    "quality.*", "captures", "colmap"):
+                    "navigation*.csv", "summary.json", "camera.csv", "team_distance.png", "timing_uav*.json",
+                    "battery.*", "quality.*", "captures", "colmap"):
         for stale in out.glob(pattern):
             shutil.rmtree(stale) if stale.is_dir() else stale.unlink()
     settings = load_settings(args.config)

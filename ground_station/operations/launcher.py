@@ -111,9 +111,10 @@ class Stack:
 
     def start_agent(self, uav: int, role: str, extra: list[str] = (), fleet: str | None = None,
                     out_dir: Path | None = None) -> None:
+        again = ["--append-logs"] if f"agent{uav}" in self.procs else []       # a restart: its rows go on
         self.start(f"agent{uav}", "mc-agent", ["--id", str(uav), "--role", role, "--port-offset",
                                                str(self.port_offset), "--out", str(out_dir or self.out_dir),
-                                               *extra, *(["--lockstep"] if self.lockstep else []),
+                                               *extra, *again, *(["--lockstep"] if self.lockstep else []),
                                                *self.common(fleet)])
 
     def start_agents(self, plan, extra: list[str] = (), fleet: str | None = None) -> None:
