@@ -10,7 +10,7 @@ from protocol.config import MissionSettings, Settings
 from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
 from protocol.scene import load_scene
-from uav_agent.executor import ExecutorSettings, MissionExecutor, Observation
+from uav_agent.executor import LOST_MATE_ROOM_M, ExecutorSettings, MissionExecutor, Observation
 
 pytestmark = pytest.mark.unit
 
@@ -579,3 +579,36 @@ def test_a_pause_mid_pass_drops_the_pass_on_both_sides():
     fol.phase = "capturing"
     fol.decide(Observation(12.0, np.zeros(6), -30.0, 0.0, True, True, True, commands=["pause"]))
     assert fol.last_order is None, "a follower does not fire a dropped pass after the pause"
+
+
+def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_it_then_plans_the_rest_again():
+    """A trinocular team on its leg, UAV 3's agent gone: its autopilot flies on at its
+    last velocity for COM_OF_LOSS_T, then brakes. The leader (and UAV 2, on the leader's
+    kept formation, never on the leader) moves as it will and comes to rest clear of it.
+    Once UAV 3 is back the rest of the leg is planned from where the team is."""
+    plan = make_plan(load_scene("scenes/trinocular.yaml"))
+    ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                plan.transition))
+    ex.phase, ex.ready_since = "transit", 0.0
+    cruise = plan.cruise_altitude_m(ex._cid())
+    offs = ex.offsets(0)
+    mates = lambda t: {u: replace(_state(u, *o, "transit", t_s=t), down_m=-cruise, vn_m_s=2.0)
+                       for u, o in zip((2, 3), offs)}
+    ob = lambda t, **kw: Observation(t, np.array([0.0, 2.0, 0, 0.0, 0, 0]), -cruise, 0.0, True, True, True, **kw)
+    for k in range(60):
+        d = ex.decide(ob(10.0 + 0.05 * k, follower_states=mates(10.0 + 0.05 * k)))
+    assert ex.leg is not None, "on the leg"
+    rows = d.formation[0]
+    lost = mates(13.0)
+    lost[3] = replace(lost[3], t_s=12.9)
+    d = ex.decide(ob(13.0, peer_alive=False, follower_states=lost))
+    assert np.allclose(d.formation[0], rows), "the formation kept while holding"
+    assert np.allclose(d.ref_vel[0], [2.0, 0.0]), "on at UAV 3's velocity while its autopilot flies on"
+    u3_rest = offs[1] + [2.0 * (1.0 + 2.0 / (2 * 1.5)), 0.0]
+    want = min(leg.min_separation_m for leg in plan.legs) + LOST_MATE_ROOM_M
+    for rest in (ex.hold_pos, ex.hold_pos + rows[0:2]):
+        assert np.linalg.norm(rest - u3_rest) >= want - 1e-6, "at rest clear of UAV 3's stop"
+    ex.decide(ob(30.0, follower_states=mates(30.0)))
+    ex.decide(ob(30.05, follower_states=mates(30.05)))
+    assert ex.leg is not None and ex.leg.t0_s >= 30.0, "the rest of the leg planned again, from here"
+    assert np.allclose(ex.leg.offset_from, offs), "from where the followers are"

@@ -39,10 +39,11 @@ def truth_by_uav(run) -> dict[int, np.ndarray]:
     return {u: np.array(v) for u, v in out.items()}
 
 
-def check_teams_by_truth(run, leader_tol_m: float) -> None:
+def check_teams_by_truth(run, leader_tol_m: float, separation_slack_m: float = 1.0) -> None:
     """Recomputed here from truth.csv and captures.csv: each team's constellations
     captured once by every member, in its order, all k images within 0.1 s, every
-    follower within 0.2 m of its planned offset from its leader, all still and on heading."""
+    follower within 0.2 m of its planned offset from its leader, all still and on heading;
+    no two of a team closer than its legs' planned separation less ``separation_slack_m``."""
     plan = load_plan(run / "plan.json")
     truth, caps = truth_by_uav(run), rows(run / "captures.csv")
     for team in plan.teams:
@@ -63,6 +64,20 @@ def check_teams_by_truth(run, leader_tol_m: float) -> None:
                     err = np.linalg.norm(s[1:3] - lead[1:3] - plan.offset(cid, j))
                     assert err <= 0.2, f"constellation {cid}: follower {u} {err:.3f} m off its offset"
             assert math.dist(lead[1:3], poses[0].ne) <= leader_tol_m
+        closest = closest_in_team(truth, team.uavs)
+        assert closest >= min((leg.min_separation_m for leg in plan.legs), default=2.0) - separation_slack_m, \
+            f"team {team.uavs}: two of its UAVs {closest:.2f} m apart by truth"
+
+
+def closest_in_team(truth: dict[int, np.ndarray], uavs) -> float:
+    """The least 3D distance (m) between two UAVs of a team, by truth, at every tick."""
+    least = math.inf
+    for i, a in enumerate(uavs):
+        for b in uavs[i + 1:]:
+            ta, tb = truth[a], truth[b]
+            other = np.column_stack([np.interp(ta[:, 0], tb[:, 0], tb[:, k]) for k in (1, 2, 3)])
+            least = min(least, float(np.linalg.norm(ta[:, 1:4] - other, axis=1).min()))
+    return least
 
 
 def _demo(run, scene, *extra):
@@ -124,7 +139,7 @@ def test_a_trinocular_team_flies_and_a_killed_follower_rejoins(stack, bus):
     assert done.wait(200.0), f"the mission completes after the restart: {[(e.uav_id, e.kind) for e in events]}"
     time.sleep(1.0)
     stack.stop("sim")
-    check_teams_by_truth(stack.out_dir, leader_tol_m=3.0)
+    check_teams_by_truth(stack.out_dir, leader_tol_m=3.0, separation_slack_m=1.5)   # the lost one drifts on its GNSS
     lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
     back = next(e for e in events if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
     truth = truth_by_uav(stack.out_dir)

@@ -49,6 +49,8 @@ HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to i
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
 BATTERY_CHECK_S = 0.5          # the energy rule for going home is judged this often (BATTERY_STATUS: 1 Hz)
+LEG_AGAIN_M = 1.0              # a hold this far from the pose plans the rest of the leg again
+LOST_MATE_ROOM_M = 2.0         # a team holds this much beyond the plan's separation from a lost mate's stop
 TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team this long at most
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
@@ -134,6 +136,7 @@ class ExecutorSettings:
     stale_prediction_s: float = 0.15
     leg_announce_s: float = 0.15          # a leg starts at least this long after the leader plans it
     brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
+    offboard_loss_s: float = 1.0          # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
@@ -181,8 +184,11 @@ class MissionExecutor:
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
         self.hold_reason: str | None = None
+        self.hold_like: tuple | None = None   # a hold moving as a lost mate: its last heard t, start, velocity
+        self.formation_row: np.ndarray | None = None   # the leader's last: per follower offset north, east, yaw
         self.fence_hold: np.ndarray | None = None   # where it holds at the fence
         self.leg: Transition | None = None
+        self.leg_resumed = False          # the leg is planned again from where the team is (after a hold)
         self.leg_step = -1
         self.follower_ages = RecentAges()             # leader: its followers' states
         self.leader_ages = RecentAges()               # follower: its leader's predictions
@@ -373,12 +379,13 @@ class MissionExecutor:
         apart from other teams and inside the fence; holding while the peer is lost."""
         self._offboard_again(ob, d)
         if not ob.peer_alive:
-            self._hold_here(ob, d, "peer lost")
+            self._hold_here(ob, d, "peer lost", self._lost_mate(ob))
             self.hold_since = None                     # the capture rule starts again
             self._drop_pass(ob, d)
             return
         if self.hold_reason in ("paused", "peer lost"):
             self.hold_reason = None
+            self._leg_again(ob)
         if self.role == "leader":
             self._leader(ob, d)
         else:
@@ -644,9 +651,21 @@ class MissionExecutor:
 
     def _finish(self, d: Decision) -> Decision:
         d.phase, d.step = self.phase, self.step
+        if self.role == "leader" and self.followers and self.steps:
+            d.formation = self._formation_kept(d)
         if d.capture_sequence is not None:             # the captured constellation's pitch, not the next step's
             d.gimbal_pitch_deg = self.plan.constellation(d.capture_sequence - 1).poses[self.index].gimbal_pitch_deg
         return d
+
+    def _formation_kept(self, d: Decision) -> np.ndarray:
+        """The leader's formation rows: as decided; else, holding, as last decided, so
+        that the followers hold where they were about the leader (never on it)."""
+        if d.formation is not None:
+            self.formation_row = d.formation[0].copy()
+            return d.formation
+        if self.formation_row is None:
+            self.formation_row = self.formation_rows(self.offsets(self.step), self.follower_yaws(self.step))
+        return np.tile(self.formation_row, (self.cfg.horizon, 1))
 
     def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
         if cmd == "start" and self.phase in (Phase.PLANNED, Phase.LANDED):
@@ -693,16 +712,56 @@ class MissionExecutor:
         self.phase, self.ready_since, self.hold_since = Phase.TRANSIT, ob.t_s, None
         self.hold_pos = ob.state[[0, 3]].copy()
 
-    def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting") -> None:
-        """Hold still where the UAV was when the reason to hold began."""
+    def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting",
+                   like: UavState | None = None) -> None:
+        """Hold still where the UAV comes to rest from when the reason to hold began:
+        braking at once at its limit; or, ``like`` a lost team mate whose autopilot flies
+        on at its last velocity then brakes, moving as it does (the team stays apart)."""
         if self.hold_pos is None or self.hold_reason != reason:
-            self.hold_pos, self.hold_reason = self._stopping_point(ob), reason
-        d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
+            self.hold_reason, self.hold_like = reason, None
+            self.hold_pos = self._stopping_point(ob)
+            if like is not None:
+                vel, lost_s = np.array([like.vn_m_s, like.ve_m_s]), ob.t_s - like.t_s
+                start = ob.state[[0, 3]] - self._lost_motion(vel, [lost_s])[0][0]
+                rest = start + self._lost_motion(vel, [math.inf])[0][0]
+                room = self._room_from(like, rest)
+                self.hold_like, self.hold_pos = (like.t_s, start + room, vel), rest + room
+        if self.hold_like is None:
+            d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
+            return
+        t0, start, vel = self.hold_like
+        moved, d.ref_vel = self._lost_motion(vel, ob.t_s - t0 + self.cfg.period_s * np.arange(1, self.cfg.horizon + 1))
+        d.ref_pos = start + moved
+
+    def _lost_motion(self, vel: np.ndarray, t_s) -> tuple[np.ndarray, np.ndarray]:
+        return trajectory.coast_and_brake(vel, self.cfg.offboard_loss_s, self.cfg.brake_accel_m_s2, np.asarray(t_s))
 
     def _stopping_point(self, ob: Observation) -> np.ndarray:
         """Where the UAV comes to rest braking at the vehicle's limit."""
         vel = ob.state[[1, 4]]
         return ob.state[[0, 3]] + vel * np.linalg.norm(vel) / (2 * self.cfg.brake_accel_m_s2)
+
+    def _room_from(self, lost: UavState, rest_ne: np.ndarray) -> np.ndarray:
+        """How far to move the team's rest (this UAV's at ``rest_ne``, a leader's
+        followers about it) away from where the lost mate comes to rest, so that none is
+        within the plan's separation and ``LOST_MATE_ROOM_M`` of it (its autopilot's
+        braking and GNSS drift are not ours)."""
+        lost_rest = np.array([lost.north_m, lost.east_m]) + self._lost_motion(
+            np.array([lost.vn_m_s, lost.ve_m_s]), [math.inf])[0][0]
+        rests = [rest_ne]
+        if self.role == "leader" and self.formation_row is not None:
+            rests += [rest_ne + self.formation_row[3 * j:3 * j + 2] for j, u in enumerate(self.followers)
+                      if u != lost.uav_id]
+        want = min((leg.min_separation_m for leg in self.plan.legs), default=2.0) + LOST_MATE_ROOM_M
+        closest = min((r - lost_rest for r in rests), key=np.linalg.norm)
+        dist = float(np.linalg.norm(closest))
+        need = max(want - dist, 0.0)
+        return closest / dist * need if dist > 1e-6 else np.array([need, 0.0])
+
+    def _lost_mate(self, ob: Observation) -> UavState | None:
+        """The team mate lost: the one heard last the longest ago."""
+        heard = [s for s in (ob.follower_states.values() if self.role == "leader" else [ob.leader_state]) if s]
+        return min(heard, key=lambda s: s.t_s, default=None)
 
     # ------------------------------------------------------------ leader
     def _followers(self, ob: Observation) -> list[UavState | None]:
@@ -826,9 +885,18 @@ class MissionExecutor:
             self._order_pass(ob, d, leg)
         self._fly_leg(ob, d, leg)
 
+    def _leg_again(self, ob: Observation) -> None:
+        """After a hold that stopped the team short of the leg's end (a pause, a lost
+        mate): the leader plans the rest of it from where the team is, as at a take-off
+        (the old leg's clock ran on: it would have jumped to its end)."""
+        if self.role == "leader" and self.leg is not None and self.leg_step == self.step and \
+                float(np.linalg.norm(ob.state[[0, 3]] - self.pose()[0])) > LEG_AGAIN_M:
+            self.leg, self.leg_resumed = None, True
+
     def _leg_start(self, ob: Observation, pos: np.ndarray) -> tuple[np.ndarray, list[float]]:
-        """Every follower's offset and heading a leg starts from."""
-        if self.step == self.takeoff_step:
+        """Every follower's offset and heading a leg starts from: the plan's, or where
+        they are (a take-off, a leg planned again)."""
+        if self.step == self.takeoff_step or self.leg_resumed:
             offs, yaws = [], []
             for f, planned in zip(self._followers(ob), self.offsets(0)):
                 offs.append(np.array([f.north_m, f.east_m]) - pos if f else planned)
@@ -870,12 +938,13 @@ class MissionExecutor:
             return None
         target, yaw = self.pose()
         offs0, fyaws0 = self._leg_start(ob, pos)
+        start_s = self.cfg.leg_announce_s if self.leg_resumed else max(self.cfg.leg_announce_s, 2.0 * waited)
         self.leg = Transition.plan(
-            ob.t_s + max(self.cfg.leg_announce_s, 2.0 * waited), pos, target, offs0, self.offsets(self.step),
+            ob.t_s + start_s, pos, target, offs0, self.offsets(self.step),
             (ob.yaw_rad, *fyaws0), (yaw, *self.follower_yaws(self.step)), self.cfg.transition.speed_m_s,
             self.cfg.transition.accel_m_s2, self.cfg.transition.yaw_rate_rad_s, leg.baseline_dip,
             (0.0, self._pass_speed(self.step)))
-        self.leg_step, self.hold_reason, self.next_leg = self.step, None, None
+        self.leg_step, self.hold_reason, self.next_leg, self.leg_resumed = self.step, None, None, False
         return self.leg
 
     # ------------------------------------------------------------ fly-through

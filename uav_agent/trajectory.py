@@ -77,3 +77,18 @@ def heading_at(t0_s: float, dt_s: float, headings_deg: np.ndarray, t_s: float) -
 
 def hold_reference(target_ne: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
     return np.tile(target_ne, (horizon, 1)), np.zeros((horizon, 2))
+
+
+
+def coast_and_brake(vel_ne: np.ndarray, coast_s: float, accel_m_s2: float,
+                    t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) displacements and velocities at times ``t_s`` after a vehicle at
+    ``vel_ne`` lost its setpoints: on at that velocity for ``coast_s``, then braking at
+    ``accel_m_s2`` to rest (PX4's offboard-loss failsafe, then Hold)."""
+    speed = float(np.linalg.norm(vel_ne))
+    direction = vel_ne / speed if speed > 1e-9 else np.zeros(2)
+    t = np.asarray(t_s, float)
+    braking = np.clip(t - coast_s, 0.0, speed / accel_m_s2)
+    along = speed * np.minimum(t, coast_s) + speed * braking - 0.5 * accel_m_s2 * braking ** 2
+    now_speed = np.where(t < coast_s, speed, np.maximum(speed - accel_m_s2 * (t - coast_s), 0.0))
+    return direction * along[:, None], direction * now_speed[:, None]
