@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import signal
@@ -282,7 +283,7 @@ def _judge(out: Path, plan, faults, integrity: str, stack: Stack, codes: dict, w
     left = {n: _in_group(p.pid) for n, p in stack.procs.items() if _in_group(p.pid)}
     lowest = min(v for v in summary["battery_min_pct"].values() if v is not None)
     ok = (not twice and not missing and summary["captures_within_tolerance"] == summary["constellations"]
-          and summary["battery_above_reserve"] and integrity == "ok" and not left)
+          and summary["battery_above_reserve"] and summary.get("mates_apart", True) and integrity == "ok" and not left)
     kinds = Counter(f for _, f, _ in faults)
     print(f"\nsoak {'PASSED' if ok else 'FAILED'}: {len(faults)} faults injected and survived "
           f"({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})")
@@ -290,6 +291,8 @@ def _judge(out: Path, plan, faults, integrity: str, stack: Stack, codes: dict, w
           f"captured twice {twice or 'none'}; missing {missing[:6] or 'none'}")
     print(f"  lowest pack {lowest:.1f} % (reserve {summary['battery_reserve_pct']:.0f} %); "
           f"{len(summary['flights'])} flights; record integrity {integrity}; processes left {left or 'none'}")
+    print(f"  closest two UAVs of a team {summary.get('min_mate_distance_m', math.nan):.2f} m, of two teams "
+          f"{summary.get('min_team_distance_m', math.nan):.2f} m (by truth)")
     print(f"  mission time {summary['mission_time_s'] / 60:.1f} min simulated, wall {wall_s / 60:.1f} min, "
           f"exit codes {codes}")
     return 0 if ok else 1

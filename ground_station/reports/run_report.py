@@ -297,6 +297,11 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         summary["captures_by_team"] = {str(plan.teams[tr.team].id): {
             "constellations": len(tr.verdicts), "captured": sum(1 for v in tr.verdicts if not math.isnan(v.t_s)),
             "within_tolerance": sum(1 for v in tr.verdicts if v.ok)} for tr in teams}
+    if any(len(t.uavs) > 1 for t in plan.teams):
+        least = float(mate_distance(plan, every)[win].min()) if win.any() else math.inf
+        planned = min((leg.min_separation_m for leg in plan.legs), default=0.0)
+        summary["min_mate_distance_m"] = round(least, 3)
+        summary["mates_apart"] = bool(least >= planned - TEAM_SEPARATION_SLACK_M)
     if len(plan.teams) > 1:
         _, gap = team_distance(plan, every)
         least = float(gap[win].min()) if win.any() else float(gap.min())
@@ -348,6 +353,16 @@ def team_distance(plan: Plan, every: dict[int, Track]) -> tuple[np.ndarray, np.n
                 for w in tb.uavs:
                     gap = np.minimum(gap, np.linalg.norm(every[u].pos - every[w].pos, axis=1))
     return t, gap
+
+
+def mate_distance(plan: Plan, every: dict[int, Track]) -> np.ndarray:
+    """The least true distance between two UAVs of the same team at every time (3D)."""
+    gap = np.full(len(every[plan.uavs[0]].t), np.inf)
+    for team in plan.teams:
+        for i, u in enumerate(team.uavs):
+            for w in team.uavs[i + 1:]:
+                gap = np.minimum(gap, np.linalg.norm(every[u].pos - every[w].pos, axis=1))
+    return gap
 
 
 def _mission_window(plan: Plan, every: dict[int, Track], verdicts: list[CaptureVerdict]) -> tuple[float, float]:
