@@ -10,7 +10,7 @@ from protocol.config import MissionSettings, Settings
 from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
 from protocol.scene import load_scene
-from uav_agent.executor import LOST_MATE_ROOM_M, ExecutorSettings, MissionExecutor, Observation
+from uav_agent.executor import LOST_MATE_ROOM_M, Decision, ExecutorSettings, MissionExecutor, Observation
 
 pytestmark = pytest.mark.unit
 
@@ -167,8 +167,22 @@ def test_a_stale_prediction_holds_the_formation_on_the_leaders_last_state():
     ex = _follower()
     d = ex.decide(Observation(20.0, np.zeros(6), -30.0, 0.0, True, True, True,
                               leader_prediction=_prediction(10.0, 5.0, 5.0, offset=(1.0, 6.0)),
-                              leader_state=_state(1, 7.0, 2.0)))
+                              leader_state=_state(1, 7.0, 2.0, t_s=19.9)))
     assert np.allclose(d.ref_pos, [8.0, 8.0]) and ex.prediction_steps == [0, 1]
+
+
+def test_a_follower_that_has_not_heard_its_leader_stops_as_the_leader_will():
+    """A link cut: the leader flies on at its velocity, then stops (its follower silent
+    on its side); so does the follower, at the leader's last velocity, from where it is.
+    It used to turn back to the formation about the leader's last state."""
+    ex = _follower()
+    moving = replace(_state(1, 7.0, 2.0, phase="transit", t_s=18.8), vn_m_s=3.0)    # 1.2 s ago at 3 m/s
+    d = ex.decide(Observation(20.0, np.array([1.0, 3.0, 0.0, 8.0, 0.0, 0.0]), -30.0, 0.0, True, True, True,
+                              leader_prediction=_prediction(18.8, 7.0, 2.0), leader_state=moving))
+    assert ex.hold_reason == "mate silent"
+    assert np.allclose(d.ref_vel[0], [3.0 - 1.5 * 0.25, 0.0]), "braking as the leader does, 1 s after its last word"
+    left_m = 3.0 + 3.0 ** 2 / 3.0 - (3.0 + 3.0 * 0.2 - 0.75 * 0.2 ** 2)        # its stop less what it flew since
+    assert np.allclose(ex.hold_pos, [1.0 + left_m, 8.0]), "at rest as far on as the leader"
 
 
 def test_the_follower_captures_at_the_ordered_moment_once():
@@ -612,3 +626,27 @@ def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_i
     ex.decide(ob(30.05, follower_states=mates(30.05)))
     assert ex.leg is not None and ex.leg.t0_s >= 30.0, "the rest of the leg planned again, from here"
     assert np.allclose(ex.leg.offset_from, offs), "from where the followers are"
+
+
+def test_the_way_home_keeps_apart_from_a_team_landing_across_it_but_not_from_one_on_the_ground():
+    """Team 0 flying home over team 1's pad while team 1 lands there (the soak: 4.6 m
+    apart against 10 m): it holds until team 1 is down, then flies the rest of the way
+    home planned again from where it is."""
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 1)
+    ex._go_home(Decision(ex.phase, ex.step), "sortie complete", ex._cid())
+    here = ex.home_ne + [40.0, 0.0]
+    way = (ex.home_ne - here) / np.linalg.norm(ex.home_ne - here)
+    fol = {2: _state(2, *(here + ex.offsets(ex.step)[0]), phase="returning")}
+    landing = _state(3, *(here + 7.0 * way), phase="landing")
+    ob = lambda t, other: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -40.0, 0.0, True, True, True,
+                                      follower_states=fol, others=(other,))
+    ex.decide(ob(10.0, replace(landing, east_m=landing.east_m + 30.0)))
+    assert ex.home_leg is not None, "on its way home"
+    d = ex.decide(ob(10.05, landing))
+    assert [e[0] for e in d.events] == ["separation_hold"] and np.allclose(d.ref_vel, 0.0), "holding for it"
+    down = replace(landing, phase="landed", down_m=0.0)
+    d = ex.decide(ob(20.0, down))
+    assert ex.separation_hold is None, "on the ground: no one's concern"
+    ex.decide(ob(20.05, down))
+    assert ex.home_leg.t0_s >= 20.0, "the rest of the way home planned again from here"

@@ -49,6 +49,7 @@ HOME_REACHED_M = 1.0           # a team is home when each UAV is this close to i
 HOME_WAIT_S = 20.0             # the leader lands without a follower's word after this long at home
 LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and touching down
 BATTERY_CHECK_S = 0.5          # the energy rule for going home is judged this often (BATTERY_STATUS: 1 Hz)
+GROUNDED_BELOW_M = 2.0         # a UAV done this low (over the mission's origin) is on the ground
 LEG_AGAIN_M = 1.0              # a hold this far from the pose plans the rest of the leg again
 LOST_MATE_ROOM_M = 2.0         # a team holds this much beyond the plan's separation from a lost mate's stop
 TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team this long at most
@@ -137,6 +138,7 @@ class ExecutorSettings:
     leg_announce_s: float = 0.15          # a leg starts at least this long after the leader plans it
     brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
     offboard_loss_s: float = 1.0          # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
+    silent_mate_s: float = 1.0            # a team mate not heard this long: the team stops as it will
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD
     leader_wait_s: float = 60.0           # how long the leader waits for the follower to be up
@@ -149,6 +151,7 @@ class ExecutorSettings:
         c = settings.control
         return cls(horizon=c.horizon, period_s=c.period_s, mission=settings.mission, transitions=plan.transitions,
                    transition=plan.transition, stale_prediction_s=c.stale_prediction_periods * c.period_s,
+                   silent_mate_s=c.stale_prediction_periods * c.period_s,
                    fly_through=plan.capture.fly_through, pass_settle_s=plan.capture.settle_s)
 
 
@@ -373,17 +376,21 @@ class MissionExecutor:
     def _returning(self, ob: Observation, d: Decision) -> None:
         self._offboard_again(ob, d)
         self._return_home(ob, d)
+        if self.phase == Phase.RETURNING:
+            self._keep_apart(ob, d)
 
     def _on_the_mission(self, ob: Observation, d: Decision) -> None:
         """In transit, holding or capturing: the leader's or the follower's step, kept
         apart from other teams and inside the fence; holding while the peer is lost."""
         self._offboard_again(ob, d)
-        if not ob.peer_alive:
-            self._hold_here(ob, d, "peer lost", self._lost_mate(ob))
+        silent = self._silent_mate(ob)
+        if not ob.peer_alive or silent is not None:
+            lost = self._lost_mate(ob) if not ob.peer_alive else silent
+            self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", lost, room=not ob.peer_alive)
             self.hold_since = None                     # the capture rule starts again
             self._drop_pass(ob, d)
             return
-        if self.hold_reason in ("paused", "peer lost"):
+        if self.hold_reason in ("paused", "peer lost", "mate silent"):
             self.hold_reason = None
             self._leg_again(ob)
         if self.role == "leader":
@@ -537,28 +544,31 @@ class MissionExecutor:
         and its team steps aside when one comes at it. A team with the right of way holds
         only when the other is still within the separation less ``RIGHT_OF_WAY_MARGIN_M``.
         Each hold is said once; no capture while it lasts. No two teams wait for each
-        other: the team with the lowest id never yields."""
+        other: the team with the lowest id never yields. UAVs on the ground are no one's
+        concern; the way home keeps apart too. Once a hold ends the leg is planned again
+        from where the team is."""
         sep = self.plan.min_team_separation_m
-        if d.ref_pos is None or not ob.others:
-            self.separation_hold = None
+        others = [o for o in ob.others if not _on_the_ground(o)]
+        if d.ref_pos is None or not others:
+            self._separation_over(ob)
             return
         own = [d.ref_pos]
         if self.role == "leader" and d.formation is not None:
             own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
         here = ob.state[[0, 3]]
         now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
-        first = [o for o in ob.others if self._team_id_of(o.uav_id) < self.team.id      # they go first; the
-                 and self.role == "leader"]                                            # leader yields for all
-        after = [o for o in ob.others if self._team_id_of(o.uav_id) > self.team.id]
+        first = [o for o in others if self._team_id_of(o.uav_id) < self.team.id      # they go first; the
+                 and self.role == "leader"]                                         # leader yields for all
+        after = [o for o in others if self._team_id_of(o.uav_id) > self.team.id]
         step_aside = self._step_aside(own, now, first, sep) if self.role == "leader" else None
         near = (step_aside is not None and first) or self._closing(own, now, first, sep) or \
             self._closing(own, now, after, sep - RIGHT_OF_WAY_MARGIN_M)
         if not near:
-            self.separation_hold = None
+            self._separation_over(ob)
             return
         if self.separation_hold is None:
             self.separation_hold = self._stopping_point(ob)
-            o = min(ob.others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
+            o = min(others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
             yields = self._team_id_of(o.uav_id) < self.team.id
             d.events.append((EventKind.SEPARATION_HOLD, self.steps[self.step].id,
                              f"UAV {o.uav_id} of another team within {sep:g} m: "
@@ -568,6 +578,13 @@ class MissionExecutor:
         d.ref_pos, d.ref_vel = trajectory.hold_reference(self.separation_hold, self.cfg.horizon)
         self.hold_since = None
         self._drop_pass(ob, d)
+
+    def _separation_over(self, ob: Observation) -> None:
+        if self.separation_hold is not None:
+            self.separation_hold = None
+            self._leg_again(ob)
+            if self.phase == Phase.RETURNING:
+                self.home_leg = None              # the way home planned again from here (the leader)
 
     def _other_team_progress(self, ob: Observation, leg) -> int | None:
         """How far the team this leg's planned wait is for is past the constellation it
@@ -713,10 +730,12 @@ class MissionExecutor:
         self.hold_pos = ob.state[[0, 3]].copy()
 
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting",
-                   like: UavState | None = None) -> None:
+                   like: UavState | None = None, room: bool = False) -> None:
         """Hold still where the UAV comes to rest from when the reason to hold began:
-        braking at once at its limit; or, ``like`` a lost team mate whose autopilot flies
-        on at its last velocity then brakes, moving as it does (the team stays apart)."""
+        braking at once at its limit; or, ``like`` a team mate not heard, whose autopilot
+        flies on at its last velocity then brakes (if its agent is gone) or which stops
+        so too (if it is the link: the same rule on its side), moving as it does; with
+        ``room``, clear of where it stops."""
         if self.hold_pos is None or self.hold_reason != reason:
             self.hold_reason, self.hold_like = reason, None
             self.hold_pos = self._stopping_point(ob)
@@ -724,7 +743,7 @@ class MissionExecutor:
                 vel, lost_s = np.array([like.vn_m_s, like.ve_m_s]), ob.t_s - like.t_s
                 start = ob.state[[0, 3]] - self._lost_motion(vel, [lost_s])[0][0]
                 rest = start + self._lost_motion(vel, [math.inf])[0][0]
-                room = self._room_from(like, rest)
+                room = self._room_from(like, rest) if room else np.zeros(2)
                 self.hold_like, self.hold_pos = (like.t_s, start + room, vel), rest + room
         if self.hold_like is None:
             d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
@@ -757,6 +776,12 @@ class MissionExecutor:
         dist = float(np.linalg.norm(closest))
         need = max(want - dist, 0.0)
         return closest / dist * need if dist > 1e-6 else np.array([need, 0.0])
+
+    def _silent_mate(self, ob: Observation) -> UavState | None:
+        """A team mate still alive but not heard for ``silent_mate_s`` (a link cut or
+        stall; or its agent frozen or gone, before its liveliness lapses): its last state."""
+        mate = self._lost_mate(ob)
+        return mate if mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s else None
 
     def _lost_mate(self, ob: Observation) -> UavState | None:
         """The team mate lost: the one heard last the longest ago."""
@@ -1096,6 +1121,13 @@ class MissionExecutor:
             return
         if self.phase != Phase.RETURNING:
             self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)
+
+
+def _on_the_ground(s: UavState) -> bool:
+    """Whether another UAV is down by its state: before a take-off, between sorties, done
+    after landing (a team done in the air holds where it is), aborted."""
+    return s.phase in (Phase.IDLE, Phase.PLANNED, Phase.LANDED, Phase.ABORTED) or \
+        (s.phase == Phase.DONE and -s.down_m < GROUNDED_BELOW_M)
 
 
 HANDLERS: dict[Phase, str] = {                 # each phase's handler (its transitions: mission_phases)
