@@ -10,7 +10,7 @@ from protocol.config import MissionSettings, Settings
 from protocol.messages import Phase, UavState
 from protocol.plan import TransitionLimits
 from protocol.scene import load_scene
-from uav_agent.executor import LOST_MATE_ROOM_M, Decision, ExecutorSettings, MissionExecutor, Observation
+from uav_agent.executor import LOST_MATE_ROOM_M, ExecutorSettings, MissionExecutor, Observation
 
 pytestmark = pytest.mark.unit
 
@@ -286,6 +286,8 @@ def test_a_uav_of_another_team_in_the_way_holds_the_team_and_is_reported_once():
     assert not second.events and np.allclose(second.ref_vel, 0.0), "holding, said once"
     behind = here - 6.0 * (target - here) / np.linalg.norm(target - here)  # near, but moving away from it
     assert not ex.decide(ob(10.1, (_state(1, *behind),))).events and ex.separation_hold is None
+    landed = replace(_state(1, *ahead), phase="landed", down_m=0.0)
+    assert not ex.decide(ob(10.15, (landed,))).events and ex.separation_hold is None, "on the ground: no concern"
 
 
 def test_a_follower_of_a_trinocular_team_flies_its_own_columns_of_the_formation():
@@ -627,26 +629,3 @@ def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_i
     assert ex.leg is not None and ex.leg.t0_s >= 30.0, "the rest of the leg planned again, from here"
     assert np.allclose(ex.leg.offset_from, offs), "from where the followers are"
 
-
-def test_the_way_home_keeps_apart_from_a_team_landing_across_it_but_not_from_one_on_the_ground():
-    """Team 0 flying home over team 1's pad while team 1 lands there (the soak: 4.6 m
-    apart against 10 m): it holds until team 1 is down, then flies the rest of the way
-    home planned again from where it is."""
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
-    ex = _team_leader(plan, 1)
-    ex._go_home(Decision(ex.phase, ex.step), "sortie complete", ex._cid())
-    here = ex.home_ne + [40.0, 0.0]
-    way = (ex.home_ne - here) / np.linalg.norm(ex.home_ne - here)
-    fol = {2: _state(2, *(here + ex.offsets(ex.step)[0]), phase="returning")}
-    landing = _state(3, *(here + 7.0 * way), phase="landing")
-    ob = lambda t, other: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -40.0, 0.0, True, True, True,
-                                      follower_states=fol, others=(other,))
-    ex.decide(ob(10.0, replace(landing, east_m=landing.east_m + 30.0)))
-    assert ex.home_leg is not None, "on its way home"
-    d = ex.decide(ob(10.05, landing))
-    assert [e[0] for e in d.events] == ["separation_hold"] and np.allclose(d.ref_vel, 0.0), "holding for it"
-    down = replace(landing, phase="landed", down_m=0.0)
-    d = ex.decide(ob(20.0, down))
-    assert ex.separation_hold is None, "on the ground: no one's concern"
-    ex.decide(ob(20.05, down))
-    assert ex.home_leg.t0_s >= 20.0, "the rest of the way home planned again from here"

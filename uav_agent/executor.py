@@ -376,8 +376,6 @@ class MissionExecutor:
     def _returning(self, ob: Observation, d: Decision) -> None:
         self._offboard_again(ob, d)
         self._return_home(ob, d)
-        if self.phase == Phase.RETURNING:
-            self._keep_apart(ob, d)
 
     def _on_the_mission(self, ob: Observation, d: Decision) -> None:
         """In transit, holding or capturing: the leader's or the follower's step, kept
@@ -545,8 +543,7 @@ class MissionExecutor:
         only when the other is still within the separation less ``RIGHT_OF_WAY_MARGIN_M``.
         Each hold is said once; no capture while it lasts. No two teams wait for each
         other: the team with the lowest id never yields. UAVs on the ground are no one's
-        concern; the way home keeps apart too. Once a hold ends the leg is planned again
-        from where the team is."""
+        concern. Once a hold ends the leg is planned again from where the team is."""
         sep = self.plan.min_team_separation_m
         others = [o for o in ob.others if not _on_the_ground(o)]
         if d.ref_pos is None or not others:
@@ -583,8 +580,6 @@ class MissionExecutor:
         if self.separation_hold is not None:
             self.separation_hold = None
             self._leg_again(ob)
-            if self.phase == Phase.RETURNING:
-                self.home_leg = None              # the way home planned again from here (the leader)
 
     def _other_team_progress(self, ob: Observation, leg) -> int | None:
         """How far the team this leg's planned wait is for is past the constellation it
