@@ -381,10 +381,10 @@ class MissionExecutor:
         """In transit, holding or capturing: the leader's or the follower's step, kept
         apart from other teams and inside the fence; holding while the peer is lost."""
         self._offboard_again(ob, d)
-        silent = self._silent_mate(ob)
-        if not ob.peer_alive or silent is not None:
-            lost = self._lost_mate(ob) if not ob.peer_alive else silent
-            self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", lost, room=not ob.peer_alive)
+        mate = self._lost_mate(ob)
+        silent = mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s   # a link cut, or not yet lost
+        if not ob.peer_alive or silent:
+            self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", mate, room=not ob.peer_alive)
             self.hold_since = None                     # the capture rule starts again
             self._drop_pass(ob, d)
             return
@@ -738,8 +738,8 @@ class MissionExecutor:
                 vel, lost_s = np.array([like.vn_m_s, like.ve_m_s]), ob.t_s - like.t_s
                 start = ob.state[[0, 3]] - self._lost_motion(vel, [lost_s])[0][0]
                 rest = start + self._lost_motion(vel, [math.inf])[0][0]
-                room = self._room_from(like, rest) if room else np.zeros(2)
-                self.hold_like, self.hold_pos = (like.t_s, start + room, vel), rest + room
+                shift = self._room_from(like, rest) if room else np.zeros(2)
+                self.hold_like, self.hold_pos = (like.t_s, start + shift, vel), rest + shift
         if self.hold_like is None:
             d.ref_pos, d.ref_vel = trajectory.hold_reference(self.hold_pos, self.cfg.horizon)
             return
@@ -772,14 +772,8 @@ class MissionExecutor:
         need = max(want - dist, 0.0)
         return closest / dist * need if dist > 1e-6 else np.array([need, 0.0])
 
-    def _silent_mate(self, ob: Observation) -> UavState | None:
-        """A team mate still alive but not heard for ``silent_mate_s`` (a link cut or
-        stall; or its agent frozen or gone, before its liveliness lapses): its last state."""
-        mate = self._lost_mate(ob)
-        return mate if mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s else None
-
     def _lost_mate(self, ob: Observation) -> UavState | None:
-        """The team mate lost: the one heard last the longest ago."""
+        """The team mate lost or silent: the one heard last the longest ago."""
         heard = [s for s in (ob.follower_states.values() if self.role == "leader" else [ob.leader_state]) if s]
         return min(heard, key=lambda s: s.t_s, default=None)
 
