@@ -205,6 +205,11 @@ class Plan:
         return tuple(p for t in self.teams for p in t.start)
 
     @property
+    def min_leg_separation_m(self) -> float | None:
+        """The closest any two UAVs of a team come on the planned legs (None: no legs planned)."""
+        return min((leg.min_separation_m for leg in self.legs), default=None)
+
+    @property
     def order(self) -> tuple[int, ...]:
         """The first team's visiting order (the whole order of a version-1 plan)."""
         return self.teams[0].order

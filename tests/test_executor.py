@@ -1,4 +1,5 @@
 """uav_agent/executor.py: the mission executor's phases (no processes)."""
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -8,9 +9,9 @@ from conftest import DATA
 from ground_station.planning.planner import make_plan
 from protocol.config import MissionSettings, Settings
 from protocol.messages import Phase, UavState
-from protocol.plan import TransitionLimits
+from protocol.plan import Leg, TransitionLimits
 from protocol.scene import load_scene
-from uav_agent.executor import LOST_MATE_ROOM_M, ExecutorSettings, MissionExecutor, Observation
+from uav_agent.executor import LOST_MATE_ROOM_M, Decision, ExecutorSettings, MissionExecutor, Observation
 
 pytestmark = pytest.mark.unit
 
@@ -226,6 +227,44 @@ def test_an_agent_restarted_in_flight_goes_offboard_where_it_hovers_and_a_take_o
     assert "offboard" not in taking_off(-0.8, 0.0, 0.8), "just off the ground: not yet"
 
 
+def test_a_uav_on_the_ground_arms_and_takes_off_though_its_gnss_puts_it_above_home():
+    """The soak: a leader whose GNSS height had wandered 1.6 m above the home it had set at
+    its last arming was taken to be in the air, and neither armed nor took off for 200 s
+    while its follower climbed alone. The land detector decides; the height only until it
+    has said."""
+    from pymavlink.dialects.v20 import common as mav
+
+    from uav_agent.autopilot_client import airborne
+    assert not airborne(mav.MAV_LANDED_STATE_ON_GROUND, 1.6) and airborne(mav.MAV_LANDED_STATE_IN_AIR, 0.2)
+    assert airborne(mav.MAV_LANDED_STATE_UNDEFINED, 1.6) and not airborne(mav.MAV_LANDED_STATE_UNDEFINED, 0.5)
+    ex = _executor()
+    ex.phase, ex.takeoff_step = "takeoff", 0
+    on_pad = lambda t, armed: replace(_ob(t, armed, False), down_m=-1.6, offboard=False, above_home_m=1.6)
+    assert ex.decide(on_pad(0.0, False)).actions == ["arm"]
+    assert ex.decide(on_pad(0.5, True)).actions == ["takeoff"]
+
+
+def test_a_wait_before_a_sorties_first_leg_is_waited_on_the_ground():
+    """The soak: a team waited the plan's 230 s before its sortie's first leg hovering over
+    its pads, and 120 s more for a late team, and then had too little battery left to fly
+    the leg. It now waits on the ground, and only while that team is not past the
+    constellation the wait is for."""
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    first, theirs = plan.teams[0].order[0], plan.teams[1].order[0]
+    legs = tuple(leg for leg in plan.legs if leg.to != first)
+    plan = replace(plan, legs=legs + (Leg(first, 10.0, 0.9, 6.0, wait_s=30.0, wait_for=(1, theirs)),))
+    ex = _team_leader(plan, 1)
+    ex.phase = "planned"
+    on_pad = lambda t, other, cmds=(): replace(_ob(t, False, False, cmds), others=(other,))
+    at_theirs = _state(3, 0.0, 30.0, phase="transit", step=0)
+    d = ex.decide(on_pad(0.0, at_theirs, ["start"]))
+    assert ex.phase == "takeoff" and not d.actions
+    assert [e[0] for e in d.events] == ["started", "warning"] and "on the ground" in d.events[1][2]
+    assert not any(ex.decide(on_pad(t, at_theirs)).actions for t in np.arange(0.05, 29.9, 0.5)), "the plan's wait"
+    assert ex.decide(on_pad(31.0, at_theirs)).actions == [], "team 1 late: waiting on for it"
+    assert ex.decide(on_pad(32.0, replace(at_theirs, step=1))).actions == ["arm"], "team 1 past it: taking off"
+
+
 def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
     ex = _executor()
     ids = [c.id for c in ex.steps]
@@ -288,6 +327,59 @@ def test_a_uav_of_another_team_in_the_way_holds_the_team_and_is_reported_once():
     assert not ex.decide(ob(10.1, (_state(1, *behind),))).events and ex.separation_hold is None
     landed = replace(_state(1, *ahead), phase="landed", down_m=0.0)
     assert not ex.decide(ob(10.15, (landed,))).events and ex.separation_hold is None, "on the ground: no concern"
+    on_its_pad = replace(landed, phase="takeoff")
+    assert not ex.decide(ob(10.2, (on_its_pad,))).events and ex.separation_hold is None, "waiting on its pad too"
+    climbing = replace(on_its_pad, down_m=-10.0)
+    assert [e[0] for e in ex.decide(ob(10.25, (climbing,))).events] == ["separation_hold"], "up: in the way"
+
+
+def test_a_team_going_home_has_the_right_of_way_over_a_team_at_work_whatever_its_id():
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+
+    def meeting(ex, other):
+        homeward = ex.phase == Phase.RETURNING
+        here = ex.home_ne + [40.0, 0.0] if homeward else np.array([0.0, 30.0])
+        target = ex.home_ne if homeward else ex.pose()[0]
+        ahead = here + 6.0 * (target - here) / np.linalg.norm(target - here)
+        mate = ex.team.uavs[1]
+        fol = {mate: _state(mate, *(here + [0.0, 6.0]), phase=ex.phase)}
+        ob = Observation(10.0, np.array([here[0], 0, 0, here[1], 0, 0]), -50.0, 0.0, True, True, True,
+                         follower_states=fol, others=(replace(other, north_m=ahead[0], east_m=ahead[1]),))
+        return ex.decide(ob).events
+
+    at_work = _team_leader(plan, 1)
+    events = meeting(at_work, _state(3, 0.0, 0.0, phase="returning"))
+    assert [e[0] for e in events] == ["separation_hold"] and "it has the right of way" in events[0][2], \
+        "team 0 at work yields to team 1 on its way home"
+    home = _team_leader(plan, 3)
+    home._go_home(Decision(home.phase, home.step), "sortie complete", home._cid())
+    events = meeting(home, _state(1, 0.0, 0.0, phase="transit"))
+    assert [e[0] for e in events] == ["separation_hold"] and "until it yields" in events[0][2], \
+        "team 1 on its way home holds only until team 0 at work is out of its way"
+
+
+def test_the_way_home_keeps_apart_from_a_team_landing_across_it_but_not_from_one_on_the_ground():
+    """Team 0 flying home over team 1's pad while team 1 lands there: it holds until team
+    1 is down, then flies the rest of the way home planned again from where it is."""
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 1)
+    ex._go_home(Decision(ex.phase, ex.step), "sortie complete", ex._cid())
+    here = ex.home_ne + [40.0, 0.0]
+    way = (ex.home_ne - here) / np.linalg.norm(ex.home_ne - here)
+    fol = {2: _state(2, *(here + ex.offsets(ex.step)[0]), phase="returning")}
+    landing = _state(3, *(here + 7.0 * way), phase="landing")
+    ob = lambda t, other: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -40.0, 0.0, True, True, True,
+                                      follower_states=fol, others=(other,))
+    ex.decide(ob(10.0, replace(landing, east_m=landing.east_m + 30.0)))
+    assert ex.home_leg is not None, "on its way home"
+    d = ex.decide(ob(10.05, landing))
+    assert [e[0] for e in d.events] == ["separation_hold"] and "it has the right of way" in d.events[0][2]
+    assert np.allclose(d.ref_vel, 0.0), "holding for it"
+    down = replace(landing, phase="landed", down_m=0.0)
+    ex.decide(ob(20.0, down))
+    assert ex.separation_hold is None, "on the ground: no one's concern"
+    ex.decide(ob(20.05, down))
+    assert ex.home_leg.t0_s >= 20.0, "the rest of the way home planned again from here"
 
 
 def test_a_follower_of_a_trinocular_team_flies_its_own_columns_of_the_formation():
@@ -411,6 +503,26 @@ def test_a_follower_on_relative_localization_flies_at_its_leaders_true_height():
     assert ex.decide(ob(9.0)).down_m == pytest.approx(-capture + 3.0), "never corrected by more than 3 m"
     ex.phase = Phase.HOLDING
     assert ex.decide(ob(0.1)).down_m == pytest.approx(-capture + 3.0), "held while it holds its pose"
+
+
+def test_a_follower_holds_its_pose_only_on_a_fresh_relative_fix_and_on_gnss_after_20_s_without():
+    """The soak: 0.9 s after a link cut a follower still on its GNSS counted as holding,
+    and the pair was captured 1.9 m off its formation by truth."""
+    ex = _follower()
+    capture = ex.capture_altitude_m()
+    lead, offset = np.array([20.0, 10.0]), ex.offset(0)
+    here = lead + offset
+    ob = lambda t, fresh: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -capture, math.pi / 2, True,
+                                      True, True, leader_prediction=_prediction(t, *lead, offset=tuple(offset)),
+                                      leader_state=_state(1, *lead, t_s=t), fix_fresh=fresh)
+    ex.decide(ob(10.0, True))
+    assert ex.phase == "holding", "on a fresh fix: holding"
+    ex.decide(ob(10.05, False))
+    assert ex.phase == "transit", "no fresh fix: not holding yet"
+    phases = [(ex.decide(ob(float(t), False)), ex.phase) for t in np.arange(10.1, 30.2, 0.5)]
+    assert all(p == "transit" for d, p in phases[:-2]) and phases[-1][1] == "holding", "after 20 s: on GNSS"
+    warned = [e for d, _ in phases for e in d.events if e[0] == "warning"]
+    assert len(warned) == 1 and "no relative fix" in warned[0][2]
 
 
 def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_leader_moved_on():
@@ -621,7 +733,7 @@ def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_i
     assert np.allclose(d.formation[0], rows), "the formation kept while holding"
     assert np.allclose(d.ref_vel[0], [2.0, 0.0]), "on at UAV 3's velocity while its autopilot flies on"
     u3_rest = offs[1] + [2.0 * (1.0 + 2.0 / (2 * 1.5)), 0.0]
-    want = min(leg.min_separation_m for leg in plan.legs) + LOST_MATE_ROOM_M
+    want = plan.min_leg_separation_m + LOST_MATE_ROOM_M
     for rest in (ex.hold_pos, ex.hold_pos + rows[0:2]):
         assert np.linalg.norm(rest - u3_rest) >= want - 1e-6, "at rest clear of UAV 3's stop"
     ex.decide(ob(30.0, follower_states=mates(30.0)))

@@ -49,4 +49,4 @@ def test_planned_legs_keep_the_downward_cameras_overlapping():
     plan = make_plan(load_scene(str(DATA / "one_building.yaml")))
     assert [leg.to for leg in plan.legs] == list(plan.order)
     assert min(leg.min_overlap for leg in plan.legs) >= 0.5
-    assert min(leg.min_separation_m for leg in plan.legs) >= plan.limits.b_min_m - 1e-6
+    assert plan.min_leg_separation_m >= plan.limits.b_min_m - 1e-6

@@ -35,9 +35,12 @@ def test_a_follower_with_fixes_flies_on_the_fused_relative_position(state):
     m = PositionSource(rel).measure(GNSS, VEL, 2.0, holding=True)
     assert m.position_ne_m is fused and m.noise_m == RELATIVE_POSITION_NOISE_M and m.localization == state
     assert rel.calls == [2.0]
+    assert m.capture_ready == (state == "relative"), "a capture needs a fresh fix"
 
 
 def test_a_follower_falls_back_to_gnss_without_fixes_or_a_fused_position():
     assert PositionSource(Relative("gnss", np.ones(2))).measure(GNSS, VEL, 1.0, False).position_ne_m is GNSS
     m = PositionSource(Relative("relative", None)).measure(GNSS, VEL, 1.0, False)
     assert m.position_ne_m is GNSS and m.localization == Localization.GNSS, "what it is on: GNSS"
+    assert not m.capture_ready, "fixes expected and none: no capture on GNSS"
+    assert PositionSource().measure(GNSS, VEL, 1.0, False).capture_ready, "GNSS alone: GNSS is all there is"

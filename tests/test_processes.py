@@ -130,12 +130,13 @@ def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
     announced = []
     bus.watch_liveliness(keys.root + "/alive/*/*", lambda k, a: a and announced.append(Keys.alive_id(k)))
     frames = Frames(bus, keys)
-    assert wait_for(lambda: frames.send() and features and fixes, 40.0, step_s=0.2), \
-        "the leader's features and the follower's fixes arrive"
+    assert wait_for(lambda: frames.send() and features and any(f.valid for f in fixes), 40.0, step_s=0.2), \
+        f"the leader's features and the follower's fixes arrive: {fixes[-1:]}"
     for u in ("1", "2"):
         assert announced.index(("vision", u)) < announced.index(("agent", u)), \
             f"agent {u} announces itself (and takes a plan) once its vision is up: {announced}"
-    assert fixes[-1].uav_id == 2 and fixes[-1].leader_id == 1 and fixes[-1].valid
+    fix = next(f for f in fixes if f.valid)
+    assert fix.uav_id == 2 and fix.leader_id == 1, fix
     agents = {u: stack.procs[f"agent{u}"].pid for u in (1, 2)}
     vision = {u: _children(pid) for u, pid in agents.items()}
     assert all(len(v) == 1 for v in vision.values()), vision

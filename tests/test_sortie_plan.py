@@ -88,13 +88,13 @@ def test_two_teams_with_a_battery_fly_sorties_and_stay_apart():
     plan = make_plan(replace(scene, battery=Battery(180.0, 0.2, 30.0)), time_budget_s=0.5)
     assert all(t.sorties and tuple(c for s in t.sorties for c in s) == t.order for t in plan.teams)
     assert any(len(t.sorties) > 1 for t in plan.teams)
-    from ground_station.planning.team_timeline import home_leg, team_legs, track_of
+    from ground_station.planning.team_timeline import GroundTime, home_leg, team_legs, track_of
     tracks = []
     for t in plan.teams:
         steps = [plan.by_id[c] for c in t.order]
         cuts = frozenset(s[0] for s in t.sorties[1:])
         waits = {leg.to: leg.wait_s for leg in plan.legs if leg.to in t.order}
-        tracks.append(track_of(t.start, team_legs(t.start, steps, plan.transition, cuts, 80.0), waits,
+        tracks.append(track_of(t.start, team_legs(t.start, steps, plan.transition, cuts, GroundTime(35.0, 30.0, 15.0)), waits,
                                home=home_leg(t.start, steps, plan.transition)))
     assert closest_approach(tracks).distance_m >= plan.min_team_separation_m - 1e-6
 

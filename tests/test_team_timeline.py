@@ -44,3 +44,25 @@ def test_teams_that_start_too_close_are_told_to_move_apart():
     starts = [np.array([[0.0, 0.0], [0.0, 4.0]]), np.array([[0.0, 8.0], [0.0, 12.0]])]
     with pytest.raises(PlanningError, match="teams 0 and 1 start 4.0 m apart"):
         separate(starts, [[_pair(0, 40, 0)], [_pair(1, 40, 60)]], TransitionLimits(), 10.0)
+
+
+def test_a_team_on_its_pads_between_sorties_or_before_its_first_leg_is_no_ones_neighbour():
+    """The soak's planner failed 1 run in 6 ("waiting does not part them"): a team flew
+    past the other's pads while that one was down for its swap and its wait, and more
+    waiting kept the one on its pads there all the longer. Down, it is no one's
+    neighbour; in the air over them, it is."""
+    from ground_station.planning.team_timeline import GroundTime, team_legs, track_of
+    start = np.array([[0.0, 0.0], [0.0, 4.0]])
+    steps = [_pair(0, 40, 0), _pair(1, 80, 0)]
+    ground = GroundTime(landing_s=20.0, on_pads_s=30.0, takeoff_s=10.0)
+    legs = team_legs(start, steps, TransitionLimits(), frozenset({1}), ground)
+    tr = track_of(start, legs, {1: 25.0})
+    (down, up), = tr.on_pads
+    assert up - down == pytest.approx(30.0 + 25.0), "the swap and the wait on the pads"
+    home_s = down - 20.0
+    assert np.allclose(tr.at(np.array([home_s + 10.0]))[0], start), "landing: over its pads"
+    assert np.isnan(tr.at(np.array([down + 1.0, up - 1.0]))).all(), "down: no one's neighbour"
+    assert np.allclose(tr.at(np.array([up + 5.0]))[0], start), "taking off: over them again"
+    first = track_of(start, legs[:1], {0: 12.0})
+    assert first.on_pads == ((0.0, 12.0),) and np.isnan(first.at(np.array([6.0]))).all(), \
+        "the mission's first wait, on the ground"

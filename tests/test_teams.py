@@ -65,7 +65,7 @@ def check_teams_by_truth(run, leader_tol_m: float, separation_slack_m: float = 1
                     assert err <= 0.2, f"constellation {cid}: follower {u} {err:.3f} m off its offset"
             assert math.dist(lead[1:3], poses[0].ne) <= leader_tol_m
         closest = closest_in_team(truth, team.uavs)
-        assert closest >= min((leg.min_separation_m for leg in plan.legs), default=2.0) - separation_slack_m, \
+        assert closest >= (plan.min_leg_separation_m or 2.0) - separation_slack_m, \
             f"team {team.uavs}: two of its UAVs {closest:.2f} m apart by truth"
 
 

@@ -31,7 +31,7 @@ from protocol.model import load_model
 from protocol.run_log import RunFiles
 from protocol.shell import ProcessContext
 
-from .autopilot_client import AutopilotClient, mav
+from .autopilot_client import AutopilotClient, airborne, mav
 from .bus_wiring import Publishers, wire
 from .control_step import ControlStep, PeerInputs, StepResult, VehicleFlags
 from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExecutor
@@ -41,7 +41,6 @@ from .position_source import PositionSource
 from .relative_localization import FollowerLocalizer
 from .step_timing import StepTimes
 from .vehicle_frame import VehicleClock, VehicleFrame
-from .vision import start_vision
 from .vision_process import VisionProcess
 
 log = logging.getLogger(__name__)
@@ -56,7 +55,6 @@ AUTOPILOT_FENCE_MARGIN_M = 20.0   # the autopilot's own geofence (GF_MAX_HOR_DIS
 VISION_START_WAIT_S = 15.0     # an agent waits this long for its vision process before it announces itself
 ASK_EVERY_S = 1.0              # wall time between requests for the vehicle's origin, home and clock
 VEHICLE_FACTS = ("SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
-IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LANDED_STATE_LANDING)
 
 
 @dataclass
@@ -140,8 +138,11 @@ class Agent:
         self.pubs = wire(bus, k, self.id, self.role, self.peer_ids, self)
         if self.relloc:
             leader = self.peer_ids[0] if self.role == Role.FOLLOWER else None
-            self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader)
-                           if self.vision_mode == "process" else start_vision(bus, k, self.id, self.role, leader))
+            if self.vision_mode == "process":
+                self.vision = VisionProcess.of(self.ctx.args, self.id, self.role, leader)
+            else:
+                from .vision import start_vision        # OpenCV and SciPy's optimizers only where they run
+                self.vision = start_vision(bus, k, self.id, self.role, leader)
             if self.role == Role.FOLLOWER:
                 self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.files)
                 self.position_source = PositionSource(self.localizer)
@@ -344,7 +345,7 @@ class Agent:
         self.localization = meas.localization
         yaw = self.frame.heading_to_mission(c.attitude_rad[2])
         above_home_m = float(self.frame.home_local_ned_m[2]) - c.position.down_m
-        vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, c.landed_state in IN_AIR or above_home_m > 1.0,
+        vehicle = VehicleFlags(c.armed, c.mode == px4.OFFBOARD, airborne(c.landed_state, above_home_m),
                                above_home_m, self.frame.home_ned_m[:2], c.battery_low,
                                c.battery_critical and c.mode in (px4.RTL, px4.LAND), c.battery_left_s,
                                c.battery_pct)

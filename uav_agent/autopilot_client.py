@@ -33,8 +33,21 @@ def _plausible(values, bound: float) -> bool:
 
 def _plausible_geodetic(lat_e7: int, lon_e7: int, alt_mm: int) -> bool:
     return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000 and -1_000_000 < alt_mm < 20_000_000
+
+
 ONBOARD_COMPUTER = 191
 RETRY_S, RETRIES = 0.5, 4
+IN_AIR = (mav.MAV_LANDED_STATE_IN_AIR, mav.MAV_LANDED_STATE_TAKEOFF, mav.MAV_LANDED_STATE_LANDING)
+UP_BY_HEIGHT_M = 1.0           # in the air this high above home, while the land detector has not said
+
+
+def airborne(landed_state: int, above_home_m: float) -> bool:
+    """In the air by the autopilot's land detector (EXTENDED_SYS_STATE); by the height only
+    until it has said: a GNSS altitude wanders by metres on the ground, and taken as a
+    climb it kept a UAV from arming for its next sortie."""
+    if landed_state == mav.MAV_LANDED_STATE_UNDEFINED:
+        return above_home_m > UP_BY_HEIGHT_M
+    return landed_state in IN_AIR
 
 
 @dataclass

@@ -51,12 +51,15 @@ LANDING_SPEED_M_S, LANDING_SETTLE_S = 1.0, 5.0      # PX4's MPC_LAND_SPEED, and 
 BATTERY_CHECK_S = 0.5          # the energy rule for going home is judged this often (BATTERY_STATUS: 1 Hz)
 GROUNDED_BELOW_M = 2.0         # a UAV done this low (over the mission's origin) is on the ground
 LEG_AGAIN_M = 1.0              # a hold this far from the pose plans the rest of the leg again
+NO_FIX_CAPTURE_S = 20.0        # a follower at its pose without a fresh relative fix this long holds it on GNSS
 LOST_MATE_ROOM_M = 2.0         # a team holds this much beyond the plan's separation from a lost mate's stop
 TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team this long at most
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
 STEP_ASIDE_MARGIN_M = 2.0      # a team that yields steps this far beyond the separation
 STEP_ASIDE_LOOKAHEAD_S = 3.0   # ... from the path of a UAV with the right of way that would pass closer this soon
+HOMEWARD_RANK = {Phase.LANDING: 0, Phase.RETURNING: 1}   # the right of way: landing, going home, then at work
+AT_WORK_RANK = 2
 
 
 class RecentAges:
@@ -103,7 +106,7 @@ class Observation:
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
     battery_pct: float = -1.0                                # the pack's charge (BATTERY_STATUS; -1: unknown)
     height_bias_m: float | None = None                       # follower: its altitude's bias against its leader's
-    fix_fresh: bool = True                                   # follower: not on a degraded relative estimate
+    fix_fresh: bool = True                                   # follower: on a fresh relative fix (or GNSS alone)
 
     @property
     def speed_m_s(self) -> float:
@@ -198,6 +201,9 @@ class MissionExecutor:
         self.step_started_s: float | None = None   # when the leader moved on to its current step
         self.team_wait_since: float | None = None  # ... and began to wait there for a late team
         self.wait_reason: str | None = None
+        self.ground_wait_said = False
+        self.unfixed_since: float | None = None    # follower: at its pose without a fresh relative fix since
+        self.unfixed_said = False
         self.home_cid: int | None = None           # the leg the team went home from
         self._short_at: tuple[float, bool] | None = None   # when the energy rule was last judged, and its verdict
         self.team_ids = {u: t.id for t in plan.teams for u in t.uavs}
@@ -376,6 +382,8 @@ class MissionExecutor:
     def _returning(self, ob: Observation, d: Decision) -> None:
         self._offboard_again(ob, d)
         self._return_home(ob, d)
+        if self.phase == Phase.RETURNING:
+            self._keep_apart(ob, d)
 
     def _on_the_mission(self, ob: Observation, d: Decision) -> None:
         """In transit, holding or capturing: the leader's or the follower's step, kept
@@ -536,14 +544,16 @@ class MissionExecutor:
         return False
 
     def _keep_apart(self, ob: Observation, d: Decision) -> None:
-        """Teams keep the plan's separation by right of way: the team with the lower id goes
-        on. A UAV of a team that yields holds where its reference (a leader's: any of its
+        """Teams keep the plan's separation by right of way: a team landing goes first, then
+        a team going home, then the teams at work; among these the one with the lower id.
+        A UAV of a team that yields holds where its reference (a leader's: any of its
         team's) would take it closer to a UAV with the right of way within the separation,
         and its team steps aside when one comes at it. A team with the right of way holds
         only when the other is still within the separation less ``RIGHT_OF_WAY_MARGIN_M``.
         Each hold is said once; no capture while it lasts. No two teams wait for each
-        other: the team with the lowest id never yields. UAVs on the ground are no one's
-        concern. Once a hold ends the leg is planned again from where the team is."""
+        other: the ranks are one order at any instant. UAVs on the ground are no one's
+        concern. Once a hold ends the leg, or the way home, is planned again from where
+        the team is."""
         sep = self.plan.min_team_separation_m
         others = [o for o in ob.others if not _on_the_ground(o)]
         if d.ref_pos is None or not others:
@@ -554,9 +564,10 @@ class MissionExecutor:
             own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
         here = ob.state[[0, 3]]
         now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
-        first = [o for o in others if self._team_id_of(o.uav_id) < self.team.id      # they go first; the
-                 and self.role == "leader"]                                         # leader yields for all
-        after = [o for o in others if self._team_id_of(o.uav_id) > self.team.id]
+        ranks, mine = self._ranks(others), (HOMEWARD_RANK.get(self.phase, AT_WORK_RANK), self.team.id)
+        rank = lambda o: ranks[self._team_id_of(o.uav_id)]
+        first = [o for o in others if rank(o) < mine and self.role == "leader"]    # the leader yields for all
+        after = [o for o in others if rank(o) > mine]
         step_aside = self._step_aside(own, now, first, sep) if self.role == "leader" else None
         near = (step_aside is not None and first) or self._closing(own, now, first, sep) or \
             self._closing(own, now, after, sep - RIGHT_OF_WAY_MARGIN_M)
@@ -566,7 +577,7 @@ class MissionExecutor:
         if self.separation_hold is None:
             self.separation_hold = self._stopping_point(ob)
             o = min(others, key=lambda o: math.hypot(o.north_m - here[0], o.east_m - here[1]))
-            yields = self._team_id_of(o.uav_id) < self.team.id
+            yields = rank(o) < mine
             d.events.append((EventKind.SEPARATION_HOLD, self.steps[self.step].id,
                              f"UAV {o.uav_id} of another team within {sep:g} m: "
                              + ("it has the right of way, holding" if yields else "holding until it yields")))
@@ -580,6 +591,16 @@ class MissionExecutor:
         if self.separation_hold is not None:
             self.separation_hold = None
             self._leg_again(ob)
+            if self.phase == Phase.RETURNING:
+                self.home_leg = None              # the way home planned again from here (the leader)
+
+    def _ranks(self, others: list[UavState]) -> dict[int, tuple[int, int]]:
+        """Each other team's place in the right of way, by the most homeward of its UAVs heard."""
+        ranks: dict[int, tuple[int, int]] = {}
+        for o in others:
+            team = self._team_id_of(o.uav_id)
+            ranks[team] = min(ranks.get(team, (AT_WORK_RANK, team)), (HOMEWARD_RANK.get(o.phase, AT_WORK_RANK), team))
+        return ranks
 
     def _other_team_progress(self, ob: Observation, leg) -> int | None:
         """How far the team this leg's planned wait is for is past the constellation it
@@ -683,7 +704,7 @@ class MissionExecutor:
         if cmd == "start" and self.phase in (Phase.PLANNED, Phase.LANDED):
             self.phase, self.takeoff_step = Phase.TAKEOFF, self.step
             self.streaming_since, self.ready_since, self.leg, self.leg_step = None, None, None, -1
-            self.step_started_s = None
+            self.step_started_s, self.ground_wait_said = None, False
             d.events.append((EventKind.STARTED, -1, f"{self.role} starting sortie {self.sortie + 1}"
                              if self.team.sorties else f"{self.role} starting"))
         elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
@@ -708,13 +729,19 @@ class MissionExecutor:
         _, yaw = self.pose(0)
         d.yaw_rad = ob.yaw_rad
         if not ob.armed and not ob.in_air:
+            if self._waited(ob) is None:           # a wait before the sortie's first leg: on the ground
+                if not self.ground_wait_said:
+                    self.ground_wait_said = True
+                    why = self.wait_reason or f"the plan's wait of {self.plan.leg_to(self._cid()).wait_s:.0f} s"
+                    d.events.append((EventKind.WARNING, self._cid(), f"{why}: on the ground until then"))
+                return
             if self._once(ARM, ob.t_s, 1.0):
                 d.actions.append(ARM)
             return
         below = ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m
         up_already = ob.above_home_m > AIRBORNE_ABOVE_HOME_M and ob.vd_m_s > -CLIMBING_M_S   # the MPC climbs
         if not ob.in_air or (below and not up_already):
-            if not ob.offboard and ob.above_home_m < 1.0 and self._once(TAKEOFF, ob.t_s, 5.0):
+            if not ob.offboard and (not ob.in_air or ob.above_home_m < 1.0) and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
             return
         if not ob.offboard:
@@ -723,6 +750,8 @@ class MissionExecutor:
             return
         self.phase, self.ready_since, self.hold_since = Phase.TRANSIT, ob.t_s, None
         self.hold_pos = ob.state[[0, 3]].copy()
+        if self.step_started_s is not None:            # waited on the ground: the leg's wait is over
+            self.step_started_s = ob.t_s - self.plan.leg_to(self.steps[self.step].id).wait_s
 
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting",
                    like: UavState | None = None, room: bool = False) -> None:
@@ -766,7 +795,7 @@ class MissionExecutor:
         if self.role == "leader" and self.formation_row is not None:
             rests += [rest_ne + self.formation_row[3 * j:3 * j + 2] for j, u in enumerate(self.followers)
                       if u != lost.uav_id]
-        want = min((leg.min_separation_m for leg in self.plan.legs), default=2.0) + LOST_MATE_ROOM_M
+        want = (self.plan.min_leg_separation_m or 2.0) + LOST_MATE_ROOM_M
         closest = min((r - lost_rest for r in rests), key=np.linalg.norm)
         dist = float(np.linalg.norm(closest))
         need = max(want - dist, 0.0)
@@ -930,22 +959,10 @@ class MissionExecutor:
                 and ob.t_s - self.next_leg.t0_s <= 2 * self.cfg.period_s + 1e-6:   # not after a climb
             self.leg, self.leg_step, self.next_leg = self.next_leg, self.step, None    # flown on from the pass
             return self.leg
-        if self.step_started_s is None:
-            self.step_started_s, self.team_wait_since = ob.t_s, None
-        leg = self.plan.leg_to(self.steps[self.step].id)
-        waited = ob.t_s - self.step_started_s - leg.wait_s     # the plan's wait keeps the teams apart ...
-        progress = self._other_team_progress(ob, leg)
-        if waited < 0 and progress is not None and progress > 0:
-            self.step_started_s, waited = ob.t_s - leg.wait_s, 0.0    # ... unless that team is past it already
-        if waited < 0:
+        waited = self._waited(ob)
+        if waited is None:
             return None
-        if progress is not None and progress <= 0:             # ... and as long as that team is late
-            self.team_wait_since = self.team_wait_since if self.team_wait_since is not None else ob.t_s
-            if ob.t_s - self.team_wait_since < TEAM_WAIT_MAX_S:
-                self.step_started_s = ob.t_s - leg.wait_s
-                self.wait_reason = f"waiting for team {leg.wait_for[0]} to pass constellation {leg.wait_for[1]}"
-                return None
-        self.wait_reason = None
+        leg = self.plan.leg_to(self.steps[self.step].id)
         heard = all(f is not None and f.step == self.step and ob.t_s - f.t_s < self._fresh_s()
                     for f in self._followers(ob))
         if not heard and waited < LEG_ACK_TIMEOUT_S:
@@ -960,6 +977,28 @@ class MissionExecutor:
             (0.0, self._pass_speed(self.step)))
         self.leg_step, self.hold_reason, self.next_leg, self.leg_resumed = self.step, None, None, False
         return self.leg
+
+    def _waited(self, ob: Observation) -> float | None:
+        """How long ago the planned wait before this step's leg ended; None while it lasts.
+        The plan's wait keeps the teams apart, cut short once the team it is for is past
+        its constellation, stretched while that team is late (``TEAM_WAIT_MAX_S`` at most)."""
+        if self.step_started_s is None:
+            self.step_started_s, self.team_wait_since = ob.t_s, None
+        leg = self.plan.leg_to(self.steps[self.step].id)
+        waited = ob.t_s - self.step_started_s - leg.wait_s
+        progress = self._other_team_progress(ob, leg)
+        if waited < 0 and progress is not None and progress > 0:
+            self.step_started_s, waited = ob.t_s - leg.wait_s, 0.0
+        if waited < 0:
+            return None
+        if progress is not None and progress <= 0:
+            self.team_wait_since = self.team_wait_since if self.team_wait_since is not None else ob.t_s
+            if ob.t_s - self.team_wait_since < TEAM_WAIT_MAX_S:
+                self.step_started_s = ob.t_s - leg.wait_s
+                self.wait_reason = f"waiting for team {leg.wait_for[0]} to pass constellation {leg.wait_for[1]}"
+                return None
+        self.wait_reason = None
+        return waited
 
     # ------------------------------------------------------------ fly-through
     def _passes(self, step: int) -> bool:
@@ -1101,9 +1140,10 @@ class MissionExecutor:
         bias = self._height_bias(ob)
         d.down_m = -self._altitude_for(ob) + bias
         d.gimbal_pitch_deg = self.steps[self.step].poses[self.index].gimbal_pitch_deg
-        on_pose = (ob.fix_fresh and self._still_on_pose(d.pose_error_m, speed)
+        on_pose = (self._still_on_pose(d.pose_error_m, speed)
                    and self._at_altitude(ob, -self.capture_altitude_m() + bias)
                    and abs(wrap_rad(ob.yaw_rad - d.yaw_rad)) < math.radians(m.heading_tol_deg))
+        on_pose = self._fixed(ob, d, on_pose)
         if lead is not None and lead.phase in (Phase.DONE, Phase.LANDING) and pred.step >= len(self.steps) - 1 \
                 and len(self.steps) - 1 in self.capture_done and not self.team.sorties:
             self.phase = Phase.LANDING if m.on_complete == "land" else Phase.DONE
@@ -1112,11 +1152,31 @@ class MissionExecutor:
             self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)
 
 
+    def _fixed(self, ob: Observation, d: Decision, on_pose: bool) -> bool:
+        """A follower on its pose counts as holding it only on a fresh relative fix (its
+        GNSS alone would put the pair metres off: a capture 1.9 m off by truth in the
+        soak, 0.9 s after a link cut); without one for ``NO_FIX_CAPTURE_S`` at the pose,
+        on what it has, said once."""
+        if not on_pose or ob.fix_fresh:
+            self.unfixed_since = None
+            return on_pose
+        if self.unfixed_since is None:
+            self.unfixed_since, self.unfixed_said = ob.t_s, False
+        if ob.t_s - self.unfixed_since < NO_FIX_CAPTURE_S:
+            return False
+        if not self.unfixed_said:
+            self.unfixed_said = True
+            d.events.append((EventKind.WARNING, self._cid(), f"no relative fix for {NO_FIX_CAPTURE_S:.0f} s "
+                                                             "at the pose: holding it on GNSS"))
+        return True
+
+
 def _on_the_ground(s: UavState) -> bool:
     """Whether another UAV is down by its state: before a take-off, between sorties, done
-    after landing (a team done in the air holds where it is), aborted."""
+    after landing (a team done in the air holds where it is), aborted, or still on its
+    pad in the take-off (a wait before a sortie's first leg is waited there)."""
     return s.phase in (Phase.IDLE, Phase.PLANNED, Phase.LANDED, Phase.ABORTED) or \
-        (s.phase == Phase.DONE and -s.down_m < GROUNDED_BELOW_M)
+        (s.phase in (Phase.DONE, Phase.TAKEOFF) and -s.down_m < GROUNDED_BELOW_M)
 
 
 HANDLERS: dict[Phase, str] = {                 # each phase's handler (its transitions: mission_phases)

@@ -26,6 +26,7 @@ class Measurement:
     position_ne_m: np.ndarray
     noise_m: float | None            # None: the estimator's default for GNSS
     localization: Localization
+    capture_ready: bool = True       # the geometry a capture needs: a fresh relative fix where there are fixes
 
 
 class PositionSource:
@@ -40,5 +41,5 @@ class PositionSource:
         state = Localization(self.relative.update(t_s, velocity_ne_m_s))
         fused = self.relative.position(t_s)
         if state == Localization.GNSS or fused is None:
-            return Measurement(gnss_ne_m, gnss_noise, Localization.GNSS)
-        return Measurement(fused, RELATIVE_POSITION_NOISE_M, state)
+            return Measurement(gnss_ne_m, gnss_noise, Localization.GNSS, capture_ready=False)
+        return Measurement(fused, RELATIVE_POSITION_NOISE_M, state, state == Localization.RELATIVE)

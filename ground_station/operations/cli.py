@@ -92,7 +92,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if plan.legs:
         worst = min(plan.legs, key=lambda leg: leg.min_overlap)
         print(f"  smooth legs: downward-camera overlap >= {worst.min_overlap:.0%} (worst on the leg to "
-              f"constellation {worst.to}), UAVs >= {min(leg.min_separation_m for leg in plan.legs):.1f} m apart")
+              f"constellation {worst.to}), UAVs >= {plan.min_leg_separation_m:.1f} m apart")
         if worst.min_overlap < MIN_LEG_OVERLAP:
             print(f"  warning: under {MIN_LEG_OVERLAP:.0%} overlap, relative localization will lose the leader "
                   "on that leg", file=sys.stderr)

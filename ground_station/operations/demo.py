@@ -283,7 +283,7 @@ def report(out: Path, plan, wall_s: float, args) -> int:
     for uav, fe_u in summary.get("formation_error_by_uav_m", {}).items():
         print(f"  follower {uav}: formation error rms {fe_u['rms']} m, max {fe_u['max']} m")
     if "min_mate_distance_m" in summary:
-        planned = min((leg.min_separation_m for leg in plan.legs), default=0.0)
+        planned = plan.min_leg_separation_m or 0.0
         print(f"  UAVs of a team never closer than {summary['min_mate_distance_m']:.1f} m (legs planned at "
               f"{planned:.1f} m and more){'' if summary['mates_apart'] else ': TOO CLOSE'}")
         ok = ok and summary["mates_apart"]

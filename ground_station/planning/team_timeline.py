@@ -4,8 +4,11 @@ Each team's timeline, by the plan's own time model: at t = 0 every UAV at its st
 the flight altitude; for each constellation, the leg's wait, the leg as the agents fly
 it (:class:`protocol.transition.Transition`), then the hold and capture. A team that is
 done lands where it captured last and counts no more once down. With sorties, the leg
-to a sortie's first constellation is the flight home, the time on the ground there
-(landing, swap, take-off) and the flight out; the last sortie ends with the flight home. Where two UAVs of
+to a sortie's first constellation is the flight home, the time there (landing, swap,
+the leg's wait, take-off) and the flight out; the last sortie ends with the flight home.
+A team on its pads (swapping, or waiting out the wait before its sortie's first leg, as
+the agents do) is no one's neighbour, nor is one waiting before the mission's first
+leg, which the agents wait on the ground too. Where two UAVs of
 different teams come closer than the separation, the team whose leg began later waits
 before that leg until the other team has finished its current step, until no two do.
 """
@@ -37,6 +40,18 @@ def capture_s(capture: Capture) -> float:
 
 
 @dataclass(frozen=True)
+class GroundTime:
+    """A sortie's time between its flight home and the next one out."""
+    landing_s: float = 0.0
+    on_pads_s: float = 0.0             # the swap: on the ground
+    takeoff_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.landing_s + self.on_pads_s + self.takeoff_s
+
+
+@dataclass(frozen=True)
 class TeamTrack:
     """One team's planned motion: its UAVs' positions (N, k, 2) at times (N,), and when
     each step's leg began and its hold ended."""
@@ -45,6 +60,7 @@ class TeamTrack:
     leg_start_s: tuple[float, ...]
     done_s: tuple[float, ...]
     home_s: float = 0.0                 # the flight home after the last capture (sorties)
+    on_pads: tuple[tuple[float, float], ...] = ()    # (from, to) on the ground before a leg
 
     @property
     def end_s(self) -> float:
@@ -56,7 +72,11 @@ class TeamTrack:
         then NaN (on the ground, no one's neighbour)."""
         flat = self.pos.reshape(len(self.t_s), -1)
         out = np.column_stack([np.interp(t, self.t_s, flat[:, i]) for i in range(flat.shape[1])])
-        out[np.asarray(t) > self.end_s + LANDING_S] = np.nan
+        t = np.asarray(t)
+        down = t > self.end_s + LANDING_S
+        for a, b in self.on_pads:
+            down |= (t > a) & (t < b)
+        out[down] = np.nan
         return out.reshape(len(t), *self.pos.shape[1:])
 
     def step_at(self, t: float) -> int:
@@ -68,11 +88,13 @@ class TeamTrack:
 class PlannedLeg:
     """One leg's motion from its start: times (n,), positions (n, k, 2), where it ends.
     A wait before the leg is spent at sample ``wait_at`` (0: where it starts; a sortie's
-    first leg: at the start after the take-off, as the agents wait)."""
+    first leg: on the pads after the swap, as the agents wait), ``landed_at`` the sample
+    from which it is on its pads until then (None: never)."""
     cid: int
     t_s: np.ndarray
     pos: np.ndarray
     wait_at: int = 0
+    landed_at: int | None = None
 
 
 def _flown(cid: int, a: np.ndarray, b: np.ndarray, yaws_a, yaws_b, limits: TransitionLimits) -> PlannedLeg:
@@ -84,17 +106,20 @@ def _flown(cid: int, a: np.ndarray, b: np.ndarray, yaws_a, yaws_b, limits: Trans
     return PlannedLeg(cid, ts, np.concatenate([r["pos"][:, None], r["pos"][:, None] + r["offsets"]], axis=1))
 
 
-def _joined(first: PlannedLeg, ground_s: float, second: PlannedLeg) -> PlannedLeg:
-    """Home, on the ground for ``ground_s``, then out again: one leg."""
-    t = np.concatenate([first.t_s, first.t_s[-1] + ground_s + second.t_s])
-    return PlannedLeg(second.cid, t, np.concatenate([first.pos, second.pos]), wait_at=len(first.t_s))
+def _joined(first: PlannedLeg, ground: GroundTime, second: PlannedLeg) -> PlannedLeg:
+    """Home, down, on the pads (swapped, then the wait), up and out again: one leg."""
+    home, n = first.t_s[-1], len(first.t_s)
+    t = np.concatenate([first.t_s, [home + ground.landing_s, home + ground.landing_s + ground.on_pads_s],
+                        home + ground.total_s + second.t_s])
+    pads = np.repeat(first.pos[-1:], 2, axis=0)
+    return PlannedLeg(second.cid, t, np.concatenate([first.pos, pads, second.pos]), wait_at=n + 2, landed_at=n)
 
 
 def team_legs(start_ne, steps: list[Constellation], limits: TransitionLimits, sortie_starts=frozenset(),
-              ground_s: float = 0.0) -> list[PlannedLeg]:
+              ground: GroundTime = GroundTime()) -> list[PlannedLeg]:
     """Every leg of a team as the agents fly it, from rest to rest (waits only shift
     them). ``sortie_starts``: the constellations a sortie after the first begins with;
-    ``ground_s``: the landing, swap and take-off between two sorties."""
+    ``ground``: the landing, swap and take-off between two sorties."""
     start = np.asarray(start_ne, float)
     rest = (0.0,) * len(start)                          # on the ground: facing north
     here, yaws, out = start, rest, []
@@ -102,7 +127,7 @@ def team_legs(start_ne, steps: list[Constellation], limits: TransitionLimits, so
         pts = np.array([p.ne for p in c.poses])
         to_yaws = tuple(math.radians(p.yaw_deg) for p in c.poses)
         if c.id in sortie_starts and out:
-            out.append(_joined(_flown(c.id, here, start, yaws, rest, limits), ground_s,
+            out.append(_joined(_flown(c.id, here, start, yaws, rest, limits), ground,
                                _flown(c.id, start, pts, rest, to_yaws, limits)))
         else:
             out.append(_flown(c.id, here, pts, yaws, to_yaws, limits))
@@ -123,8 +148,13 @@ def track_of(start_ne, legs: list[PlannedLeg], waits: dict[int, float], capture_
     """The team's timeline: each leg after its wait, then the hold and capture; then the
     flight ``home``, if any."""
     times, rows, starts, done, t = [np.zeros(1)], [np.asarray(start_ne, float)[None]], [], [], 0.0
-    for leg in legs:
+    pads = []
+    for i, leg in enumerate(legs):
         wait, h = waits.get(leg.cid, 0.0), leg.wait_at
+        if leg.landed_at is not None:
+            pads.append((t + leg.t_s[leg.landed_at], t + wait + leg.t_s[h - 1]))
+        elif i == 0 and wait > 0:
+            pads.append((0.0, wait))
         starts.append(t if h else t + wait)
         times += [t + leg.t_s[:h], t + wait + leg.t_s[h:]]
         rows += [leg.pos[:h], leg.pos[h:]]
@@ -136,7 +166,7 @@ def track_of(start_ne, legs: list[PlannedLeg], waits: dict[int, float], capture_
         times.append(t + home.t_s)
         rows.append(home.pos)
     return TeamTrack(np.concatenate(times), np.concatenate(rows), tuple(starts), tuple(done),
-                     float(home.t_s[-1]) if home is not None and legs else 0.0)
+                     float(home.t_s[-1]) if home is not None and legs else 0.0, tuple(pads))
 
 
 def team_track(start_ne, steps: list[Constellation], limits: TransitionLimits, waits: dict[int, float],
@@ -177,7 +207,7 @@ def first_conflict(tracks: list[TeamTrack], separation_m: float) -> Closest | No
 
 def separate(starts: list, steps: list[list[Constellation]], limits: TransitionLimits, separation_m: float,
              capture_s: float = CAPTURE_S, sortie_starts: list[frozenset] | None = None,
-             ground_s: float = 0.0) -> tuple[list[dict[int, float]], list[TeamTrack], list[dict[int, tuple[int, int]]]]:
+             ground: GroundTime = GroundTime()) -> tuple[list[dict[int, float]], list[TeamTrack], list[dict[int, tuple[int, int]]]]:
     """Waits before legs (per team, constellation id -> seconds) that keep every two UAVs
     of different teams ``separation_m`` apart along the planned timeline. At each
     conflict one of the two teams waits before its current leg until the other has
@@ -185,7 +215,7 @@ def separate(starts: list, steps: list[list[Constellation]], limits: TransitionL
     the shorter makespan). Also, per team, what each wait is for: constellation id ->
     (the other team's index, the constellation it must have finished)."""
     cuts = sortie_starts if sortie_starts is not None else [None] * len(steps)
-    legs = [team_legs(s, st, limits, cut or frozenset(), ground_s) for s, st, cut in zip(starts, steps, cuts)]
+    legs = [team_legs(s, st, limits, cut or frozenset(), ground) for s, st, cut in zip(starts, steps, cuts)]
     homes = [home_leg(s, st, limits) if cut is not None and st else None for s, st, cut in zip(starts, steps, cuts)]
     waits: list[dict[int, float]] = [{} for _ in steps]
     waits_for: list[dict[int, tuple[int, int]]] = [{} for _ in steps]

@@ -299,7 +299,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
             "within_tolerance": sum(1 for v in tr.verdicts if v.ok)} for tr in teams}
     if any(len(t.uavs) > 1 for t in plan.teams):
         least = float(mate_distance(plan, every)[win].min()) if win.any() else math.inf
-        planned = min((leg.min_separation_m for leg in plan.legs), default=0.0)
+        planned = plan.min_leg_separation_m or 0.0
         summary["min_mate_distance_m"] = round(least, 3)
         summary["mates_apart"] = bool(least >= planned - TEAM_SEPARATION_SLACK_M)
     if len(plan.teams) > 1:
