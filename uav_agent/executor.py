@@ -751,7 +751,7 @@ class MissionExecutor:
         self.phase, self.ready_since, self.hold_since = Phase.TRANSIT, ob.t_s, None
         self.hold_pos = ob.state[[0, 3]].copy()
         if self.step_started_s is not None:            # waited on the ground: the leg's wait is over
-            self.step_started_s = ob.t_s - self.plan.leg_to(self.steps[self.step].id).wait_s
+            self.step_started_s = ob.t_s - self.plan.leg_to(self._cid()).wait_s
 
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting",
                    like: UavState | None = None, room: bool = False) -> None:

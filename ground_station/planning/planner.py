@@ -309,10 +309,11 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
         checked = [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, teams)]
     steps = [[consts[i] for i in t.order] for t in teams]
     cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
-    ground = team_timeline.GroundTime(model.landing_s, model.swap_s, model.takeoff_s) if model else None
+    ground = team_timeline.GroundTime(model.landing_s, model.swap_s, model.takeoff_s) if model \
+        else team_timeline.GroundTime()
     waits, tracks, waits_for = team_timeline.separate(starts, steps, limits, separation_m,
                                                       team_timeline.capture_s(scene.capture), sortie_starts=cuts,
-                                                      ground=ground or team_timeline.GroundTime())
+                                                      ground=ground)
     legs = []
     for team_legs, wait, why in zip(checked, waits, waits_for):
         legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3), wait_for=why.get(leg.to)) for leg in team_legs]
