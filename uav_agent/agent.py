@@ -41,6 +41,7 @@ from .position_source import PositionSource
 from .relative_localization import FollowerLocalizer
 from .step_timing import StepTimes
 from .vehicle_frame import VehicleClock, VehicleFrame
+from .vision import start_vision
 from .vision_process import VisionProcess
 
 log = logging.getLogger(__name__)
@@ -138,11 +139,8 @@ class Agent:
         self.pubs = wire(bus, k, self.id, self.role, self.peer_ids, self)
         if self.relloc:
             leader = self.peer_ids[0] if self.role == Role.FOLLOWER else None
-            if self.vision_mode == "process":
-                self.vision = VisionProcess.of(self.ctx.args, self.id, self.role, leader)
-            else:
-                from .vision import start_vision        # OpenCV and SciPy's optimizers only where they run
-                self.vision = start_vision(bus, k, self.id, self.role, leader)
+            self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader)
+                           if self.vision_mode == "process" else start_vision(bus, k, self.id, self.role, leader))
             if self.role == Role.FOLLOWER:
                 self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.files)
                 self.position_source = PositionSource(self.localizer)

@@ -19,6 +19,7 @@ import threading
 from protocol.messages import Role
 from protocol.shell import ProcessContext, add_common_options, helper_options, run_below_others, run_process
 
+from .vision import VISION_NICE, start_vision
 
 log = logging.getLogger(__name__)
 PARENT_POLL_S = 0.2
@@ -49,7 +50,6 @@ def serve(ctx: ProcessContext) -> int:
     if a.role == "follower" and a.peer is None:
         log.error("--peer: a follower's vision needs its leader")
         return 2
-    from .vision import VISION_NICE, start_vision          # not in the agent that starts this process
     nice = 0 if a.lockstep else VISION_NICE
     run_below_others(nice, own_session=True)                # before the bus: its threads too
     threading.Thread(target=_watch_parent, args=(ctx, a.parent), name="parent", daemon=True).start()
