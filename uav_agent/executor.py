@@ -62,6 +62,11 @@ HOMEWARD_RANK = {Phase.LANDING: 0, Phase.RETURNING: 1}   # the right of way: lan
 AT_WORK_RANK = 2
 
 
+def right_of_way(phase: Phase, team_id: int) -> tuple[int, int]:
+    """A team's place in the right of way (lower goes first): by what it does, then by id."""
+    return HOMEWARD_RANK.get(phase, AT_WORK_RANK), team_id
+
+
 class RecentAges:
     """The worst age of a peer's messages on arrival over the last AGE_WINDOW_S: its
     delay plus its period, and the stalls of a lossy link (a lost packet's
@@ -564,7 +569,7 @@ class MissionExecutor:
             own += [d.ref_pos + d.formation[:, 3 * j:3 * j + 2] for j in range(len(self.followers))]
         here = ob.state[[0, 3]]
         now = [here] + ([here + o for o in self.offsets(self.step)] if self.role == "leader" else [])
-        ranks, mine = self._ranks(others), (HOMEWARD_RANK.get(self.phase, AT_WORK_RANK), self.team.id)
+        ranks, mine = self._ranks(others), right_of_way(self.phase, self.team.id)
         rank = lambda o: ranks[self._team_id_of(o.uav_id)]
         first = [o for o in others if rank(o) < mine and self.role == "leader"]    # the leader yields for all
         after = [o for o in others if rank(o) > mine]
@@ -599,7 +604,7 @@ class MissionExecutor:
         ranks: dict[int, tuple[int, int]] = {}
         for o in others:
             team = self._team_id_of(o.uav_id)
-            ranks[team] = min(ranks.get(team, (AT_WORK_RANK, team)), (HOMEWARD_RANK.get(o.phase, AT_WORK_RANK), team))
+            ranks[team] = min(ranks.get(team, (AT_WORK_RANK, team)), right_of_way(o.phase, team))
         return ranks
 
     def _other_team_progress(self, ob: Observation, leg) -> int | None:
