@@ -44,6 +44,7 @@ class MissionSettings:
     capture_speed_margin_m_s: float = 0.015   # ... and T_vel, so that the true state is inside too
     capture_hold_s: float = 2.0
     capture_lead_s: float = 0.15          # capture moment agreed this far ahead
+    timed_capture: bool = True            # the camera takes the instant with its command (docs/mavlink.md)
     heading_tol_deg: float = 5.0
     takeoff_timeout_s: float = 120.0
     link_timeout_s: float = 1.5           # no heartbeat for this long: stop commanding

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -38,6 +38,7 @@ DEFAULT_INTERVALS_S = {
     "offboard": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.05, 30: 0.05, 33: 0.2, 24: 1.0, 242: 2.0, 147: 1.0},
     "gcs": {0: 1.0, 1: 1.0, 2: 1.0, 245: 1.0, 32: 0.25, 30: 0.1, 33: 0.25, 24: 1.0, 242: 2.0, 49: 10.0, 147: 1.0},
 }
+MAX_CAPTURE_AHEAD_S = 60.0     # a timed capture further ahead is refused (a clock mixed up)
 FASTEST_STREAM_S = min(DEFAULT_INTERVALS_S["offboard"].values())     # the control loop's telemetry
 
 
@@ -124,6 +125,8 @@ class Autopilot:
         self._soonest: dict[str, float] = {}          # per link: when its first stream is due next
         self.stream_phase_s = 0.0                # every stream's instants, past the world clock's multiples
         self._pending: list[tuple[UdpLink, object]] = []
+        self._timed: dict[int, tuple[float, UdpLink]] = {}     # sequence: (world time it fires at, link)
+        self._fired: deque[tuple[int, float]] = deque(maxlen=16)   # timed captures done (a retry fires none)
 
     # ---------------------------------------------------------------- input
     def handle(self, msg, link: UdpLink, view: VehicleView) -> None:
@@ -232,6 +235,7 @@ class Autopilot:
             mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_message_interval,
             mav.MAV_CMD_IMAGE_START_CAPTURE: self._cmd_capture,
+            mav.MAV_CMD_IMAGE_STOP_CAPTURE: self._cmd_stop_capture,
             mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: self._cmd_gimbal,
         }.get(m.command)
         params = [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
@@ -334,16 +338,55 @@ class Autopilot:
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_capture(self, p, link, view) -> int:
-        sequence = _whole(p[3])
+        """One image numbered param4, now or at the instant of params 5 and 6 (whole
+        seconds and milliseconds of ``time_boot_ms``; both 0 or NaN: now). An instant
+        already past fires now; one of a sequence already waiting moves it."""
+        sequence, at_s = _whole(p[3]), self._instant_s(p[4], p[5])
+        if at_s is not None and (sequence, at_s) in self._fired:
+            return mav.MAV_RESULT_ACCEPTED
+        if at_s is not None and at_s > view.t_s + MAX_CAPTURE_AHEAD_S:
+            return mav.MAV_RESULT_DENIED
+        if at_s is not None and at_s > view.t_s + 1e-9:
+            self._timed[sequence] = (at_s, link)
+            return mav.MAV_RESULT_ACCEPTED
+        self._pending.append((link, self._capture(sequence, link, view)))
+        if at_s is not None:
+            self._fired.append((sequence, at_s))
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _cmd_stop_capture(self, p, link, view) -> int:
+        """Every timed capture not yet due is called off."""
+        self._timed.clear()
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _instant_s(self, whole_s: float, ms: float) -> float | None:
+        if not (math.isfinite(whole_s) and math.isfinite(ms)) or (whole_s == 0 and ms == 0):
+            return None
+        return self.boot_s + whole_s + ms * 1e-3
+
+    def _fire_timed(self, view: VehicleView) -> None:
+        """The captures due; none once the setpoints have stopped: the agent that set
+        them is gone (its timers with it, on a vehicle), and its team has dropped the capture."""
+        if not self.streaming:
+            self._statustext("Camera: timed capture called off, no commander")
+            self._timed.clear()
+            return
+        for sequence, (at_s, link) in sorted(self._timed.items(), key=lambda item: item[1][0]):
+            if view.t_s + 1e-9 >= at_s:
+                del self._timed[sequence]
+                link.send(self._capture(sequence, link, view))
+                self._fired.append((sequence, at_s))
+
+    def _capture(self, sequence: int, link: UdpLink, view: VehicleView):
+        """The image taken: the world told, and CAMERA_IMAGE_CAPTURED for ``link``."""
         self.capture_index += 1
         self.on_capture(Capture(view.t_s, sequence, self.gimbal_pitch_deg))
         lat, lon, alt = self._geodetic(view.pos)
         yaw = view.att[2]
         q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-        self._pending.append((link, link.mav.camera_image_captured_encode(
+        return link.mav.camera_image_captured_encode(
             self._boot_ms(view.t_s), self._unix_us(view.t_s), 1, lat, lon, alt,
-            int((self.home_pos[2] - view.pos[2]) * 1000), q, self.capture_index, 1, b"")))
-        return mav.MAV_RESULT_ACCEPTED
+            int((self.home_pos[2] - view.pos[2]) * 1000), q, self.capture_index, 1, b"")
 
     # ---------------------------------------------------------------- control
     @property
@@ -496,7 +539,9 @@ class Autopilot:
 
     # ---------------------------------------------------------------- output
     def telemetry(self, view: VehicleView) -> None:
-        """Send every message that is due on every link."""
+        """Fire the timed captures that are due, then send every message due on every link."""
+        if self._timed:
+            self._fire_timed(view)
         if self.missions.uploads:
             for link, msg in self.missions.retries({link.name: link for link in self.links}, view.t_s):
                 link.send(msg)

@@ -204,6 +204,52 @@ def test_the_autopilot_points_its_gimbal_and_each_capture_carries_the_pitch():
     assert shots[-1].sequence == 3 and shots[-1].gimbal_pitch_deg == -19.5
 
 
+def test_a_timed_capture_fires_in_the_tick_of_its_instant_once_and_can_be_called_off():
+    """IMAGE_START_CAPTURE with an instant (params 5, 6: seconds and milliseconds of
+    time_boot_ms) fires at it, whenever the command came; a retry of one taken takes no
+    second image; STOP_CAPTURE calls off what is not yet due."""
+    from pymavlink.dialects.v20 import common as mav
+    from test_parameters import Link, _from_gcs, _view
+
+    from protocol import px4
+    from simulator.autopilot import Autopilot, AutopilotSettings
+    shots = []
+    ap = Autopilot(1, [], AutopilotSettings(), on_capture=shots.append, boot_s=-2.0)   # booted 2 s before t = 0
+    link = Link()
+
+    def command(t, cmd, *p):
+        ap.handle(_from_gcs(link.mav.command_long_encode(1, 1, cmd, 0, *p, *[0.0] * (7 - len(p)))), link, _view(t))
+        return next(m.result for m in reversed(link.sent) if m.get_type() == "COMMAND_ACK")
+    def tick(t, streaming=True):
+        if streaming:                                 # the agent's setpoints: its commander is there
+            ap.handle(_from_gcs(link.mav.set_position_target_local_ned_encode(
+                0, 1, 1, 1, px4.VELOCITY_YAW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)), link, _view(t))
+        ap.control(_view(t), 0.01)
+        ap.telemetry(_view(t))
+    assert command(10.0, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 4, 12, 250) == mav.MAV_RESULT_ACCEPTED
+    for t in (10.1, 10.2, 10.24):
+        tick(t)
+    assert not shots, "not before its instant: boot 12.250 s is t = 10.25"
+    tick(10.25)
+    assert [(s.t_s, s.sequence) for s in shots] == [(10.25, 4)]
+    assert any(m.get_type() == "CAMERA_IMAGE_CAPTURED" for m in link.sent), "reported as it fires"
+    command(10.3, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 4, 12, 250)
+    assert len(shots) == 1, "a retry of one taken: no second image"
+    command(10.3, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 5, 13, 0)
+    command(10.35, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 5, 13, 100)
+    assert command(10.4, mav.MAV_CMD_IMAGE_STOP_CAPTURE, 0) == mav.MAV_RESULT_ACCEPTED
+    tick(11.5)
+    assert len(shots) == 1, "moved, then called off"
+    command(11.5, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 6, 13, 400)
+    assert [s.t_s for s in shots][-1] == 11.5, "an instant already past: at once"
+    assert command(11.5, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 7, 900, 0) == mav.MAV_RESULT_DENIED, \
+        "a quarter of an hour ahead: a clock mixed up"
+    command(11.5, mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, 8, 14, 200)
+    for t in (11.6, 12.1, 12.3):
+        tick(t, streaming=False)
+    assert len(shots) == 2, "its agent gone (no setpoints for 0.8 s): called off"
+
+
 def test_the_gimbal_levels_the_camera_on_the_estimate_so_its_error_is_the_estimates():
     from simulator.capture_camera import camera_attitudes
     true, believed = camera_attitudes(np.radians([2.0, -3.0, 91.0]), np.radians([1.9, -3.1, 90.5]), -20.0)

@@ -59,8 +59,13 @@ def _holding_leader_with_follower_ages(ages_s, acknowledges: bool = True) -> lis
                          follower_states={2: fol})
         d = ex.decide(ob)
         orders += [d.capture_order] if d.capture_order else []
-        captured += [t] if d.capture_sequence else []
+        captured += [t] if _captured(d) is not None else []
     return (orders, captured) if not acknowledges else orders
+
+
+def _captured(d) -> int | None:
+    """The constellation a decision records as captured (its camera fired), if any."""
+    return next((c for kind, c, _ in d.events if kind == "capture"), None)
 
 
 def test_a_slow_link_stalling_now_and_then_does_not_restart_the_hold():
@@ -145,8 +150,8 @@ def _prediction(t0_s, north, east, step=0, rows=10, offset=(0.0, 6.0)):
                                formation=formation)
 
 
-def _follower() -> MissionExecutor:
-    ex = MissionExecutor("follower", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+def _follower(mission: MissionSettings = MissionSettings()) -> MissionExecutor:
+    ex = MissionExecutor("follower", PLAN, "m1", ExecutorSettings(10, 0.05, mission, "smooth",
                                                                    PLAN.transition))
     ex.phase = "transit"
     return ex
@@ -193,10 +198,26 @@ def test_the_follower_captures_at_the_ordered_moment_once():
     order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.1)
     ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
                                        leader_prediction=_prediction(t, 0.0, 0.0), leader_state=_state(1, 0, 0))
-    assert ex.decide(ob(10.0, order)).capture_sequence is None and ex.phase == "capturing"
+    d = ex.decide(ob(10.0, order))
+    assert (d.capture_sequence, d.capture_at_s) == (first.id + 1, 10.1) and ex.phase == "capturing", \
+        "its camera is set for the instant as soon as it takes the order"
+    assert ex.decide(ob(10.05)).capture_sequence is None, "once"
     d = ex.decide(ob(10.1))
-    assert d.capture_sequence == first.id + 1 and ("capture", first.id, "follower") in d.events
-    assert ex.decide(ob(10.2, order)).capture_sequence is None, "an order repeated for a done step is ignored"
+    assert d.capture_sequence is None and ("capture", first.id, "follower") in d.events, "it fired by itself"
+    d = ex.decide(ob(10.2, order))
+    assert d.capture_sequence is None and _captured(d) is None, "an order repeated for a done step is ignored"
+
+
+def test_a_follower_without_a_timed_camera_tells_it_at_the_instant():
+    from protocol.messages import CaptureOrder
+    ex = _follower(MissionSettings(timed_capture=False))
+    first = PLAN.steps()[0]
+    order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.1)
+    ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
+                                       leader_prediction=_prediction(t, 0.0, 0.0), leader_state=_state(1, 0, 0))
+    assert ex.decide(ob(10.0, order)).capture_sequence is None
+    d = ex.decide(ob(10.1))
+    assert (d.capture_sequence, d.capture_at_s) == (first.id + 1, None) and _captured(d) == first.id
 
 
 def test_pause_holds_where_it_was_and_resume_goes_back_to_the_leg():
@@ -530,14 +551,17 @@ def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_le
     (north, east), _ = ex.pose(0)
     from protocol.messages import CaptureOrder
     order = CaptureOrder(mission_id="m1", step=0, constellation=ex.steps[0].id, capture_t_s=10.1)
-    ex.decide(Observation(10.0, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
-                          leader_prediction=_prediction(10.0, north, east - 2.0, step=0), capture_order=order,
-                          leader_state=_state(1, north, east - 2.0, step=0)))
-    moved_on = _prediction(10.1, north, east - 2.0, step=1)          # the leader captured and is on step 1
+    d = ex.decide(Observation(10.0, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
+                              leader_prediction=_prediction(10.0, north, east - 2.0, step=0), capture_order=order,
+                              leader_state=_state(1, north, east - 2.0, step=0)))
+    assert d.capture_sequence == ex.steps[0].id + 1 and d.capture_at_s == 10.1
+    moved_on = _prediction(10.05, north, east - 2.0, step=1)      # the leader's next step heard before the instant
+    d = ex.decide(Observation(10.05, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
+                              leader_prediction=moved_on, leader_state=_state(1, north, east - 2.0, step=1)))
+    assert d.gimbal_pitch_deg == ex.steps[0].poses[1].gimbal_pitch_deg != ex.steps[1].poses[1].gimbal_pitch_deg
     d = ex.decide(Observation(10.15, np.array([north, 0, 0, east, 0, 0]), -30.0, 0.0, True, True, True,
                               leader_prediction=moved_on, leader_state=_state(1, north, east - 2.0, step=1)))
-    assert d.capture_sequence == ex.steps[0].id + 1
-    assert d.gimbal_pitch_deg == ex.steps[0].poses[1].gimbal_pitch_deg != ex.steps[1].poses[1].gimbal_pitch_deg
+    assert _captured(d) == ex.steps[0].id
 
 
 def test_a_team_that_yields_steps_aside_from_one_with_the_right_of_way_coming_at_it():
@@ -663,7 +687,8 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
     ex = _fly_through_leader()
     steps = _fly_ideally(ex, 10.0, 45.0)
     orders = [(t, d.capture_order) for t, d in steps if d.capture_order is not None]
-    captures = [(t, d.capture_sequence - 1) for t, d in steps if d.capture_sequence is not None]
+    captures = [(t, _captured(d)) for t, d in steps if _captured(d) is not None]
+    set_for = {d.capture_sequence - 1: (t, d.capture_at_s) for t, d in steps if d.capture_sequence is not None}
     assert [c for _, c in captures][:3] == [1, 2, 3]
     for cid in (1, 2, 3):
         ordered_at, order = next((t, o) for t, o in orders if o.constellation == cid)
@@ -673,7 +698,9 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
         else:
             assert order.capture_t_s - ordered_at < 0.5, "a pass at rest: by the hold rule"
         assert abs(fired_at - order.capture_t_s) < 1e-6, "fired at the agreed control step"
-    at_pass = next(d for t, d in steps if d.capture_sequence == 3)
+        assert set_for[cid][1] == order.capture_t_s and set_for[cid][0] < order.capture_t_s - 0.05, \
+            "the camera set for the instant, ahead of it"
+    at_pass = next(d for t, d in steps if _captured(d) == 2)
     pass_speed = FLY_THROUGH.leg_to(2).pass_speed_m_s
     assert pass_speed > 2.0
     assert np.linalg.norm(at_pass.ref_vel[0]) == pytest.approx(pass_speed, abs=0.1), "flies on through"
@@ -689,7 +716,7 @@ def test_a_fly_through_orders_each_capture_as_its_leg_begins_and_flies_on_throug
 def test_a_pass_whose_follower_does_not_hold_the_order_is_missed_and_captured_holding():
     ex = _fly_through_leader(PASSED_AT_SPEED)
     steps = _fly_ideally(ex, 10.0, 30.0, follower_acknowledges=False)
-    assert not any(d.capture_sequence for _, d in steps), "nobody captures alone"
+    assert not any(d.capture_sequence or _captured(d) is not None for _, d in steps), "nobody captures alone"
     warnings = [e for _, d in steps for e in d.events if "pass missed" in e[2]]
     assert warnings and PASSED_AT_SPEED in ex.hold_steps and ex.step == PASSED_AT_SPEED, \
         "the constellation is captured holding instead"
@@ -703,10 +730,10 @@ def test_a_pause_mid_pass_drops_the_pass_on_both_sides():
     ex.decide(Observation(12.0, np.zeros(6), -ex.capture_altitude_m(), 0.0, True, True, True, commands=["pause"]))
     assert not ex.passing and ex.step in ex.hold_steps and ex.phase == "paused"
     fol = MissionExecutor("follower", FLY_THROUGH, "m1", ExecutorSettings.of(Settings(), FLY_THROUGH))
-    fol.last_order = order
+    fol.last_order, fol.camera_at, fol.camera_cid = order, order.capture_t_s, order.constellation
     fol.phase = "capturing"
-    fol.decide(Observation(12.0, np.zeros(6), -30.0, 0.0, True, True, True, commands=["pause"]))
-    assert fol.last_order is None, "a follower does not fire a dropped pass after the pause"
+    d = fol.decide(Observation(12.0, np.zeros(6), -30.0, 0.0, True, True, True, commands=["pause"]))
+    assert fol.last_order is None and d.cancel_captures, "a follower calls off a dropped pass's image"
 
 
 def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_it_then_plans_the_rest_again():

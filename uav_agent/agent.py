@@ -229,6 +229,7 @@ class Agent:
             c.set_interval(msg_id, self.period_s)
         c.set_interval(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.5)
         c.set_interval(mav.MAVLINK_MSG_ID_SYSTEM_TIME, 1.0)
+        c.cancel_captures()                             # what an agent before this one set is not this one's
         log.info("agent %d (%s) connected to its autopilot", self.id, self.role)
         link_was_ok = True
         while not self.ctx.stop.is_set():
@@ -381,8 +382,10 @@ class Agent:
                                                or d.capture_sequence is not None):
             c.point_gimbal(d.gimbal_pitch_deg)
             self.gimbal_pitch_deg = d.gimbal_pitch_deg
-        if d.capture_sequence is not None:
-            c.capture(d.capture_sequence)             # before the setpoint that lets a lockstep simulator go on
+        if d.cancel_captures:
+            c.cancel_captures()
+        if d.capture_sequence is not None:            # before the setpoint that lets a lockstep simulator go on
+            c.capture(d.capture_sequence, None if d.capture_at_s is None else self.clock.boot_s(d.capture_at_s))
         c.send_velocity(self.clock.boot_s(tel.t_s), *self.frame.setpoint_to_local(sp.vn_m_s, sp.ve_m_s, sp.vd_m_s,
                                                                                  sp.yaw_rad))
         self.setpoint_sent = time.perf_counter()

@@ -255,9 +255,16 @@ class AutopilotClient:
     def land(self) -> None:
         self.send_command(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
 
-    def capture(self, sequence: int) -> None:
-        """MAV_CMD_IMAGE_START_CAPTURE, one image with the given sequence number."""
-        self.send_command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, sequence)
+    def capture(self, sequence: int, at_boot_s: float | None = None) -> None:
+        """MAV_CMD_IMAGE_START_CAPTURE, one image with the given sequence number: now, or
+        at ``at_boot_s`` on the vehicle's boot clock (params 5 and 6: whole seconds and
+        milliseconds; docs/mavlink.md)."""
+        whole_s, ms = (0.0, 0.0) if at_boot_s is None else divmod(round(at_boot_s * 1000.0), 1000)
+        self.send_command(mav.MAV_CMD_IMAGE_START_CAPTURE, 0, 0, 1, sequence, whole_s, ms)
+
+    def cancel_captures(self) -> None:
+        """MAV_CMD_IMAGE_STOP_CAPTURE: the timed captures not yet taken are called off."""
+        self.send_command(mav.MAV_CMD_IMAGE_STOP_CAPTURE, 0)
 
     def point_gimbal(self, pitch_deg: float) -> None:
         """MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: the capture camera's pitch (negative down),

@@ -35,6 +35,7 @@ FRESH_S = 0.5                  # the follower is holding only on a state younger
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
+COMMIT_MARGIN_PERIODS = 2      # a timed camera is set this many control periods before the instant, at least
 REORDER_S = 0.5                # a pass's order is sent again this often until every follower holds it
 
 ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
@@ -127,7 +128,9 @@ class Decision:
     yaw_rad: float = 0.0
     down_m: float | None = None
     actions: list[str] = field(default_factory=list)
-    capture_sequence: int | None = None
+    capture_sequence: int | None = None     # the camera's command: this image number ...
+    capture_at_s: float | None = None       # ... at this instant (common clock; None: now)
+    cancel_captures: bool = False           # the camera's timed captures called off
     capture_order: CaptureOrder | None = None
     events: list[tuple[str, int, str]] = field(default_factory=list)   # (kind, constellation, detail)
     pose_error_m: float = 0.0
@@ -192,6 +195,8 @@ class MissionExecutor:
         self.hold_pos: np.ndarray | None = None
         self.ready_since: float | None = None
         self.last_order: CaptureOrder | None = None
+        self.camera_at: float | None = None        # the instant this UAV's camera is set to fire at ...
+        self.camera_cid = -1                       # ... for this constellation
         self._asked: dict[str, float] = {}
         self.altitude_m = plan.flight_altitude_m
         self.hold_reason: str | None = None
@@ -335,6 +340,8 @@ class MissionExecutor:
     def decide(self, ob: Observation) -> Decision:
         """One step: the operator's commands, the battery, then the phase's handler."""
         d = Decision(self.phase, self.step, down_m=self._planned_down_m(ob), yaw_rad=ob.yaw_rad)
+        if self.camera_at is not None and ob.t_s + 1e-9 >= self.camera_at:      # it went off: that first
+            self._captured(d) if self.role == "leader" else self._follower_captured(d, self.last_order)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
         if self.phase == Phase.PAUSED and self.paused_down_m is not None:
@@ -689,10 +696,14 @@ class MissionExecutor:
 
     def _finish(self, d: Decision) -> Decision:
         d.phase, d.step = self.phase, self.step
+        if self._camera_abandoned():
+            d.cancel_captures, self.camera_at = True, None
         if self.role == "leader" and self.followers and self.steps:
             d.formation = self._formation_kept(d)
-        if d.capture_sequence is not None:             # the captured constellation's pitch, not the next step's
-            d.gimbal_pitch_deg = self.plan.constellation(d.capture_sequence - 1).poses[self.index].gimbal_pitch_deg
+        cid = d.capture_sequence - 1 if d.capture_sequence is not None else \
+            self.camera_cid if self.camera_at is not None else None
+        if cid is not None:                            # the constellation's pitch until its image, not the next step's
+            d.gimbal_pitch_deg = self.plan.constellation(cid).poses[self.index].gimbal_pitch_deg
         return d
 
     def _formation_kept(self, d: Decision) -> np.ndarray:
@@ -887,6 +898,8 @@ class MissionExecutor:
                 and ob.t_s + 1e-9 < self.capture_at:
             self._order_capture(ob, d, self.capture_at - ob.t_s)        # the same instant, once more
         if ob.t_s + 1e-9 < self.capture_at:
+            if len(self.seen_armed) == len(self.followers) and self.camera_at != self.capture_at:
+                self._set_camera(d, self.steps[self.step].id, self.capture_at)   # every follower holds it
             return
         if self.passing and len(self.seen_armed) < len(self.followers):
             self._missed_pass(d, "a follower does not hold the order")
@@ -895,8 +908,11 @@ class MissionExecutor:
                 and self.orders_sent < MAX_CAPTURE_ORDERS:
             self._order_capture(ob, d, min(2.0 * self.capture_lead, LEAD_MAX_S))
             return
+        self._captured(d)
+
+    def _captured(self, d: Decision) -> None:
         c = self.steps[self.step]
-        d.capture_sequence = c.id + 1
+        self._camera_fired(d, c.id)
         d.events.append((EventKind.CAPTURE, c.id, f"step {self.step + 1} of {len(self.steps)}"))
         self.capture_done.add(self.step)
         self._advance(d)
@@ -909,8 +925,34 @@ class MissionExecutor:
     def _capture_lead_s(self) -> float:
         """Agree the capture moment far enough ahead for the order to reach the
         follower in time over a slow or lossy link (twice the follower state's worst
-        recent age: a lost packet's retransmission delays the order as much)."""
-        return max(self.cfg.mission.capture_lead_s, 2.0 * self.follower_ages.worst_s())
+        recent age: a lost packet's retransmission delays the order as much), and, with
+        a timed camera, for the leader to set its own a margin ahead of the instant."""
+        margin = COMMIT_MARGIN_PERIODS * self.cfg.period_s if self.cfg.mission.timed_capture else 0.0
+        return max(self.cfg.mission.capture_lead_s, 2.0 * self.follower_ages.worst_s() + margin)
+
+    def _set_camera(self, d: Decision, constellation: int, at_s: float) -> None:
+        """With a timed camera, its command goes out as soon as this UAV is committed to
+        the instant: a step that comes late (the agent descheduled a while) no longer
+        moves the image."""
+        if self.cfg.mission.timed_capture:
+            d.cancel_captures = self.camera_at is not None          # an instant moved: the old one off
+            d.capture_sequence, d.capture_at_s, self.camera_at = constellation + 1, at_s, at_s
+            self.camera_cid = constellation
+
+    def _camera_fired(self, d: Decision, constellation: int) -> None:
+        """The instant is here: the camera fired by itself if it was set, else it is told now."""
+        if self.camera_at is None:
+            d.capture_sequence = constellation + 1
+        self.camera_at = None
+
+    def _camera_abandoned(self) -> bool:
+        """The camera is set for an instant this UAV is no longer committed to (a pass
+        dropped, an order replaced, a pause, the way home)."""
+        if self.camera_at is None:
+            return False
+        if self.role == "leader":
+            return self.phase != Phase.CAPTURING or self.capture_at != self.camera_at
+        return self.last_order is None or self.last_order.capture_t_s != self.camera_at
 
     def _fresh_s(self) -> float:
         """How old the follower's state may be and still count: a lost packet on a
@@ -1106,12 +1148,11 @@ class MissionExecutor:
         if order is not None and self._for_this_team(order) and order.step not in self.capture_done \
                 and self._in_time(order, ob):
             self.last_order = order
-        if self.last_order is not None and ob.t_s + 1e-9 >= self.last_order.capture_t_s:
-            o = self.last_order
-            d.capture_sequence = o.constellation + 1
-            d.events.append((EventKind.CAPTURE, o.constellation, "follower"))
-            self.capture_done.add(o.step)
-            self.last_order = None
+        o = self.last_order
+        if o is not None and ob.t_s + 1e-9 < o.capture_t_s and self.camera_at != o.capture_t_s:
+            self._set_camera(d, o.constellation, o.capture_t_s)
+        if o is not None and ob.t_s + 1e-9 >= o.capture_t_s:
+            self._follower_captured(d, o)
         if self._follower_home(ob, d, lead):
             return
         if pred is None:
@@ -1156,6 +1197,12 @@ class MissionExecutor:
         if self.phase != Phase.RETURNING:
             self.phase = Phase.CAPTURING if self.last_order else (Phase.HOLDING if on_pose else Phase.TRANSIT)
 
+
+    def _follower_captured(self, d: Decision, o: CaptureOrder) -> None:
+        self._camera_fired(d, o.constellation)
+        d.events.append((EventKind.CAPTURE, o.constellation, "follower"))
+        self.capture_done.add(o.step)
+        self.last_order = None
 
     def _fixed(self, ob: Observation, d: Decision, on_pose: bool) -> bool:
         """A follower on its pose counts as holding it only on a fresh relative fix (its
