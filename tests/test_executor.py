@@ -467,6 +467,18 @@ def test_with_the_plans_battery_a_leader_goes_home_by_energy_down_to_the_reserve
     assert windy.home_need_pct(ob) > 1.05 * need
 
 
+def test_a_sortie_cut_short_is_started_again_as_its_rest():
+    plan = make_plan(load_scene(DATA / "one_building_sorties.yaml"))
+    ex = MissionExecutor("leader", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth", plan.transition))
+    start = lambda: ex.decide(Observation(10.0, np.zeros(6), 0.0, 0.0, False, False, False, commands=["start"]))
+    assert ("started", -1, "leader starting sortie 1") in start().events
+    first = plan.teams[0].sorties[0]
+    ex.capture_done.add(0)                                     # one captured, then home on a short battery
+    ex.phase = "landed"
+    words = next(text for kind, _, text in start().events if kind == "started")
+    assert words == f"leader flying the rest of sortie 1 ({len(first) - 1} constellations)"
+
+
 def test_a_leg_starts_once_the_team_has_climbed_and_ends_at_the_capture_altitude():
     from dataclasses import replace
     ex = MissionExecutor("leader", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
@@ -535,7 +547,7 @@ def test_a_follower_holds_its_pose_only_on_a_fresh_relative_fix_and_on_gnss_afte
     here = lead + offset
     ob = lambda t, fresh: Observation(t, np.array([here[0], 0, 0, here[1], 0, 0]), -capture, math.pi / 2, True,
                                       True, True, leader_prediction=_prediction(t, *lead, offset=tuple(offset)),
-                                      leader_state=_state(1, *lead, t_s=t), fix_fresh=fresh)
+                                      leader_state=_state(1, *lead, t_s=t), capture_ready=fresh)
     ex.decide(ob(10.0, True))
     assert ex.phase == "holding", "on a fresh fix: holding"
     ex.decide(ob(10.05, False))

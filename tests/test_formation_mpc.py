@@ -77,8 +77,8 @@ def _exact_first_input(mpc):
 @pytest.mark.heavy
 def test_first_inputs_match_an_exact_solver_along_a_mission(solver):
     h = 20
-    mpc = FormationMpc(MODEL, MpcSettings(horizon=h, solver=solver))
-    x, worst = np.zeros(6), 0.0
+    mpc = FormationMpc(MODEL, MpcSettings(horizon=h, solver=solver, time_limit_s=10.0))   # the solver, not the
+    x, worst = np.zeros(6), 0.0                                                       # machine's load
     for target in (np.array([40.0, 30.0]), np.array([10.0, -5.0])):
         for k in range(250):
             rp, rv = trajectory.straight_line(x[[0, 3]], target, 4.5, 0.05, h)

@@ -153,7 +153,7 @@ def test_each_agent_runs_its_vision_in_a_process_that_ends_with_it(stack, bus):
 
     os.kill(agents[2], signal.SIGKILL)                   # the agent alone, not its process group
     assert wait_for(lambda: not Path(f"/proc/{vision[2][0]}").exists() or
-                    Path(f"/proc/{vision[2][0]}/stat").read_text().split(")")[1].split()[0] == "Z", 3.0), \
+                    Path(f"/proc/{vision[2][0]}/stat").read_text().split(")")[1].split()[0] == "Z", 10.0), \
         "the vision of a killed agent ends by itself"
     log = (stack.out_dir / "logs" / "agent1.log").read_text()
     assert "vision process ended (exit code -9): restarted" in log

@@ -129,3 +129,14 @@ def test_in_8_m_s_of_wind_the_plan_by_time_would_land_below_the_reserve_and_by_e
     assert len(by_time.teams[0].sorties) == 1 and max(priced) > 80.0
     plan = make_plan(scene)
     assert len(plan.teams[0].sorties) == 2 and max(plan.teams[0].sortie_energy_pct) < 80.0
+
+
+def test_a_sortie_is_priced_with_the_waits_it_hovers_through_not_the_one_before_it_on_the_ground():
+    from ground_station.planning.planner import _hovering_through
+    from protocol.plan import Team
+    model = replace(MODEL, pack_j=200.0)                          # 1 W of hover (3 J a 3 s capture)
+    team = Team(0, (1, 2), ((0.0, 0.0), (0.0, 4.0)), (0, 1, 2, 3), sorties=((0, 1), (2, 3)),
+                sortie_times_s=(100.0, 90.0), sortie_energy_pct=(40.0, 35.0))
+    priced = _hovering_through(team, {1: 20.0, 2: 50.0}, model)
+    assert priced.sortie_times_s == (120.0, 90.0), "the wait before sortie 2's first leg is on the pads"
+    assert priced.sortie_energy_pct == (50.0, 35.0), "20 s of hover at 1 W is 10 % of a 200 J pack"

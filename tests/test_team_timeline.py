@@ -66,3 +66,18 @@ def test_a_team_on_its_pads_between_sorties_or_before_its_first_leg_is_no_ones_n
     first = track_of(start, legs[:1], {0: 12.0})
     assert first.on_pads == ((0.0, 12.0),) and np.isnan(first.at(np.array([6.0]))).all(), \
         "the mission's first wait, on the ground"
+
+
+def test_a_team_in_the_way_of_one_flying_home_to_swap_waits_until_it_is_down_not_until_its_next_capture():
+    """The soak: a team waited 3-4 minutes in the air, its battery spent hovering, for
+    another to fly home, swap its packs, take off and capture its next constellation.
+    It is out of the way once it is down."""
+    from ground_station.planning.team_timeline import GroundTime, team_legs, track_of
+    start = np.array([[0.0, 0.0], [0.0, 4.0]])
+    ground = GroundTime(landing_s=20.0, on_pads_s=120.0, takeoff_s=10.0)
+    legs = team_legs(start, [_pair(0, 40, 0), _pair(1, 80, 0)], TransitionLimits(), frozenset({1}), ground)
+    tr = track_of(start, legs, {})
+    (down, up), = tr.on_pads
+    assert tr.clear_s(1, down - 30.0) == pytest.approx(down), "flying home: clear once down"
+    assert tr.clear_s(1, up + 1.0) == pytest.approx(tr.done_s[1]), "flying out again: once its capture is done"
+    assert tr.clear_s(0, 1.0) == pytest.approx(tr.done_s[0]) and tr.clear_s(-1, 0.0) == 0.0

@@ -115,7 +115,7 @@ class ControlStep:
                          battery_failsafe=vehicle.battery_failsafe, battery_left_s=vehicle.battery_left_s,
                          battery_pct=vehicle.battery_pct,
                          height_bias_m=peer.height_bias_m,
-                         fix_fresh=meas.capture_ready)
+                         capture_ready=meas.capture_ready)
         d = executor.decide(ob)
         u, predicted = self._solve(x, d)
         vd = 0.0

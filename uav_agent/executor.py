@@ -35,6 +35,7 @@ FRESH_S = 0.5                  # the follower is holding only on a state younger
 LEAD_MAX_S = 3.0               # the capture lead's bound (ages above half of it are an outage)
 LEG_ACK_TIMEOUT_S = 2.0        # start a leg without the follower's word after this long
 MAX_CAPTURE_ORDERS = 6         # orders for one capture before the leader captures regardless
+TAKEOFF_BELOW_M = 1.0          # PX4's take-off is sent to a UAV less high than this above its home
 COMMIT_MARGIN_PERIODS = 2      # a timed camera is set this many control periods before the instant, at least
 REORDER_S = 0.5                # a pass's order is sent again this often until every follower holds it
 
@@ -112,7 +113,7 @@ class Observation:
     battery_left_s: float = -1.0                             # flight time left at the present power (-1: unknown)
     battery_pct: float = -1.0                                # the pack's charge (BATTERY_STATUS; -1: unknown)
     height_bias_m: float | None = None                       # follower: its altitude's bias against its leader's
-    fix_fresh: bool = True                                   # follower: on a fresh relative fix (or GNSS alone)
+    capture_ready: bool = True                               # follower: on a fresh relative fix (or GNSS alone)
 
     @property
     def speed_m_s(self) -> float:
@@ -221,6 +222,7 @@ class MissionExecutor:
                                                    # from where the UAVs are)
         self.sortie_ends = {i for i, c in enumerate(self.steps) if c.id in team.sortie_ends}   # then home, land
         self.home_leg: Transition | None = None
+        self.sorties_flown: set[int] = set()       # the sorties started (one cut short is flown again)
         self.home_since: float | None = None
         self.battery_short = False                 # its battery has just enough left to get home and land
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
@@ -716,13 +718,23 @@ class MissionExecutor:
             self.formation_row = self.formation_rows(self.offsets(self.step), self.follower_yaws(self.step))
         return np.tile(self.formation_row, (self.cfg.horizon, 1))
 
+    def _starting(self) -> str:
+        """The start's words: the sortie, or the rest of one cut short."""
+        if not self.team.sorties:
+            return f"{self.role} starting"
+        n = self.sortie
+        if n not in self.sorties_flown:
+            self.sorties_flown.add(n)
+            return f"{self.role} starting sortie {n + 1}"
+        left = sum(1 for i, c in enumerate(self.steps) if c.id in self.team.sorties[n] and i not in self.capture_done)
+        return f"{self.role} flying the rest of sortie {n + 1} ({left} constellations)"
+
     def _command(self, cmd: str, ob: Observation, d: Decision) -> None:
         if cmd == "start" and self.phase in (Phase.PLANNED, Phase.LANDED):
             self.phase, self.takeoff_step = Phase.TAKEOFF, self.step
             self.streaming_since, self.ready_since, self.leg, self.leg_step = None, None, None, -1
             self.step_started_s, self.ground_wait_said = None, False
-            d.events.append((EventKind.STARTED, -1, f"{self.role} starting sortie {self.sortie + 1}"
-                             if self.team.sorties else f"{self.role} starting"))
+            d.events.append((EventKind.STARTED, -1, self._starting()))
         elif cmd == "pause" and (self.phase.flying_mission or self.phase == Phase.TAKEOFF):
             self._drop_pass(ob, d)
             self.paused_from, self.phase = self.phase, Phase.PAUSED
@@ -757,7 +769,8 @@ class MissionExecutor:
         below = ob.down_m > -self.takeoff_altitude_m + self.cfg.takeoff_tol_m
         up_already = ob.above_home_m > AIRBORNE_ABOVE_HOME_M and ob.vd_m_s > -CLIMBING_M_S   # the MPC climbs
         if not ob.in_air or (below and not up_already):
-            if not ob.offboard and (not ob.in_air or ob.above_home_m < 1.0) and self._once(TAKEOFF, ob.t_s, 5.0):
+            on_its_pad = not ob.in_air or ob.above_home_m < TAKEOFF_BELOW_M
+            if not ob.offboard and on_its_pad and self._once(TAKEOFF, ob.t_s, 5.0):
                 d.actions.append(TAKEOFF)
             return
         if not ob.offboard:
@@ -1209,7 +1222,7 @@ class MissionExecutor:
         GNSS alone would put the pair metres off: a capture 1.9 m off by truth in the
         soak, 0.9 s after a link cut); without one for ``NO_FIX_CAPTURE_S`` at the pose,
         on what it has, said once."""
-        if not on_pose or ob.fix_fresh:
+        if not on_pose or ob.capture_ready:
             self.unfixed_since = None
             return on_pose
         if self.unfixed_since is None:

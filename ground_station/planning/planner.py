@@ -30,7 +30,8 @@ MAX_SEGMENTS = 50_000         # more wall segments: refused before any work (mc-
 MAX_EXTENT_M = 5000.0          # a larger scene is refused before any work (a typo, or a city at once)
 LEG_OVERLAP_WANTED = 0.7       # a leg's planned downward overlap below this: flown higher, by RAISE_M
 RAISE_M, RAISES = 10.0, 3      # at most RAISES times, up to the flight altitude
-SORTIE_REFITS = 4              # sorties cut again when their checked legs climb more than the cut counted
+WAIT_REFITS = 2                # sorties cut again, keeping energy for the waits they hover through
+SORTIE_REFITS = 6              # sorties cut again when their checked legs climb more than the cut counted
 FENCE_MARGIN_M = 50.0          # the fence: the farthest pose from a UAV's start, and this
 
 
@@ -155,18 +156,25 @@ def _sorties_and_legs(scene: Scene, start: np.ndarray, consts: list[Constellatio
         planned, planned_info = _with_sorties(team, costs, model, time_budget_s, info)
         return planned, _leg_checks(scene, start, consts, planned, limits, report), planned_info
     fit, cut_costs = model, _over_the_roofs(costs, scene, start, consts, team.order, limits)
+    best = None
     for attempt in range(SORTIE_REFITS):
-        planned, planned_info = _with_sorties(team, cut_costs, fit, time_budget_s, info)
+        try:
+            planned, planned_info = _with_sorties(team, cut_costs, fit, time_budget_s, info)
+        except PlanningError:
+            if best is None:
+                raise
+            break                                      # the budget less the excess leaves some out of reach
         legs = _leg_checks(scene, start, consts, planned, limits, report)
         planned = _priced_with_legs(planned, legs, consts, scene, model, limits, costs, start)
-        excess_j = max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
-                       for s, pct in zip(planned.sorties, planned.sortie_energy_pct)) + model.margin_j - model.budget_j
+        excess_j = _excess_j(planned, costs, model)
+        if best is None or excess_j < best[0]:
+            best = (excess_j, planned, legs, planned_info)
         if excess_j <= 0:
             break
         cut_costs = _as_checked(cut_costs, costs, planned, legs, consts, scene, start, limits)
-        if attempt >= SORTIE_REFITS // 2:
+        if attempt >= 1:                               # the checked costs did not do: a budget less the excess
             fit = replace(fit, budget_j=fit.budget_j - excess_j)
-    return planned, legs, planned_info
+    return best[1:]
 
 
 def _as_checked(cut: sortie_plan.LegCosts, costs: sortie_plan.LegCosts, team: Team, legs: tuple[Leg, ...],
@@ -299,29 +307,71 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
     k = scene.views
     routes = team_routes.route_teams(times, team_timeline.capture_s(scene.capture), time_budget_s,
                                      np.array([c.poses[0].ne for c in consts]), np.array([s[0] for s in starts]))
-    teams = [Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order))
-             for t, order in enumerate(routes.orders)]
-    if model is not None:
-        fitted = [_sorties_and_legs(scene, starts[t.id], consts, t, costs[t.id], model, limits,
-                                    time_budget_s / len(teams)) for t in teams]
-        teams, checked = [f[0] for f in fitted], [f[1] for f in fitted]
-    else:
-        checked = [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, teams)]
+    routed = [Team(t, uavs[t * k:(t + 1) * k], tuple(map(tuple, starts[t].tolist())), tuple(order))
+              for t, order in enumerate(routes.orders)]
+    held_j = [0.0] * len(routed)                       # per team: what its sorties keep for hovering through waits
+    for attempt in range(WAIT_REFITS + 1):
+        try:
+            teams, checked = _fitted(scene, starts, consts, routed, costs, model, limits, time_budget_s, held_j)
+        except PlanningError:
+            if attempt == 0:
+                raise
+            break                                      # keeping more leaves some out of reach: as it was
+        waits, tracks, waits_for = _kept_apart(scene, starts, consts, teams, limits, separation_m, model)
+        best = teams, checked, waits, tracks, waits_for
+        over = [_excess_j(_hovering_through(t, waits[t.id], model), costs[t.id], model) if model else 0.0
+                for t in teams]
+        if max(over) <= 0:
+            break
+        held_j = [h + max(o, 0.0) for h, o in zip(held_j, over)]
+    teams, checked, waits, tracks, waits_for = best
+    legs = []
+    for team_legs, wait, why in zip(checked, waits, waits_for):
+        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3), wait_for=why.get(leg.to)) for leg in team_legs]
+    teams = tuple(replace(_hovering_through(t, waits[t.id], model) if model else t,
+                          cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3)) for t in teams)
+    makespan = round(max(t.cost_s for t in teams), 3)
+    info = PlannerInfo(routes.method + (", sorties" if model else ""), False, "makespan (s)", makespan, None)
+    return teams, tuple(legs), makespan, info
+
+
+def _fitted(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], routed: list[Team], costs,
+            model, limits: TransitionLimits, time_budget_s: float, held_j: list[float]):
+    """Each team's sorties (with a battery: its budget less ``held_j``) and checked legs."""
+    if model is None:
+        return routed, [_leg_checks(scene, start, consts, team, limits) for start, team in zip(starts, routed)]
+    fitted = [_sorties_and_legs(scene, starts[t.id], consts, t, costs[t.id],
+                                replace(model, budget_j=model.budget_j - held_j[t.id]), limits,
+                                time_budget_s / len(routed)) for t in routed]
+    return [f[0] for f in fitted], [f[1] for f in fitted]
+
+
+def _kept_apart(scene: Scene, starts: list[np.ndarray], consts: list[Constellation], teams: list[Team],
+                limits: TransitionLimits, separation_m: float, model):
+    """The waits that keep the teams apart, their tracks and what each wait is for."""
     steps = [[consts[i] for i in t.order] for t in teams]
     cuts = [frozenset(consts[s[0]].id for s in t.sorties[1:]) for t in teams] if model is not None else None
     ground = team_timeline.GroundTime(model.landing_s, model.swap_s, model.takeoff_s) if model \
         else team_timeline.GroundTime()
-    waits, tracks, waits_for = team_timeline.separate(starts, steps, limits, separation_m,
-                                                      team_timeline.capture_s(scene.capture), sortie_starts=cuts,
-                                                      ground=ground)
-    legs = []
-    for team_legs, wait, why in zip(checked, waits, waits_for):
-        legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3), wait_for=why.get(leg.to)) for leg in team_legs]
-    teams = tuple(replace(t, cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3))
-                  for t in teams)
-    makespan = round(max(t.cost_s for t in teams), 3)
-    info = PlannerInfo(routes.method + (", sorties" if model else ""), False, "makespan (s)", makespan, None)
-    return teams, tuple(legs), makespan, info
+    return team_timeline.separate(starts, steps, limits, separation_m, team_timeline.capture_s(scene.capture),
+                                  sortie_starts=cuts, ground=ground)
+
+
+def _excess_j(team: Team, costs: sortie_plan.LegCosts, model: sortie_plan.SortieModel) -> float:
+    """How far the team's most costly sortie is over what the agents' rule for going home
+    lets it use (negative: within)."""
+    return max(pct / 100.0 * model.pack_j + (model.home_factor - 1.0) * costs.energy_j[s[-1] + 1, 0]
+               for s, pct in zip(team.sorties, team.sortie_energy_pct)) + model.margin_j - model.budget_j
+
+
+def _hovering_through(team: Team, waits: dict[int, float], model: sortie_plan.SortieModel) -> Team:
+    """Each sortie's time and energy with the waits it hovers through (the wait before a
+    sortie's first leg is waited on the ground)."""
+    hover_w = model.capture_j / model.capture_s if model.capture_s > 0 else 0.0
+    air = [sum(waits.get(c, 0.0) for c in s[1:]) for s in team.sorties]
+    return replace(team, sortie_times_s=tuple(round(t + a, 3) for t, a in zip(team.sortie_times_s, air)),
+                   sortie_energy_pct=tuple(round(e + 100.0 * a * hover_w / model.pack_j, 2)
+                                           for e, a in zip(team.sortie_energy_pct, air)))
 
 
 def _check_extent(scene: Scene, max_extent_m: float) -> None:

@@ -79,6 +79,15 @@ class TeamTrack:
         out[down] = np.nan
         return out.reshape(len(t), *self.pos.shape[1:])
 
+    def clear_s(self, step: int, t: float) -> float:
+        """When this team, at ``step`` at ``t``, is out of anyone's way: that step done,
+        or sooner on its pads (a leg into a sortie lands on the way: its swap and its
+        flight out are no one's wait; a conflict there is resolved on its own)."""
+        if step < 0:
+            return 0.0
+        done = self.done_s[step]
+        return min((a for a, _ in self.on_pads if t <= a < done), default=done)
+
     def step_at(self, t: float) -> int:
         """The step whose leg or hold is under way at ``t`` (-1: before the first leg)."""
         return int(np.searchsorted(np.asarray(self.leg_start_s), t, side="right")) - 1
@@ -231,7 +240,7 @@ def separate(starts: list, steps: list[list[Constellation]], limits: TransitionL
             if step < 0:
                 continue                                # at its start: waiting there does not move it away
             theirs = tracks[other].step_at(c.t_s)
-            clear = tracks[other].done_s[theirs] if theirs >= 0 else 0.0
+            clear = tracks[other].clear_s(theirs, c.t_s)
             cid = steps[late][step].id
             w = {**waits[late], cid: waits[late].get(cid, 0.0) + max(WAIT_STEP_S, clear - tracks[late].leg_start_s[step])}
             trial = tracks[:late] + [track(late, w)] + tracks[late + 1:]
