@@ -286,6 +286,28 @@ def test_a_wait_before_a_sorties_first_leg_is_waited_on_the_ground():
     assert ex.decide(on_pad(32.0, replace(at_theirs, step=1))).actions == ["arm"], "team 1 past it: taking off"
 
 
+def test_a_team_stays_on_its_pads_while_another_teams_uav_is_over_them_or_on_its_way():
+    """The soak: a team took off under one going home over its pads; that one held 110 s
+    above it for the climbing team to yield, to its battery's failsafe."""
+    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    ex = _team_leader(plan, 3)
+    ex.phase = "planned"
+    pad = np.array(ex.team.start[1])
+    on_pad = lambda t, *others, cmds=(): replace(_ob(t, False, False, cmds), others=others)
+    over = replace(_state(1, *(pad + [3.0, 0.0]), phase="returning"), t_s=0.0)
+    d = ex.decide(on_pad(0.0, over, cmds=["start"]))
+    assert not d.actions and any("over this team's pads" in e[2] for e in d.events)
+    assert not ex.decide(on_pad(1.0, over)).events, "said once"
+    coming = replace(over, north_m=pad[0] + 30.0, vn_m_s=-5.0)             # 30 m off, at 5 m/s: there in 6 s
+    assert not ex.decide(on_pad(2.0, coming)).actions, "on its way over them"
+    passed = replace(over, north_m=pad[0] - 30.0, vn_m_s=-5.0)
+    assert ex.decide(on_pad(3.0, passed)).actions == ["arm"], "past them: taking off"
+    ex = _team_leader(plan, 3)
+    ex.phase = "planned"
+    ex.decide(on_pad(0.0, over, cmds=["start"]))
+    assert ex.decide(on_pad(121.0, over)).actions == ["arm"], "not forever (a team done, holding over them)"
+
+
 def test_a_restarted_agent_resumes_at_the_first_constellation_not_captured():
     ex = _executor()
     ids = [c.id for c in ex.steps]

@@ -59,6 +59,7 @@ TEAM_WAIT_MAX_S = 120.0        # a planned wait is stretched for a late team thi
 HOME_FACTOR, HOME_MARGIN_S = 1.25, 15.0             # go home while the battery has this over what it takes
 RIGHT_OF_WAY_MARGIN_M = 0.5    # a team with the right of way holds only this far inside the separation
 STEP_ASIDE_MARGIN_M = 2.0      # a team that yields steps this far beyond the separation
+PADS_LOOKAHEAD_S = 5.0         # a team stays on its pads while another's UAV would be over them this soon
 STEP_ASIDE_LOOKAHEAD_S = 3.0   # ... from the path of a UAV with the right of way that would pass closer this soon
 HOMEWARD_RANK = {Phase.LANDING: 0, Phase.RETURNING: 1}   # the right of way: landing, going home, then at work
 AT_WORK_RANK = 2
@@ -213,6 +214,7 @@ class MissionExecutor:
         self.team_wait_since: float | None = None  # ... and began to wait there for a late team
         self.wait_reason: str | None = None
         self.ground_wait_said = False
+        self.pads_since: float | None = None       # on the ground since, for another team over the pads
         self.unfixed_since: float | None = None    # follower: at its pose without a fresh relative fix since
         self.unfixed_said = False
         self.home_cid: int | None = None           # the leg the team went home from
@@ -763,6 +765,8 @@ class MissionExecutor:
                     why = self.wait_reason or f"the plan's wait of {self.plan.leg_to(self._cid()).wait_s:.0f} s"
                     d.events.append((EventKind.WARNING, self._cid(), f"{why}: on the ground until then"))
                 return
+            if self._pads_in_the_way(ob, d):
+                return
             if self._once(ARM, ob.t_s, 1.0):
                 d.actions.append(ARM)
             return
@@ -781,6 +785,26 @@ class MissionExecutor:
         self.hold_pos = ob.state[[0, 3]].copy()
         if self.step_started_s is not None:            # waited on the ground: the leg's wait is over
             self.step_started_s = ob.t_s - self.plan.leg_to(self._cid()).wait_s
+
+    def _pads_in_the_way(self, ob: Observation, d: Decision) -> bool:
+        """Another team's UAV in the air over this team's pads, or on its way over them in
+        the next ``PADS_LOOKAHEAD_S``: the team stays on the ground until it has passed (it
+        would climb through it; in the soak a team going home held 110 s over the pads of
+        one that had just climbed under it, to its battery's failsafe). Said once; for
+        ``TEAM_WAIT_MAX_S`` at most (a team done, holding in the air over them)."""
+        pads, ahead = np.array(self.team.start, float), np.linspace(0.0, PADS_LOOKAHEAD_S, 11)[:, None]
+        path = lambda o: np.array([o.north_m, o.east_m]) + ahead * np.array([o.vn_m_s, o.ve_m_s])
+        near = next((o for o in ob.others if not _on_the_ground(o) and np.linalg.norm(
+            path(o)[:, None] - pads[None], axis=-1).min() < self.plan.min_team_separation_m + STEP_ASIDE_MARGIN_M),
+            None)
+        if near is None:
+            self.pads_since = None
+            return False
+        if self.pads_since is None:
+            self.pads_since = ob.t_s
+            d.events.append((EventKind.WARNING, self._cid(), f"UAV {near.uav_id} of another team over this "
+                                                             "team's pads: on the ground until it has passed"))
+        return ob.t_s - self.pads_since < TEAM_WAIT_MAX_S
 
     def _hold_here(self, ob: Observation, d: Decision, reason: str = "waiting",
                    like: UavState | None = None, room: bool = False) -> None:
