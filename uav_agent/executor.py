@@ -345,7 +345,10 @@ class MissionExecutor:
         """One step: the operator's commands, the battery, then the phase's handler."""
         d = Decision(self.phase, self.step, down_m=self._planned_down_m(ob), yaw_rad=ob.yaw_rad)
         if self.camera_at is not None and ob.t_s + 1e-9 >= self.camera_at:      # it went off: that first
-            self._captured(d) if self.role == "leader" else self._follower_captured(d, self.last_order)
+            if self.role == "leader":
+                self._captured(d)
+            else:
+                self._follower_captured(d, self.last_order)
         for cmd in ob.commands:
             self._command(cmd, ob, d)
         if self.phase == Phase.PAUSED and self.paused_down_m is not None:

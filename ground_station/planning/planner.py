@@ -318,9 +318,12 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
                 raise
             break                                      # keeping more leaves some out of reach: as it was
         waits, tracks, waits_for = _kept_apart(scene, starts, consts, teams, limits, separation_m, model)
+        if model is None:
+            best = teams, checked, waits, tracks, waits_for
+            break
+        teams = [_hovering_through(t, waits[t.id], model) for t in teams]
         best = teams, checked, waits, tracks, waits_for
-        over = [_excess_j(_hovering_through(t, waits[t.id], model), costs[t.id], model) if model else 0.0
-                for t in teams]
+        over = [_excess_j(t, costs[t.id], model) for t in teams]
         if max(over) <= 0:
             break
         held_j = [h + max(o, 0.0) for h, o in zip(held_j, over)]
@@ -328,8 +331,8 @@ def _plan_teams(scene: Scene, starts: list[np.ndarray], consts: list[Constellati
     legs = []
     for team_legs, wait, why in zip(checked, waits, waits_for):
         legs += [replace(leg, wait_s=round(wait.get(leg.to, 0.0), 3), wait_for=why.get(leg.to)) for leg in team_legs]
-    teams = tuple(replace(_hovering_through(t, waits[t.id], model) if model else t,
-                          cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3)) for t in teams)
+    teams = tuple(replace(t, cost_s=round(tracks[t.id].end_s + (model.overhead_s if model else 0.0), 3))
+                  for t in teams)
     makespan = round(max(t.cost_s for t in teams), 3)
     info = PlannerInfo(routes.method + (", sorties" if model else ""), False, "makespan (s)", makespan, None)
     return teams, tuple(legs), makespan, info
