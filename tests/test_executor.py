@@ -87,7 +87,7 @@ def test_a_follower_does_not_take_an_order_that_came_too_late_to_acknowledge():
     plan = make_plan(load_scene(DATA / "one_building.yaml"))
     ex = MissionExecutor("follower", plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "paper",
                                                                   TransitionLimits()))
-    ex.phase = "transit"
+    ex.phase = "holding"                              # on its pose, as when the leader orders
     pred = PredictedTrajectory(uav_id=1, t0_s=9.7, dt_s=0.05, step=0, down_m=-30.0, yaw_deg=0.0,
                                states=np.zeros((10, 6)), formation=np.zeros((10, 3)))
     order = lambda t: CaptureOrder(mission_id="m1", step=0, constellation=plan.order[0], capture_t_s=t)
@@ -95,6 +95,7 @@ def test_a_follower_does_not_take_an_order_that_came_too_late_to_acknowledge():
                                capture_order=o)
     late = ex.decide(ob(order(10.1)))                 # 0.1 s left, the leader is heard 0.3 s late
     assert late.phase != "capturing" and late.capture_sequence is None, "not taken, not captured alone"
+    ex.phase = "holding"
     assert ex.decide(ob(order(10.6))).phase == "capturing", "an order with time enough is taken"
 
 
@@ -111,6 +112,7 @@ def test_a_follower_leaves_the_margin_of_its_leaders_recent_stalls_for_its_word(
     for t, age, o in ((10.0, 0.9, None), (15.0, 0.1, None), (20.0, 0.1, order(20.5)), (31.0, 0.1, order(31.5))):
         pred = PredictedTrajectory(uav_id=1, t0_s=t - age, dt_s=0.05, step=0, down_m=-30.0, yaw_deg=0.0,
                                    states=np.zeros((10, 6)), formation=np.zeros((10, 3)))
+        ex.phase = "holding"                          # on its pose, as when the leader orders
         phases.append(ex.decide(Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, leader_prediction=pred,
                                             capture_order=o)).phase)
     assert phases[2] != "capturing", "not taken"
@@ -194,6 +196,7 @@ def test_a_follower_that_has_not_heard_its_leader_stops_as_the_leader_will():
 def test_the_follower_captures_at_the_ordered_moment_once():
     from protocol.messages import CaptureOrder
     ex = _follower()
+    ex.phase = "holding"                                      # on its pose, as when the leader orders
     first = PLAN.steps()[0]
     order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.1)
     ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
@@ -208,9 +211,28 @@ def test_the_follower_captures_at_the_ordered_moment_once():
     assert d.capture_sequence is None and _captured(d) is None, "an order repeated for a done step is ignored"
 
 
+def test_a_follower_off_its_pose_does_not_take_a_hold_order_but_takes_a_pass_order():
+    """Over the lossy link the leader ordered on a state saying the follower held its pose;
+    its fix had gone stale since, its height target moved, and it was captured sinking."""
+    from protocol.messages import CaptureOrder
+    ex = _follower()
+    first = PLAN.steps()[0]
+    order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.5)
+    ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
+                                       leader_prediction=_prediction(t, 0.0, 0.0), leader_state=_state(1, 0, 0))
+    assert ex.decide(ob(10.0, order)).capture_sequence is None and ex.last_order is None, "in transit: not taken"
+    passing = MissionExecutor("follower", FLY_THROUGH, "m1", ExecutorSettings.of(Settings(), FLY_THROUGH))
+    passing.phase, step = "transit", PASSED_AT_SPEED
+    at_speed = CaptureOrder(mission_id="m1", step=step, constellation=passing.steps[step].id, capture_t_s=20.0)
+    passing.decide(Observation(10.0, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=at_speed,
+                               leader_prediction=_prediction(10.0, 0.0, 0.0, step=step)))
+    assert passing.last_order == at_speed, "a pass's order is taken on the way"
+
+
 def test_a_follower_without_a_timed_camera_tells_it_at_the_instant():
     from protocol.messages import CaptureOrder
     ex = _follower(MissionSettings(timed_capture=False))
+    ex.phase = "holding"                                      # on its pose, as when the leader orders
     first = PLAN.steps()[0]
     order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.1)
     ob = lambda t, o=None: Observation(t, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=o,
@@ -582,6 +604,7 @@ def test_a_follower_holds_its_pose_only_on_a_fresh_relative_fix_and_on_gnss_afte
 
 def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_leader_moved_on():
     ex = _follower()
+    ex.phase = "holding"                                      # on its pose, as when the leader orders
     (north, east), _ = ex.pose(0)
     from protocol.messages import CaptureOrder
     order = CaptureOrder(mission_id="m1", step=0, constellation=ex.steps[0].id, capture_t_s=10.1)

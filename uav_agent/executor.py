@@ -1155,6 +1155,15 @@ class MissionExecutor:
         to here, stalls included."""
         return order.capture_t_s - ob.t_s > self.leader_ages.worst_s() - 1e-9
 
+    def _may_take(self, order: CaptureOrder) -> bool:
+        """A pass's order is taken on the way to it; any other only while this follower holds
+        its pose (its step before: still, at its altitude, on a fresh fix). One whose fix went
+        stale since the leader heard it holding waits for the next order instead: over the
+        lossy link a follower took one just after its height target moved, and was captured
+        sinking at 0.19 m/s by truth."""
+        return self.phase in (Phase.HOLDING, Phase.CAPTURING) or \
+            (self.cfg.fly_through and self._pass_speed(order.step) > 0)
+
     def _for_this_team(self, order: CaptureOrder) -> bool:
         """An order of this mission for a step of this team (teams share the capture key)."""
         return (order.mission_id == self.mission_id and 0 <= order.step < len(self.steps)
@@ -1186,7 +1195,7 @@ class MissionExecutor:
         order = ob.capture_order
         self.leader_ages.note(ob.t_s, max(ob.t_s - pred.t0_s, 0.0) if pred is not None else None)
         if order is not None and self._for_this_team(order) and order.step not in self.capture_done \
-                and self._in_time(order, ob):
+                and self._in_time(order, ob) and self._may_take(order):
             self.last_order = order
         o = self.last_order
         if o is not None and ob.t_s + 1e-9 < o.capture_t_s and self.camera_at != o.capture_t_s:
