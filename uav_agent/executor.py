@@ -1092,6 +1092,10 @@ class MissionExecutor:
         """Whether this step is captured as the team passes (not holding)."""
         return self.cfg.fly_through and step not in self.hold_steps
 
+    def _at_speed(self, step: int) -> bool:
+        """Whether this step's constellation is passed at speed (its order comes a leg ahead)."""
+        return self.cfg.fly_through and self._pass_speed(step) > 0
+
     def _pass_speed(self, step: int) -> float:
         """The team's planned speed through this step's poses (0: it passes at rest)."""
         last = step + 1 >= len(self.steps) or step in self.sortie_ends
@@ -1132,7 +1136,7 @@ class MissionExecutor:
         if self.passing:
             self._missed_pass(d, "the team stopped short of it")
         o = self.last_order
-        if o is not None and self.cfg.fly_through and ob.t_s + 1e-9 < o.capture_t_s and self._pass_speed(o.step) > 0:
+        if o is not None and ob.t_s + 1e-9 < o.capture_t_s and self._at_speed(o.step):
             self.last_order = None
 
     def _missed_pass(self, d: Decision, why: str) -> None:
@@ -1161,8 +1165,7 @@ class MissionExecutor:
         stale since the leader heard it holding waits for the next order instead: over the
         lossy link a follower took one just after its height target moved, and was captured
         sinking at 0.19 m/s by truth."""
-        return self.phase in (Phase.HOLDING, Phase.CAPTURING) or \
-            (self.cfg.fly_through and self._pass_speed(order.step) > 0)
+        return self.phase in (Phase.HOLDING, Phase.CAPTURING) or self._at_speed(order.step)
 
     def _for_this_team(self, order: CaptureOrder) -> bool:
         """An order of this mission for a step of this team (teams share the capture key)."""
