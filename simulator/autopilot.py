@@ -276,6 +276,8 @@ class Autopilot:
             sp = self.setpoint
             if (sp is None or view.t_s - sp.t_s > self.cfg.offboard_max_gap_s or self.stream_start_s is None
                     or view.t_s - self.stream_start_s < self.cfg.offboard_min_stream_s):
+                self._statustext(f"Offboard rejected: setpoints must stream {self.cfg.offboard_min_stream_s:g} s "
+                                 f"with no gap over {self.cfg.offboard_max_gap_s:g} s")
                 return mav.MAV_RESULT_TEMPORARILY_REJECTED
         elif custom == px4.TAKEOFF:
             return self._cmd_takeoff([math.nan] * 7, None, view)

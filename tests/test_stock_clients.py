@@ -37,7 +37,7 @@ def test_mavsdk_connects_arms_takes_off_and_flies_offboard_velocity(popen):
         time.sleep(0.2)
     offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     time.sleep(1.5)                                     # setpoints stream > 1 s before OFFBOARD
-    offboard.start()
+    _start_offboard(offboard)
     start = telemetry.position_velocity_ned().position.north_m
     offboard.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0))
     time.sleep(3.0)
@@ -46,6 +46,20 @@ def test_mavsdk_connects_arms_takes_off_and_flies_offboard_velocity(popen):
     assert telemetry.armed()
     offboard.stop()
     action.land()
+
+
+def _start_offboard(offboard, timeout_s=10.0):
+    """OFFBOARD is TEMPORARILY_REJECTED until the setpoints have streamed 1 s without a 0.5 s gap (as PX4 does);
+    on a loaded machine the client's stream can stall, so it asks again as a ground station would."""
+    from mavsdk.plugins.offboard import OffboardError
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return offboard.start()
+        except OffboardError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
 
 
 @pytest.mark.timeout(60)
