@@ -38,7 +38,7 @@ from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExe
 from .lockstep_gate import LockstepGate
 from .plan_handover import AcceptedPlan, PlanDesk
 from .position_source import PositionSource
-from .relative_localization import FollowerLocalizer
+from .relative_localization import FollowerLocalizer, SilentLeader
 from .step_timing import StepTimes
 from .vehicle_frame import VehicleClock, VehicleFrame
 from .vision import start_vision
@@ -142,7 +142,9 @@ class Agent:
             self.vision = (VisionProcess.of(self.ctx.args, self.id, self.role, leader)
                            if self.vision_mode == "process" else start_vision(bus, k, self.id, self.role, leader))
             if self.role == Role.FOLLOWER:
-                self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.files)
+                c = self.ctx.settings.control
+                silent = SilentLeader(silent_s=c.stale_prediction_periods * c.period_s)
+                self.localizer = FollowerLocalizer(bus, k, self.id, leader, self.files, silent=silent)
                 self.position_source = PositionSource(self.localizer)
         self._announce_when_ready(bus)
 

@@ -105,7 +105,7 @@ class ControlStep:
         x = self.estimate(tel, meas)
         if executor is None:
             return StepResult(x)
-        down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s)
+        down = self.vertical.update(tel.down_m, tel.vd_m_s, tel.t_s, executor.phase.holds_still)
         ob = Observation(tel.t_s, x, down, yaw_rad, vehicle.armed, vehicle.offboard, vehicle.in_air,
                          peer_alive=peer.alive, vd_m_s=self.vertical.vd_m_s, leader_prediction=peer.prediction,
                          leader_state=_leader_state(peer, executor), follower_states=peer.states,

@@ -110,20 +110,24 @@ def _kalman_step(x, P, Ad, Bd, Q, u, steps, pn, vn, pe, ve, r_pos, r_vel):
 class VerticalFilter:
     """Altitude for the altitude hold: a complementary filter (the reported vertical
     speed integrated, pulled toward the reported down position with ``time_s``), so
-    that GNSS-grade vertical noise does not become vertical speed commands."""
+    that GNSS-grade vertical noise does not become vertical speed commands. Holding
+    still it is pulled with ``holding_time_s`` and leans on the speed, as the horizontal
+    estimate does then: chasing the position's drifting bias sank a leader at 0.1 m/s
+    through a capture in the soak."""
 
-    def __init__(self, time_s: float = 2.0) -> None:
-        self.time_s = time_s
+    def __init__(self, time_s: float = 2.0, holding_time_s: float = 20.0) -> None:
+        self.time_s, self.holding_time_s = time_s, holding_time_s
         self.down_m: float | None = None
         self.vd_m_s = 0.0
         self.t_s: float | None = None
 
-    def update(self, down_m: float, vd_m_s: float, t_s: float) -> float:
+    def update(self, down_m: float, vd_m_s: float, t_s: float, holding: bool = False) -> float:
         if self.down_m is None or self.t_s is None or not 0 <= t_s - self.t_s < 1.0:
             self.down_m, self.vd_m_s = down_m, vd_m_s
         else:
             dt = t_s - self.t_s
-            self.down_m += vd_m_s * dt + (down_m - self.down_m) * min(dt / self.time_s, 1.0)
+            pull_s = self.holding_time_s if holding else self.time_s
+            self.down_m += vd_m_s * dt + (down_m - self.down_m) * min(dt / pull_s, 1.0)
             self.vd_m_s += (vd_m_s - self.vd_m_s) * min(dt / 0.5, 1.0)
         self.t_s = t_s
         return self.down_m

@@ -149,8 +149,8 @@ class ExecutorSettings:
     transition: TransitionLimits          # the legs' speed, acceleration and turn rate
     stale_prediction_s: float = 0.15
     leg_announce_s: float = 0.15          # a leg starts at least this long after the leader plans it
-    brake_accel_m_s2: float = 1.5         # the vehicle's limit, for the stopping point of a hold
-    offboard_loss_s: float = 1.0          # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
+    brake_accel_m_s2: float = trajectory.BRAKE_ACCEL_M_S2
+    offboard_loss_s: float = trajectory.OFFBOARD_LOSS_S
     silent_mate_s: float = 1.0            # a team mate not heard this long: the team stops as it will
     takeoff_tol_m: float = 1.0
     offboard_after_s: float = 1.2         # setpoints must stream >1 s before OFFBOARD

@@ -67,18 +67,19 @@ class RelativeFilter:
         self._restarting = True
         self._candidates: deque[np.ndarray] = deque(maxlen=cfg.acquire_fixes)   # innovations while acquiring
 
-    def propagate(self, t_s: float, rel_velocity_ne: np.ndarray) -> float:
+    def propagate(self, t_s: float, rel_velocity_ne: np.ndarray, model_sigma_m_s: float = 0.0) -> float:
         """Move the estimate to t_s with the relative velocity (follower minus leader); the
-        seconds it moved with it (before t_s). Over a gap in the leader's data longer than
-        ``bridge_s`` (a lossy or cut link), the velocity of its end says nothing of the
-        gap: the estimate moves by its last ``bridge_s`` only and its covariance grows by
-        ``gap_sigma_m_s`` for the rest, so the next fix is believed over it."""
+        seconds it moved with it (before t_s). Over a gap in its steps or in the leader's data
+        longer than ``bridge_s``, the velocity of its end says nothing of the gap: the estimate moves
+        by its last ``bridge_s`` only and its covariance grows by ``gap_sigma_m_s`` for the
+        rest, so the next fix is believed over it. ``model_sigma_m_s``: the velocity's own
+        uncertainty beyond the estimates' (a leader's on a model), as a random walk."""
         moved = 0.0
         if self.r is not None and self.t_s is not None and t_s > self.t_s:
             dt = t_s - self.t_s
             moved = min(dt, self.cfg.bridge_s)
             self.r = self.r + np.asarray(rel_velocity_ne, float) * moved
-            self.P = self.P + _I2 * (self.cfg.velocity_sigma_m_s ** 2 * moved
+            self.P = self.P + _I2 * ((self.cfg.velocity_sigma_m_s ** 2 + model_sigma_m_s ** 2) * moved
                                      + (self.cfg.gap_sigma_m_s * (dt - moved)) ** 2)
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
         if self.r is not None:

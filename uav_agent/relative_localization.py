@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from protocol.messages import LOCALIZATION, PredictedTrajectory, RelativeFixRepo
 from protocol.run_log import RunFiles
 
 from .relative_fusion import FusionSettings, RelativeFilter, horizontal_fix
-from .trajectory import prediction_at
+from .trajectory import BRAKE_ACCEL_M_S2, OFFBOARD_LOSS_S, coast_and_brake, prediction_at
 
 LEADER_STATE_MAX_AGE_S = 0.5
 REPORT_GAP_S = 0.5           # the leader's velocity reports further apart say nothing of its motion between them
@@ -26,12 +27,28 @@ UWB_WINDOW_S = 2.0
 RELLOC_COLUMNS = ["t_s", "rel_north_m", "rel_east_m", "rel_down_m", "matches", "inliers", "valid", "age_s"]
 
 
+@dataclass(frozen=True)
+class SilentLeader:
+    """How a leader that is not heard moves, by the team's rule for a silent mate
+    (uav_agent.executor: each side stops alike, and a vehicle whose agent is gone does
+    so too): on its prediction until it finds the follower silent, ``silent_s`` after
+    its last message, then on at its last velocity until ``coast_s`` after that message
+    and braking at ``brake_accel_m_s2``. The relative estimate is carried on that model
+    through a link cut instead of falling back on the two GNSS biases, its uncertainty
+    growing by ``sigma_m_s`` (a random walk in the relative velocity)."""
+    silent_s: float = 1.0
+    coast_s: float = OFFBOARD_LOSS_S
+    brake_accel_m_s2: float = BRAKE_ACCEL_M_S2
+    sigma_m_s: float = 0.2
+
+
 class FollowerLocalizer:
     """Follower side: the vision's fixes, filtered into its position."""
 
     def __init__(self, bus, keys, uav_id: int, leader_id: int, files: RunFiles = RunFiles(None),
-                 fusion: FusionSettings = FusionSettings()) -> None:
+                 fusion: FusionSettings = FusionSettings(), silent: SilentLeader = SilentLeader()) -> None:
         self.uav_id, self.leader_id = uav_id, leader_id
+        self.silent = silent
         self.ranges: deque[UwbRange] = deque(maxlen=30)
         self.leader_state: UavState | None = None
         self.leader_prediction: PredictedTrajectory | None = None
@@ -123,7 +140,8 @@ class FollowerLocalizer:
         lead = self.leader_at(t_s)
         self._step_lead = (t_s, lead)
         if lead is not None:
-            moved = self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1])
+            sigma = self.silent.sigma_m_s if self._leader_silent(t_s) else 0.0
+            moved = self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1], sigma)
             if moved > 0:
                 self._used.append((t_s - moved / 2, moved, lead[1]))
         self._correct_leader_motion()
@@ -166,14 +184,30 @@ class FollowerLocalizer:
 
     def leader_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The leader's estimated position and velocity at t_s: from its prediction
-        (it knows its own accelerations), else extrapolated from its latest state."""
+        (it knows its own accelerations), else extrapolated from its latest state; on
+        the model of a silent leader once it has not been heard for ``silent_s``."""
+        s = self.leader_state
+        if s is not None and self._leader_silent(t_s):
+            noticed = s.t_s + self.silent.silent_s
+            base = self._heard_leader_at(noticed, math.inf)
+            vel = np.array([s.vn_m_s, s.ve_m_s])
+            moved, now_vel = coast_and_brake(vel, self.silent.coast_s, self.silent.brake_accel_m_s2,
+                                             np.array([t_s - s.t_s, self.silent.silent_s]))
+            return base[0] + moved[0] - moved[1], now_vel[0]
+        return self._heard_leader_at(t_s, self.silent.silent_s)
+
+    def _leader_silent(self, t_s: float) -> bool:
+        s = self.leader_state
+        return s is not None and t_s - s.t_s > self.silent.silent_s
+
+    def _heard_leader_at(self, t_s: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         p = self.leader_prediction
         if p is not None:
             found = prediction_at(p.t0_s, p.dt_s, p.states, t_s)
             if found is not None:
                 return found
         s = self.leader_state
-        if s is None or abs(t_s - s.t_s) > LEADER_STATE_MAX_AGE_S:
+        if s is None or abs(t_s - s.t_s) > max_age_s:
             return None
         dt = t_s - s.t_s
         return np.array([s.north_m + s.vn_m_s * dt, s.east_m + s.ve_m_s * dt]), np.array([s.vn_m_s, s.ve_m_s])

@@ -80,6 +80,10 @@ def hold_reference(target_ne: np.ndarray, horizon: int) -> tuple[np.ndarray, np.
 
 
 
+BRAKE_ACCEL_M_S2 = 1.5          # the vehicle's braking limit (a hold's stopping point, PX4 Hold's)
+OFFBOARD_LOSS_S = 1.0           # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
+
+
 def coast_and_brake(vel_ne: np.ndarray, coast_s: float, accel_m_s2: float,
                     t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(n, 2) displacements and velocities at times ``t_s`` after a vehicle at
