@@ -93,7 +93,9 @@ def _check_recording(run, plan):
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time / 1e9)
     truth = rows(run / "truth.csv")
-    start = min(times["/events"])              # the mission's first event: the world may tick before the agents are up
+    # from the plan's acceptance: the world ticks before the agents are up, and under load one comes up late
+    with sqlite3.connect(run / "record.sqlite") as db:
+        start = db.execute("SELECT min(t_s) FROM events WHERE kind = 'plan_accepted'").fetchone()[0]
     span = float(truth[-1]["t_s"]) - start
     for uav in (1, 2):
         for kind in ("truth", "believed", "gnss"):
