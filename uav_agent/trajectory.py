@@ -15,6 +15,9 @@ import numpy as np
 
 from protocol.transition import wrap_rad
 
+BRAKE_ACCEL_M_S2 = 1.5          # the vehicle's braking limit (a hold's stopping point, PX4 Hold's)
+OFFBOARD_LOSS_S = 1.0           # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
+
 
 def straight_line(pos_ne: np.ndarray, target_ne: np.ndarray, speed_m_s: float, period_s: float,
                   horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -77,11 +80,6 @@ def heading_at(t0_s: float, dt_s: float, headings_deg: np.ndarray, t_s: float) -
 
 def hold_reference(target_ne: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
     return np.tile(target_ne, (horizon, 1)), np.zeros((horizon, 2))
-
-
-
-BRAKE_ACCEL_M_S2 = 1.5          # the vehicle's braking limit (a hold's stopping point, PX4 Hold's)
-OFFBOARD_LOSS_S = 1.0           # PX4's COM_OF_LOSS_T: a vehicle without setpoints flies on this long
 
 
 def coast_and_brake(vel_ne: np.ndarray, coast_s: float, accel_m_s2: float,
