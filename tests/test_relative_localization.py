@@ -235,11 +235,11 @@ def test_the_leaders_velocity_reported_late_corrects_what_the_filter_moved_with(
 
 
 def test_through_a_link_cut_the_leader_is_carried_on_the_teams_stop_rule_not_given_up_for_gnss(tmp_path):
-    """Both at 4.5 m/s, the follower 5 m behind; the link is cut at 2 s. Each side stops by
+    """Both at 4.5 m/s, the follower 5 m behind; the link is cut at 2 s, for good. Each side stops by
     the rule for a silent mate: on 1 s, then braking at 1.5 m/s². The follower's estimate
-    carries the leader on that rule: its relative position stays true for the 10 s cut and
-    is flown on (degraded: not fresh enough for a capture), instead of the GNSS fallback
-    whose two biases put the pair a metre or more off."""
+    carries the leader on that rule: its relative position stays true and
+    is flown on (degraded: not fresh enough for a capture) however long the cut, instead of
+    the GNSS fallback whose two biases would move the holding pair a metre or more."""
     follower = FollowerLocalizer(StandInBus(), KEYS, 2, 1, RunFiles(tmp_path))
     for _ in range(3):
         follower.filter.fix(0.0, np.array([-5.0, 0.0]))
@@ -248,12 +248,14 @@ def test_through_a_link_cut_the_leader_is_carried_on_the_teams_stop_rule_not_giv
         speed * (cut_s + 1.0) + speed * min(t - cut_s - 1.0, 3.0) - 0.75 * min(t - cut_s - 1.0, 3.0) ** 2)
     own_speed = lambda t: speed if t <= cut_s + 1.0 else max(speed - 1.5 * (t - cut_s - 1.0), 0.0)
     states = []
-    for k in range(1, 241):
+    for k in range(1, 841):                           # a 40 s cut: longer than the fixes' 30 s fallback
         t = k * 0.05
         if t <= cut_s:
             follower.note_leader_state(_leader_state(t, stop(t), speed))
         states.append(follower.update(t, np.array([own_speed(t), 0.0])))
         follower.fold_fixes()
-    assert np.allclose(follower.leader_at(12.0)[0], [stop(12.0), 0.0], atol=1e-6), "the leader at rest where it stops"
-    assert np.linalg.norm(follower.position(12.0) - [stop(12.0) - 5.0, 0.0]) < 0.05
+    assert np.allclose(follower.leader_at(42.0)[0], [stop(42.0), 0.0], atol=1e-6), "the leader at rest where it stops"
+    assert np.linalg.norm(follower.position(42.0) - [stop(42.0) - 5.0, 0.0]) < 0.05
     assert "gnss" not in states and states[-1] == "relative_degraded"
+    follower.note_leader_state(_leader_state(42.05, stop(42.0), 0.0))
+    assert follower.update(42.1, np.zeros(2)) == "relative_degraded", "heard again: the fixes may come again"

@@ -118,12 +118,13 @@ class RelativeFilter:
             self.r = self.r + correction_ne
             self._corrections = self._corrections + correction_ne
 
-    def state(self, t_s: float) -> str:
+    def state(self, t_s: float, fixes_possible_since_s: float = -math.inf) -> str:
         """'relative' while fixes come in and the estimate is sure; 'relative_degraded' for
         a while after they stop or while it is not sure; 'gnss' (the estimate is not to
-        be used) after the fallback limit."""
+        be used) after the fallback limit without a fix since they could come again (a
+        leader silent until ``fixes_possible_since_s`` sent no features)."""
         age = t_s - self.last_fix_t
-        if self.acquiring() or age > self.cfg.fallback_after_s:
+        if self.acquiring() or t_s - max(self.last_fix_t, fixes_possible_since_s) > self.cfg.fallback_after_s:
             return "gnss"
         sure = self._sigma_m() <= self.cfg.max_sigma_m
         return "relative" if age <= self.cfg.degraded_after_s and sure else "relative_degraded"

@@ -34,12 +34,14 @@ class SilentLeader:
     so too): on its prediction until it finds the follower silent, ``silent_s`` after
     its last message, then on at its last velocity until ``coast_s`` after that message
     and braking at ``brake_accel_m_s2``. The relative estimate is carried on that model
-    through a link cut instead of falling back on the two GNSS biases, its uncertainty
-    growing by ``sigma_m_s`` (a random walk in the relative velocity)."""
+    through a link cut, however long, instead of falling back on the two GNSS biases
+    (their difference would move the holding team by a metre or more), its uncertainty
+    growing by ``sigma_m_s`` as a random walk: a leader holding on its own GNSS drifts
+    with its bias (about 1 m over 2 min: 0.13 m per square-root second)."""
     silent_s: float = 1.0
     coast_s: float = OFFBOARD_LOSS_S
     brake_accel_m_s2: float = BRAKE_ACCEL_M_S2
-    sigma_m_s: float = 0.2
+    sigma_m_s: float = 0.13
 
 
 class FollowerLocalizer:
@@ -49,6 +51,7 @@ class FollowerLocalizer:
                  fusion: FusionSettings = FusionSettings(), silent: SilentLeader = SilentLeader()) -> None:
         self.uav_id, self.leader_id = uav_id, leader_id
         self.silent = silent
+        self._silent_until_s = -math.inf             # the last step the leader was silent on
         self.ranges: deque[UwbRange] = deque(maxlen=30)
         self.leader_state: UavState | None = None
         self.leader_prediction: PredictedTrajectory | None = None
@@ -145,7 +148,12 @@ class FollowerLocalizer:
             if moved > 0:
                 self._used.append((t_s - moved / 2, moved, lead[1]))
         self._correct_leader_motion()
-        return self.filter.state(t_s) if lead is not None else "gnss"
+        if lead is None:
+            return "gnss"
+        if self._leader_silent(t_s) and self.filter.r is not None:
+            self._silent_until_s = t_s
+            return "relative_degraded"               # the team holds: a switch to GNSS would move it by the biases
+        return self.filter.state(t_s, self._silent_until_s)
 
     def _correct_leader_motion(self) -> None:
         """The filter moved with the leader's velocity as predicted then; its reported
