@@ -140,17 +140,17 @@ class FollowerLocalizer:
         in are folded in by ``fold_fixes``, after the step's setpoint. The leader's
         kinematics at t_s are kept for the step's ``position`` and ``record_fused`` (one
         lookup, one consistent value)."""
-        lead = self.leader_at(t_s)
+        lead, silent = self.leader_at(t_s), self._leader_silent(t_s)
         self._step_lead = (t_s, lead)
         if lead is not None:
-            sigma = self.silent.sigma_m_s if self._leader_silent(t_s) else 0.0
+            sigma = self.silent.sigma_m_s if silent else 0.0
             moved = self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1], sigma)
             if moved > 0:
                 self._used.append((t_s - moved / 2, moved, lead[1]))
         self._correct_leader_motion()
         if lead is None:
             return "gnss"
-        if self._leader_silent(t_s) and self.filter.r is not None:
+        if silent and self.filter.r is not None:
             self._silent_until_s = t_s
             return "relative_degraded"               # the team holds: a switch to GNSS would move it by the biases
         return self.filter.state(t_s, self._silent_until_s)
