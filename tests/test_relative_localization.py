@@ -257,5 +257,8 @@ def test_through_a_link_cut_the_leader_is_carried_on_the_teams_stop_rule_not_giv
     assert np.allclose(follower.leader_at(42.0)[0], [stop(42.0), 0.0], atol=1e-6), "the leader at rest where it stops"
     assert np.linalg.norm(follower.position(42.0) - [stop(42.0) - 5.0, 0.0]) < 0.05
     assert "gnss" not in states and states[-1] == "relative_degraded"
-    follower.note_leader_state(_leader_state(42.05, stop(42.0), 0.0))
+    believed = follower.position(42.0)
+    follower.note_leader_state(_leader_state(42.05, stop(42.0) + 1.5, 0.0))   # it went 1.5 m farther than modelled
     assert follower.update(42.1, np.zeros(2)) == "relative_degraded", "heard again: the fixes may come again"
+    assert np.linalg.norm(follower.position(42.1) - believed) < 1e-6, "the follower's position goes on, no jump"
+    assert np.allclose(follower.filter.r, [-6.5, 0.0], atol=0.05), "and its relative position is the real one"

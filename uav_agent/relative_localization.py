@@ -52,6 +52,7 @@ class FollowerLocalizer:
         self.uav_id, self.leader_id = uav_id, leader_id
         self.silent = silent
         self._silent_until_s = -math.inf             # the last step the leader was silent on
+        self._modelled: tuple[float, tuple[np.ndarray, np.ndarray]] | None = None   # its modelled kinematics then
         self.ranges: deque[UwbRange] = deque(maxlen=30)
         self.leader_state: UavState | None = None
         self.leader_prediction: PredictedTrajectory | None = None
@@ -142,6 +143,7 @@ class FollowerLocalizer:
         lookup, one consistent value)."""
         lead, silent = self.leader_at(t_s), self._leader_silent(t_s)
         self._step_lead = (t_s, lead)
+        self._rebase_on_return(t_s, lead, silent)
         if lead is not None:
             sigma = self.silent.sigma_m_s if silent else 0.0
             moved = self.filter.propagate(t_s, np.asarray(own_velocity_ne) - lead[1], sigma)
@@ -154,6 +156,20 @@ class FollowerLocalizer:
             self._silent_until_s = t_s
             return "relative_degraded"               # the team holds: a switch to GNSS would move it by the biases
         return self.filter.state(t_s, self._silent_until_s)
+
+    def _rebase_on_return(self, t_s: float, lead, silent: bool) -> None:
+        """Through a silence the follower's position (the modelled leader plus r) is dead
+        reckoned in the leader's frame; the leader heard again says where it really went
+        (a vehicle whose agent died flies on to its last setpoint, not its last velocity).
+        r takes the difference, so that the follower's position goes on without a jump and
+        r is the leader's real relative position: the holding team does not move by the
+        model's error (1.5 m, for a leader killed while accelerating)."""
+        if silent and lead is not None:
+            self._modelled = (t_s, lead)
+        elif self._modelled is not None and lead is not None:
+            t_m, (pos_m, vel_m) = self._modelled
+            self.filter.shift(pos_m + vel_m * (t_s - t_m) - lead[0])
+            self._modelled = None
 
     def _correct_leader_motion(self) -> None:
         """The filter moved with the leader's velocity as predicted then; its reported
