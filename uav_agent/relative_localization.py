@@ -153,7 +153,6 @@ class FollowerLocalizer:
         if lead is None:
             return "gnss"
         if silent and self.filter.r is not None:
-            self._silent_until_s = t_s
             return "relative_degraded"               # the team holds: a switch to GNSS would move it by the biases
         return self.filter.state(t_s, self._silent_until_s)
 
@@ -165,7 +164,7 @@ class FollowerLocalizer:
         r is the leader's real relative position: the holding team does not move by the
         model's error (1.5 m, for a leader killed while accelerating)."""
         if silent and lead is not None:
-            self._modelled = (t_s, lead)
+            self._modelled, self._silent_until_s = (t_s, lead), t_s
         elif self._modelled is not None and lead is not None:
             t_m, (pos_m, vel_m) = self._modelled
             self.filter.shift(pos_m + vel_m * (t_s - t_m) - lead[0])
