@@ -35,7 +35,7 @@ from .launcher import Stack
 from .commands import GroundStation, new_mission_id, plan_agents
 from ..planning.planner import make_plan
 from .record import MissionRecord
-from ..reports.run_report import summarize
+from ..reports.run_report import MIN_BUILDING_DISTANCE_M, summarize
 
 log = logging.getLogger("mc-demo")
 DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "paper.yaml"
@@ -309,6 +309,11 @@ def report(out: Path, plan, wall_s: float, args) -> int:
     if roof is not None:
         print(f"  over the roofs by {roof:.1f} m at least" + ("" if roof > 0 else ": INSIDE A BUILDING"))
         ok = ok and roof > 0
+    near = summary.get("min_building_distance_m")
+    if near is not None:
+        close = near < MIN_BUILDING_DISTANCE_M
+        print(f"  never nearer a building than {near:.1f} m" + (": TOO CLOSE" if close else ""))
+        ok = ok and not close
     if len(plan.teams) == 1:
         print(f"  leader path planned {summary['leader_path_m']} m, flown {summary['flown_leader_path_m']} m")
     for v in verdicts:

@@ -41,8 +41,9 @@ from .camera_line import SAMPLES, leader_index, reach
 from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
 from .depth_budget import depth_weight, planning_depth
 from .parallel import parallel_map
+from .pose_clearance import CLEAR, UNSAFE, Surroundings
 from .surfaces import wall_height_m
-from .wall_rows import CaptureHeight, solve_rows
+from .wall_rows import CaptureHeight, row_penalty, solve_rows
 
 
 
@@ -232,9 +233,12 @@ def plan_constellations_3d(scene: Scene, segments: list[Segment], progress=lambd
     one error. ``progress(step, done, total)``."""
     keys = [(round(seg.length_m, 6), round(wall_height_m(scene, seg), 6)) for seg in segments]
     solved = dict(zip(*_solve_walls(scene, sorted(set(keys)), progress)))
+    around = Surroundings(scene)
     rows, consts, failed = [], [], []
     for seg, key in zip(segments, keys):
         found = solved[key]
+        if not isinstance(found, str):
+            found = _where_it_stands(scene, seg, key, found, around.judge(seg))
         if isinstance(found, str):
             failed.append(f"segment {seg.id}: {found}")
             continue
@@ -246,6 +250,25 @@ def plan_constellations_3d(scene: Scene, segments: list[Segment], progress=lambd
     if failed:
         raise PlanningError("no feasible constellation for " + "; ".join(failed))
     return rows, consts
+
+
+def _where_it_stands(scene: Scene, seg: Segment, key: tuple[float, float], rows: list, judge) -> list | str:
+    """``rows`` (solved for any wall of this length and height) if they are clear where
+    ``seg`` stands (:mod:`pose_clearance`); else the wall solved again among the poses
+    that are, or why it has none."""
+    worst = max(row_penalty(r, judge) for r in rows)
+    if worst == CLEAR:
+        return rows
+    try:
+        lim = Limits.of(scene)
+        again = solve_rows(scene, lim, key[0], key[1], scene.views, solve_views(scene, key[0], scene.views, lim), judge)
+    except PlanningError:
+        again = None
+    if again is not None and max(row_penalty(r, judge) for r in again) < worst:
+        return again
+    if worst == UNSAFE:
+        return "every constellation that sees it puts a camera within the clearance of another building"
+    return rows
 
 
 PARALLEL_FROM = 64           # walls to solve: from this many, in a process per core

@@ -34,12 +34,15 @@ from .camera_line import SAMPLES, reach
 from .camera_model import depth_error, match_cost, view_angle_deg
 from .depth_budget import depth_weight, planning_depth
 from .leg_check import PLANNED_OVERLAP
+from .roof_clearance import CORRIDOR_M
 
 ALTITUDE_STEP_M = 0.5           # the capture altitudes tried
 VIEW_MARGIN_DEG = 1.0           # kept free at the top and bottom of the view (attitude, gimbal)
 ROW_SAMPLES = 5                 # wall heights sampled for J_depth
 MAX_ROWS = 12
 SEARCH_SPACINGS = 12
+JUDGE_CHUNK = 64              # candidates judged among the buildings at a time, cheapest first
+SEARCH_SHIFTS = 9             # along the wall, where a constellation must keep from a neighbour
 
 
 @dataclass(frozen=True)
@@ -149,50 +152,102 @@ def _nearest_distance(scene: Scene, lim, xs: np.ndarray, length_m: float, alt: n
     return np.where(ok_lo, lo, np.where(feasible, b, np.nan))
 
 
-def _grid(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, spacings: np.ndarray):
-    """Candidates over spacings x altitudes, each at the nearest distance that has the
-    row in view (the depth error grows with the distance)."""
+def _grid(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, spacings: np.ndarray,
+          shifts: np.ndarray = np.zeros(1)):
+    """Candidates over spacings x altitudes (x ``shifts`` of the cameras along the wall
+    from its middle), each at the nearest distance that has the row in view (the depth
+    error grows with the distance)."""
     gaps = views - 1
-    sp, al = np.meshgrid(spacings, _altitudes(scene, z1), indexing="ij")
-    xs = length_m / 2 + sp[..., None] * (np.arange(views) - gaps / 2)
+    sp, al, sh = np.meshgrid(spacings, _altitudes(scene, z1), shifts, indexing="ij")
+    xs = length_m / 2 + sh[..., None] + sp[..., None] * (np.arange(views) - gaps / 2)
     lo = np.maximum(lim.d_min_m, (length_m + gaps * sp) / (2 * scene.camera.tan_half_h))
     y = _nearest_distance(scene, lim, xs, length_m, al, z0, z1, lo)
     grid = ~np.isnan(y)
     return _heights(scene, lim.d_max_m, xs[grid], length_m, y[grid], al[grid], z0, z1) if grid.any() else []
 
 
-def _best(found, z0: float, z1: float) -> Row | None:
+def _best(found, z0: float, z1: float, judge=None) -> Row | None:
+    """The cheapest candidate; with ``judge`` (:meth:`pose_clearance.Surroundings.judge`),
+    the cheapest of the clear ones, else of the occluded ones, never an unsafe one."""
     if not found:
         return None
     hs, x, ys = found
-    i = min(range(len(hs)), key=lambda j: hs[j].total)
-    return Row(z0, z1, tuple(float(v) for v in x[i]), float(ys[i]), hs[i])
+    total = np.array([h.total for h in hs])
+    i = int(np.argmin(total)) if judge is None else _cheapest_allowed(judge, total, x, ys, hs, z0, z1)
+    return None if i < 0 else Row(z0, z1, tuple(float(v) for v in x[i]), float(ys[i]), hs[i])
 
 
-def solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, flat) -> Row | None:
+def _cheapest_allowed(judge, total: np.ndarray, x: np.ndarray, ys: np.ndarray, hs, z0: float, z1: float) -> int:
+    """The cheapest clear candidate, else the cheapest occluded one (-1: none is safe),
+    judged JUDGE_CHUNK at a time in order of cost."""
+    order, fallback = np.argsort(total, kind="stable"), -1
+    for at in range(0, len(order), JUDGE_CHUNK):
+        idx = order[at:at + JUDGE_CHUNK]
+        pen = judge(x[idx], ys[idx], np.array([hs[j].altitude_m for j in idx]), z0, z1)
+        if (pen == 0).any():
+            return int(idx[np.flatnonzero(pen == 0)[0]])
+        if fallback < 0 and np.isfinite(pen).any():
+            fallback = int(idx[np.flatnonzero(np.isfinite(pen))[0]])
+    return fallback
+
+
+def solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, flat,
+              judge=None) -> Row | None:
     """The row's best constellation: the 2D optimum ``flat`` (a ViewSolution) at its
     best altitude, or the best of a grid of spacings and altitudes (:func:`_grid`),
-    refined around the best spacing."""
+    refined around the best spacing. With ``judge``, among the poses it allows
+    (:func:`_best`), moved along the wall too if none at the middle is clear."""
+    found = _solve_row(scene, lim, length_m, z0, z1, views, flat, judge, np.zeros(1))
+    if judge is None or (found is not None and row_penalty(found, judge) == 0):
+        return found
+    moved = _solve_row(scene, lim, length_m, z0, z1, views, None, judge, _shifts(length_m))
+    rows = [r for r in (found, moved) if r is not None]
+    return min(rows, key=lambda r: (row_penalty(r, judge), r.height.total)) if rows else None
+
+
+def _solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, flat, judge,
+               shifts: np.ndarray) -> Row | None:
     s_hi = max(lim.b_max_m / reach(views), lim.b_min_m)
-    alt = _altitudes(scene, z1)
-    fx = np.tile(np.asarray(flat.xs, float), (len(alt), 1))
-    rows = [_best(_heights(scene, lim.d_max_m, fx, length_m, np.full(len(alt), flat.y), alt, z0, z1), z0, z1)]
-    coarse = _best(_grid(scene, lim, length_m, z0, z1, views, np.linspace(lim.b_min_m, s_hi, SEARCH_SPACINGS)),
-                   z0, z1)
+    rows = []
+    if flat is not None:
+        alt = _altitudes(scene, z1)
+        fx = np.tile(np.asarray(flat.xs, float), (len(alt), 1))
+        rows.append(_best(_heights(scene, lim.d_max_m, fx, length_m, np.full(len(alt), flat.y), alt, z0, z1),
+                          z0, z1, judge))
+    coarse = _best(_grid(scene, lim, length_m, z0, z1, views, np.linspace(lim.b_min_m, s_hi, SEARCH_SPACINGS),
+                         shifts), z0, z1, judge)
     if coarse is not None:
         step = (s_hi - lim.b_min_m) / (SEARCH_SPACINGS - 1)
         s0 = coarse.xs[1] - coarse.xs[0]
         fine = np.linspace(max(lim.b_min_m, s0 - step), min(s_hi, s0 + step), SEARCH_SPACINGS)
-        rows += [coarse, _best(_grid(scene, lim, length_m, z0, z1, views, fine), z0, z1)]
+        rows += [coarse, _best(_grid(scene, lim, length_m, z0, z1, views, fine, shifts), z0, z1, judge)]
     rows = [r for r in rows if r is not None]
-    return min(rows, key=lambda r: r.height.total) if rows else None
+    if judge is None:
+        return min(rows, key=lambda r: r.height.total) if rows else None
+    return min(rows, key=lambda r: (row_penalty(r, judge), r.height.total)) if rows else None
 
 
-def solve_rows(scene: Scene, lim, length_m: float, wall_height_m: float, views: int, flat) -> list[Row]:
-    """The fewest equal rows of the wall that each have a constellation."""
+def _shifts(length_m: float) -> np.ndarray:
+    """Where a constellation kept from its neighbours may stand along its wall: up to
+    half the wall and twice the neighbours' clearance either way of its middle."""
+    reach_m = length_m / 2 + 2 * CORRIDOR_M
+    return np.linspace(-reach_m, reach_m, SEARCH_SHIFTS)
+
+
+def row_penalty(row: Row, judge) -> float:
+    """What ``judge`` says of ``row``'s constellation (:mod:`pose_clearance`)."""
+    return float(judge(np.array([row.xs]), np.array([row.y]), np.array([row.height.altitude_m]),
+                       row.bottom_m, row.top_m)[0])
+
+
+def solve_rows(scene: Scene, lim, length_m: float, wall_height_m: float, views: int, flat,
+               judge=None) -> list[Row]:
+    """The fewest equal rows of the wall that each have a constellation (with ``judge``,
+    one it allows: :func:`solve_row`)."""
     for n in range(1, MAX_ROWS + 1):
         edges = np.linspace(0.0, wall_height_m, n + 1)
-        rows = [solve_row(scene, lim, length_m, float(a), float(b), views, flat) for a, b in zip(edges, edges[1:])]
+        rows = [solve_row(scene, lim, length_m, float(a), float(b), views, flat, judge)
+                for a, b in zip(edges, edges[1:])]
         if all(r is not None for r in rows):
             return rows
     raise PlanningError(f"a {length_m:.2f} m wall {wall_height_m:.1f} m high cannot be seen at "

@@ -287,6 +287,7 @@ def summarize(run_dir: str | Path, gnss_error: bool = True) -> tuple[dict, list[
         **agent_timing(run, plan),
     }
     summary["min_roof_clearance_m"] = roof_clearance_m(plan, every)
+    summary["min_building_distance_m"] = building_distance_m(plan, every)
     battery = read_csv(run / "battery.csv") if (run / "battery.csv").exists() else {}
     if len(battery.get("t_s", [])):
         summary.update(battery_summary(plan, battery, flights(plan, every, verdicts, battery), every))
@@ -323,6 +324,30 @@ def roof_clearance_m(plan: Plan, every: dict[int, Track]) -> float | None:
                 gap = float((-tr.pos[over, 2]).min()) - height
                 least = gap if least is None else min(least, gap)
     return None if least is None else round(least, 3)
+
+
+NEAR_BUILDING_M = 20.0      # farther from every building than this: min_building_distance_m is None
+AIRBORNE_M = 1.0
+MIN_BUILDING_DISTANCE_M = 1.0  # mc-demo fails a run that came nearer a building
+
+
+def building_distance_m(plan: Plan, every: dict[int, Track], hz: float = 10.0) -> float | None:
+    """The least distance from an airborne UAV to a building, by truth (every 1/hz s):
+    to its walls below the roof, to its roof's edge or top above it (0 inside; the roof
+    clearance says how deep). None if no UAV came within NEAR_BUILDING_M of one."""
+    import shapely
+    least = math.inf
+    for tr in every.values():
+        step = max(1, int(round(1.0 / (hz * np.median(np.diff(tr.t))))) if len(tr.t) > 1 else 1)
+        pos = tr.pos[::step]
+        pos = pos[-pos[:, 2] > AIRBORNE_M]
+        for ring, height in building_outlines(plan.cuboids, plan.polygons):
+            lo, hi = ring.min(axis=0) - NEAR_BUILDING_M, ring.max(axis=0) + NEAR_BUILDING_M
+            near = pos[np.all((pos[:, :2] >= lo) & (pos[:, :2] <= hi), axis=1)]
+            if len(near):
+                across = shapely.distance(shapely.Polygon(ring), shapely.points(near[:, :2]))
+                least = min(least, float(np.hypot(across, np.maximum(-near[:, 2] - height, 0.0)).min()))
+    return round(least, 3) if least <= NEAR_BUILDING_M else None
 
 
 def agent_timing(run: Path, plan: Plan) -> dict:
