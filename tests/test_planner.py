@@ -35,15 +35,22 @@ def test_shipped_scenes_plan(name):
 def test_the_stereo_plans_are_what_they_were_before_k_views(name):
     """The k = 2 constellations in the plane (what the 3D planning starts from), as the
     planner made them before k views and teams existed (tests/data); the walls' rows
-    in 3D are the same segments."""
+    in 3D are the same segments, or halves of them among neighbours (pose_clearance)."""
     scene = load_scene(f"scenes/{name}.yaml").with_depth_model("paper")
     before = json.loads((DATA / f"plan_k2_{name}.json").read_text())
     segments = partition(visible_segments(scene), Limits.of(scene).l_max_m)
     flat = [_constellation_doc(c) for c in plan_constellations(scene, segments)]
     assert flat == before["constellations"]
     doc = make_plan(scene).to_doc()
-    plain = lambda s: {k: s[k] for k in ("start", "end", "cuboid", "face")}
-    assert {json.dumps(plain(s)) for s in doc["segments"]} == {json.dumps(plain(s)) for s in before["segments"]}
+    pieces = {(tuple(s["start"]), tuple(s["end"]), s["cuboid"], s["face"]) for s in doc["segments"]}
+    for wall in before["segments"]:
+        a, b = np.asarray(wall["start"]), np.asarray(wall["end"])
+        along = lambda p: np.dot(np.asarray(p) - a, b - a) / np.dot(b - a, b - a)
+        off = lambda p: abs(np.dot(np.asarray(p) - a, [b[1] - a[1], a[0] - b[0]]))
+        on = [along(q) - along(p) for p, q, cub, face in pieces if (cub, face) == (wall["cuboid"], wall["face"])
+              and max(off(p), off(q)) < 1e-6 and -1e-9 <= along(p) < along(q) <= 1 + 1e-9]
+        assert sum(on) == pytest.approx(1.0, abs=1e-6), wall
+    assert len(pieces) >= len(before["segments"])
     assert doc["version"] == 1 and doc["limits"] == before["limits"]
 
 

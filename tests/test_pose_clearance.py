@@ -9,7 +9,9 @@ from test_scene import scene
 from ground_station.planning.constellation import Limits, solve_views
 from ground_station.planning.planner import make_plan
 from ground_station.planning.pose_clearance import Surroundings
-from ground_station.planning.roof_clearance import CORRIDOR_M, ROOF_CLEARANCE_M
+from ground_station.planning.roof_clearance import ROOF_CLEARANCE_M
+from ground_station.planning.surfaces import partition, visible_segments
+from protocol.scene import DEFAULT_MIN_DISTANCE_M
 from ground_station.planning.wall_rows import row_penalty, solve_rows
 from ground_station.reports.run_report import Track, building_distance_m
 
@@ -19,11 +21,13 @@ ONE = [{"center": [0, 0], "size": [10, 10], "height_m": 20}]
 # city_block's inner corner: the taller building's face sticks 4 m out beyond its neighbour's
 CORNER = [{"center": [34, 14], "size": [28, 28], "height_m": 25},
           {"center": [36, 42], "size": [32, 28], "height_m": 22}]
+# city_block's gap: a 40 m wall with a block of 22-25 m buildings 23-27 m in front of it
+GAP = [{"center": [90, 20], "size": [30, 40], "height_m": 40}] + CORNER
 
 
 def test_a_pose_inside_or_beside_a_neighbour_is_unsafe_and_one_well_over_its_roof_is_not():
     around = Surroundings(scene(cuboids=ONE, start=[[-40, 0], [-40, 10]]))
-    ne = [[0, 0], [6.5, 0], [5 + CORRIDOR_M + 1, 0], [0, 0], [0, 0]]
+    ne = [[0, 0], [6.5, 0], [5 + DEFAULT_MIN_DISTANCE_M + 1, 0], [0, 0], [0, 0]]
     alt = [15, 15, 15, 20 + ROOF_CLEARANCE_M + 1, 20 + ROOF_CLEARANCE_M - 1]
     assert around.unsafe(np.array(ne), np.array(alt)).tolist() == [True, True, False, False, True]
 
@@ -35,18 +39,21 @@ def test_a_sight_line_through_a_building_is_blocked_and_over_it_or_onto_its_wall
     assert around.blocked(frm, to).tolist() == [True, False, False, True]
 
 
-def test_a_wall_beside_a_taller_neighbour_is_captured_clear_of_it():
-    sc = scene(cuboids=CORNER, start=[[-20, -20], [-20, -10]], flight_altitude_m=50)
+@pytest.mark.parametrize("cuboids", [CORNER, GAP], ids=["corner", "gap"])
+def test_walls_among_neighbours_are_captured_clear_of_them(cuboids):
+    sc = scene(cuboids=cuboids, start=[[-20, -20], [-20, -10]], flight_altitude_m=50)
     plan = make_plan(sc)
-    sliver = [s for s in plan.segments if abs(s.length_m - 4.0) < 0.01]
-    assert sliver, "the 4 m of wall beside the neighbour is a segment of its own"
-    assert {c.segment for c in plan.constellations} >= {s.id for s in sliver}
+    walls = {(s.start, s.end) for s in partition(visible_segments(sc), Limits.of(sc).l_max_m)}
+    captured = {c.segment for c in plan.constellations}
+    assert all(s.id in captured for s in plan.segments)
+    pieces = [(s.start, s.end) for s in plan.segments]
+    assert set(pieces) != walls or cuboids is CORNER, "the wall across the gap is captured in pieces"
     outlines = [(shapely.Polygon(c.corners()), c.height_m) for c in plan.cuboids]
     for c in plan.constellations:
         for p in c.poses:
             for outline, height in outlines:
                 away = outline.distance(shapely.Point(p.ne))
-                assert away >= CORRIDOR_M - 1e-6 or p.altitude_m >= height + ROOF_CLEARANCE_M - 1e-6, \
+                assert away >= sc.min_distance_m - 1e-6 or p.altitude_m >= height + ROOF_CLEARANCE_M - 1e-6, \
                     f"constellation {c.id}: a camera {away:.2f} m from a {height} m building at {p.altitude_m} m"
 
 

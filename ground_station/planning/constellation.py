@@ -42,6 +42,7 @@ from .camera_model import d_max, depth_error, l_max, match_cost, view_angle_deg
 from .depth_budget import depth_weight, planning_depth
 from .parallel import parallel_map
 from .pose_clearance import CLEAR, UNSAFE, Surroundings
+from .roof_clearance import ROOF_CLEARANCE_M
 from .surfaces import wall_height_m
 from .wall_rows import CaptureHeight, row_penalty, solve_rows
 
@@ -238,37 +239,58 @@ def plan_constellations_3d(scene: Scene, segments: list[Segment], progress=lambd
     for seg, key in zip(segments, keys):
         found = solved[key]
         if not isinstance(found, str):
-            found = _where_it_stands(scene, seg, key, found, around.judge(seg))
+            found = _where_it_stands(scene, around, seg, found)
         if isinstance(found, str):
             failed.append(f"segment {seg.id}: {found}")
             continue
-        for r in found:
-            row = replace(seg, id=len(rows), bottom_m=r.bottom_m, top_m=r.top_m)
-            rows.append(row)
-            sol = ViewSolution(r.xs, r.y, r.height.depth, r.height.match, r.height.total)
-            consts.append(to_world(row, sol, len(consts), r.height))
+        for piece, piece_rows in found:
+            for r in piece_rows:
+                row = replace(piece, id=len(rows), bottom_m=r.bottom_m, top_m=r.top_m)
+                rows.append(row)
+                sol = ViewSolution(r.xs, r.y, r.height.depth, r.height.match, r.height.total)
+                consts.append(to_world(row, sol, len(consts), r.height))
     if failed:
         raise PlanningError("no feasible constellation for " + "; ".join(failed))
     return rows, consts
 
 
-def _where_it_stands(scene: Scene, seg: Segment, key: tuple[float, float], rows: list, judge) -> list | str:
-    """``rows`` (solved for any wall of this length and height) if they are clear where
-    ``seg`` stands (:mod:`pose_clearance`); else the wall solved again among the poses
-    that are, or why it has none."""
-    worst = max(row_penalty(r, judge) for r in rows)
+SPLITS = 2                   # a wall with no safe constellation: halved, and its halves again
+EXTRA_ROWS = 2               # rows more than its wall's own answer that a wall among neighbours may take
+
+
+def _where_it_stands(scene: Scene, around: Surroundings, seg: Segment, rows: list, splits: int = SPLITS,
+                     max_rows: int = 0) -> list[tuple[Segment, list]] | str:
+    """[(``seg``, ``rows``)] (solved for any wall of its length and height) if they are
+    clear where ``seg`` stands (:mod:`pose_clearance`); else the wall solved again
+    among the poses that are, in up to EXTRA_ROWS rows more; if none is safe, its
+    halves, each so (up to ``splits`` times); or why it has none."""
+    judge = around.judge(seg)
+    worst = max((row_penalty(r, judge) for r in rows), default=UNSAFE)
     if worst == CLEAR:
-        return rows
-    try:
-        lim = Limits.of(scene)
-        again = solve_rows(scene, lim, key[0], key[1], scene.views, solve_views(scene, key[0], scene.views, lim), judge)
-    except PlanningError:
-        again = None
+        return [(seg, rows)]
+    max_rows = max_rows or len(rows) + EXTRA_ROWS
+    again = _solve_allowed(scene, seg, judge, max_rows)
     if again is not None and max(row_penalty(r, judge) for r in again) < worst:
-        return again
-    if worst == UNSAFE:
-        return "every constellation that sees it puts a camera within the clearance of another building"
-    return rows
+        return [(seg, again)]
+    if worst < UNSAFE:
+        return [(seg, rows)]
+    if splits > 0 and seg.length_m / 2 >= 2 * scene.min_baseline_m:
+        mid = tuple(float(v) for v in (np.asarray(seg.start) + np.asarray(seg.end)) / 2)
+        halves = [replace(seg, end=mid), replace(seg, start=mid)]
+        found = [_where_it_stands(scene, around, h, [], splits - 1, max_rows) for h in halves]
+        if not any(isinstance(f, str) for f in found):
+            return [pair for f in found for pair in f]
+    return ("every constellation that sees it puts a camera within "
+            f"{scene.min_distance_m:g} m of another building not {ROOF_CLEARANCE_M:g} m under it")
+
+
+def _solve_allowed(scene: Scene, seg: Segment, judge, max_rows: int) -> list | None:
+    lim, length = Limits.of(scene), seg.length_m
+    try:
+        return solve_rows(scene, lim, length, wall_height_m(scene, seg), scene.views,
+                          solve_views(scene, length, scene.views, lim), judge, max_rows)
+    except PlanningError:
+        return None
 
 
 PARALLEL_FROM = 64           # walls to solve: from this many, in a process per core

@@ -1,9 +1,9 @@
 """Where a constellation's cameras may be among the buildings.
 
-A pose is **unsafe** when a building stands within CORRIDOR_M of it, or under it,
-with its roof less than ROOF_CLEARANCE_M below the pose: a camera inside a neighbour,
-or brushing its wall (the clearance the legs keep: :mod:`roof_clearance`; a camera's
-own wall is the scene's ``min_distance_m`` away or more). A camera's view
+A pose is **unsafe** when a building stands within the scene's camera clearance
+(``min_distance_m``, which its own wall keeps too) of it, or under it, with its roof
+less than ROOF_CLEARANCE_M below the pose (the legs' clearance over roofs,
+:mod:`roof_clearance`): a camera inside a neighbour, or brushing its wall. A camera's view
 is **occluded** when a building other than its wall's cuts the sight from the camera
 to one of its row's corners or middle points. The wall rows are solved in their own
 frame, once per length and height (:mod:`wall_rows`); a constellation that is unsafe
@@ -21,7 +21,7 @@ import shapely
 from protocol.plan import Segment
 from protocol.scene import Scene, building_outlines
 
-from .roof_clearance import CORRIDOR_M, ROOF_CLEARANCE_M
+from .roof_clearance import ROOF_CLEARANCE_M
 
 CLEAR, OCCLUDED, UNSAFE = 0.0, 1.0, np.inf
 SIGHT_SHRINK_M = 0.05          # a sight line along a face or ending on a wall does not cut it
@@ -40,15 +40,16 @@ class Surroundings:
         self.cores = shapely.buffer(self.outlines, -SIGHT_SHRINK_M)
         self.tree = shapely.STRtree(self.outlines)
         self.core_tree = shapely.STRtree(self.cores)
+        self.clearance_m = scene.min_distance_m
 
     def unsafe(self, ne: np.ndarray, alt_m: np.ndarray) -> np.ndarray:
-        """(N,) for poses at ``ne`` (N, 2) and ``alt_m`` (N,): a roof within
-        CORRIDOR_M that is not ROOF_CLEARANCE_M below."""
+        """(N,) for poses at ``ne`` (N, 2) and ``alt_m`` (N,): a roof within the
+        clearance that is not ROOF_CLEARANCE_M below."""
         ne = np.asarray(ne, float).reshape(-1, 2)
         out = np.zeros(len(ne), bool)
         if not len(self.heights) or not len(ne):
             return out
-        pose, building = self.tree.query(shapely.points(ne), predicate="dwithin", distance=CORRIDOR_M - 1e-6)
+        pose, building = self.tree.query(shapely.points(ne), predicate="dwithin", distance=self.clearance_m - 1e-6)
         near = self.heights[building] > np.asarray(alt_m, float).reshape(-1)[pose] - ROOF_CLEARANCE_M
         np.logical_or.at(out, pose[near], True)
         return out

@@ -229,7 +229,7 @@ def _solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: 
 
 def _shifts(length_m: float) -> np.ndarray:
     """Where a constellation kept from its neighbours may stand along its wall: up to
-    half the wall and twice the neighbours' clearance either way of its middle."""
+    half the wall and 6 m either way of its middle."""
     reach_m = length_m / 2 + 2 * CORRIDOR_M
     return np.linspace(-reach_m, reach_m, SEARCH_SHIFTS)
 
@@ -241,14 +241,17 @@ def row_penalty(row: Row, judge) -> float:
 
 
 def solve_rows(scene: Scene, lim, length_m: float, wall_height_m: float, views: int, flat,
-               judge=None) -> list[Row]:
-    """The fewest equal rows of the wall that each have a constellation (with ``judge``,
-    one it allows: :func:`solve_row`)."""
-    for n in range(1, MAX_ROWS + 1):
+               judge=None, max_rows: int = MAX_ROWS) -> list[Row]:
+    """The fewest equal rows of the wall (up to ``max_rows``) that each have a
+    constellation (with ``judge``, one it allows: :func:`solve_row`)."""
+    for n in range(1, max_rows + 1):
         edges = np.linspace(0.0, wall_height_m, n + 1)
-        rows = [solve_row(scene, lim, length_m, float(a), float(b), views, flat, judge)
-                for a, b in zip(edges, edges[1:])]
-        if all(r is not None for r in rows):
+        rows = []
+        for a, b in zip(edges, edges[1:]):
+            rows.append(solve_row(scene, lim, length_m, float(a), float(b), views, flat, judge))
+            if rows[-1] is None:
+                break
+        if rows[-1] is not None:
             return rows
     raise PlanningError(f"a {length_m:.2f} m wall {wall_height_m:.1f} m high cannot be seen at "
-                        f"{scene.min_resolution_px_per_m} px/m in {MAX_ROWS} rows")
+                        f"{scene.min_resolution_px_per_m} px/m in {max_rows} rows")
