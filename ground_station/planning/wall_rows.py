@@ -153,7 +153,7 @@ def _nearest_distance(scene: Scene, lim, xs: np.ndarray, length_m: float, alt: n
 
 
 def _grid(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, spacings: np.ndarray,
-          shifts: np.ndarray = np.zeros(1)):
+          shifts=(0.0,)):
     """Candidates over spacings x altitudes (x ``shifts`` of the cameras along the wall
     from its middle), each at the nearest distance that has the row in view (the depth
     error grows with the distance)."""
@@ -197,16 +197,14 @@ def solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: i
     best altitude, or the best of a grid of spacings and altitudes (:func:`_grid`),
     refined around the best spacing. With ``judge``, among the poses it allows
     (:func:`_best`), moved along the wall too if none at the middle is clear."""
-    found = _solve_row(scene, lim, length_m, z0, z1, views, flat, judge, np.zeros(1))
+    found = _solve_row(scene, lim, length_m, z0, z1, views, flat, judge, (0.0,))
     if judge is None or (found is not None and row_penalty(found, judge) == 0):
         return found
-    moved = _solve_row(scene, lim, length_m, z0, z1, views, None, judge, _shifts(length_m))
-    rows = [r for r in (found, moved) if r is not None]
-    return min(rows, key=lambda r: (row_penalty(r, judge), r.height.total)) if rows else None
+    return _cheapest([found, _solve_row(scene, lim, length_m, z0, z1, views, None, judge, _shifts(length_m))], judge)
 
 
 def _solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: int, flat, judge,
-               shifts: np.ndarray) -> Row | None:
+               shifts) -> Row | None:
     s_hi = max(lim.b_max_m / reach(views), lim.b_min_m)
     rows = []
     if flat is not None:
@@ -221,10 +219,14 @@ def _solve_row(scene: Scene, lim, length_m: float, z0: float, z1: float, views: 
         s0 = coarse.xs[1] - coarse.xs[0]
         fine = np.linspace(max(lim.b_min_m, s0 - step), min(s_hi, s0 + step), SEARCH_SPACINGS)
         rows += [coarse, _best(_grid(scene, lim, length_m, z0, z1, views, fine, shifts), z0, z1, judge)]
+    return _cheapest(rows, judge)
+
+
+def _cheapest(rows: list, judge) -> Row | None:
+    """The cheapest of ``rows`` (None ones left out), the clearest first with ``judge``."""
     rows = [r for r in rows if r is not None]
-    if judge is None:
-        return min(rows, key=lambda r: r.height.total) if rows else None
-    return min(rows, key=lambda r: (row_penalty(r, judge), r.height.total)) if rows else None
+    penalty = (lambda r: 0.0) if judge is None else (lambda r: row_penalty(r, judge))
+    return min(rows, key=lambda r: (penalty(r), r.height.total)) if rows else None
 
 
 def _shifts(length_m: float) -> np.ndarray:
