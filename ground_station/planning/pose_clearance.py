@@ -19,9 +19,9 @@ import numpy as np
 import shapely
 
 from protocol.plan import Segment
-from protocol.scene import Scene, building_outlines
+from protocol.scene import Scene
 
-from .roof_clearance import ROOF_CLEARANCE_M
+from .roof_clearance import ROOF_CLEARANCE_M, Roofs
 
 CLEAR, OCCLUDED, UNSAFE = 0.0, 1.0, np.inf
 SIGHT_SHRINK_M = 0.05          # a sight line along a face or ending on a wall does not cut it
@@ -30,15 +30,12 @@ ROW_TARGETS = (0.0, 0.5, 1.0)  # along and up the row: its corners, its edges' m
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray, float, float], np.ndarray]
 
 
-class Surroundings:
-    """The scene's buildings, indexed for the pose and sight queries."""
+class Surroundings(Roofs):
+    """The scene's buildings, indexed for the pose and sight queries too."""
 
     def __init__(self, scene: Scene) -> None:
-        shapes = building_outlines(scene.cuboids, scene.polygons)
-        self.heights = np.array([h for _, h in shapes], float)
-        self.outlines = np.array([shapely.Polygon(ring) for ring, _ in shapes], dtype=object)
-        self.cores = shapely.buffer(self.outlines, -SIGHT_SHRINK_M)
-        self.tree = shapely.STRtree(self.outlines)
+        super().__init__(scene)
+        self.cores = shapely.buffer(np.array(self.polygons, dtype=object), -SIGHT_SHRINK_M)
         self.core_tree = shapely.STRtree(self.cores)
         self.clearance_m = scene.min_distance_m
 
