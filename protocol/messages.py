@@ -110,6 +110,7 @@ class UavState:
     localization: Localization
     battery_pct: float = field(default=-1.0, metadata={"min": -1.0, "max": 100.0})   # -1: not known
     battery_low: bool = False               # the autopilot's battery warning (low or worse)
+    offboard: bool = True                   # its autopilot flies the agent's setpoints (False: a failsafe's hold)
 
 
 @message("prediction")

@@ -825,3 +825,47 @@ def test_a_leader_that_lost_a_follower_mid_leg_stops_as_that_one_will_clear_of_i
     assert ex.leg is not None and ex.leg.t0_s >= 30.0, "the rest of the leg planned again, from here"
     assert np.allclose(ex.leg.offset_from, offs), "from where the followers are"
 
+
+
+def test_a_leader_holds_while_a_follower_back_from_a_failsafe_is_held_by_its_autopilot():
+    """The soak (seed 11): a follower's agent frozen 4 s, its autopilot in HOLD; the
+    leader heard it again and flew its leg on at 4 m/s past the follower, still held
+    for 2.5 s more (0.65 m apart by truth). It now holds until the follower is offboard."""
+    ex = MissionExecutor("leader", PLAN, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                PLAN.transition))
+    ex.phase, ex.ready_since = "transit", 0.0
+    cruise = PLAN.cruise_altitude_m(ex._cid())
+    mate = lambda t, offboard: {2: replace(_state(2, *ex.offsets(0)[0], "transit", t_s=t), down_m=-cruise,
+                                           offboard=offboard)}
+    ob = lambda t, offboard: Observation(t, np.zeros(6), -cruise, 0.0, True, True, True,
+                                         follower_states=mate(t, offboard))
+    d = ex.decide(ob(10.0, False))
+    assert ex.hold_reason == "mate held" and np.allclose(d.ref_vel, 0.0), "still, while its mate is held"
+    for k in range(1, 40):
+        d = ex.decide(ob(10.0 + 0.05 * k, True))
+    assert ex.hold_reason is None and ex.leg is not None and ex.leg.t0_s > 10.0, "its leg, once the mate flies"
+
+
+@pytest.mark.parametrize("role", ["leader", "follower"])
+def test_a_capture_agreed_for_an_instant_ahead_is_called_off_when_the_mate_is_lost_before_it(role):
+    """The soak (seed 11): the router killed just after the order; the follower fired
+    on it, the leader, its acknowledgement unheard, captured 7 s later. Each side now
+    calls the capture off when it loses the other before the instant."""
+    from protocol.messages import CaptureOrder
+    first = PLAN.steps()[0]
+    if role == "follower":
+        ex = _follower()
+        ex.phase = "holding"
+        order = CaptureOrder(mission_id="m1", step=0, constellation=first.id, capture_t_s=10.3)
+        ex.decide(Observation(10.0, np.zeros(6), -30.0, 0.0, True, True, True, capture_order=order,
+                              leader_prediction=_prediction(10.0, 0.0, 0.0), leader_state=_state(1, 0, 0)))
+        assert ex.camera_at == 10.3
+    else:
+        ex = _executor()
+        ex.phase, ex.capture_at, ex.camera_at, ex.camera_cid = "capturing", 10.3, 10.3, first.id
+    lost = Observation(10.1, np.zeros(6), -30.0, 0.0, True, True, True, peer_alive=False,
+                       leader_state=_state(1, 0, 0, t_s=10.0))
+    d = ex.decide(lost)
+    assert d.cancel_captures and ex.camera_at is None and ex.phase == "holding", "its camera called off"
+    later = ex.decide(replace(lost, t_s=10.4))
+    assert not any(e[0] == "capture" for e in later.events) and later.capture_sequence is None

@@ -437,7 +437,8 @@ class Agent:
                                      vd_m_s=tel.vd_m_s, yaw_deg=math.degrees(yaw), step=step, phase=phase,
                                      pose_error_m=float(err), localization=self.localization,
                                      battery_pct=self.client.battery_pct,
-                                     battery_low=self.client.battery_low or bool(ex and ex.battery_short)))
+                                     battery_low=self.client.battery_low or bool(ex and ex.battery_short),
+                                     offboard=self.client.mode == px4.OFFBOARD))
         if tel.t_s - self.last_status_t >= self.ctx.settings.mission.status_period_s:
             self.last_status_t = tel.t_s
             self.pubs.status.put(AgentStatus(

@@ -412,10 +412,14 @@ class MissionExecutor:
         silent = mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s   # a link cut, or not yet lost
         if not ob.peer_alive or silent:
             self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", mate, room=not ob.peer_alive)
-            self.hold_since = None                     # the capture rule starts again
-            self._drop_pass(ob, d)
+            self._hold_without_mate(ob, d)
             return
-        if self.hold_reason in ("paused", "peer lost", "mate silent"):
+        held = self._mate_held(ob)
+        if held is not None:                           # back from a failsafe, its autopilot holding it still
+            self._hold_here(ob, d, "mate held", held, room=True)
+            self._hold_without_mate(ob, d)
+            return
+        if self.hold_reason in ("paused", "peer lost", "mate silent", "mate held"):
             self.hold_reason = None
             self._leg_again(ob)
         if self.role == "leader":
@@ -424,6 +428,25 @@ class MissionExecutor:
             self._follower(ob, d)
         self._keep_apart(ob, d)
         self._keep_inside_the_fence(ob, d)
+
+    def _hold_without_mate(self, ob: Observation, d: Decision) -> None:
+        """Holding for a mate lost, silent or held by its autopilot: the capture rule
+        starts again, and a capture agreed for an instant still ahead is called off on
+        both sides (each loses the other alike), so that no one captures alone."""
+        self.hold_since = None
+        self._drop_pass(ob, d)
+        if self.role == "leader" and self.phase == Phase.CAPTURING and self.capture_at is not None \
+                and ob.t_s + 1e-9 < self.capture_at:
+            self.phase, self.capture_at = Phase.HOLDING, None
+        elif self.role != "leader" and self.last_order is not None and ob.t_s + 1e-9 < self.last_order.capture_t_s:
+            self.last_order = None
+            self.phase = Phase.HOLDING
+
+    def _mate_held(self, ob: Observation) -> UavState | None:
+        """A team mate in the air on the mission whose autopilot does not fly its agent's
+        setpoints (back from a frozen agent or a lost link, in the autopilot's hold)."""
+        mates = ob.follower_states.values() if self.role == "leader" else [ob.leader_state]
+        return next((s for s in mates if s is not None and not s.offboard and s.phase.flying_mission), None)
 
     def _offboard_again(self, ob: Observation, d: Decision) -> None:
         """After a failsafe (a frozen process, a lost link): streaming again, ask again."""
