@@ -850,7 +850,7 @@ def test_a_leader_holds_while_a_follower_back_from_a_failsafe_is_held_by_its_aut
 def test_a_capture_agreed_for_an_instant_ahead_is_called_off_when_the_mate_is_lost_before_it(role):
     """The soak (seed 11): the router killed just after the order; the follower fired
     on it, the leader, its acknowledgement unheard, captured 7 s later. Each side now
-    calls the capture off when it loses the other before the instant."""
+    calls the capture off when it loses the other's liveliness before the instant."""
     from protocol.messages import CaptureOrder
     first = PLAN.steps()[0]
     if role == "follower":
@@ -863,6 +863,10 @@ def test_a_capture_agreed_for_an_instant_ahead_is_called_off_when_the_mate_is_lo
     else:
         ex = _executor()
         ex.phase, ex.capture_at, ex.camera_at, ex.camera_cid = "capturing", 10.3, 10.3, first.id
+    silent = Observation(10.05, np.zeros(6), -30.0, 0.0, True, True, True,
+                         leader_state=_state(1, 0, 0, t_s=8.0), follower_states={2: _state(2, 0, 6, t_s=8.0)})
+    ex.decide(silent)
+    assert ex.camera_at == 10.3, "a one-sided silence (a lossy link) calls nothing off: the mate may fire"
     lost = Observation(10.1, np.zeros(6), -30.0, 0.0, True, True, True, peer_alive=False,
                        leader_state=_state(1, 0, 0, t_s=10.0))
     d = ex.decide(lost)

@@ -412,12 +412,12 @@ class MissionExecutor:
         silent = mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s   # a link cut, or not yet lost
         if not ob.peer_alive or silent:
             self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", mate, room=not ob.peer_alive)
-            self._hold_without_mate(ob, d)
+            self._hold_without_mate(ob, d, call_off=not ob.peer_alive)
             return
         held = self._mate_held(ob)
         if held is not None:                           # back from a failsafe, its autopilot holding it still
             self._hold_here(ob, d, "mate held", held, room=True)
-            self._hold_without_mate(ob, d)
+            self._hold_without_mate(ob, d, call_off=False)
             return
         if self.hold_reason in ("paused", "peer lost", "mate silent", "mate held"):
             self.hold_reason = None
@@ -429,12 +429,15 @@ class MissionExecutor:
         self._keep_apart(ob, d)
         self._keep_inside_the_fence(ob, d)
 
-    def _hold_without_mate(self, ob: Observation, d: Decision) -> None:
+    def _hold_without_mate(self, ob: Observation, d: Decision, call_off: bool) -> None:
         """Holding for a mate lost, silent or held by its autopilot: the capture rule
-        starts again, and a capture agreed for an instant still ahead is called off on
-        both sides (each loses the other alike), so that no one captures alone."""
+        starts again. With ``call_off`` (the mate's liveliness lost, which both sides
+        lose alike, unlike a one-sided silence on a lossy link), a capture agreed for an
+        instant still ahead is called off, so that no one captures alone."""
         self.hold_since = None
         self._drop_pass(ob, d)
+        if not call_off:
+            return
         if self.role == "leader" and self.phase == Phase.CAPTURING and self.capture_at is not None \
                 and ob.t_s + 1e-9 < self.capture_at:
             self.phase, self.capture_at = Phase.HOLDING, None
