@@ -6,12 +6,17 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 SCENE ?= scenes/paper.yaml
 OUT ?= runs/demo
+# MAVProxy without its declared requirements: they pull opencv-python (a second cv2
+# beside the headless one) and VTK (570 MB) for map and 3D modules that a headless
+# console never loads. What its console does load:
+MAVPROXY := 'MAVProxy>=1.8,<2' 'pyserial>=3.5' 'pynmeagps>=1.0'
 
 .PHONY: test test-fast test-unit test-process test-mission test-network demo bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile --no-deps $(MAVPROXY)
 	touch $(STAMP)
 
 test: $(STAMP)

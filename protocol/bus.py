@@ -190,6 +190,7 @@ class Bus:
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()     # C-level: wakes the thread fast
         self._queue_size = queue_size
         self._owned: list[Any] = []
+        self._closed = False
         self.subscriptions: list[Subscription] = []
         self._thread = threading.Thread(target=self._run, name="bus", daemon=True)
         self._thread.start()
@@ -292,6 +293,10 @@ class Bus:
         return sum(self.drops.values()) + self.overflow
 
     def close(self) -> None:
+        """Ends the bus thread and the zenoh session (once: closing again does nothing)."""
+        if self._closed:
+            return
+        self._closed = True
         self._inbox.put((None, None))
         self._thread.join(timeout=1.0)
         for entity in reversed(self._owned):

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import weakref
 from pathlib import Path
 
 import pytest
@@ -39,6 +40,23 @@ def pytest_collection_modifyitems(config, items):
                                     f"has {tiers or 'none'}")
         if tiers[0] in ("network", "mission"):
             item.add_marker(pytest.mark.xdist_group(tiers[0]))
+
+
+@pytest.fixture(autouse=True)
+def _buses_closed(monkeypatch):
+    """Every zenoh session a test opens in this process is closed after it, passed or
+    failed: one left open keeps the test process from exiting (zenoh's threads)."""
+    opened: weakref.WeakSet = weakref.WeakSet()
+    original = Bus.__init__
+
+    def tracked(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        opened.add(self)
+    monkeypatch.setattr(Bus, "__init__", tracked)
+    yield
+    for bus in list(opened):
+        with contextlib.suppress(Exception):
+            bus.close()
 
 
 def exe(name: str) -> str:

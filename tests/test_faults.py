@@ -53,32 +53,48 @@ def _start_mission(stack, bus, scene=SCENE, captures=1):
     return gs, plan, mission, events, done, sim_t
 
 
-def _fly_and_kill(stack, bus, victim: int, scene=SCENE, events_out=None, captures=1):
-    """Start a mission, SIGKILL agent ``victim`` mid-leg after the ``captures``-th capture,
-    restart it 3 s later; the plan and the other agent's lost and back events."""
-    gs, plan, mission, events, done, _ = _start_mission(stack, bus, scene, captures)
-    if events_out is not None:
-        events_out.append(events)
-    survivor = 3 - victim
-    stack.kill(f"agent{victim}")
-    killed_at = time.monotonic()
-    assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == survivor for e in events), 2.0, 0.05), \
-        "the other agent notices within 2 s"
-    assert time.monotonic() - killed_at < 2.0
-    time.sleep(3.0)
-    stack.start_agent(victim, "leader" if victim == 1 else "follower")
-    assert done.wait(200.0), f"the mission completes after the restart: {[(e.uav_id, e.kind) for e in events]}"
+def _fly_and_kill(stack, bus, kills, scene=SCENE):
+    """Start a mission; for each ``(victim, captures)`` of ``kills``, SIGKILL agent
+    ``victim`` mid-leg (a second after the leader's ``captures``-th capture) and restart it
+    3 s later. The plan, the events, and for each kill the other agent's lost and back
+    events."""
+    (_, first), *_ = kills
+    gs, plan, mission, events, done, _ = _start_mission(stack, bus, scene, first)
+    outages = []
+    for victim, captures in kills:
+        assert wait_for(lambda: sum(e.kind == "capture" and e.uav_id == 1 for e in events) >= captures, 150.0, 0.2)
+        time.sleep(1.0 if captures > first else 0.0)
+        survivor, since = 3 - victim, time.monotonic()
+        stack.kill(f"agent{victim}")
+        assert wait_for(lambda: any(e.kind == "peer_lost" and e.uav_id == survivor and e.t_s > _last(outages)
+                                    for e in events), 2.0, 0.05), f"agent {survivor} notices within 2 s"
+        assert time.monotonic() - since < 2.0
+        time.sleep(3.0)
+        stack.start_agent(victim, "leader" if victim == 1 else "follower")
+        lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == survivor and e.t_s > _last(outages))
+        assert wait_for(lambda: any(e.kind == "peer_back" and e.uav_id == survivor and e.t_s > lost.t_s
+                                    for e in events), 60.0, 0.1), f"agent {victim} is back"
+        outages.append((lost, next(e for e in events if e.kind == "peer_back" and e.uav_id == survivor
+                                   and e.t_s > lost.t_s)))
+    assert done.wait(200.0), f"the mission completes after the restarts: {[(e.uav_id, e.kind) for e in events]}"
     time.sleep(1.0)                                   # the last capture command reaches the simulator
     stack.stop("sim")
-    lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == survivor)
-    back = next(e for e in events if e.kind == "peer_back" and e.uav_id == survivor and e.t_s > lost.t_s)
-    return plan, lost, back
+    return plan, events, outages
+
+
+def _last(outages) -> float:
+    return outages[-1][1].t_s if outages else 0.0
 
 
 def _check_once_each_and_held(stack, plan, lost, back):
-    truth, caps = rows(stack.out_dir / "truth.csv"), rows(stack.out_dir / "captures.csv")
+    caps = rows(stack.out_dir / "captures.csv")
     for uav in ("1", "2"):
         assert [int(c["constellation"]) for c in caps if c["uav"] == uav] == list(plan.order), "none lost, none twice"
+    _check_held(stack, lost, back)
+
+
+def _check_held(stack, lost, back):
+    truth = rows(stack.out_dir / "truth.csv")
     # 1 s to the autopilot's failsafe, then from 4.5 m/s a UAV needs 3 s and more to settle; then it holds
     for uav in ("1", "2"):
         held = [np.hypot(float(r["vn_m_s"]), float(r["ve_m_s"])) for r in truth
@@ -86,39 +102,29 @@ def _check_once_each_and_held(stack, plan, lost, back):
         assert held and max(held) < 0.5, f"uav {uav} holds while the other agent is gone"
 
 
-@pytest.mark.timeout(240)
-def test_a_killed_follower_agent_rejoins_and_the_mission_resumes(stack, bus):
-    plan, lost, back = _fly_and_kill(stack, bus, victim=2)
-    _check_once_each_and_held(stack, plan, lost, back)
-    for name in ("navigation_uav2.csv", "localization.csv"):
-        times = [float(r["t_s"]) for r in rows(stack.out_dir / name)]
-        assert min(times) < lost.t_s - 5.0 and max(times) > back.t_s + 5.0, f"{name}: the rows go on after a restart"
-
-
-@pytest.mark.timeout(240)
-def test_a_follower_killed_mid_pass_is_captured_holding_and_nothing_twice_or_out_of_sync(stack, bus):
-    """A fly-through (the long wall): the follower's agent dies on the way to a pass at
-    speed (the third constellation, after a corner at rest). The pass is dropped (no
-    camera fires alone); once the follower is back the team captures that constellation
-    holding and flies on through the rest."""
+@pytest.mark.timeout(300)
+def test_killed_agents_rejoin_mid_pass_and_mid_leg_and_nothing_is_captured_twice_or_out_of_sync(stack, bus):
+    """A fly-through (the long wall), two agents killed in turn and restarted:
+    - the follower's, on the way to a pass at speed (the third constellation, after a
+      corner at rest). The pass is dropped (no camera fires alone); once the follower is
+      back the team captures that constellation holding and flies on. Its rows
+      (navigation, localization) go on after the restart;
+    - then the leader's, on a leg to a hold: it restarts and resumes where it stopped.
+    Both UAVs hold while either agent is gone."""
     from ground_station.reports.run_report import summarize
-    seen = []
-    plan, lost, back = _fly_and_kill(stack, bus, victim=2, scene=str(DATA / "long_wall.yaml"), events_out=seen,
-                                     captures=2)
-    assert plan.leg_to(plan.order[2]).pass_speed_m_s > 0
+    plan, events, outages = _fly_and_kill(stack, bus, ((2, 2), (1, 4)), scene=str(DATA / "long_wall.yaml"))
     assert plan.capture.fly_through
-    _check_once_each_and_held(stack, plan, lost, back)
-    assert any(e.kind == "warning" and "pass missed" in e.detail for e in seen[0]), "the pass is dropped, said so"
+    assert plan.leg_to(plan.order[2]).pass_speed_m_s > 0 and plan.leg_to(plan.order[5]).pass_speed_m_s == 0
+    for lost, back in outages:
+        _check_once_each_and_held(stack, plan, lost, back)
+    assert any(e.kind == "warning" and "pass missed" in e.detail for e in events), "the pass is dropped, said so"
     summary, verdicts = summarize(stack.out_dir, gnss_error=False)
     assert summary["captures_within_tolerance"] == summary["constellations"], \
         [(v.constellation, v.problems) for v in verdicts if not v.ok]
-
-
-@pytest.mark.timeout(240)
-def test_a_killed_leader_agent_restarts_and_resumes_where_it_stopped(stack, bus):
-    _check_once_each_and_held(stack, *_fly_and_kill(stack, bus, victim=1))
-
-
+    (lost, back), _ = outages
+    for name in ("navigation_uav2.csv", "localization.csv"):
+        times = [float(r["t_s"]) for r in rows(stack.out_dir / name)]
+        assert min(times) < lost.t_s - 5.0 and max(times) > back.t_s + 5.0, f"{name}: the rows go on after a restart"
 
 
 @pytest.fixture
@@ -134,11 +140,16 @@ def short_lease(tmp_path, stack):
     b.close()
 
 
-@pytest.mark.timeout(240)
-def test_a_frozen_follower_agent_is_held_by_its_autopilot_and_recovers(short_lease):
-    """SIGSTOP: the autopilot's offboard-loss failsafe holds the vehicle, the leader
-    sees the frozen agent go within the (short) lease and holds; SIGCONT: the agent
-    catches up with its telemetry and the mission completes, every capture once."""
+@pytest.mark.timeout(300)
+def test_a_frozen_follower_and_then_a_dead_router_are_held_through_and_the_mission_resumes(short_lease):
+    """Two faults in one mission, each held through:
+    - SIGSTOP of the follower's agent: the autopilot's offboard-loss failsafe holds the
+      vehicle, the leader sees the frozen agent go within the (short) lease and holds;
+      SIGCONT: the agent catches up with its telemetry and the team flies on;
+    - then the router killed and restarted: the agents lose each other (they hold),
+      reconnect by themselves and finish the mission; the ground station catches up with
+      what it missed from the agents' histories.
+    Every capture once."""
     stack, b = short_lease
     gs, plan, mission, events, done, sim_t = _start_mission(stack, b)
     stack.kill("agent2", signal.SIGSTOP)
@@ -150,38 +161,30 @@ def test_a_frozen_follower_agent_is_held_by_its_autopilot_and_recovers(short_lea
     lost = next(e for e in events if e.kind == "peer_lost" and e.uav_id == 1)
     assert wait_for(lambda: sim_t[0] > lost.t_s + 9.0, 30.0, 0.1), "frozen long enough to see the hold (sim time)"
     stack.kill("agent2", signal.SIGCONT)
-    assert done.wait(200.0), f"the mission completes after SIGCONT: {[(e.uav_id, e.kind) for e in events]}"
-    time.sleep(1.0)
-    stack.stop("sim")
+    assert wait_for(lambda: sum(e.kind == "capture" and e.uav_id == 1 for e in events) >= 2, 150.0, 0.2), \
+        f"the team captures again after SIGCONT: {[(e.uav_id, e.kind) for e in events]}"
     back = next(e for e in events if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
-    _check_once_each_and_held(stack, plan, lost, back)
-    assert "failsafe to Hold" in (stack.out_dir / "logs" / "sim.log").read_text()
-
-
-@pytest.mark.timeout(240)
-def test_the_router_dies_and_restarts_and_the_mission_resumes(short_lease):
-    """The agents lose each other (they hold), reconnect by themselves to the
-    restarted router and finish the mission; the ground station catches up with what
-    it missed from the agents' histories."""
-    stack, b = short_lease
-    gs, plan, mission, events, done, _ = _start_mission(stack, b)
+    time.sleep(1.0)                                   # mid-leg again
     stack.kill("router")
     stack.procs["router"].wait(5)
     time.sleep(3.0)
     stack.start_router()
-    finish_after_outage(stack, gs, plan, done, 200.0)
+    finish_after_outage(stack, gs, plan, done, 200.0, after_t_s=back.t_s)
+    _check_held(stack, lost, back)
+    assert "failsafe to Hold" in (stack.out_dir / "logs" / "sim.log").read_text()
 
 
-def finish_after_outage(stack, gs, plan, done, timeout_s: float) -> None:
+def finish_after_outage(stack, gs, plan, done, timeout_s: float, after_t_s: float = 0.0) -> None:
     """The mission completes (seen live or in the agents' histories: what was sent
     during the outage never reached the ground station live); then every capture
-    once, and both UAVs held while the leader had lost its follower."""
+    once, and both UAVs held while the leader had lost its follower (the first loss
+    after ``after_t_s``)."""
     assert wait_for(lambda: done.is_set() or any(e.kind == "mission_complete" for e in _history(gs)),
                     timeout_s, 1.0), "the mission completes once the network is back"
     time.sleep(1.0)
     history = _history(gs)
     stack.stop("sim")
-    lost = next(e for e in history if e.kind == "peer_lost" and e.uav_id == 1)
+    lost = next(e for e in history if e.kind == "peer_lost" and e.uav_id == 1 and e.t_s > after_t_s)
     back = next(e for e in history if e.kind == "peer_back" and e.uav_id == 1 and e.t_s > lost.t_s)
     _check_once_each_and_held(stack, plan, lost, back)
 

@@ -109,15 +109,26 @@ def _check_recording(run, plan):
     assert (run / "mission.mcap").stat().st_size <= 2 * images
 
 
-def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
-    """With the live view beside it (mc-demo --ui), which serves the mission while it flies."""
+def test_demo_flies_a_fleet_of_own_frames_clocks_and_homes_within_tolerance_by_truth(tmp_path):
+    """mc-demo in lockstep with the live view beside it (--ui), which serves the mission
+    while it flies. The fleet as PX4 multi-vehicle SITL: the vehicles boot 7 s apart,
+    each reports its position around its own EKF origin, the follower stands on a 2.5 m
+    pad, and the field lies 300 m above sea level; the mission is judged from truth in
+    the mission frame."""
     import urllib.request
 
+    import yaml
+
     from ground_station.operations.launcher import free_tcp_port
+    scene = yaml.safe_load(open(SCENE))
+    scene["origin"] = {"lat_deg": 46.95, "lon_deg": 7.45, "alt_amsl_m": 300.0}
+    field = tmp_path / "field.yaml"
+    field.write_text(yaml.safe_dump(scene))
     run, port = tmp_path / "run", free_tcp_port()
-    demo = subprocess.Popen([exe("mc-demo"), "--scene", SCENE, "--out", str(run), "--lockstep", "--gnss-error", "off",
-                             "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout", "200",
-                             "--capture-images", "off", "--ui", "--http", f"127.0.0.1:{port}"],
+    demo = subprocess.Popen([exe("mc-demo"), "--scene", str(field), "--out", str(run), "--lockstep", "--gnss-error",
+                             "off", "--relloc", "off", "--fleet", f"demo{time.monotonic_ns() % 100000}", "--timeout",
+                             "200", "--capture-images", "off", "--ui", "--http", f"127.0.0.1:{port}",
+                             "--boot-stagger", "7", "--pad-heights", "0,2.5"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     seen: list = []
 
@@ -167,6 +178,22 @@ def test_demo_flies_a_lockstep_mission_within_tolerance(tmp_path):
                                         follower_log).groups())
     assert waited > 1000 and missed <= waited // 50, "in lockstep the follower steps on the leader's prediction"
     assert re.search(r"followed the leader's prediction \d+ steps, 0 of them on a stale one", follower_log)
+    _check_own_frames(run, plan)
+
+
+def _check_own_frames(run, plan):
+    assert plan["version"] == 2 and plan["origin"]["alt_amsl_m"] == 300.0
+    assert all("lat_deg" in p for c in plan["constellations"] for p in c["poses"]), "poses carry WGS84"
+    truth, caps = rows(run / "truth.csv"), rows(run / "captures.csv")
+    altitude = {c["id"]: c["poses"][0].get("altitude_m", plan["flight_altitude_m"]) for c in plan["constellations"]}
+    for c in caps:
+        down = float(truth_at(truth, int(c["uav"]), float(c["t_s"]))["down_m"])
+        assert abs(down + altitude[int(c["constellation"])]) < 0.5, \
+            "at the capture altitude above the ground (not above a constant home altitude)"
+    assert float(truth_at(truth, 2, 0.0)["down_m"]) == pytest.approx(-2.5, abs=0.01), "the follower's pad"
+    logs = {u: (run / "logs" / f"agent{u}.log").read_text() for u in (1, 2)}
+    origins = {u: re.search(r"EKF origin ([\d.]+), ([\d.]+), ([\d.]+) m", logs[u]).groups() for u in (1, 2)}
+    assert origins[1] != origins[2] and origins[1][2] == "300.00" and origins[2][2] == "302.50"
 
 
 @pytest.mark.timeout(240)
@@ -242,36 +269,6 @@ def test_follower_flies_on_relative_localization_with_gnss_error(tmp_path):
     assert 0.0 <= summary["relloc_error_m"]["age_median_s"] < 1.0     # fixes paired and taken as they come
     stated = {float(r["gnss_h_acc_m"]) for r in rows(run / "navigation_uav1.csv")[20:]}
     assert stated == {1.421}, "the receiver's accuracy as its autopilot states it (GPS_RAW_INT h_acc)"
-
-
-@pytest.mark.timeout(240)
-def test_a_fleet_of_own_frames_clocks_and_homes_flies_the_mission_by_truth(tmp_path):
-    """As PX4 multi-vehicle SITL: the vehicles boot 7 s apart, each reports its position
-    around its own EKF origin, the follower stands on a 2.5 m pad, and the field lies
-    300 m above sea level; the mission is judged from truth in the mission frame."""
-    import yaml
-    scene = yaml.safe_load(open(SCENE))
-    scene["origin"] = {"lat_deg": 46.95, "lon_deg": 7.45, "alt_amsl_m": 300.0}
-    path = tmp_path / "field.yaml"
-    path.write_text(yaml.safe_dump(scene))
-    run = tmp_path / "run"
-    r = subprocess.run([exe("mc-demo"), "--scene", str(path), "--out", str(run), "--lockstep", "--gnss-error", "off",
-                        "--relloc", "off", "--boot-stagger", "7", "--pad-heights", "0,2.5", "--capture-images", "off",
-                        "--fleet", f"field{time.monotonic_ns() % 100000}", "--timeout", "200"],
-                       capture_output=True, text=True, timeout=230, start_new_session=True)
-    assert r.returncode == 0, r.stdout + r.stderr
-    plan, _ = check_run_by_truth(run)
-    assert plan["version"] == 2 and plan["origin"]["alt_amsl_m"] == 300.0
-    assert all("lat_deg" in p for c in plan["constellations"] for p in c["poses"]), "poses carry WGS84"
-    truth, caps = rows(run / "truth.csv"), rows(run / "captures.csv")
-    altitude = {c["id"]: c["poses"][0].get("altitude_m", plan["flight_altitude_m"]) for c in plan["constellations"]}
-    for c in caps:
-        assert abs(float(truth_at(truth, int(c["uav"]), float(c["t_s"]))["down_m"]) + altitude[int(c["constellation"])]) \
-            < 0.5, "at the capture altitude above the ground (not above a constant home altitude)"
-    assert float(truth_at(truth, 2, 0.0)["down_m"]) == pytest.approx(-2.5, abs=0.01), "the follower's pad"
-    logs = {u: (run / "logs" / f"agent{u}.log").read_text() for u in (1, 2)}
-    origins = {u: re.search(r"EKF origin ([\d.]+), ([\d.]+), ([\d.]+) m", logs[u]).groups() for u in (1, 2)}
-    assert origins[1] != origins[2] and origins[1][2] == "300.00" and origins[2][2] == "302.50"
 
 
 @pytest.mark.timeout(300)

@@ -22,10 +22,11 @@ PLAN = make_plan(load_scene(DATA / "one_building.yaml"))
 class Peer:
     """The peer agent's side of the queries: its history and its plan and command answers."""
     def __init__(self, captured=(), accepts=True):
-        self.captured, self.accepts, self.asked = captured, accepts, []
+        self.captured, self.accepts, self.asked, self.payloads = captured, accepts, [], []
 
     def request(self, key, payload, timeout_s):
         self.asked.append(key)
+        self.payloads.append(payload)
         if key == KEYS.history(2):
             return [codec.encode(MissionEvent(mission_id="m1", kind="capture", t_s=1.0, uav_id=2, step=0,
                                               constellation=c, detail="")) for c in self.captured] + [b"garbage"]
@@ -86,15 +87,22 @@ def test_garbage_and_bad_plans_are_refused_with_the_reason():
     assert "uploaded plan: version" in codec.decode(PlanAck, desk.take(bad, None)[0]).reason
 
 
-def test_the_plan_is_handed_to_a_returning_peer_and_started():
+def test_the_plan_is_handed_to_a_returning_peer_with_what_is_captured_and_started():
+    """What the handing agent knows is captured goes with the plan: the returning agent's
+    mates may have restarted too, and their histories begin at their own restart."""
     peer = Peer()
-    assert PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, threading.Event())
+    assert PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, {0, 2}, threading.Event())
     assert peer.asked[-2:] == [KEYS.plan(2), KEYS.command(2)]
+    handed = codec.decode(MissionPlan, peer.payloads[-2])
+    assert handed.mission_id == "m1" and sorted(handed.captured.tolist()) == [0, 2]
+    returning = PlanDesk(2, "follower", (1,), KEYS, Peer().request)
+    assert returning.take(peer.payloads[-2], None)[1].captured == {0, 2}
 
 
 def test_a_peer_that_keeps_refusing_is_given_up_on():
     peer = Peer(accepts=False)
-    assert not PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, threading.Event(), retry_s=0.0)
+    assert not PlanDesk(1, "leader", (2,), KEYS, peer.request).hand_over(2, "m1", PLAN, set(), threading.Event(),
+                                                                        retry_s=0.0)
     assert peer.asked.count(KEYS.plan(2)) == 10 and KEYS.command(2) not in peer.asked
 
 

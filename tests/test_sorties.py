@@ -1,6 +1,7 @@
 """Missions longer than a battery: sorties with a swap between them, a low battery in
 flight, and missions that go on from the ground station's record after restarts.
 Lockstep, judged from the simulator's ground truth."""
+import contextlib
 import json
 import subprocess
 import time
@@ -34,6 +35,7 @@ class Station:
         self.gs = GroundStation(self.bus, Keys(stack.fleet))
         self.record = MissionRecord(record_path)
         self.events: list[MissionEvent] = []
+        self.closed = False
         self.sim_t_s = 0.0                       # the simulated time the agents last reported
         self.gs.follow(self._on_event, lambda st: setattr(self, "sim_t_s", max(self.sim_t_s, st.t_s)))
 
@@ -53,8 +55,25 @@ class Station:
         return {e.uav_id for e in self.events if e.kind == kind and e.t_s > after_s} >= set(uavs)
 
     def close(self) -> None:
-        self.bus.close()
-        self.record.close()
+        if not self.closed:
+            self.closed = True
+            self.bus.close()
+            self.record.close()
+
+
+@pytest.fixture
+def station(stack, tmp_path):
+    """Opens ground stations on the stack's record; those still open at the end are
+    closed (an open zenoh session would keep the test process from exiting)."""
+    opened: list[Station] = []
+
+    def open_one() -> Station:
+        opened.append(Station(stack, tmp_path / "record.sqlite"))
+        return opened[-1]
+    yield open_one
+    for s in opened:
+        with contextlib.suppress(Exception):
+            s.close()
 
 
 def _flying(stack, scene: str, sim_args=()) -> tuple:
@@ -78,20 +97,36 @@ def _captured_once_each(stack, plan) -> None:
 
 
 @pytest.mark.timeout(300)
-def test_two_sorties_with_a_battery_swap_and_a_ground_station_restart_between_them(stack, tmp_path):
+def test_two_sorties_a_battery_swap_a_ground_station_restart_and_both_agents_killed_mid_leg(stack, station):
+    """The first sortie flown and landed; the ground station goes down between the
+    sorties and a new one goes on from the record after the swap. In the second sortie
+    both agents are killed mid-leg and restarted: uploaded again with what the record
+    holds, they capture nothing twice."""
     plan, mission = _flying(stack, SORTIES)
     assert len(plan.teams[0].sorties) == 2
-    first = Station(stack, tmp_path / "record.sqlite")
+    first = station()
     first.fly(plan, mission)
     assert wait_for(lambda: first.seen("sortie_complete"), 150.0, 0.2), "both home and landed"
     held = first.record.held(mission)
     assert held == set(plan.teams[0].sorties[0]), "the record holds the first sortie's captures"
     first.close()                                     # the ground station goes down between the sorties
-    second = Station(stack, tmp_path / "record.sqlite")
+    second = station()
     assert second.record.mission(mission).state == "landed"
     second.gs.swap_batteries([1, 2])
     second.fly(plan, mission)
-    assert wait_for(lambda: second.seen("mission_complete", (1,)) and second.seen("sortie_complete"), 200.0, 0.2)
+    third = lambda: [e for e in second.events if e.kind == "capture" and e.uav_id == 2
+                     and e.constellation in plan.teams[0].sorties[1]][:1]
+    assert wait_for(third, 150.0, 0.05)
+    assert wait_for(lambda: second.sim_t_s >= third()[0].t_s + 2.0, 30.0, 0.02)   # mid-leg to the last
+    stack.kill("agent1")
+    stack.kill("agent2")
+    assert len(second.record.held(mission)) == 3
+    time.sleep(2.0)
+    stack.start_agent(1, "leader", AGENT_OPTIONS)
+    stack.start_agent(2, "follower", AGENT_OPTIONS)
+    second.fly(plan, mission)
+    assert wait_for(lambda: second.seen("mission_complete", (1,)) and second.seen("sortie_complete"), 200.0, 0.2), \
+        [(e.uav_id, e.kind, e.detail) for e in second.events]
     time.sleep(1.0)
     stack.stop("sim")
     second.close()
@@ -104,36 +139,12 @@ def test_two_sorties_with_a_battery_swap_and_a_ground_station_restart_between_th
 
 
 @pytest.mark.timeout(300)
-def test_both_agents_killed_mid_leg_go_on_from_the_record_and_capture_nothing_twice(stack, tmp_path):
-    plan, mission = _flying(stack, ONE)
-    station = Station(stack, tmp_path / "record.sqlite")
-    station.fly(plan, mission)
-    second = lambda: [e for e in station.events if e.kind == "capture" and e.uav_id == 2][1:2]
-    assert wait_for(second, 150.0, 0.05)
-    assert wait_for(lambda: station.sim_t_s >= second()[0].t_s + 2.0, 30.0, 0.02)   # mid-leg to the third
-    stack.kill("agent1")
-    stack.kill("agent2")
-    held = station.record.held(mission)
-    assert len(held) == 2
-    time.sleep(2.0)
-    stack.start_agent(1, "leader", AGENT_OPTIONS)
-    stack.start_agent(2, "follower", AGENT_OPTIONS)
-    station.fly(plan, mission)
-    done = lambda: len({e.constellation for e in station.events if e.kind == "capture" and e.uav_id == 1}) == 4
-    assert wait_for(done, 200.0, 0.2), [(e.uav_id, e.kind, e.detail) for e in station.events]
-    time.sleep(1.0)
-    stack.stop("sim")
-    station.close()
-    _captured_once_each(stack, plan)
-
-
-@pytest.mark.timeout(300)
-def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(stack, tmp_path):
+def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(stack, station):
     """The mission was planned for one flight, but the packs were 80 % charged: the leader
     sees its battery will only just last the way home and ends the sortie early (going on
-    from the record after it: the tests above)."""
+    from the record after it: the test above)."""
     plan, mission = _flying(stack, ONE, ["--battery-endurance", "150", "--battery-charge", "0.8"])
-    station = Station(stack, tmp_path / "record.sqlite")
+    station = station()
     station.fly(plan, mission)
     assert wait_for(lambda: station.seen("sortie_complete"), 150.0, 0.2), "home and landed on the warning"
     assert any(e.kind == "battery_low" for e in station.events)
@@ -149,10 +160,10 @@ def test_a_low_battery_in_flight_sends_the_team_home_and_the_record_stays_whole(
 
 
 
-WINDY = DATA / "far_building_wind.yaml"      # 280 m out into 8 m/s of wind, a 310 s pack
+WINDY = DATA / "upwind_building.yaml"        # 140 m out into 8 m/s of wind, a 225 s pack
 
 
-@pytest.mark.timeout(330)
+@pytest.mark.timeout(260)
 def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_planned(tmp_path):
     """The plan by time flies the building in one sortie that, priced in the wind, lands
     below the 20 % reserve; the plan by energy cuts two, and both are flown as planned
@@ -167,8 +178,8 @@ def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_pl
     run = tmp_path / "run"
     r = subprocess.run([exe("mc-demo"), "--scene", str(WINDY), "--out", str(run), "--lockstep", "--gnss-error", "off",
                         "--capture-images", "off", "--relloc", "off", "--fleet", f"wind{time.monotonic_ns() % 100000}",
-                        "--timeout", "290"],
-                       capture_output=True, text=True, timeout=320, start_new_session=True)
+                        "--timeout", "220"],
+                       capture_output=True, text=True, timeout=250, start_new_session=True)
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((run / "summary.json").read_text())
     assert summary["battery_above_reserve"], summary["battery_min_pct"]

@@ -331,7 +331,8 @@ class Agent:
             self._event(EventKind.WARNING, -1, f"resuming: {len(accepted.captured)} constellations already captured")
 
     def _hand_over(self, peer: int) -> None:
-        if self.plan_desk.hand_over(peer, self.mission_id, self.executor.plan, self.ctx.stop):
+        ex = self.executor
+        if self.plan_desk.hand_over(peer, self.mission_id, ex.plan, ex.captured_constellations, self.ctx.stop):
             self._event(EventKind.WARNING, -1, f"agent {peer} rejoined")
 
     def control_step(self) -> None:

@@ -255,6 +255,10 @@ class MissionExecutor:
         self.step = remaining[0] if remaining else len(self.steps) - 1
 
     @property
+    def captured_constellations(self) -> set[int]:
+        return {self.steps[i].id for i in self.capture_done}
+
+    @property
     def sortie(self) -> int:
         """The team's sortie under way (or next, on the ground)."""
         return self.team.sortie_of(self.steps[self.step].id)

@@ -5,7 +5,9 @@ this UAV in this role in a team with these team mates, and takes the same missio
 once (an upload after an outage is acknowledged, not restarted). An agent that
 restarts mid-mission learns what is already captured from the upload (the ground
 station's record) and from its team mates' event histories; an agent whose team mate
-comes back mid-mission hands it the plan and the start.
+comes back mid-mission hands it the plan, what it knows to be captured (its own captures
+and what it learned when it took the plan: a history holds only the events since its
+agent started) and the start.
 """
 from __future__ import annotations
 
@@ -106,11 +108,12 @@ class PlanDesk:
             log.info("team mates %s have captured %s of mission %s", list(self.peer_ids), sorted(done), mission_id)
         return done
 
-    def hand_over(self, peer_id: int, mission_id: str, plan: Plan, stop: threading.Event,
+    def hand_over(self, peer_id: int, mission_id: str, plan: Plan, captured: set[int], stop: threading.Event,
                   retry_s: float = 0.5) -> bool:
-        """Team mate ``peer_id`` came (back) during the mission: hand it the plan and start
-        it; it learns from the team's histories what is captured and joins in."""
-        payload = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json()))
+        """Team mate ``peer_id`` came (back) during the mission: hand it the plan and what
+        is ``captured``, and start it; it adds the team's histories and joins in."""
+        payload = codec.encode(MissionPlan(mission_id=mission_id, fleet=self.keys.fleet, plan_json=plan.to_json(),
+                                           captured=np.array(sorted(captured), dtype=float)))
         for _ in range(HANDOVER_TRIES):
             if stop.is_set():
                 return False
