@@ -6,11 +6,7 @@ import sys
 from pathlib import Path
 
 from protocol.errors import MulticoverError
-
 from protocol.scene import CAPTURE_MODES, DEPTH_MODELS, Scene, load_scene
-
-from ..reports.figures import plot_plan
-from ..planning.planner import make_plan
 
 
 class PlanProgress:
@@ -58,6 +54,8 @@ def scene_of(args: argparse.Namespace) -> Scene:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from ..planning.planner import make_plan
+    from ..reports.figures import plot_plan
     scene = scene_of(args)
     with PlanProgress() as progress:
         plan = make_plan(scene, args.tour, args.time_budget, args.transitions,
