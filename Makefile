@@ -11,16 +11,21 @@ OUT ?= runs/demo
 # console never loads. What its console does load:
 MAVPROXY := 'MAVProxy>=1.8,<2' 'pyserial>=3.5' 'pynmeagps>=1.0'
 
+# Every test and the demo start dozens of processes: with the package's bytecode written
+# beforehand they do not each compile it (PYTHONDONTWRITEBYTECODE may be set).
+COMPILE := $(PY) -m compileall -q protocol ground_station uav_agent simulator
+
 .PHONY: test test-fast test-unit test-process test-mission test-network demo bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-compile --no-deps $(MAVPROXY)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps $(MAVPROXY)
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup
+	$(COMPILE)
+	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "unit and not heavy" -n 2
@@ -38,6 +43,7 @@ test-network: $(STAMP)
 	$(PY) -m pytest -q -m network
 
 demo: $(STAMP)
+	$(COMPILE)
 	$(VENV)/bin/mc-demo --scene $(SCENE) --out $(OUT) --lockstep
 
 bench: $(STAMP)

@@ -96,12 +96,13 @@ def _captured_once_each(stack, plan) -> None:
             "every constellation captured once by each UAV"
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(420)
 def test_two_sorties_a_battery_swap_a_ground_station_restart_and_both_agents_killed_mid_leg(stack, station):
     """The first sortie flown and landed; the ground station goes down between the
     sorties and a new one goes on from the record after the swap. In the second sortie
     both agents are killed mid-leg and restarted: uploaded again with what the record
-    holds, they capture nothing twice."""
+    holds, they capture nothing twice (and if the restart's hover took what the last leg
+    needed, the team comes home early and flies the rest as a third sortie)."""
     plan, mission = _flying(stack, SORTIES)
     assert len(plan.teams[0].sorties) == 2
     first = station()
@@ -125,16 +126,29 @@ def test_two_sorties_a_battery_swap_a_ground_station_restart_and_both_agents_kil
     stack.start_agent(1, "leader", AGENT_OPTIONS)
     stack.start_agent(2, "follower", AGENT_OPTIONS)
     second.fly(plan, mission)
-    assert wait_for(lambda: second.seen("mission_complete", (1,)) and second.seen("sortie_complete"), 200.0, 0.2), \
+    killed_t = third()[0].t_s
+    complete = lambda: second.seen("mission_complete", (1,))
+    assert wait_for(lambda: second.seen("sortie_complete", after_s=killed_t), 200.0, 0.2), \
         [(e.uav_id, e.kind, e.detail) for e in second.events]
+    if not complete():
+        # the hover while the agents restarted took what the last leg needed: home early, as
+        # the leader's battery rule says, and the rest is a third sortie
+        assert any(e.kind == "battery_low" and e.t_s > killed_t for e in second.events)
+        landed_t = max(e.t_s for e in second.events if e.kind == "sortie_complete")
+        second.gs.swap_batteries([1, 2])
+        second.fly(plan, mission)
+        assert wait_for(lambda: complete() and second.seen("sortie_complete", after_s=landed_t), 200.0, 0.2), \
+            [(e.uav_id, e.kind, e.detail) for e in second.events]
     time.sleep(1.0)
     stack.stop("sim")
     second.close()
     _captured_once_each(stack, plan)
     summary, verdicts = summarize(stack.out_dir, gnss_error=False)
     assert summary["captures_within_tolerance"] == len(plan.constellations), [v.problems for v in verdicts]
-    flights = summary["flights"]
-    assert [f["captures"] for f in flights] == [list(s) for s in plan.teams[0].sorties], "a landing between"
+    flights = [f["captures"] for f in summary["flights"]]
+    planned = [list(s) for s in plan.teams[0].sorties]
+    assert flights[0] == planned[0] and sum(flights, []) == sum(planned, []), \
+        f"a landing between the sorties, and the second flown in order: {flights}"
     assert summary["battery_above_reserve"], summary["battery_min_pct"]
 
 
