@@ -873,3 +873,40 @@ def test_a_capture_agreed_for_an_instant_ahead_is_called_off_when_the_mate_is_lo
     assert d.cancel_captures and ex.camera_at is None and ex.phase == "holding", "its camera called off"
     later = ex.decide(replace(lost, t_s=10.4))
     assert not any(e[0] == "capture" for e in later.events) and later.capture_sequence is None
+
+
+@pytest.mark.parametrize("role, case", [("leader", "lost"), ("leader", "held"), ("follower", "lost"),
+                                        ("follower", "held")])
+def test_a_uav_whose_battery_runs_short_while_its_mate_is_lost_or_held_goes_home_alone_above_it(role, case):
+    """It held for its mate until the autopilot's critical level, below the reserve. Now,
+    once its battery only just lasts the way home, the autopilot's return takes it home
+    alone, climbing first over its mate and the way home; while the battery lasts it holds."""
+    from protocol.messages import EventKind
+    from uav_agent.executor import RETURN, RETURN_OVER_MATE_M
+    plan = make_plan(load_scene(DATA / "one_building.yaml"))
+
+    def flown(left_s):
+        ex = MissionExecutor(role, plan, "m1", ExecutorSettings(10, 0.05, MissionSettings(), "smooth",
+                                                                plan.transition), 1 if role == "leader" else 2)
+        ex.phase, ex.phase, ex.ready_since, ex.takeoff_step = "takeoff", "transit", 0.0, -1
+        mate = UavState(uav_id=2 if role == "leader" else 1, t_s=10.0, north_m=40.0, east_m=6.0, down_m=-33.0,
+                        vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, yaw_deg=0.0, step=0, phase="transit", pose_error_m=0.0,
+                        localization="gnss", offboard=case == "lost")
+        for k in range(40):
+            t = 10.0 + 0.05 * k
+            seen = {"follower_states": {2: replace(mate, t_s=t)}} if role == "leader" else \
+                {"leader_state": replace(mate, t_s=t)}
+            d = ex.decide(Observation(t, np.array([40.0, 0, 0, 0, 0, 0]), -30.0, 0.0, True, True, True,
+                                      above_home_m=30.0, battery_left_s=left_s, peer_alive=case != "lost", **seen))
+            if d.phase == Phase.FAILSAFE:
+                return ex, d
+        return ex, d
+    ex, d = flown(200.0)
+    assert d.phase != Phase.FAILSAFE and ex.hold_reason in ("peer lost", "mate held"), "it holds while it lasts"
+    assert ex.undeclared_transitions == 0
+    ex, d = flown(60.0)                      # 48 s needed to get home and land
+    assert d.phase == Phase.FAILSAFE and RETURN in d.actions
+    assert ex.return_above_home_m == pytest.approx(33.0 + RETURN_OVER_MATE_M), "over its mate, which is higher"
+    said = [detail for kind, _, detail in d.events if kind == EventKind.BATTERY_LOW]
+    assert said and "home alone" in said[0], said
+    assert ex.undeclared_transitions == 0

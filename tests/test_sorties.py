@@ -3,6 +3,7 @@ flight, and missions that go on from the ground station's record after restarts.
 Lockstep, judged from the simulator's ground truth."""
 import contextlib
 import json
+import math
 import subprocess
 import time
 
@@ -204,3 +205,37 @@ def test_sorties_planned_by_energy_in_8_m_s_of_wind_land_above_the_reserve_as_pl
     caps = rows(run / "captures.csv")
     for uav in ("1", "2"):
         assert sorted(int(c["constellation"]) for c in caps if c["uav"] == uav) == sorted(plan.order)
+
+
+@pytest.mark.timeout(300)
+def test_a_leader_whose_follower_is_lost_goes_home_alone_above_it_when_its_battery_runs_short(stack, station):
+    """The follower's agent killed after the first capture and not restarted: its
+    autopilot holds it where it stopped, and the leader holds for it, until its own
+    battery only just lasts the way home. Then the autopilot's return (RTL) takes the
+    leader home alone: it climbs over its follower first, flies home and lands, above
+    the autopilot's critical level. Judged by truth."""
+    plan, mission = _flying(stack, ONE, ["--battery-endurance", "150", "--battery-charge", "0.8"])
+    station = station()
+    station.fly(plan, mission)
+    assert wait_for(lambda: station.seen("capture", (1, 2)), 150.0, 0.05)
+    stack.kill("agent2")
+    assert wait_for(lambda: station.seen("sortie_complete", (1,)), 150.0, 0.2), \
+        [(e.uav_id, e.kind, e.detail) for e in station.events]
+    alone = [e for e in station.events if e.kind == "battery_low" and "home alone" in e.detail]
+    assert alone and alone[0].uav_id == 1, [(e.uav_id, e.kind, e.detail) for e in station.events]
+    assert station.record.integrity() == "ok"
+    time.sleep(1.0)
+    stack.stop("sim")
+    truth = [r for r in rows(stack.out_dir / "truth.csv") if float(r["t_s"]) >= alone[0].t_s]
+    lead = [r for r in truth if r["uav"] == "1"]
+    fol = {r["t_s"]: r for r in truth if r["uav"] == "2"}
+    height = lambda r: -float(r["down_m"])
+    assert max(map(height, lead)) >= max(map(height, fol.values())) + 4.0, "over its follower"
+    gap = min(math.dist([float(r[k]) for k in ("north_m", "east_m", "down_m")],
+                        [float(fol[r["t_s"]][k]) for k in ("north_m", "east_m", "down_m")])
+              for r in lead if r["t_s"] in fol)
+    assert gap > 3.0, f"{gap:.2f} m from its follower on the way"
+    end = lead[-1]
+    assert math.hypot(float(end["north_m"]), float(end["east_m"])) < 1.5 and height(end) < 0.3, "home and down"
+    summary, _ = summarize(stack.out_dir, gnss_error=False)
+    assert summary["battery_min_pct"]["1"] > 7.0, "home before the autopilot's critical level"

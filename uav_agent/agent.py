@@ -34,7 +34,7 @@ from protocol.shell import ProcessContext
 from .autopilot_client import AutopilotClient, airborne, mav
 from .bus_wiring import Publishers, wire
 from .control_step import ControlStep, PeerInputs, StepResult, VehicleFlags
-from .executor import ARM, LAND, OFFBOARD, TAKEOFF, ExecutorSettings, MissionExecutor
+from .executor import ARM, LAND, OFFBOARD, RETURN, TAKEOFF, ExecutorSettings, MissionExecutor
 from .lockstep_gate import LockstepGate
 from .plan_handover import AcceptedPlan, PlanDesk
 from .position_source import PositionSource
@@ -421,6 +421,9 @@ class Agent:
                 c.set_mode(px4.OFFBOARD)
             elif action == LAND:
                 c.land()
+            elif action == RETURN:                     # PX4's RTL, climbing first to where it is clear
+                c.set_param("RTL_RETURN_ALT", self.executor.return_above_home_m)
+                c.set_mode(px4.RTL)
 
     def _leader_prediction(self, leader: Peer, t_s: float) -> PredictedTrajectory | None:
         """The leader's prediction a follower steps on: the newest, or in lockstep the one

@@ -39,7 +39,9 @@ TAKEOFF_BELOW_M = 1.0          # PX4's take-off is sent to a UAV less high than 
 COMMIT_MARGIN_PERIODS = 2      # a timed camera is set this many control periods before the instant, at least
 REORDER_S = 0.5                # a pass's order is sent again this often until every follower holds it
 
-ARM, TAKEOFF, OFFBOARD, LAND = "arm", "takeoff", "offboard", "land"
+ARM, TAKEOFF, OFFBOARD, LAND, RETURN = "arm", "takeoff", "offboard", "land", "return"
+RETURN_OVER_MATE_M = 5.0       # a UAV going home alone climbs this far above its mate and the way home first
+RTL_RETURN_ALT_MAX_M = 150.0   # PX4's range of RTL_RETURN_ALT
 AIRBORNE_ABOVE_HOME_M = 5.0    # in the air this high and not climbing: up already (a restarted agent), not taking off
 CLIMBING_M_S = 0.3             # ... climbing: PX4's take-off rises faster than this
 CLIMB_TOL_M = 1.0              # a leg starts once every member is this close to its cruise altitude
@@ -227,6 +229,7 @@ class MissionExecutor:
         self.sorties_flown: set[int] = set()       # the sorties started (one cut short is flown again)
         self.home_since: float | None = None
         self.battery_short = False                 # its battery has just enough left to get home and land
+        self.return_above_home_m: float | None = None  # the climb of a return home alone (RTL_RETURN_ALT)
         self.prediction_steps = [0, 0]    # follower steps on a fresh, on a stale leader prediction
         self.height_bias: float | None = None      # follower: the altitude correction it flies with
         self.passing = False                       # leader: the current step's capture is a pass, ordered
@@ -415,13 +418,16 @@ class MissionExecutor:
         mate = self._lost_mate(ob)
         silent = mate is not None and ob.t_s - mate.t_s > self.cfg.silent_mate_s   # a link cut, or not yet lost
         if not ob.peer_alive or silent:
-            self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", mate, room=not ob.peer_alive)
-            self._hold_without_mate(ob, d, call_off=not ob.peer_alive)
+            if not self._home_alone(ob, d, mate):
+                self._hold_here(ob, d, "peer lost" if not ob.peer_alive else "mate silent", mate,
+                                room=not ob.peer_alive)
+                self._hold_without_mate(ob, d, call_off=not ob.peer_alive)
             return
         held = self._mate_held(ob)
         if held is not None:                           # back from a failsafe, its autopilot holding it still
-            self._hold_here(ob, d, "mate held", held, room=True)
-            self._hold_without_mate(ob, d, call_off=False)
+            if not self._home_alone(ob, d, held):
+                self._hold_here(ob, d, "mate held", held, room=True)
+                self._hold_without_mate(ob, d, call_off=False)
             return
         if self.hold_reason in ("paused", "peer lost", "mate silent", "mate held"):
             self.hold_reason = None
@@ -432,6 +438,27 @@ class MissionExecutor:
             self._follower(ob, d)
         self._keep_apart(ob, d)
         self._keep_inside_the_fence(ob, d)
+
+    def _home_alone(self, ob: Observation, d: Decision, mate: UavState | None) -> bool:
+        """Its battery short or low while it waits for a mate lost, silent or held: the
+        team cannot fly home together, and the wait would end at the autopilot's critical
+        level below the reserve. The autopilot's return takes this UAV home alone: it
+        climbs first, to ``return_above_home_m`` (``RETURN_OVER_MATE_M`` over its mate and
+        the way home), then flies home and lands. True when it went."""
+        if not (self.battery_short or ob.battery_low):
+            return False
+        mate_up_m = -mate.down_m if mate is not None else 0.0
+        home_up_m = -ob.down_m - ob.above_home_m                  # its home's height in the mission frame
+        top_m = max(self.plan.home_altitude_m(self._cid()), -ob.down_m, mate_up_m) + RETURN_OVER_MATE_M
+        self.return_above_home_m = min(top_m - home_up_m, RTL_RETURN_ALT_MAX_M)
+        self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
+        d.actions.append(RETURN)
+        who = f"its mate {mate.uav_id}" if mate is not None else "its mate"
+        why = self._short_why(ob) if self.battery_short else "its own battery low"
+        said = f"{why}; {who} lost or held: the autopilot's return takes it home alone at " \
+               f"{self.return_above_home_m:.0f} m"
+        d.events.append((EventKind.BATTERY_LOW, self._cid(), said))
+        return True
 
     def _hold_without_mate(self, ob: Observation, d: Decision, call_off: bool) -> None:
         """Holding for a mate lost, silent or held by its autopilot: the capture rule

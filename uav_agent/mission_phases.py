@@ -9,9 +9,10 @@ from __future__ import annotations
 from protocol.messages import Phase
 
 FAILSAFE_WHY = "battery critical"      # from any phase but landing: the autopilot takes over
+ALONE_WHY = "battery short, mate lost: return alone"    # the agent hands the vehicle to the autopilot's return
 
 _ON_POSE = {Phase.PAUSED: "pause", Phase.LANDING: "abort; complete (land)", Phase.DONE: "complete (hold)",
-            Phase.RETURNING: "sortie's end; battery low"}
+            Phase.RETURNING: "sortie's end; battery low", Phase.FAILSAFE: f"{FAILSAFE_WHY}; {ALONE_WHY}"}
 
 TRANSITIONS: dict[Phase, dict[Phase, str]] = {
     Phase.PLANNED: {Phase.TAKEOFF: "start", Phase.LANDING: "abort", Phase.DONE: "resumed: all captured"},
@@ -52,5 +53,6 @@ def mermaid() -> str:
             if new != Phase.FAILSAFE:
                 lines.append(f"    {old.value} --> {new.value}: {why}")
     lines += ["    done --> [*]", "    aborted --> [*]",
-              f"    note right of failsafe: from every phase but landing ({FAILSAFE_WHY})"]
+              f"    note right of failsafe: from every phase but landing ({FAILSAFE_WHY}); "
+              f"from transit, holding, capturing also {ALONE_WHY}"]
     return "\n".join(lines)
