@@ -1,4 +1,5 @@
 """uav_agent/executor.py: the mission executor's phases (no processes)."""
+import functools
 import math
 from dataclasses import replace
 
@@ -14,6 +15,12 @@ from protocol.scene import load_scene
 from uav_agent.executor import LOST_MATE_ROOM_M, Decision, ExecutorSettings, MissionExecutor, Observation
 
 pytestmark = pytest.mark.unit
+
+
+@functools.cache
+def _two_teams():
+    """scenes/two_teams.yaml planned once (a Plan is immutable)."""
+    return make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
 
 
 def _executor() -> MissionExecutor:
@@ -292,7 +299,7 @@ def test_a_wait_before_a_sorties_first_leg_is_waited_on_the_ground():
     its pads, and 120 s more for a late team, and then had too little battery left to fly
     the leg. It now waits on the ground, and only while that team is not past the
     constellation the wait is for."""
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     first, theirs = plan.teams[0].order[0], plan.teams[1].order[0]
     legs = tuple(leg for leg in plan.legs if leg.to != first)
     plan = replace(plan, legs=legs + (Leg(first, 10.0, 0.9, 6.0, wait_s=30.0, wait_for=(1, theirs)),))
@@ -311,7 +318,7 @@ def test_a_wait_before_a_sorties_first_leg_is_waited_on_the_ground():
 def test_a_team_stays_on_its_pads_while_another_teams_uav_is_over_them_or_on_its_way():
     """The soak: a team took off under one going home over its pads; that one held 110 s
     above it for the climbing team to yield, to its battery's failsafe."""
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     ex = _team_leader(plan, 3)
     ex.phase = "planned"
     pad = np.array(ex.team.start[1])
@@ -376,7 +383,7 @@ def _team_leader(plan, uav_id):
 
 
 def test_a_uav_of_another_team_in_the_way_holds_the_team_and_is_reported_once():
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     ex = _team_leader(plan, 3)
     assert ex.team.uavs == (3, 4) and ex.other_team_uavs == {1, 2}
     here = np.array([0.0, 30.0])
@@ -399,7 +406,7 @@ def test_a_uav_of_another_team_in_the_way_holds_the_team_and_is_reported_once():
 
 
 def test_a_team_going_home_has_the_right_of_way_over_a_team_at_work_whatever_its_id():
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
 
     def meeting(ex, other):
         homeward = ex.phase == Phase.RETURNING
@@ -426,7 +433,7 @@ def test_a_team_going_home_has_the_right_of_way_over_a_team_at_work_whatever_its
 def test_the_way_home_keeps_apart_from_a_team_landing_across_it_but_not_from_one_on_the_ground():
     """Team 0 flying home over team 1's pad while team 1 lands there: it holds until team
     1 is down, then flies the rest of the way home planned again from where it is."""
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     ex = _team_leader(plan, 1)
     ex._go_home(Decision(ex.phase, ex.step), "sortie complete", ex._cid())
     here = ex.home_ne + [40.0, 0.0]
@@ -622,7 +629,7 @@ def test_a_follower_captures_at_its_constellations_gimbal_pitch_even_when_the_le
 
 
 def test_a_team_that_yields_steps_aside_from_one_with_the_right_of_way_coming_at_it():
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     ex = _team_leader(plan, 3)                                          # team 1 yields to team 0
     target, _ = ex.pose()
     still = np.array([target[0], 0, 0, target[1], 0, 0])               # holding on its pose
@@ -639,7 +646,7 @@ def test_a_team_that_yields_steps_aside_from_one_with_the_right_of_way_coming_at
 
 
 def test_a_team_with_the_right_of_way_goes_on_past_one_that_yields_and_holds_only_well_inside():
-    plan = make_plan(load_scene("scenes/two_teams.yaml"), time_budget_s=0.2)
+    plan = _two_teams()
     ex = _team_leader(plan, 1)                                          # team 0: the right of way
     assert ex.team.id == 0
     here = np.array([0.0, 0.0])

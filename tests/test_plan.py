@@ -5,7 +5,7 @@ import copy
 import json
 
 import pytest
-from conftest import DATA, ROOT
+from conftest import DATA
 
 from ground_station.planning.planner import make_plan
 from protocol.errors import PlanError
@@ -73,12 +73,6 @@ def test_version_2_has_teams_views_and_geodetic_poses():
 def test_plans_round_trip(doc):
     p = parse_plan(copy.deepcopy(doc))
     assert parse_plan(json.loads(p.to_json())) == p
-
-
-@pytest.mark.parametrize("scene", ["paper.yaml", "city_block.yaml"])
-def test_planned_plans_round_trip_exactly(scene):
-    p = make_plan(load_scene(ROOT / "scenes" / scene))
-    assert parse_plan(p.to_doc()) == p and p.to_doc() == parse_plan(p.to_doc()).to_doc()
 
 
 @pytest.mark.parametrize("change, needle", [

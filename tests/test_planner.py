@@ -27,7 +27,7 @@ def test_shipped_scenes_plan(name):
     if name == "large_city":
         assert len(p.constellations) >= 300
     again = parse_plan(json.loads(p.to_json()))
-    assert again.order == p.order
+    assert again == p and again.to_doc() == p.to_doc(), "a planned plan round-trips exactly"
 
 
 @pytest.mark.unit
