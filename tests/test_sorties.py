@@ -230,7 +230,8 @@ def test_a_leader_whose_follower_is_lost_goes_home_alone_above_it_when_its_batte
     lead = [r for r in truth if r["uav"] == "1"]
     fol = {r["t_s"]: r for r in truth if r["uav"] == "2"}
     height = lambda r: -float(r["down_m"])
-    assert max(map(height, lead)) >= max(map(height, fol.values())) + 4.0, "over its follower"
+    held_at = height(fol[lead[0]["t_s"]])        # later its own autopilot may return it (its battery's failsafe)
+    assert max(map(height, lead)) >= held_at + 4.0, "over its follower"
     gap = min(math.dist([float(r[k]) for k in ("north_m", "east_m", "down_m")],
                         [float(fol[r["t_s"]][k]) for k in ("north_m", "east_m", "down_m")])
               for r in lead if r["t_s"] in fol)
