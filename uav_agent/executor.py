@@ -451,11 +451,13 @@ class MissionExecutor:
         home_up_m = -ob.down_m - ob.above_home_m                  # its home's height in the mission frame
         top_m = max(self.plan.home_altitude_m(self._cid()), -ob.down_m, mate_up_m) + RETURN_OVER_MATE_M
         self.return_above_home_m = min(top_m - home_up_m, RTL_RETURN_ALT_MAX_M)
+        self._drop_pass(ob, d)
         self.phase, self.after_landing = Phase.FAILSAFE, self._after_landing()
+        self.last_order, self.capture_at = None, None          # no camera fires alone: the timed one is called off
         d.actions.append(RETURN)
         who = f"its mate {mate.uav_id}" if mate is not None else "its mate"
         why = self._short_why(ob) if self.battery_short else "its own battery low"
-        said = f"{why}; {who} lost or held: the autopilot's return takes it home alone at " \
+        said = f"{why}; {who} lost, silent or held: the autopilot's return takes it home alone at " \
                f"{self.return_above_home_m:.0f} m"
         d.events.append((EventKind.BATTERY_LOW, self._cid(), said))
         return True
